@@ -1,0 +1,168 @@
+"""Disturbances: closed forms, seeding, off-switches and magnitudes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from usv_gym.disturbances import (
+    SEA_STATE_TABLE,
+    Composite,
+    Current,
+    NoDisturbance,
+    PaperSinusoid,
+    SeaState,
+    Waves,
+    Wind,
+    jonswap,
+    make_disturbance,
+)
+from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
+
+from .conftest import run_actions
+
+REST = np.zeros(6)
+
+
+def test_paper_sinusoid_closed_form():
+    real = PaperSinusoid().realise(np.random.default_rng(0), DJP_MONOHULL)
+    for t in np.linspace(0, 100, 37):
+        expected = [
+            1e4 * (math.sin(0.2 * t) + math.cos(0.5 * t)),
+            1e2 * (math.sin(0.1 * t) + math.cos(0.4 * t)),
+            1e3 * (math.sin(0.5 * t) + math.cos(0.3 * t)),
+        ]
+        np.testing.assert_allclose(real.force(t, REST), expected, rtol=1e-12, atol=1e-9)
+
+
+def test_paper_sinusoid_amplitudes_and_time_scale():
+    real = PaperSinusoid(amplitudes=(2.0, 0.0, 3.0), time_scale=2.0).realise(None, DJP_MONOHULL)
+    t = 7.3
+    np.testing.assert_allclose(
+        real.force(t, REST),
+        [2 * (math.sin(0.1 * t) + math.cos(0.25 * t)), 0.0, 3 * (math.sin(0.25 * t) + math.cos(0.15 * t))],
+        rtol=1e-12,
+    )
+
+
+@pytest.mark.parametrize("dist", [Current(), Wind(), Waves(hs=2.0), SeaState(4)], ids=lambda d: d.name)
+def test_seeded_reproducibility(dist):
+    a = dist.sample(np.random.default_rng(5), DJP_MONOHULL)
+    b = dist.sample(np.random.default_rng(5), DJP_MONOHULL)
+    c = dist.sample(np.random.default_rng(6), DJP_MONOHULL)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        PaperSinusoid(enabled=False),
+        Current(enabled=False),
+        Wind(enabled=False),
+        Waves(enabled=False),
+        SeaState(3, enabled=False),
+        SeaState(0),
+        NoDisturbance(),
+        Composite((Wind(enabled=False), Waves(enabled=False))),
+    ],
+    ids=repr,
+)
+def test_switched_off_is_exactly_zero(dist):
+    dp = dist.sample(np.random.default_rng(0), DJP_MONOHULL)
+    assert not dp.any()
+    real = dist.realise(np.random.default_rng(0), DJP_MONOHULL)
+    state = np.array([10.0, -4.0, 0.3, 5.0, 0.2, 0.01])
+    assert np.all(real.force(12.0, state) == 0.0) and np.all(real.current(12.0, state) == 0.0)
+
+
+def test_steady_head_wind_force_closed_form():
+    v = DJP_MONOHULL
+    # Wind blowing toward −x (from ahead) on a vessel at rest heading +x: X = −½ ρ_a c_x A_FW V², Y = N = 0.
+    real = Wind(speed=12.0, direction=math.pi, gusts=False, cx=0.7).realise(np.random.default_rng(0), v)
+    f = real.force(0.0, REST)
+    assert f[0] == pytest.approx(-0.5 * 1.226 * 0.7 * v.area_frontal * 144.0, rel=1e-12)
+    assert abs(f[1]) < 1e-9 and abs(f[2]) < 1e-9
+    # beam wind from port (blowing toward +y) pushes to starboard (+Y)
+    side = Wind(speed=12.0, direction=math.pi / 2, gusts=False, cy=0.8).realise(np.random.default_rng(0), v)
+    assert side.force(0.0, REST)[1] == pytest.approx(0.5 * 1.226 * 0.8 * v.area_lateral * 144.0, rel=1e-12)
+
+
+def test_gusts_have_harris_like_variance():
+    # Gust speed std at U10 = 10 m/s is of order 1 m/s (turbulence intensity ~10 %).
+    stds = []
+    for seed in range(10):
+        real = Wind(speed=10.0, direction=0.0).realise(np.random.default_rng(seed), DJP_MONOHULL)
+        # force ∝ V² for a vessel at rest in a following wind; back out V from X
+        xs = np.array([real.force(t, REST)[0] for t in np.arange(0, 3000, 2.0)])
+        speed = np.sqrt(xs / (0.5 * 1.226 * 0.7 * DJP_MONOHULL.area_frontal))
+        stds.append(speed.std())
+    assert 0.3 < np.mean(stds) < 2.5
+
+
+def test_current_carries_a_free_vessel(make_env):
+    # With no thrust a vessel drifts until ν_r = 0: u → V_c (paper vessel, time constant m11/d11 ≈ 5.6 s).
+    cur = Current(speed=0.5, direction=0.0, speed_std=0.0, direction_std=0.0)
+    env = make_env(disturbance=cur, horizon=120.0, lost_distance=1e6)
+    _, _, infos = run_actions(env, [np.zeros(2)] * 2000, options={"initial_state": [0, 0, 0, 0, 0, 0]})
+    assert infos[-1]["state"][3] == pytest.approx(0.5, abs=1e-6)
+    # the first step's equivalent force is the damping of the relative flow: d11 · V_c
+    assert infos[1]["tau_env"][0] == pytest.approx(2.15e4 * 0.5, rel=0.05)
+
+
+def test_jonswap_normalisation_and_peak():
+    hs, tp = 2.5, 8.0
+    w = np.linspace(0.05, 6.0, 20000)
+    s = jonswap(w, hs, tp)
+    assert 4 * math.sqrt(np.trapezoid(s, w)) == pytest.approx(hs, rel=2e-3)
+    assert w[np.argmax(s)] == pytest.approx(2 * math.pi / tp, rel=0.01)
+
+
+def _wave_force_rms(level, seed, vessel=DJP_MONOHULL):
+    real = SeaState(level).realise(np.random.default_rng(seed), vessel)
+    ts = np.arange(0.0, 600.0, 0.5)
+    f = np.array([real.force(t, REST) for t in ts])
+    return np.sqrt(np.mean(f**2, axis=0))
+
+
+def test_wave_force_grows_with_significant_height():
+    a = Waves(hs=1.0, tp=7.0, direction=0.3).realise(np.random.default_rng(2), DJP_MONOHULL)
+    b = Waves(hs=3.0, tp=7.0, direction=0.3).realise(np.random.default_rng(2), DJP_MONOHULL)
+    ts = np.arange(0, 300, 0.37)
+    fa = np.array([a.force(t, REST) for t in ts])
+    fb = np.array([b.force(t, REST) for t in ts])
+    # same draws: first-order forces scale with H_s, mean drift with H_s²
+    ra = np.sqrt(np.mean((fa - fa.mean(0)) ** 2, axis=0))
+    rb = np.sqrt(np.mean((fb - fb.mean(0)) ** 2, axis=0))
+    np.testing.assert_allclose(rb / ra, 3.0, rtol=0.02)
+    rms = [_wave_force_rms(lvl, seed=1)[0] for lvl in (2, 4, 6)]
+    assert rms[0] < rms[1] < rms[2]
+
+
+def test_sea_state_is_froude_scaled_for_models():
+    full = SEA_STATE_TABLE[5]
+    parts = SeaState(5).parts(CYBERSHIP2, 0.0)
+    waves, wind, cur = parts
+    lam = CYBERSHIP2.scale
+    assert waves.hs == pytest.approx(full["hs"] * lam)
+    assert waves.tp == pytest.approx(full["tp"] * math.sqrt(lam))
+    assert wind.speed == pytest.approx(full["wind"] * math.sqrt(lam))
+    assert cur.speed == pytest.approx(full["current"] * math.sqrt(lam))
+    # forces on the model stay within the same order as its actuators
+    rms = _wave_force_rms(5, seed=0, vessel=CYBERSHIP2)
+    assert rms[0] < 2 * CYBERSHIP2.tau_max[0]
+
+
+def test_make_disturbance_names_and_errors():
+    assert isinstance(make_disturbance("none", DJP_MONOHULL), NoDisturbance)
+    assert isinstance(make_disturbance("sea-state", DJP_MONOHULL, sea_state=2), SeaState)
+    comp = make_disturbance("paper+wind", DJP_MONOHULL)
+    assert isinstance(comp, Composite) and len(comp.parts) == 2
+    with pytest.raises(ValueError, match="unknown disturbance 'tsunami'"):
+        make_disturbance("tsunami", DJP_MONOHULL)
+    with pytest.raises(ValueError, match="repeated"):
+        Composite((Wind(), SeaState(3)))
+    with pytest.raises(ValueError, match=r"sea_state .* 0\.\.6"):
+        SeaState(7)
+    with pytest.raises(ValueError, match="Waves.hs"):
+        Waves(hs=-1.0)

@@ -1,0 +1,36 @@
+"""usv-gym: path tracking for underactuated surface vessels, as Gymnasium environments.
+
+``import usv_gym`` registers ``USVPathTracking-v0`` (single and native vector entry points).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from .rollout import Trajectory, rollout
+from .scenarios import SCENARIOS, Scenario, make_scenario
+from .vessels import CYBERSHIP2, DJP_MONOHULL, VESSELS, VesselParams, get_vessel
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CYBERSHIP2",
+    "DJP_MONOHULL",
+    "SCENARIOS",
+    "Scenario",
+    "Trajectory",
+    "VESSELS",
+    "VesselParams",
+    "get_vessel",
+    "make_scenario",
+    "rollout",
+    "__version__",
+]
+
+if "USVPathTracking-v0" not in registry:
+    register(
+        id="USVPathTracking-v0",
+        entry_point="usv_gym.env:USVPathTrackingEnv",
+        vector_entry_point="usv_gym.vector_env:USVPathTrackingVectorEnv",
+        disable_env_checker=False,
+    )

@@ -1,0 +1,291 @@
+"""The batched simulator behind both the single env and the native vector env.
+
+:class:`Simulator` owns N vessels as arrays and advances all of them with one compiled call
+(:func:`sim_step`: actuator → RK4 plant → reference → errors → observation → reward terms). The
+single env is a Simulator with N = 1, so it is the vector env's row i by construction.
+
+Observation (float32, 11 entries, all normalised; L = vessel length, U = design speed):
+
+====  ========================================================  =========
+idx   quantity                                                  clip
+====  ========================================================  =========
+0, 1  position error R(ψ)ᵀ(p − p_d) in the body frame, / L      ±10
+2, 3  sin, cos of (ψ − χ_d), χ_d = atan2(ẏ_d, ẋ_d) the path course  –
+4–6   u / U, v / U, r·L / U                                     ±10
+7, 8  reference velocity R(ψ)ᵀ(ẋ_d, ẏ_d) / U                     ±10
+9, 10 applied τ_u / τu_max, τ_r / τr_max (last step)            [-1, 1]
+====  ========================================================  =========
+
+Reward = tracking + effort + smoothness + termination, each in ``info["reward_terms"]``:
+tracking = −w_t·min(e_p/L, 10); effort = −w_e·½Σ(τ/τ_max)²; smoothness = −w_s·½Σ(Δτ/τ_max)²;
+termination = −w_lost on the step that terminates.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+from numba import njit, prange
+
+from .actuators import actuate
+from .disturbances import NDP, make_disturbance
+from .disturbances._kernel import ENV_SCRATCH
+from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
+from .paths import NPP, make_path
+from .paths._kernel import nearest, nearest_global, path_eval
+from .scenarios import Scenario
+
+NOBS = 11
+OBS_CLIP = 10.0
+# per-env configuration vector
+CF_DT, CF_LAG, CF_RATE_U, CF_RATE_R, CF_LOST, CF_WT, CF_WE, CF_WS, CF_WL, CF_L, CF_U = range(11)
+NCFG = 11
+# reward-term columns
+RT_TRACK, RT_EFFORT, RT_SMOOTH, RT_TERM = range(4)
+REWARD_TERMS = ("tracking", "effort", "smoothness", "termination")
+# termination codes
+CODE_OK, CODE_NONFINITE, CODE_LOST = 0, 1, 2
+TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _clip(x, lim):
+    return min(max(x, -lim), lim)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_row(meas, ref, tau, vp, cf, obs, i):
+    """Fill observation row i from the measurement, reference and applied τ of row i."""
+    x, y, psi, u, v, r = meas[i, 0], meas[i, 1], meas[i, 2], meas[i, 3], meas[i, 4], meas[i, 5]
+    L, U = cf[i, CF_L], cf[i, CF_U]
+    c, s = math.cos(psi), math.sin(psi)
+    ex, ey = x - ref[i, 0], y - ref[i, 1]
+    vx, vy = ref[i, 2], ref[i, 3]
+    obs[i, 0] = _clip((c * ex + s * ey) / L, OBS_CLIP)
+    obs[i, 1] = _clip((-s * ex + c * ey) / L, OBS_CLIP)
+    vd = math.sqrt(vx * vx + vy * vy)
+    cchi, schi = (vx / vd, vy / vd) if vd > 0.0 else (1.0, 0.0)
+    obs[i, 2] = s * cchi - c * schi  # sin(ψ − χ_d)
+    obs[i, 3] = c * cchi + s * schi  # cos(ψ − χ_d)
+    obs[i, 4] = _clip(u / U, OBS_CLIP)
+    obs[i, 5] = _clip(v / U, OBS_CLIP)
+    obs[i, 6] = _clip(r * L / U, OBS_CLIP)
+    obs[i, 7] = _clip((c * vx + s * vy) / U, OBS_CLIP)
+    obs[i, 8] = _clip((-s * vx + c * vy) / U, OBS_CLIP)
+    obs[i, 9] = tau[i, 0] / vp[i, VP_TAUMAX_U]
+    obs[i, 10] = tau[i, 1] / vp[i, VP_TAUMAX_R]
+
+
+@njit(cache=True, error_model="numpy")
+def observe(meas, ref, tau, vp, cf, obs, i):
+    """Compiled entry point of :func:`observe_row` (used at reset)."""
+    observe_row(meas, ref, tau, vp, cf, obs, i)
+
+
+def _sim_step(
+    state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte, code
+):
+    """Advance every row one control step (see the module docstring for what is computed)."""
+    for i in prange(state.shape[0]):
+        dt = cf[i, CF_DT]
+        du = 0.0
+        for ch in range(2):
+            tmax = vp[i, VP_TAUMAX_U + ch]
+            prev = tau[i, ch]
+            new = actuate(prev, action[i, ch], tmax, dt, cf[i, CF_LAG], cf[i, CF_RATE_U + ch])
+            tau[i, ch] = new
+            du += ((new - prev) / tmax) ** 2
+        terms[i, RT_SMOOTH] = -cf[i, CF_WS] * 0.5 * du
+        finite = rk4_row(state, tau, k[i] * dt, dt, vp, dp, scratch, tau_env, i)
+        k[i] += 1
+        rr = path_eval(pp, i, k[i] * dt)
+        for j in range(6):
+            ref[i, j] = rr[j]
+            meas[i, j] = state[i, j] + noise[i, j]
+        ex, ey = state[i, 0] - rr[0], state[i, 1] - rr[1]
+        e = math.sqrt(ex * ex + ey * ey)
+        epos[i] = e
+        s_new, d = nearest(pp, i, state[i, 0], state[i, 1], s_ct[i], 2)
+        s_ct[i] = s_new
+        xte[i] = d
+        terms[i, RT_TRACK] = -cf[i, CF_WT] * min(e / cf[i, CF_L], 10.0)
+        a_u = tau[i, 0] / vp[i, VP_TAUMAX_U]
+        a_r = tau[i, 1] / vp[i, VP_TAUMAX_R]
+        terms[i, RT_EFFORT] = -cf[i, CF_WE] * 0.5 * (a_u * a_u + a_r * a_r)
+        c = CODE_OK
+        if not finite:
+            c = CODE_NONFINITE
+        elif not (e <= cf[i, CF_LOST]):
+            c = CODE_LOST
+        code[i] = c
+        terms[i, RT_TERM] = -cf[i, CF_WL] if c != CODE_OK else 0.0
+        reward[i] = terms[i, RT_TRACK] + terms[i, RT_EFFORT] + terms[i, RT_SMOOTH] + terms[i, RT_TERM]
+        observe_row(meas, ref, tau, vp, cf, obs, i)
+
+
+def _renamed(fn, suffix: str):
+    """The same code under another name, so numba caches the two compilations separately."""
+    g = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + suffix, fn.__defaults__, fn.__closure__)
+    g.__qualname__ = fn.__qualname__ + suffix
+    return g
+
+
+# One source, two compilations: serial for small batches (no thread start-up), threaded for large ones.
+sim_step = njit(cache=True, error_model="numpy")(_sim_step)
+sim_step_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_sim_step, "_parallel"))
+PARALLEL_MIN_ROWS = 64
+
+
+class Simulator:
+    """N vessels of one scenario, advanced together. Rows are reset individually (each with its own generator)."""
+
+    def __init__(self, scenario: Scenario, n: int):
+        if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {n!r}")
+        self.scenario = sc = scenario
+        self.n = n = int(n)
+        self.vessel = sc.vessel_params
+        self.path = make_path(sc.path, self.vessel)
+        self.dt = float(sc.dt)
+        self.n_steps = sc.n_steps
+        self.state = np.zeros((n, 6))
+        self.meas = np.zeros((n, 6))
+        self.tau = np.zeros((n, 2))
+        self.k = np.zeros(n, dtype=np.int64)
+        self.s_ct = np.zeros(n)
+        self.vp = np.tile(pack_vessel(self.vessel), (n, 1))
+        self.dp = np.zeros((n, NDP))
+        self.pp = np.zeros((n, NPP))
+        self.noise = np.zeros((n, 6))
+        self.scratch = np.zeros((n, ENV_SCRATCH))
+        self.obs = np.zeros((n, NOBS))
+        self.ref = np.zeros((n, 6))
+        self.tau_env = np.zeros((n, 3))
+        self.terms = np.zeros((n, 4))
+        self.reward = np.zeros(n)
+        self.epos = np.zeros(n)
+        self.xte = np.zeros(n)
+        self.code = np.zeros(n, dtype=np.int8)
+        self.sea_state = np.zeros(n, dtype=np.int64)
+        self.plant: list = [self.vessel] * n
+        L, U = self.vessel.length, self.vessel.u_design
+        rate = sc.actuator_rate or (0.0, 0.0)
+        cf = np.zeros(NCFG)
+        cf[[CF_DT, CF_LAG, CF_RATE_U, CF_RATE_R, CF_LOST, CF_WT, CF_WE, CF_WS, CF_WL, CF_L, CF_U]] = (
+            sc.dt,
+            sc.actuator_lag,
+            rate[0],
+            rate[1],
+            sc.lost_distance * L,
+            sc.reward_tracking,
+            sc.reward_effort,
+            sc.reward_smoothness,
+            sc.reward_lost,
+            L,
+            U,
+        )
+        self.cf = np.tile(cf, (n, 1))
+        self._noise_std = None if sc.sensor_noise is None else np.asarray(sc.sensor_noise, dtype=float)
+        self._paper_amp = sc.scaled_paper_amplitudes()
+        self._time_scale = sc.scales[2]
+
+    # ------------------------------------------------------------------ reset
+    def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
+        """Draw row i's episode from ``rng`` (plant mismatch, path, sea state, disturbance, X0, noise)."""
+        sc, vessel = self.scenario, self.vessel
+        options = options or {}
+        unknown = set(options) - {"initial_state"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: ['initial_state']")
+        m = sc.model_mismatch
+        if m > 0:
+            plant = vessel.perturbed(1.0 + rng.uniform(-m, m), 1.0 + rng.uniform(-m, m))
+            self.vp[i] = pack_vessel(plant)
+        else:
+            plant = vessel
+        self.plant[i] = plant
+        self.pp[i] = self.path.sample(rng, vessel)
+        level = (
+            sc.sea_state
+            if sc.sea_state is not None
+            else int(rng.integers(sc.sea_state_range[0], sc.sea_state_range[1] + 1))
+        )
+        self.sea_state[i] = level
+        dist = make_disturbance(
+            sc.disturbance, vessel, sea_state=level, paper_amplitudes=self._paper_amp, time_scale=self._time_scale
+        )
+        self.dp[i] = dist.sample(rng, vessel)
+        if "initial_state" in options:
+            x0 = np.asarray(options["initial_state"], dtype=np.float64)
+            if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+                raise ValueError(
+                    f"options['initial_state'] must be 6 finite numbers (x, y, psi, u, v, r), "
+                    f"got {options['initial_state']!r}"
+                )
+        elif sc.initial_state is not None:
+            x0 = np.array(sc.scaled_initial_state())
+        else:
+            x0 = self._random_initial_state(i, rng)
+        self.state[i] = x0
+        self.tau[i] = 0.0
+        self.k[i] = 0
+        self.code[i] = 0
+        self.terms[i] = 0.0
+        self.reward[i] = 0.0
+        self.tau_env[i] = 0.0
+        rr = path_eval(self.pp, i, 0.0)
+        self.ref[i] = rr
+        self.epos[i] = math.hypot(x0[0] - rr[0], x0[1] - rr[1])
+        ref_speed = max(math.hypot(rr[2], rr[3]), 1e-3 * vessel.u_design)
+        window = 3.0 * (self.epos[i] + vessel.length) / ref_speed + self.dt
+        self.s_ct[i], self.xte[i] = nearest_global(self.pp, i, x0[0], x0[1], 0.0, window, 400)
+        self.draw_noise(i, rng)
+        self.meas[i] = x0 + self.noise[i]
+        observe(self.meas, self.ref, self.tau, self.vp, self.cf, self.obs, i)
+
+    def _random_initial_state(self, i: int, rng: np.random.Generator) -> np.ndarray:
+        sc, vessel = self.scenario, self.vessel
+        rr = path_eval(self.pp, i, 0.0)
+        course = math.atan2(rr[3], rr[2])
+        dist = vessel.length * rng.uniform(*sc.initial_offset)
+        bearing = rng.uniform(-math.pi, math.pi)
+        psi = course + rng.uniform(-sc.initial_heading_error, sc.initial_heading_error)
+        u = math.hypot(rr[2], rr[3]) * rng.uniform(*sc.initial_speed)
+        return np.array([rr[0] + dist * math.cos(bearing), rr[1] + dist * math.sin(bearing), psi, u, 0.0, 0.0])
+
+    def draw_noise(self, i: int, rng: np.random.Generator) -> None:
+        if self._noise_std is not None:
+            self.noise[i] = self._noise_std * rng.standard_normal(6)
+
+    # ------------------------------------------------------------------ step
+    def step(self, action: np.ndarray) -> None:
+        """Advance all rows with normalised actions (N, 2); results are left in the arrays."""
+        kernel = sim_step_parallel if self.n >= PARALLEL_MIN_ROWS else sim_step
+        kernel(
+            self.state,
+            self.meas,
+            self.tau,
+            action,
+            self.k,
+            self.s_ct,
+            self.vp,
+            self.dp,
+            self.pp,
+            self.cf,
+            self.noise,
+            self.scratch,
+            self.obs,
+            self.ref,
+            self.tau_env,
+            self.terms,
+            self.reward,
+            self.epos,
+            self.xte,
+            self.code,
+        )
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.k * self.dt

@@ -1,0 +1,267 @@
+"""The 3-DOF equations of motion and the RK4 step: the one place they are written.
+
+State X = (η, ν) = (x [m], y [m], ψ [rad], u [m/s], v [m/s], r [rad/s]); input τ = (τu [N], 0, τr [N·m])
+(no sway actuator). Fossen (2021), *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2nd ed.:
+
+    η̇ = R(ψ) ν                                                        (§2.2, 3-DOF)
+    M ν̇ + C_RB(ν) ν + C_A(ν_r) ν_r + D(ν_r) ν_r = τ + τ_wind + τ_wave     (§6.7 with §8, §10)
+    ν_r = ν − ν_c,  ν_c = (V_c cos(β_c − ψ), V_c sin(β_c − ψ), 0)          (irrotational current)
+
+With no current and diagonal M this is the paper's eq. (2) exactly.
+
+Everything here is a numba kernel over a batch axis, so the single env (a batch of one), the vector
+env, the controllers' evaluation loops and the tests all run the same compiled code. The per-vessel
+parameters are packed into a float64 vector by :func:`pack_vessel` (layout ``VP_*``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .disturbances._kernel import ENV_SCRATCH, env_forces, freeze_wave_rao
+from .vessels import VesselParams
+
+__all__ = [
+    "NVP",
+    "pack_vessel",
+    "derivatives",
+    "rk4_batch",
+    "rk4_row",
+    "state_derivative",
+    "rk4_step",
+]
+
+# ---- packed vessel-parameter layout (float64 vector of length NVP) -------------------------------
+VP_MINV = 0  # 9 entries: M⁻¹ row-major
+VP_M11RB, VP_M22RB, VP_M23RB = 9, 10, 11  # rigid-body inertia entries used by C_RB(ν)
+VP_MA11, VP_MA22, VP_MA23 = 12, 13, 14  # added mass −X_u̇, −Y_v̇, −½(Y_ṙ + N_v̇) used by C_A(ν_r)
+VP_DAMP = 15  # 15 entries: X_u, X_uu, X_uuu, Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr, N_v, N_vv, N_rv, N_r, N_vr, N_rr
+VP_TAUMAX_U, VP_TAUMAX_R = 30, 31  # N, N·m
+VP_LENGTH, VP_BEAM, VP_DRAFT, VP_AFW, VP_ALW = 32, 33, 34, 35, 36  # m, m, m, m², m²
+NVP = 37
+
+_DAMP_FIELDS = (
+    "X_u",
+    "X_uu",
+    "X_uuu",
+    "Y_v",
+    "Y_vv",
+    "Y_rv",
+    "Y_r",
+    "Y_vr",
+    "Y_rr",
+    "N_v",
+    "N_vv",
+    "N_rv",
+    "N_r",
+    "N_vr",
+    "N_rr",
+)
+
+
+def pack_vessel(vessel: VesselParams) -> np.ndarray:
+    """Pack a VesselParams into the float64 vector the kernels read."""
+    p = np.zeros(NVP)
+    p[VP_MINV : VP_MINV + 9] = np.linalg.inv(vessel.M).ravel()
+    p[VP_M11RB], p[VP_M22RB], p[VP_M23RB] = vessel.m11_rb, vessel.m22_rb, vessel.m23_rb
+    p[VP_MA11] = -vessel.X_udot
+    p[VP_MA22] = -vessel.Y_vdot
+    p[VP_MA23] = -0.5 * (vessel.Y_rdot + vessel.N_vdot)  # symmetrised, as C_A needs (MODELS.md)
+    p[VP_DAMP : VP_DAMP + 15] = [getattr(vessel, f) for f in _DAMP_FIELDS]
+    p[VP_TAUMAX_U], p[VP_TAUMAX_R] = vessel.tau_max
+    p[VP_LENGTH], p[VP_BEAM], p[VP_DRAFT] = vessel.length, vessel.beam, vessel.draft
+    p[VP_AFW], p[VP_ALW] = vessel.area_frontal, vessel.area_lateral
+    return p
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _damping_force(vp, i, u, v, r):
+    """D(ν)ν [N, N, N·m] (Skjetne et al. 2004, eq. 5; linear for the paper vessel)."""
+    d = VP_DAMP
+    au, av, ar = abs(u), abs(v), abs(r)
+    fx = -(vp[i, d + 0] + vp[i, d + 1] * au + vp[i, d + 2] * u * u) * u
+    fy = -(
+        (vp[i, d + 3] + vp[i, d + 4] * av + vp[i, d + 5] * ar) * v
+        + (vp[i, d + 6] + vp[i, d + 7] * av + vp[i, d + 8] * ar) * r
+    )
+    fn = -(
+        (vp[i, d + 9] + vp[i, d + 10] * av + vp[i, d + 11] * ar) * v
+        + (vp[i, d + 12] + vp[i, d + 13] * av + vp[i, d + 14] * ar) * r
+    )
+    return fx, fy, fn
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _added_mass_coriolis(vp, i, u, v, r):
+    """C_A(ν)ν for the 3-DOF added-mass matrix (Fossen 2021, eq. 6.55 reduced to surge–sway–yaw)."""
+    a = vp[i, VP_MA22] * v + vp[i, VP_MA23] * r
+    b = vp[i, VP_MA11] * u
+    return -a * r, b * r, a * u - b * v
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
+    """Ẋ = f(t, X, τ) for vessel i of the packed arrays; also returns the equivalent environmental force.
+
+    Returns (ẋ, ẏ, ψ̇, u̇, v̇, ṙ, τenv_X, τenv_Y, τenv_N). The environmental force is the sum of the
+    applied disturbance forces (sinusoid, wind, waves) and the force-equivalent of the current
+    (the change in C_A and D caused by ν_r ≠ ν): exactly what an ideal observer would estimate.
+    """
+    c, s = math.cos(psi), math.sin(psi)
+    fx_env, fy_env, fn_env, uc, vc = env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r)
+    ur, vr_ = u - uc, v - vc
+    # C_RB(ν)ν with M_RB = [[m11,0,0],[0,m22,m23],[0,m23,m33]] (Fossen 2021, §6.7, 3-DOF)
+    a = vp[i, VP_M22RB] * v + vp[i, VP_M23RB] * r
+    b = vp[i, VP_M11RB] * u
+    ca_x, ca_y, ca_n = _added_mass_coriolis(vp, i, ur, vr_, r)
+    d_x, d_y, d_n = _damping_force(vp, i, ur, vr_, r)
+    f1 = tau_u + a * r - ca_x - d_x + fx_env
+    f2 = -b * r - ca_y - d_y + fy_env
+    f3 = tau_r - (a * u - b * v) - ca_n - d_n + fn_env
+    if uc != 0.0 or vc != 0.0:
+        # Report the current as a force: [C_A(ν)ν + D(ν)ν] − [C_A(ν_r)ν_r + D(ν_r)ν_r].
+        ca0_x, ca0_y, ca0_n = _added_mass_coriolis(vp, i, u, v, r)
+        d0_x, d0_y, d0_n = _damping_force(vp, i, u, v, r)
+        fx_env += ca0_x + d0_x - ca_x - d_x
+        fy_env += ca0_y + d0_y - ca_y - d_y
+        fn_env += ca0_n + d0_n - ca_n - d_n
+    m = VP_MINV
+    du = vp[i, m + 0] * f1 + vp[i, m + 1] * f2 + vp[i, m + 2] * f3
+    dv = vp[i, m + 3] * f1 + vp[i, m + 4] * f2 + vp[i, m + 5] * f3
+    dr = vp[i, m + 6] * f1 + vp[i, m + 7] * f2 + vp[i, m + 8] * f3
+    # η̇ = R(ψ)ν (paper eq. 2; Fossen 2021, eq. 2.40)
+    return u * c - v * s, u * s + v * c, r, du, dv, dr, fx_env, fy_env, fn_env
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
+    """One classical RK4 step of length dt [s] for row i of the batch arrays, in place.
+
+    τ is held over the step (zero-order hold); disturbances are evaluated at the stage times
+    t, t + dt/2, t + dt/2, t + dt. ``tau_env_row`` receives the RK4-weighted mean of the
+    environmental force over the step (the force the vessel actually felt). If the new state is
+    not finite the row is left unchanged and False is returned. (Rows are addressed by index, not
+    as views, so that threads never touch shared reference counts.)
+    """
+    h2, h6 = 0.5 * dt, dt / 6.0
+    x0, y0, s0, u0, v0, r0 = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+    tu, tr = tau[i, 0], tau[i, 1]
+    p, q = vp, dp
+    freeze_wave_rao(q, scratch, p, s0, i)  # hull transfer functions at ψ_k, held over the step
+    k1 = derivatives(p, q, scratch, i, t, x0, y0, s0, u0, v0, r0, tu, tr)
+    k2 = derivatives(
+        p,
+        q,
+        scratch,
+        i,
+        t + h2,
+        x0 + h2 * k1[0],
+        y0 + h2 * k1[1],
+        s0 + h2 * k1[2],
+        u0 + h2 * k1[3],
+        v0 + h2 * k1[4],
+        r0 + h2 * k1[5],
+        tu,
+        tr,
+    )
+    k3 = derivatives(
+        p,
+        q,
+        scratch,
+        i,
+        t + h2,
+        x0 + h2 * k2[0],
+        y0 + h2 * k2[1],
+        s0 + h2 * k2[2],
+        u0 + h2 * k2[3],
+        v0 + h2 * k2[4],
+        r0 + h2 * k2[5],
+        tu,
+        tr,
+    )
+    k4 = derivatives(
+        p,
+        q,
+        scratch,
+        i,
+        t + dt,
+        x0 + dt * k3[0],
+        y0 + dt * k3[1],
+        s0 + dt * k3[2],
+        u0 + dt * k3[3],
+        v0 + dt * k3[4],
+        r0 + dt * k3[5],
+        tu,
+        tr,
+    )
+    nx = x0 + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+    ny = y0 + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    ns = s0 + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+    nu = u0 + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+    nv = v0 + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+    nr = r0 + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+    tau_env[i, 0] = (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]) / 6.0
+    tau_env[i, 1] = (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]) / 6.0
+    tau_env[i, 2] = (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]) / 6.0
+    if not math.isfinite(nx + ny + ns + nu + nv + nr):
+        return False
+    state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5] = nx, ny, ns, nu, nv, nr
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_batch(state, tau, t, dt, vp, dp, out_tau_env):
+    """:func:`rk4_row` for every row; returns a bool array, False where the step was not finite."""
+    n = state.shape[0]
+    ok = np.ones(n, dtype=np.bool_)
+    scratch = np.empty((n, ENV_SCRATCH))
+    for i in range(n):
+        ok[i] = rk4_row(state, tau, t[i], dt, vp, dp, scratch, out_tau_env, i)
+    return ok
+
+
+# ---- convenience wrappers for one vessel (tests, users); they call the kernels above --------------
+
+
+def _as_dp(disturbance_params):
+    from .disturbances import NDP
+
+    if disturbance_params is None:
+        return np.zeros(NDP)
+    return np.asarray(disturbance_params, dtype=np.float64)
+
+
+def state_derivative(vessel: VesselParams, state, tau, t: float = 0.0, disturbance_params=None) -> np.ndarray:
+    """Ẋ (6,) for one vessel at state X (6,) under τ = (τu [N], τr [N·m]).
+
+    ``disturbance_params`` is a packed vector from a disturbance's ``sample``/``params`` (None = calm).
+    Returns the derivative only; see :func:`derivatives` for the environmental force as well.
+    """
+    vp = pack_vessel(vessel)
+    dp = _as_dp(disturbance_params)
+    scratch = np.empty((1, ENV_SCRATCH))
+    X = np.asarray(state, dtype=np.float64)
+    freeze_wave_rao(dp[None, :], scratch, vp[None, :], X[2], 0)
+    out = derivatives(vp[None, :], dp[None, :], scratch, 0, float(t), *X, float(tau[0]), float(tau[1]))
+    return np.array(out[:6])
+
+
+def rk4_step(vessel: VesselParams, state, tau, t: float, dt: float, disturbance_params=None):
+    """One RK4 step for one vessel. Returns (new state (6,), mean environmental force (3,))."""
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
+    st = np.array(state, dtype=np.float64).reshape(1, 6)
+    tau_env = np.zeros((1, 3))
+    rk4_batch(
+        st,
+        np.array(tau, dtype=np.float64).reshape(1, 2),
+        np.array([float(t)]),
+        float(dt),
+        pack_vessel(vessel)[None, :],
+        _as_dp(disturbance_params)[None, :],
+        tau_env,
+    )
+    return st[0], tau_env[0]

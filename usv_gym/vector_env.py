@@ -1,0 +1,190 @@
+"""Native vector version of ``USVPathTracking-v0``: N vessels stepped as arrays by the same kernel."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .core import REWARD_TERMS, TERMINATION_REASONS, Simulator
+from .env import action_space, check_action, observation_space
+from .scenarios import make_scenario
+
+__all__ = ["USVPathTrackingVectorEnv"]
+
+
+class USVPathTrackingVectorEnv(VectorEnv):
+    """N independent copies of :class:`~usv_gym.env.USVPathTrackingEnv`, computed together.
+
+    ``gymnasium.make_vec("USVPathTracking-v0", num_envs=N, **same_keywords_as_make)``.
+
+    * Same equations: the single env is this simulator with N = 1, so rows agree bit for bit.
+    * Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list gives one seed each), the
+      convention of ``SyncVectorEnv``; sub-env i then equals a single env reset with ``seed=s + i``.
+    * Autoreset: ``autoreset_mode="NextStep"`` (default, Gymnasium's): the step after a sub-env ends
+      resets it, ignores its action and returns its first observation with reward 0 and
+      ``terminated = truncated = False``. ``"SameStep"``: a sub-env that ends is reset in the same
+      step; its last observation and info are in ``info["final_obs"]`` / ``info["final_info"]``
+      (with masks ``_final_obs``/``_final_info``). ``"Disabled"``: call ``reset(options={"reset_mask": m})``.
+    * Info: every key of the single env's info as an array with a leading N axis, each with its
+      ``_key`` mask; ``termination_reason`` (object array, "" where not terminated).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario="paper-line",
+        render_mode: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **overrides: Any,
+    ):
+        if render_mode is not None:
+            raise ValueError(
+                "the native vector env does not render; use gymnasium.make(...) single envs with render_mode"
+            )
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}"
+            ) from None
+        self.scenario = make_scenario(scenario, **overrides)
+        self.sim = Simulator(self.scenario, num_envs)
+        self.num_envs = self.sim.n
+        self.render_mode = None
+        self.metadata = dict(self.metadata, autoreset_mode=mode)
+        self.autoreset_mode = mode
+        self.single_observation_space = observation_space()
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._mask = np.ones(self.num_envs, dtype=bool)
+
+    # ---------------------------------------------------------------- attributes
+    @property
+    def vessel(self):
+        return self.sim.vessel
+
+    @property
+    def tau_max(self) -> np.ndarray:
+        return np.array(self.sim.vessel.tau_max)
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.sim.state.copy()
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.sim.t
+
+    @property
+    def dt(self) -> float:
+        return self.sim.dt
+
+    # ---------------------------------------------------------------- API
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of {n} ints, got {seed!r}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        rows = range(n) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        init = options.pop("initial_state", None)
+        for i in rows:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+            row_opts = (
+                {}
+                if init is None
+                else {"initial_state": np.asarray(init, dtype=float).reshape(-1, 6)[0 if np.size(init) == 6 else i]}
+            )
+            if options:
+                row_opts.update(options)
+            self.sim.reset_row(int(i), self._rngs[i], row_opts)
+            self._steps[i] = 0
+            self._needs_reset[i] = False
+        return self.sim.obs.astype(np.float32), self._info(
+            np.ones(n, dtype=bool) if mask is None else np.asarray(mask, bool)
+        )
+
+    def step(self, actions):
+        sim, n = self.sim, self.num_envs
+        a = check_action(actions, n)
+        if sim._noise_std is not None:
+            for i in range(n):
+                sim.draw_noise(i, self._rngs[i])
+        sim.step(a)
+        self._steps += 1
+        code = sim.code
+        terminated = code != 0
+        truncated = ~terminated & (self._steps >= sim.n_steps)
+        rewards = sim.reward.copy()
+        mode = self.autoreset_mode
+        if mode is AutoresetMode.NEXT_STEP and self._needs_reset.any():
+            rows = np.flatnonzero(self._needs_reset)
+            for i in rows:
+                sim.reset_row(int(i), self._rngs[i])
+                self._steps[i] = 0
+            rewards[rows] = 0.0
+            terminated[rows] = False
+            truncated[rows] = False
+            self._needs_reset[rows] = False
+        info = self._info(self._mask, terminated)
+        done = terminated | truncated
+        if mode is AutoresetMode.NEXT_STEP:
+            self._needs_reset = done.copy()
+        elif mode is AutoresetMode.SAME_STEP and done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.full(n, None, dtype=object)
+            final_info = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in info.items()}
+            for i in rows:
+                final_obs[i] = sim.obs[i].astype(np.float32)
+                sim.reset_row(int(i), self._rngs[i])
+                self._steps[i] = 0
+            info = self._info(self._mask, terminated)
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"], info["_final_info"] = final_info, done.copy()
+        return sim.obs.astype(np.float32), rewards, terminated, truncated, info
+
+    def _info(self, mask: np.ndarray, terminated: np.ndarray | None = None) -> dict:
+        sim = self.sim
+        terms = {name: sim.terms[:, j].copy() for j, name in enumerate(REWARD_TERMS)}
+        for name in REWARD_TERMS:
+            terms["_" + name] = mask
+        info = {
+            "t": sim.t,
+            "state": sim.state.copy(),
+            "measurement": sim.meas.copy(),
+            "reference": sim.ref.copy(),
+            "tau": sim.tau.copy(),
+            "tau_env": sim.tau_env.copy(),
+            "position_error": sim.epos.copy(),
+            "cross_track_error": sim.xte.copy(),
+            "reward_terms": terms,
+            "sea_state": sim.sea_state.copy(),
+        }
+        for key in list(info):
+            info["_" + key] = mask
+        if terminated is not None and terminated.any():
+            reasons = np.full(self.num_envs, "", dtype=object)
+            for i in np.flatnonzero(terminated):
+                reasons[i] = TERMINATION_REASONS[int(sim.code[i])]
+            info["termination_reason"], info["_termination_reason"] = reasons, terminated.copy()
+        return info
+
+    def close_extras(self, **kwargs):
+        pass

@@ -1,0 +1,307 @@
+"""Vessel parameters (3-DOF surge–sway–yaw) in Fossen's notation.
+
+A vessel is a frozen :class:`VesselParams`. Its rigid-body and added-mass matrices, its damping
+coefficients (SNAME notation: ``X_u`` = ∂X/∂u, ``X_uu`` = X_|u|u, ``Y_rv`` = Y_|r|v, …), its size
+(for disturbances and scaling) and its actuator limits all live here, and nowhere else.
+
+The equations that use these numbers are in :mod:`usv_gym.dynamics`.
+
+Presets (:func:`get_vessel`):
+
+``"djp-monohull"`` (alias ``"paper"``)
+    The "monohull ship" of K. D. Do, Z.-P. Jiang and J. Pan (Automatica 40(6), 2004), which the
+    paper mislabels as CyberShip II (CONTROL_DESIGN.md E9). Diagonal M and linear D. The source
+    gives only the total mass matrix; it is entered as M_RB with M_A = 0, so that C(ν) is the
+    paper's eq. (2) exactly and a current acts through the damping D(ν_r)ν_r. Main dimensions are
+    not in the source: L = 32 m, B = 8 m, T = 0.8 m and the windage areas are assumed (they only
+    matter for the wind and wave models).
+``"cybership2"``
+    NTNU's 1:70 model of a supply ship (Skjetne, Smogeli, Fossen, MIC 25(1), 2004): full M with
+    x_g, added mass, nonlinear damping. ``scale = 1/70``, so sea states are Froude-scaled to model
+    scale.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["VesselParams", "get_vessel", "VESSELS", "DJP_MONOHULL", "CYBERSHIP2"]
+
+
+def _check_finite(name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+
+
+def _check_positive(name: str, value: float) -> None:
+    _check_finite(name, value)
+    if value <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def _check_nonpositive(name: str, value: float) -> None:
+    # Fossen's sign convention: added-mass and damping derivatives of a stable hull are ≤ 0.
+    _check_finite(name, value)
+    if value > 0.0:
+        raise ValueError(f"{name} must be <= 0 (Fossen's sign convention for a stable hull), got {value!r}")
+
+
+@dataclass(frozen=True)
+class VesselParams:
+    """Parameters of a 3-DOF vessel model (SI units).
+
+    M = M_RB + M_A with M_RB = [[m11_rb, 0, 0], [0, m22_rb, m23_rb], [0, m23_rb, m33_rb]] and
+    M_A = −[[X_udot, 0, 0], [0, Y_vdot, Y_rdot], [0, N_vdot, N_rdot]] (Fossen 2021, §6.3–6.4).
+    For a physical rigid body m11_rb = m22_rb = m and m23_rb = m·x_g; the lumped paper vessel
+    has m11_rb ≠ m22_rb.
+    """
+
+    name: str
+    # --- rigid body (kg, kg·m, kg·m²) ---
+    m11_rb: float  # kg, surge mass
+    m22_rb: float  # kg, sway mass
+    m33_rb: float  # kg·m², yaw inertia about the body origin (I_z)
+    m23_rb: float = 0.0  # kg·m, m·x_g
+    # --- added mass (Fossen's sign convention: derivatives ≤ 0) ---
+    X_udot: float = 0.0  # kg
+    Y_vdot: float = 0.0  # kg
+    Y_rdot: float = 0.0  # kg·m
+    N_vdot: float = 0.0  # kg·m
+    N_rdot: float = 0.0  # kg·m²
+    # --- damping D(ν) = −[[X_u + X_uu|u| + X_uuu u², 0, 0], [0, Y_v + Y_vv|v| + Y_rv|r|, Y_r + Y_vr|v| + Y_rr|r|],
+    #                      [0, N_v + N_vv|v| + N_rv|r|, N_r + N_vr|v| + N_rr|r|]]  (Skjetne et al. 2004, eq. 5) ---
+    X_u: float = 0.0  # kg/s
+    X_uu: float = 0.0  # kg/m       (X_|u|u)
+    X_uuu: float = 0.0  # kg·s/m²
+    Y_v: float = 0.0  # kg/s
+    Y_vv: float = 0.0  # kg/m       (Y_|v|v)
+    Y_rv: float = 0.0  # kg         (Y_|r|v)
+    Y_r: float = 0.0  # kg·m/s
+    Y_vr: float = 0.0  # kg         (Y_|v|r)
+    Y_rr: float = 0.0  # kg·m       (Y_|r|r)
+    N_v: float = 0.0  # kg·m/s
+    N_vv: float = 0.0  # kg         (N_|v|v)
+    N_rv: float = 0.0  # kg·m       (N_|r|v)
+    N_r: float = 0.0  # kg·m²/s
+    N_vr: float = 0.0  # kg·m       (N_|v|r)
+    N_rr: float = 0.0  # kg·m²      (N_|r|r)
+    # --- actuators ---
+    tau_max: tuple[float, float] = (1.0, 1.0)  # (τu_max [N], τr_max [N·m]), symmetric limits
+    # --- size and operating point (disturbance models, path and gain scaling) ---
+    length: float = 1.0  # m, length overall L_oa
+    beam: float = 0.3  # m, B
+    draft: float = 0.1  # m, T
+    area_frontal: float = 0.01  # m², projected frontal windage area A_FW
+    area_lateral: float = 0.05  # m², projected lateral windage area A_LW
+    u_design: float = 1.0  # m/s, cruise speed the paths are scaled to
+    scale: float = 1.0  # model scale ratio λ (1 for full scale, 1/70 for CyberShip II)
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"VesselParams.name must be a non-empty string, got {self.name!r}")
+        for f in (
+            "m11_rb",
+            "m22_rb",
+            "m33_rb",
+            "length",
+            "beam",
+            "draft",
+            "area_frontal",
+            "area_lateral",
+            "u_design",
+            "scale",
+        ):
+            _check_positive(f"VesselParams.{f}", getattr(self, f))
+        _check_finite("VesselParams.m23_rb", self.m23_rb)
+        for f in ("X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r"):
+            _check_nonpositive(f"VesselParams.{f}", getattr(self, f))
+        for f in (
+            "Y_rdot",
+            "N_vdot",
+            "X_uu",
+            "X_uuu",
+            "Y_vv",
+            "Y_rv",
+            "Y_r",
+            "Y_vr",
+            "Y_rr",
+            "N_v",
+            "N_vv",
+            "N_rv",
+            "N_vr",
+            "N_rr",
+        ):
+            _check_finite(f"VesselParams.{f}", getattr(self, f))
+        if self.X_u == 0.0 and self.X_uu == 0.0 and self.X_uuu == 0.0:
+            raise ValueError("VesselParams: surge damping is zero (X_u, X_uu, X_uuu); the hull would not be stable")
+        tm = tuple(self.tau_max)
+        if len(tm) != 2:
+            raise ValueError(f"VesselParams.tau_max must be (tau_u_max [N], tau_r_max [N*m]), got {self.tau_max!r}")
+        for i, v in enumerate(tm):
+            _check_positive(f"VesselParams.tau_max[{i}]", float(v))
+        object.__setattr__(self, "tau_max", (float(tm[0]), float(tm[1])))
+        # M must be symmetric-definite enough to invert and have positive diagonal.
+        M = self.M
+        if np.any(np.diag(M) <= 0.0) or np.linalg.cond(M) > 1e12 or np.linalg.det(M) <= 0.0:
+            raise ValueError(f"VesselParams {self.name!r}: mass matrix M = M_RB + M_A is not positive definite:\n{M}")
+
+    # ------------------------------------------------------------------ matrices
+    @property
+    def M_RB(self) -> np.ndarray:
+        """Rigid-body mass matrix [kg, kg·m, kg·m²] (Fossen 2021, eq. 6.7 reduced to 3-DOF)."""
+        return np.array([[self.m11_rb, 0.0, 0.0], [0.0, self.m22_rb, self.m23_rb], [0.0, self.m23_rb, self.m33_rb]])
+
+    @property
+    def M_A(self) -> np.ndarray:
+        """Added-mass matrix (Fossen 2021, §6.4): −[[X_u̇,0,0],[0,Y_v̇,Y_ṙ],[0,N_v̇,N_ṙ]]."""
+        return -np.array([[self.X_udot, 0.0, 0.0], [0.0, self.Y_vdot, self.Y_rdot], [0.0, self.N_vdot, self.N_rdot]])
+
+    @property
+    def M(self) -> np.ndarray:
+        """System inertia matrix M = M_RB + M_A."""
+        return self.M_RB + self.M_A
+
+    def D(self, nu) -> np.ndarray:
+        """Damping matrix D(ν) (linear + quadratic/cubic terms) at ν = (u, v, r)."""
+        u, v, r = (float(x) for x in nu)
+        au, av, ar = abs(u), abs(v), abs(r)
+        return -np.array(
+            [
+                [self.X_u + self.X_uu * au + self.X_uuu * u * u, 0.0, 0.0],
+                [0.0, self.Y_v + self.Y_vv * av + self.Y_rv * ar, self.Y_r + self.Y_vr * av + self.Y_rr * ar],
+                [0.0, self.N_v + self.N_vv * av + self.N_rv * ar, self.N_r + self.N_vr * av + self.N_rr * ar],
+            ]
+        )
+
+    def nominal_diagonal(self) -> tuple[float, float, float, float, float, float]:
+        """The diagonal model a diagonal-model controller assumes: (m11, m22, m33, d11, d22, d33).
+
+        Masses are the diagonal of M; dampings are the *linear* diagonal terms (−X_u, −Y_v, −N_r).
+        Everything else (off-diagonal inertia, nonlinear damping) is model error for the NDO to absorb.
+        """
+        M = self.M
+        return (float(M[0, 0]), float(M[1, 1]), float(M[2, 2]), -self.X_u, -self.Y_v, -self.N_r)
+
+    def surge_damping_force(self, u: float) -> float:
+        """d(u)·u [N]: the thrust that holds a steady surge speed u in calm water with v = r = 0."""
+        return -(self.X_u + self.X_uu * abs(u) + self.X_uuu * u * u) * u
+
+    def steady_speed(self, tau_u: float) -> float:
+        """Steady surge speed [m/s] under constant τu [N] with v = r = 0 (solves τu = d(u)·u)."""
+        from scipy.optimize import brentq
+
+        if tau_u == 0.0:
+            return 0.0
+        sgn = 1.0 if tau_u > 0 else -1.0
+        hi = 1.0
+        while self.surge_damping_force(sgn * hi) * sgn < abs(tau_u):
+            hi *= 2.0
+        return sgn * brentq(lambda x: self.surge_damping_force(sgn * x) * sgn - abs(tau_u), 0.0, hi, xtol=1e-14)
+
+    def replace(self, **changes) -> VesselParams:
+        """A copy with fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def perturbed(self, mass_factor: float, damping_factor: float, name: str | None = None) -> VesselParams:
+        """A copy with every inertia term scaled by ``mass_factor`` and every damping term by
+        ``damping_factor`` (model-mismatch studies)."""
+        _check_positive("mass_factor", mass_factor)
+        _check_positive("damping_factor", damping_factor)
+        mass = ("m11_rb", "m22_rb", "m33_rb", "m23_rb", "X_udot", "Y_vdot", "Y_rdot", "N_vdot", "N_rdot")
+        damp = (
+            "X_u",
+            "X_uu",
+            "X_uuu",
+            "Y_v",
+            "Y_vv",
+            "Y_rv",
+            "Y_r",
+            "Y_vr",
+            "Y_rr",
+            "N_v",
+            "N_vv",
+            "N_rv",
+            "N_r",
+            "N_vr",
+            "N_rr",
+        )
+        changes = {f: getattr(self, f) * mass_factor for f in mass}
+        changes.update({f: getattr(self, f) * damping_factor for f in damp})
+        return dataclasses.replace(self, name=name or f"{self.name}*", **changes)
+
+
+# K. D. Do, Z.-P. Jiang, J. Pan (2004), "real data of a monohull ship"; limits from CONTROL_DESIGN.md §3.1.
+DJP_MONOHULL = VesselParams(
+    name="djp-monohull",
+    m11_rb=1.2e5,  # kg
+    m22_rb=1.779e5,  # kg
+    m33_rb=6.36e7,  # kg·m²
+    X_u=-2.15e4,  # kg/s   (d11)
+    Y_v=-1.47e5,  # kg/s   (d22)
+    N_r=-8.02e6,  # kg·m²/s (d33)
+    tau_max=(3.0e5, 2.0e6),  # N, N·m: 1.4× drag at 10 m/s; brakes r(0) = 0.5 rad/s
+    length=32.0,  # m (assumed; not in the source)
+    beam=8.0,  # m (assumed)
+    draft=0.8,  # m (assumed)
+    area_frontal=30.0,  # m² (assumed)
+    area_lateral=100.0,  # m² (assumed)
+    u_design=10.0,  # m/s: the paper's straight-line speed
+    scale=1.0,
+    description="Do, Jiang & Pan (2004) monohull ship; the paper's vessel (mislabelled CyberShip II there)",
+)
+
+# Skjetne, Smogeli, Fossen (2004), Tables 1–2; m = 23.8 kg, I_z = 1.76 kg·m², x_g = 0.046 m.
+_CS2_M = 23.8  # kg
+CYBERSHIP2 = VesselParams(
+    name="cybership2",
+    m11_rb=_CS2_M,
+    m22_rb=_CS2_M,
+    m33_rb=1.76,  # kg·m²
+    m23_rb=_CS2_M * 0.046,  # kg·m (m·x_g)
+    X_udot=-2.0,
+    Y_vdot=-10.0,
+    Y_rdot=0.0,
+    N_vdot=0.0,
+    N_rdot=-1.0,
+    X_u=-0.72253,
+    X_uu=-1.32742,
+    X_uuu=-5.86643,
+    Y_v=-0.88965,
+    Y_vv=-36.47287,
+    Y_rv=-0.805,
+    Y_r=-7.250,
+    Y_vr=-0.845,
+    Y_rr=-3.450,
+    N_v=0.03130,
+    N_vv=3.95645,
+    N_rv=0.130,
+    N_r=-1.900,
+    N_vr=0.080,
+    N_rr=-0.750,
+    # Model-scale limits in common use (±2 N surge, ±1.5 N·m yaw): top speed ≈ 0.58 m/s, steady r ≈ 0.63 rad/s.
+    tau_max=(2.0, 1.5),
+    length=1.255,  # m
+    beam=0.29,  # m
+    draft=0.08,  # m (from displacement 23.8 kg, C_b ≈ 0.8)
+    area_frontal=0.012,  # m² (1:70 model of a supply ship superstructure, approximate)
+    area_lateral=0.05,  # m² (approximate)
+    u_design=0.3,  # m/s
+    scale=1.0 / 70.0,
+    description="CyberShip II, NTNU 1:70 supply-ship model (Skjetne et al. 2004)",
+)
+
+VESSELS: dict[str, VesselParams] = {"djp-monohull": DJP_MONOHULL, "paper": DJP_MONOHULL, "cybership2": CYBERSHIP2}
+
+
+def get_vessel(vessel: str | VesselParams) -> VesselParams:
+    """Resolve a preset name (``"djp-monohull"``/``"paper"``, ``"cybership2"``) or pass a VesselParams through."""
+    if isinstance(vessel, VesselParams):
+        return vessel
+    if isinstance(vessel, str) and vessel in VESSELS:
+        return VESSELS[vessel]
+    raise ValueError(f"vessel must be a VesselParams or one of {sorted(VESSELS)}, got {vessel!r}")

@@ -1,6 +1,7 @@
 """usv-gym: path tracking for underactuated surface vessels, as Gymnasium environments.
 
-``import usv_gym`` registers ``USVPathTracking-v0`` (single and native vector entry points).
+``import usv_gym`` registers ``USVPathTracking-v0`` and ``USVGainTuning-v0`` (the RL-SMC gain tuner of
+:mod:`agents.gain_tuning`), each with single and native vector entry points.
 """
 
 from __future__ import annotations
@@ -33,4 +34,10 @@ if "USVPathTracking-v0" not in registry:
         entry_point="usv_gym.env:USVPathTrackingEnv",
         vector_entry_point="usv_gym.vector_env:USVPathTrackingVectorEnv",
         disable_env_checker=False,
+    )
+if "USVGainTuning-v0" not in registry:
+    register(
+        id="USVGainTuning-v0",
+        entry_point="agents.gain_tuning:USVGainTuningEnv",
+        vector_entry_point="agents.gain_tuning:USVGainTuningVectorEnv",
     )

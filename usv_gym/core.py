@@ -133,7 +133,12 @@ def _renamed(fn, suffix: str):
 
 
 # One source, two compilations: serial for small batches (no thread start-up), threaded for large ones.
-sim_step = njit(cache=True, error_model="numpy")(_sim_step)
+# The serial build is compiled without numba's reference counting (``_nrt=False``; the kernel allocates
+# nothing): with it, every inlined helper brackets its array arguments with atomic incref/decref pairs
+# that the refcount pruner cannot remove across the helpers' branches and loops, which cost ~45 % of a
+# calm-water step. The threaded build does not need this: its outlined loop body sees the arrays
+# without a reference count, so it never had those operations.
+sim_step = njit(cache=True, error_model="numpy", _nrt=False)(_sim_step)
 sim_step_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_sim_step, "_parallel"))
 PARALLEL_MIN_ROWS = 64
 

@@ -25,13 +25,15 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 
-def check_action(a: np.ndarray, n: int) -> np.ndarray:
-    """Actions as float64 (n, 2); NaN or inf raises, values outside [-1, 1] are clipped by the actuator."""
+def check_action(a: np.ndarray, n: int, k: int = 2) -> np.ndarray:
+    """Actions as float64 (n, k); NaN or inf raises, values outside [-1, 1] are clipped downstream."""
     arr = np.asarray(a, dtype=np.float64)
-    if arr.size != 2 * n:
-        raise ValueError(f"action must have shape {(n, 2) if n > 1 else (2,)}, got shape {np.shape(a)}")
-    arr = arr.reshape(n, 2)
-    if not np.isfinite(arr).all():
+    if arr.size != k * n:
+        raise ValueError(f"action must have shape {(n, k) if n > 1 else (k,)}, got shape {np.shape(a)}")
+    arr = arr.reshape(n, k)
+    # A finite sum means every entry is finite (one reduction); otherwise look at each entry, since
+    # finite entries can still overflow the sum.
+    if not np.isfinite(arr.sum()) and not np.isfinite(arr).all():
         raise ValueError(f"action must be finite (no NaN or inf), got {a!r}")
     return arr
 
@@ -144,7 +146,7 @@ class USVPathTrackingEnv(gym.Env):
 
     def step(self, action):
         sim = self.sim
-        a = check_action(action, 1)
+        a = check_action(action, 1, self.action_space.shape[0])
         if sim._noise_std is not None:
             sim.draw_noise(0, self.np_random)
         sim.step(a)

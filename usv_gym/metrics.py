@@ -25,8 +25,18 @@ __all__ = [
     "METRIC_NAMES",
 ]
 
-METRIC_NAMES = ("rmse", "iae", "rmse_ss", "iae_ss", "xte_ss", "t_conv", "chattering_u", "chattering_r",
-                "effort_u", "effort_r")
+METRIC_NAMES = (
+    "rmse",
+    "iae",
+    "rmse_ss",
+    "iae_ss",
+    "xte_ss",
+    "t_conv",
+    "chattering_u",
+    "chattering_r",
+    "effort_u",
+    "effort_r",
+)
 
 
 def _vec(x, name: str) -> np.ndarray:

@@ -123,7 +123,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def step(self, actions):
         sim, n = self.sim, self.num_envs
-        a = check_action(actions, n)
+        a = check_action(actions, n, self.single_action_space.shape[0])
         if sim._noise_std is not None:
             for i in range(n):
                 sim.draw_noise(i, self._rngs[i])
@@ -146,7 +146,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         info = self._info(self._mask, terminated)
         done = terminated | truncated
         if mode is AutoresetMode.NEXT_STEP:
-            self._needs_reset = done.copy()
+            self._needs_reset = done  # a fresh array, not returned
         elif mode is AutoresetMode.SAME_STEP and done.any():
             rows = np.flatnonzero(done)
             final_obs = np.full(n, None, dtype=object)
@@ -162,7 +162,8 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def _info(self, mask: np.ndarray, terminated: np.ndarray | None = None) -> dict:
         sim = self.sim
-        terms = {name: sim.terms[:, j].copy() for j, name in enumerate(REWARD_TERMS)}
+        columns = sim.terms.T.copy()  # one copy; each term is a contiguous row of it
+        terms = {name: columns[j] for j, name in enumerate(REWARD_TERMS)}
         for name in REWARD_TERMS:
             terms["_" + name] = mask
         info = {

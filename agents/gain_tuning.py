@@ -1,0 +1,495 @@
+"""``USVGainTuning-v0``: the RL-SMC environment — PPO's action sets the gains of a controller in the loop.
+
+The path-tracking simulator (:class:`usv_gym.core.Simulator`, the same kernel as ``USVPathTracking-v0``)
+runs with a batched analytic controller (AISMC-NDO by default) at the control period ``dt``. Every
+``action_period`` seconds the agent's action a ∈ [-1, 1]^k sets gain multipliers
+
+    θ = θ0 · exp(c · a),   c = ln 2 by default (a factor 0.5–2 around the controller's defaults),
+
+over a documented gain set (CONTROL_DESIGN §3.9), with a rate limit on log θ between decisions and
+the stability constraints of §3.9 enforced after scaling:
+
+* guidance bandwidth k/√C ≤ ``bandwidth_ratio_max`` × its default (1.34 × 0.447 = 0.6 rad/s on the
+  paper's vessel, as §3.9 states), by raising C where needed;
+* observer gains L·dt ≤ 0.5.
+
+``mode="residual"`` instead keeps the controller's gains and adds a residual ``residual_bound``·a·τ_max
+to its τ (the sum is saturated at τ_max).
+
+Observation (float32, 17 + k entries; L = vessel length, U = design speed, ψ-rates scaled by U/L):
+
+==========  ================================================================  =========
+idx         quantity                                                          range
+==========  ================================================================  =========
+0, 1        body-frame position error / L                                     ±10
+2           log10(e_p / L + 1e-4) / 4 (resolves millimetre-scale errors)       [-1, 0.3]
+3           heading error ψ − ψ_d / π (controller signal)                      [-1, 1]
+4, 5, 6     u_e / U, v_e / U, r_e·L / U (velocity errors of the inner loops)   ±10
+7, 8        s1 / U, s2·L / U (sliding variables; 0 for PID)                     ±10
+9, 10, 11   d̂_u / τu_max, d̂_r / τr_max, d̂_v / τu_max (NDO; 0 without one)     ±10
+12, 13, 14  u / U, v / U, r·L / U                                              ±10
+15, 16      fraction of the last period the surge / yaw command saturated      [0, 1]
+17…         current log-multipliers log θ / c (gain mode; residual: last a)    [-1, 1]
+==========  ================================================================  =========
+
+Reward per decision (weights are keyword arguments, reported in ``info["reward_terms"]``):
+``tracking`` = −w_track · mean(e_p / L) over the period (its episode sum is −w·IAE/(L·T_a)),
+``precision`` = −w_prec · mean(log(1 + e_p / (1e-3 L))), ``chattering`` = −w_chat · Σ|Δτ|/τ_max per
+second (the chattering index), ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``termination`` = −w_lost.
+
+Training and evaluation seeds: training envs are seeded ``seed + i`` once and continue their
+generators; ``evaluate.py`` evaluates on fresh generators seeded from 100000 upward, which training
+never uses (``HELD_OUT_SEEDS``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from usv_gym.core import OBS_CLIP, TERMINATION_REASONS, Simulator
+from usv_gym.env import USVPathTrackingEnv
+from usv_gym.scenarios import make_scenario
+from usv_gym.vector_env import USVPathTrackingVectorEnv
+
+__all__ = [
+    "GainTuningCore",
+    "USVGainTuningEnv",
+    "USVGainTuningVectorEnv",
+    "GAIN_SETS",
+    "HELD_OUT_SEEDS",
+    "REWARD_TERMS",
+]
+
+HELD_OUT_SEEDS = range(100_000, 101_000)
+REWARD_TERMS = ("tracking", "precision", "chattering", "effort", "termination")
+NOBS_BASE = 17
+
+
+def _gain_sets() -> dict[str, dict[str, int]]:
+    """Tunable gains per base controller: name → index in the controller's packed parameters."""
+    from controllers import aismc_ndo as a
+    from controllers import guidance as g
+    from controllers import pid as p
+    from controllers import smc as s
+
+    return {
+        # CONTROL_DESIGN §3.9: {k, C, kψ, k2, k1, φ1, φ2, L_u, L_r, γρ1}
+        "aismc-ndo": {
+            "k": g.P_K,
+            "C": g.P_C,
+            "k_psi": a.A_KPSI,
+            "k2": a.A_K2,
+            "k1": a.A_K1,
+            "phi1": a.A_PHI1,
+            "phi2": a.A_PHI2,
+            "L_u": a.A_LU,
+            "L_r": a.A_LR,
+            "gamma_rho1": a.A_GR1,
+        },
+        "smc": {
+            "k": g.P_K,
+            "C": g.P_C,
+            "k_psi": s.Q_KPSI,
+            "k2": s.Q_K2,
+            "k1": s.Q_K1,
+            "phi1": s.Q_PHI1,
+            "phi2": s.Q_PHI2,
+        },
+        "pid": {
+            "k": g.P_K,
+            "C": g.P_C,
+            "Kp_u": p.B_KPU,
+            "Ki_u": p.B_KIU,
+            "Kp_psi": p.B_KPP,
+            "Ki_psi": p.B_KIP,
+            "Kd_psi": p.B_KDP,
+        },
+    }
+
+
+GAIN_SETS = ("aismc-ndo", "smc", "pid")
+
+
+class GainSchedule:
+    """Gain multipliers θ = θ0·exp(log θ) on a controller's packed parameters, one row per vessel.
+
+    ``update(a)`` moves log θ towards c·a by at most ``max_log_rate`` per decision (gains must change
+    smoothly: the laws treat λ̇ and the θ-dependence of α̇ as known, §3.9), then :meth:`apply`
+    enforces the stability constraints and writes the gains into ``ctrl.p``. Used by the training env
+    and by the deployed RL-SMC controller alike.
+    """
+
+    def __init__(
+        self,
+        ctrl,
+        base_controller: str,
+        gain_names,
+        c: float,
+        max_log_rate: float | None,
+        bandwidth_ratio_max: float,
+        dt: float,
+    ):
+        table = _gain_sets()[base_controller]
+        names = tuple(gain_names) if gain_names is not None else tuple(table)
+        unknown = [g for g in names if g not in table]
+        if unknown:
+            raise ValueError(f"gain_names {unknown} are not tunable for {base_controller}; valid: {list(table)}")
+        if not (isinstance(c, (int, float)) and math.isfinite(c) and c > 0):
+            raise ValueError(f"c must be a finite number > 0, got {c!r}")
+        self.ctrl, self.names, self.c, self.dt = ctrl, names, float(c), float(dt)
+        self.max_log_rate = float(max_log_rate) if max_log_rate is not None else 0.25 * self.c
+        self.index = np.array([table[g] for g in names], dtype=np.int64)
+        self.theta0 = ctrl.p[0, self.index].copy()
+        self.bandwidth_max = bandwidth_ratio_max * ctrl.p[0, table["k"]] / math.sqrt(ctrl.p[0, table["C"]])  # rad/s
+        self._ik = names.index("k") if "k" in names else None
+        self._iC = names.index("C") if "C" in names else None
+        self._iL = [names.index(x) for x in ("L_u", "L_r") if x in names]
+        self.log = np.zeros((ctrl.n, len(names)))
+
+    def resize(self, n: int) -> None:
+        self.log = np.zeros((n, len(self.names)))
+
+    def reset_rows(self, rows) -> None:
+        self.log[rows] = 0.0
+        self.apply(rows)
+
+    def update(self, a: np.ndarray) -> None:
+        self.log += np.clip(self.c * np.clip(a, -1.0, 1.0) - self.log, -self.max_log_rate, self.max_log_rate)
+        self.apply()
+
+    def apply(self, rows=None) -> None:
+        rows = np.arange(self.log.shape[0]) if rows is None else np.atleast_1d(rows)
+        th = self.theta0 * np.exp(self.log[rows])
+        if self._ik is not None and self._iC is not None:  # k/√C ≤ bandwidth_max  ⇒  C ≥ (k/bw)²
+            th[:, self._iC] = np.maximum(th[:, self._iC], (th[:, self._ik] / self.bandwidth_max) ** 2)
+        for j in self._iL:  # L·dt ≤ 0.5
+            th[:, j] = np.minimum(th[:, j], 0.5 / self.dt)
+        self.ctrl.p[np.ix_(rows, self.index)] = th
+
+    def theta(self) -> np.ndarray:
+        """Current gain values (n, k), after the constraints."""
+        return self.ctrl.p[:, self.index].copy()
+
+
+_SIG_SCALE = ("psi_e", "ue", "ve", "re", "s1", "s2", "d_hat_u", "d_hat_r", "d_hat_v")
+
+
+def gain_observation(meas, ref, sig, sat_frac, tail, vessel) -> np.ndarray:
+    """The gain tuner's observation (n, 17 + k) from the measurement, reference, controller signals,
+    saturation fractions and the tail (log θ / c, or the last residual action); see the module docstring."""
+    n = meas.shape[0]
+    L, U = vessel.length, vessel.u_design
+    tmu, tmr = vessel.tau_max
+    o = np.zeros((n, NOBS_BASE + tail.shape[1]))
+    ex, ey = meas[:, 0] - ref[:, 0], meas[:, 1] - ref[:, 1]
+    c, s = np.cos(meas[:, 2]), np.sin(meas[:, 2])
+    o[:, 0] = (c * ex + s * ey) / L
+    o[:, 1] = (-s * ex + c * ey) / L
+    o[:, 2] = np.log10(np.hypot(ex, ey) / L + 1e-4) / 4.0
+    scale = (1.0 / math.pi, 1 / U, 1 / U, L / U, 1 / U, L / U, 1 / tmu, 1 / tmr, 1 / tmu)
+    for j, (name, k) in enumerate(zip(_SIG_SCALE, scale)):
+        if name in sig:
+            o[:, 3 + j] = sig[name] * k
+    o[:, 12], o[:, 13], o[:, 14] = meas[:, 3] / U, meas[:, 4] / U, meas[:, 5] * L / U
+    o[:, 15:17] = sat_frac
+    o[:, 17:] = tail
+    o[~np.isfinite(o)] = 0.0
+    return np.clip(o, -OBS_CLIP, OBS_CLIP)
+
+
+class GainTuningCore:
+    """N vessels with a batched controller in the loop; the interface mirrors :class:`Simulator`
+    (``reset_row``, ``step``, ``obs``, ``reward``, ``code``, ``terms``, ``n_steps``) so the path-tracking
+    envs' episode, seeding and autoreset logic serves this env unchanged."""
+
+    def __init__(
+        self,
+        n: int,
+        scenario="random",
+        base_controller: str = "aismc-ndo",
+        action_period: float = 1.0,
+        mode: str = "gains",
+        gain_names: tuple[str, ...] | None = None,
+        c: float = math.log(2.0),
+        max_log_rate: float | None = None,
+        residual_bound: float = 0.2,
+        bandwidth_ratio_max: float = 1.34,
+        reward_tracking: float = 1.0,
+        reward_precision: float = 0.02,
+        reward_chattering: float = 0.5,
+        reward_effort: float = 0.05,
+        reward_lost: float = 100.0,
+        controller_gains: dict | None = None,
+        **scenario_overrides: Any,
+    ):
+        import controllers
+
+        sets = _gain_sets()
+        if base_controller not in sets:
+            raise ValueError(f"base_controller must be one of {sorted(sets)}, got {base_controller!r}")
+        if mode not in ("gains", "residual"):
+            raise ValueError(f"mode must be 'gains' or 'residual', got {mode!r}")
+        for name, val, lo in (
+            ("action_period", action_period, 0.0),
+            ("residual_bound", residual_bound, 0.0),
+            ("bandwidth_ratio_max", bandwidth_ratio_max, 1.0),
+        ):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > lo):
+                raise ValueError(f"{name} must be a finite number > {lo}, got {val!r}")
+        for name, val in (
+            ("reward_tracking", reward_tracking),
+            ("reward_precision", reward_precision),
+            ("reward_chattering", reward_chattering),
+            ("reward_effort", reward_effort),
+            ("reward_lost", reward_lost),
+        ):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+        self.scenario = make_scenario(scenario, **scenario_overrides)
+        self.sim = Simulator(self.scenario, n)
+        self.n = n
+        self.vessel = self.sim.vessel
+        self.dt = self.sim.dt
+        self.substeps = max(1, int(round(action_period / self.dt)))
+        self.action_period = self.substeps * self.dt
+        self.n_steps = int(math.ceil(self.sim.n_steps / self.substeps))
+        self.mode = mode
+        self.base_controller = base_controller
+        self.ctrl = controllers.make(base_controller, self.vessel, **(controller_gains or {}))
+        self.ctrl.reset(n)
+        self.schedule = GainSchedule(
+            self.ctrl, base_controller, gain_names, c, max_log_rate, bandwidth_ratio_max, self.dt
+        )
+        self.gain_names = self.schedule.names
+        self.residual_bound = float(residual_bound)
+        self.k_act = len(self.gain_names) if mode == "gains" else 2
+        self.nobs = NOBS_BASE + self.k_act
+        self.w = np.array([reward_tracking, reward_precision, reward_chattering, reward_effort, reward_lost])
+        self.tau_max = np.array(self.vessel.tau_max)
+        self.last_action = np.zeros((n, self.k_act))
+        self.obs = np.zeros((n, self.nobs))
+        self.reward = np.zeros(n)
+        self.terms = np.zeros((n, len(REWARD_TERMS)))
+        self.code = np.zeros(n, dtype=np.int8)
+        self.sat_frac = np.zeros((n, 2))
+        self.iae = np.zeros(n)
+        self._noise_std = None  # sensor noise is drawn inside, per control step, from each row's generator
+        self._rngs: list[np.random.Generator | None] = [None] * n
+
+    # ------------------------------------------------------------------ Simulator-like interface
+    def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
+        self.sim.reset_row(i, rng, options)
+        self._rngs[i] = rng
+        self.ctrl.reset_rows([i])
+        self.schedule.reset_rows([i])
+        self.last_action[i] = 0.0
+        self.sat_frac[i] = 0.0
+        self.iae[i] = 0.0
+        self.terms[i] = 0.0
+        self.reward[i] = 0.0
+        self.code[i] = 0
+        self._observe(np.array([i]))
+
+    def draw_noise(self, i, rng):  # pragma: no cover - the core draws its own noise
+        pass
+
+    def step(self, action: np.ndarray) -> None:
+        """One decision: set gains (or the residual) from ``action`` (n, k) and run ``substeps`` control steps."""
+        a = np.clip(action, -1.0, 1.0)
+        if self.mode == "gains":
+            self.schedule.update(a)
+            residual = None
+        else:
+            residual = self.residual_bound * a * self.tau_max
+        self.last_action[:] = a
+        sim, ctrl, dt = self.sim, self.ctrl, self.dt
+        n = self.n
+        alive = np.ones(n, dtype=bool)
+        code = np.zeros(n, dtype=np.int8)
+        e_sum = np.zeros(n)
+        prec_sum = np.zeros(n)
+        chat = np.zeros(n)
+        eff = np.zeros(n)
+        sat = np.zeros((n, 2))
+        L = self.vessel.length
+        noisy = sim._noise_std is not None
+        for _ in range(self.substeps):
+            tau = ctrl(sim.meas, sim.ref, dt)
+            if residual is not None:
+                tau = np.clip(tau + residual, -self.tau_max, self.tau_max)
+            sat += np.abs(tau) >= self.tau_max * (1.0 - 1e-9)
+            prev = sim.tau.copy()
+            if noisy:
+                for i in range(n):
+                    sim.draw_noise(i, self._rngs[i])
+            sim.step(tau / self.tau_max)
+            ctrl.applied(sim.tau)
+            live = alive.astype(float)
+            e = sim.epos
+            e_sum += live * e
+            prec_sum += live * np.log1p(e / (1e-3 * L))
+            chat += live * (np.abs(sim.tau - prev) / self.tau_max).sum(axis=1)
+            eff += live * ((sim.tau / self.tau_max) ** 2).sum(axis=1)
+            ended = alive & (sim.code != 0)
+            code[ended] = sim.code[ended]
+            alive &= sim.code == 0
+        m = float(self.substeps)
+        self.iae += e_sum * dt
+        self.terms[:, 0] = -self.w[0] * e_sum / (m * L)
+        self.terms[:, 1] = -self.w[1] * prec_sum / m
+        self.terms[:, 2] = -self.w[2] * chat / (m * dt)
+        self.terms[:, 3] = -self.w[3] * eff / m
+        self.terms[:, 4] = np.where(code != 0, -self.w[4], 0.0)
+        self.reward[:] = self.terms.sum(axis=1)
+        self.code[:] = code
+        self.sat_frac[:] = sat / m
+        self._observe(None)
+
+    def _observe(self, rows) -> None:
+        r = slice(None) if rows is None else rows
+        sig = {k: v[r] for k, v in self.ctrl.signals.items()}
+        tail = self.schedule.log[r] / self.schedule.c if self.mode == "gains" else self.last_action[r]
+        self.obs[r] = gain_observation(self.sim.meas[r], self.sim.ref[r], sig, self.sat_frac[r], tail, self.vessel)
+
+    # -------------------------------------------------------------- info
+    def info_arrays(self) -> dict:
+        sim = self.sim
+        return {
+            "t": sim.t,
+            "state": sim.state.copy(),
+            "reference": sim.ref.copy(),
+            "tau": sim.tau.copy(),
+            "position_error": sim.epos.copy(),
+            "cross_track_error": sim.xte.copy(),
+            "gains": self.schedule.theta(),
+            "multipliers": np.exp(self.schedule.log),
+            "iae": self.iae.copy(),
+            "sea_state": sim.sea_state.copy(),
+        }
+
+
+def _spaces(core: GainTuningCore):
+    high = np.full(core.nobs, OBS_CLIP, dtype=np.float32)
+    obs = spaces.Box(-high, high, dtype=np.float32)
+    act = spaces.Box(-1.0, 1.0, shape=(core.k_act,), dtype=np.float32)
+    return obs, act
+
+
+class USVGainTuningEnv(USVPathTrackingEnv):
+    """RL-SMC: PPO sets the gains of the analytic controller every ``action_period`` seconds.
+
+    Spaces, reward and seeds: see the module docstring (:mod:`agents.gain_tuning`). Episode end as in
+    ``USVPathTracking-v0`` (terminated when lost or non-finite, truncated at the horizon). ``info``
+    holds ``t``, ``state``, ``reference``, ``tau``, ``position_error``, ``cross_track_error``,
+    ``gains`` (current values, in the gain set's order ``env.unwrapped.gain_names``), ``multipliers``,
+    ``iae`` (episode IAE so far [m·s]), ``reward_terms`` and ``sea_state``.
+
+    ``gymnasium.make("USVGainTuning-v0", scenario="random", base_controller="aismc-ndo",
+    action_period=1.0, mode="gains", **scenario_fields)``.
+    """
+
+    metadata = {"render_modes": [], "render_fps": 1}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        if render_mode is not None:
+            raise ValueError("USVGainTuning-v0 does not render; render USVPathTracking-v0 instead")
+        self.core = GainTuningCore(1, **kwargs)
+        self.sim = self.core  # the parent's reset/step drive the core through the Simulator interface
+        self.scenario = self.core.scenario
+        self.render_mode = None
+        self.observation_space, self.action_space = _spaces(self.core)
+        self._steps = 0
+        self._renderer = None
+        self._track = []
+
+    @property
+    def vessel(self):
+        return self.core.vessel
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        return self.core.gain_names
+
+    @property
+    def controller(self):
+        return self.core.ctrl
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.core.sim.state[0].copy()
+
+    @property
+    def t(self) -> float:
+        return float(self.core.sim.t[0])
+
+    @property
+    def dt(self) -> float:
+        return self.core.dt
+
+    def _info(self, with_terms: bool) -> dict:
+        info = {k: (v[0] if isinstance(v, np.ndarray) else v) for k, v in self.core.info_arrays().items()}
+        info["t"] = float(info["t"])
+        info["position_error"] = float(info["position_error"])
+        info["cross_track_error"] = float(info["cross_track_error"])
+        info["iae"] = float(info["iae"])
+        info["sea_state"] = int(info["sea_state"])
+        info["reward_terms"] = dict(zip(REWARD_TERMS, self.core.terms[0].tolist() if with_terms else [0.0] * 5))
+        return info
+
+
+class USVGainTuningVectorEnv(USVPathTrackingVectorEnv):
+    """Native vector version of ``USVGainTuning-v0`` (batched controller and plant); seeding and
+    autoreset exactly as :class:`~usv_gym.vector_env.USVPathTrackingVectorEnv`."""
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        autoreset_mode: gym.vector.AutoresetMode | str = gym.vector.AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
+    ):
+        if render_mode is not None:
+            raise ValueError("USVGainTuning-v0 does not render")
+        try:
+            mode = gym.vector.AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in gym.vector.AutoresetMode]}, got {autoreset_mode!r}"
+            ) from None
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.core = GainTuningCore(int(num_envs), **kwargs)
+        self.sim = self.core
+        self.scenario = self.core.scenario
+        self.num_envs = self.core.n
+        self.render_mode = None
+        self.metadata = {"render_modes": [], "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.single_observation_space, self.single_action_space = _spaces(self.core)
+        from gymnasium.vector.utils import batch_space
+
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs = [None] * self.num_envs
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._mask = np.ones(self.num_envs, dtype=bool)
+
+    def _info(self, mask, terminated=None) -> dict:
+        info = self.core.info_arrays()
+        info["reward_terms"] = {name: self.core.terms[:, j].copy() for j, name in enumerate(REWARD_TERMS)}
+        for name in REWARD_TERMS:
+            info["reward_terms"]["_" + name] = mask
+        for key in list(info):
+            info["_" + key] = mask
+        if terminated is not None and terminated.any():
+            reasons = np.full(self.num_envs, "", dtype=object)
+            for i in np.flatnonzero(terminated):
+                reasons[i] = TERMINATION_REASONS[int(self.core.code[i])]
+            info["termination_reason"], info["_termination_reason"] = reasons, terminated.copy()
+        return info

@@ -1,0 +1,116 @@
+"""The deployed RL-SMC controller: a trained PPO gain tuner driving AISMC-NDO, behind the controller protocol.
+
+``RLSMC(vessel)`` loads ``agents/pretrained/`` (or any run directory) and behaves like any other
+controller (``reset(n)``, ``ctrl(state, reference, dt) -> τ``, ``applied(τ)``, ``signals``), so
+``usv_gym.rollout`` and ``evaluate.py`` treat it exactly like AISMC-NDO. Every ``action_period`` it
+builds the same observation as ``USVGainTuning-v0`` (:func:`agents.gain_tuning.gain_observation`),
+asks the policy (deterministic) for multipliers and applies them through the same
+:class:`~agents.gain_tuning.GainSchedule`; in between, the inner controller runs at ``dt``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from usv_gym.vessels import VesselParams, get_vessel
+
+from .gain_tuning import GainSchedule, gain_observation
+from .ppo import ConfigError, load_policy
+
+__all__ = ["RLSMC", "PRETRAINED", "pretrained_available"]
+
+PRETRAINED = Path(__file__).parent / "pretrained"
+
+
+def pretrained_available(path: str | Path = PRETRAINED) -> bool:
+    path = Path(path)
+    return (path / "model.zip").exists() and (path / "metadata.json").exists()
+
+
+class RLSMC:
+    """PPO-scheduled gains on top of an analytic controller (default AISMC-NDO)."""
+
+    name = "rl-smc"
+
+    def __init__(
+        self, vessel: VesselParams | str = "paper", policy_dir: str | Path = PRETRAINED, model: str | Path | None = None
+    ):
+        import controllers
+
+        self.vessel = get_vessel(vessel)
+        policy_dir = Path(policy_dir)
+        meta_path = policy_dir / "metadata.json"
+        if not meta_path.exists():
+            raise ConfigError(f"no RL-SMC policy metadata at {meta_path}")
+        try:
+            self.meta = json.loads(meta_path.read_text())
+            env = self.meta["env_kwargs"]
+        except (json.JSONDecodeError, KeyError) as exc:
+            raise ConfigError(f"RL-SMC metadata {meta_path} is corrupt: {type(exc).__name__}") from None
+        if env.get("mode", "gains") != "gains":
+            raise ConfigError("RLSMC deploys gain-mode policies only (mode='gains')")
+        model_path = Path(model) if model is not None else policy_dir / "model.zip"
+        stats = model_path.with_name("vecnormalize.pkl") if model is not None else policy_dir / "vecnormalize.pkl"
+        self.model, self.normalize = load_policy(model_path, stats if stats.exists() else None)
+        self.base = env.get("base_controller", "aismc-ndo")
+        self.inner = controllers.make(self.base, self.vessel, **env.get("controller_gains", {}))
+        self.action_period = float(env.get("action_period", 1.0))
+        self._sched_args = (
+            self.base,
+            env.get("gain_names"),
+            env.get("c", math.log(2.0)),
+            env.get("max_log_rate"),
+            env.get("bandwidth_ratio_max", 1.34),
+        )
+        self.schedule: GainSchedule | None = None
+        self.reset(1)
+
+    @property
+    def gains(self):
+        return self.inner.gains
+
+    def reset(self, n: int = 1) -> None:
+        self.inner.reset(n)
+        self.n = self.inner.n
+        self.schedule = None  # built at the first call, when dt is known
+        self._count = 0
+        self._sat = np.zeros((self.n, 2))
+        self._substeps = 1
+        self._signals = {}
+
+    def __call__(self, state, reference, dt: float) -> np.ndarray:
+        st = np.asarray(state, dtype=np.float64)
+        rf = np.asarray(reference, dtype=np.float64)
+        single = st.ndim == 1
+        st2, rf2 = st.reshape(-1, 6), rf.reshape(-1, 6)
+        if self.schedule is None:
+            self.schedule = GainSchedule(self.inner, *self._sched_args[:4], self._sched_args[4], dt)
+            self.schedule.resize(self.n)
+            self.schedule.apply()
+            self._substeps = max(1, int(round(self.action_period / dt)))
+        if self._count % self._substeps == 0:
+            frac = self._sat / self._substeps if self._count else self._sat
+            obs = gain_observation(st2, rf2, self.inner.signals, frac, self.schedule.log / self.schedule.c, self.vessel)
+            action, _ = self.model.predict(self.normalize(obs.astype(np.float32)), deterministic=True)
+            self.schedule.update(np.asarray(action, dtype=np.float64).reshape(self.n, -1))
+            self._sat[:] = 0.0
+        tau = self.inner(st2, rf2, dt)
+        self._sat += np.abs(tau) >= np.asarray(self.vessel.tau_max) * (1.0 - 1e-9)
+        self._count += 1
+        return tau[0] if single else tau
+
+    def applied(self, tau) -> None:
+        self.inner.applied(tau)
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        sig = dict(self.inner.signals)
+        if self.schedule is not None:
+            mult = np.exp(self.schedule.log)
+            for j, name in enumerate(self.schedule.names):
+                sig[f"mult_{name}"] = mult[:, j]
+        return sig

@@ -1,0 +1,222 @@
+"""The controller protocol, the shared gain dataclass machinery and the thin Python shell around the kernels.
+
+Every controller is a numba kernel over a batch axis (rows ``arr[i, j]``) plus a small Python object
+that owns the kernel's preallocated arrays:
+
+* ``p``      (n, NP)     packed gains and nominal model (float64), one row per vessel: filled from
+                         ``gains`` at reset; a gain scheduler (the RL-SMC tuner) may overwrite rows between calls;
+* ``cs``     (n, NCS)    controller state: heading reference, integrators, adaptive gains, last τ;
+* ``obs``    (n, NOBS)   NDO state (AISMC-NDO only; a (n, 1) dummy otherwise);
+* ``out``    (n, 2)      τ = (τu [N], τr [N·m]) after saturation;
+* ``sig``    (n, NSIG)   internal signals, exposed by name through :attr:`Controller.signals`.
+
+``__call__`` only handles shapes and calls one kernel, so a single-vessel call costs a few µs and a
+batch of thousands costs one compiled loop (threaded above ``PARALLEL_MIN_ROWS`` rows).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from usv_gym.vessels import DJP_MONOHULL, VesselParams, get_vessel
+
+__all__ = ["Controller", "ControllerProtocol", "GainsBase", "PARALLEL_MIN_ROWS", "vessel_scales"]
+
+PARALLEL_MIN_ROWS = 64  # below this a threaded kernel costs more in start-up than it saves
+
+
+@runtime_checkable
+class ControllerProtocol(Protocol):
+    """What :func:`usv_gym.rollout`, ``evaluate.py`` and the RL wrapper rely on (ARCHITECTURE.md)."""
+
+    gains: Any
+
+    def reset(self, n: int = 1) -> None: ...
+
+    def __call__(self, state, reference, dt: float) -> np.ndarray: ...
+
+
+def vessel_scales(vessel: VesselParams) -> tuple[float, float, float]:
+    """(length, speed, time) factors from the paper's vessel to ``vessel`` (the scaling the scenarios use)."""
+    ls = vessel.length / DJP_MONOHULL.length
+    us = vessel.u_design / DJP_MONOHULL.u_design
+    return ls, us, ls / us
+
+
+@dataclass(frozen=True)
+class GainsBase:
+    """Frozen gains with validation. Subclasses list ``_RANGES = {field: (lo, hi, lo_open, hi_open)}``
+    and ``_DIMS = {field: (length_exp, time_exp)}`` (the SI dimension, used to scale the paper-vessel
+    defaults to another hull: value × L_ratio^a × T_ratio^b)."""
+
+    _RANGES: ClassVar[dict[str, tuple[float, float, bool, bool]]] = {}
+    _DIMS: ClassVar[dict[str, tuple[float, float]]] = {}
+    _CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {}
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            name, value = f.name, getattr(self, f.name)
+            if name in self._CHOICES:
+                if value not in self._CHOICES[name]:
+                    raise ValueError(
+                        f"{type(self).__name__}.{name} must be one of {self._CHOICES[name]}, got {value!r}"
+                    )
+                continue
+            if isinstance(value, bool):
+                continue
+            lo, hi, lo_open, hi_open = self._RANGES.get(name, (-math.inf, math.inf, False, False))
+            ok = isinstance(value, (int, float)) and math.isfinite(float(value))
+            if ok:
+                v = float(value)
+                ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+            if not ok:
+                rng = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+                raise ValueError(f"{type(self).__name__}.{name} must be a finite number in {rng}, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks (subclasses)."""
+
+    def replace(self, **changes) -> GainsBase:
+        """A validated copy with fields changed; an unknown name raises ValueError listing the valid ones."""
+        valid = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise ValueError(f"unknown {type(self).__name__} field(s) {unknown}; valid: {sorted(valid)}")
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def scaled_to(cls, vessel: VesselParams, base: GainsBase | None = None) -> GainsBase:
+        """The paper-vessel defaults scaled dimensionally to ``vessel`` (Froude-like: lengths by L/L_p,
+        times by (L/L_p)/(U/U_p)). A starting point for a new hull, not a tuned set."""
+        ls, _, ts = vessel_scales(vessel)
+        base = base or cls()
+        changes = {}
+        for name, (a, b) in cls._DIMS.items():
+            changes[name] = getattr(base, name) * ls**a * ts**b
+        return base.replace(**changes)
+
+
+class Controller:
+    """Shared shell: buffers, shape handling, signals. Subclasses set the class attributes below and
+    implement ``_pack()`` (gains + nominal model → one row of ``p``) and, if needed, ``_init_rows()``."""
+
+    name: ClassVar[str] = "controller"
+    SIGNALS: ClassVar[tuple[str, ...]] = ()
+    NCS: ClassVar[int] = 1
+    _kernel: ClassVar[Any] = None
+    _kernel_parallel: ClassVar[Any] = None
+    _gains_cls: ClassVar[type] = GainsBase
+
+    def __init__(self, vessel: VesselParams | str = "paper", gains: GainsBase | None = None):
+        self.vessel = get_vessel(vessel)
+        if gains is None:
+            gains = self.default_gains(self.vessel)
+        if not isinstance(gains, self._gains_cls):
+            raise ValueError(f"gains must be a {self._gains_cls.__name__}, got {type(gains).__name__}")
+        self._gains = gains
+        self._p1 = self._pack()
+        self.n = 0
+        self.reset(1)
+
+    # ------------------------------------------------------------------ gains
+    @classmethod
+    def default_gains(cls, vessel: VesselParams) -> GainsBase:
+        """Defaults for ``vessel`` (subclasses override for presets)."""
+        return cls._gains_cls.scaled_to(vessel)
+
+    @property
+    def gains(self) -> GainsBase:
+        return self._gains
+
+    @gains.setter
+    def gains(self, value: GainsBase) -> None:
+        """Change gains between calls (the RL tuner does this); integrators and adaptive states are kept."""
+        if not isinstance(value, self._gains_cls):
+            raise ValueError(f"gains must be a {self._gains_cls.__name__}, got {type(value).__name__}")
+        self._gains = value
+        self._p1 = self._pack()
+        self.p[:] = self._p1
+
+    def _pack(self) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _init_rows(self, rows) -> None:
+        """Set the non-zero initial values of the controller state on ``rows`` (adaptive gains λ⁰, ρ⁰, ...)."""
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, n: int = 1) -> None:
+        """Clear integrators, observers and adaptive gains for a batch of ``n`` vessels."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        n = int(n)
+        if n != self.n:
+            self.n = n
+            self.p = np.empty((n, self._p1.size))
+            self.cs = np.zeros((n, self.NCS))
+            self.obs = np.zeros((n, 1))
+            self.out = np.zeros((n, 2))
+            self.sig = np.zeros((n, len(self.SIGNALS)))
+            self._alloc_extra(n)
+            views = {}
+            for j, s in enumerate(self.SIGNALS):
+                v = self.sig[:, j]
+                v.flags.writeable = False
+                views[s] = v
+            self._signals = views
+        self.reset_rows(slice(None))
+
+    def reset_rows(self, rows) -> None:
+        """Reset only ``rows`` (indices, mask or slice) of the batch: their gains back to ``gains``, their
+        integrators, adaptive gains and observer cleared (the vector env resets vessels one at a time)."""
+        self.p[rows] = self._p1
+        self.cs[rows] = 0.0
+        self.obs[rows] = 0.0
+        self.out[rows] = 0.0
+        self.sig[rows] = 0.0
+        self._init_rows(rows)
+
+    def applied(self, tau) -> None:
+        """The applied (post-actuator) τ of the step just taken, (2,) or (n, 2). Only controllers with a
+        disturbance observer use it (§3.0 step 2); for the others it is accepted and ignored."""
+
+    def _alloc_extra(self, n: int) -> None:
+        """Hook for controllers that own more arrays (the NDO)."""
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        """Internal signals of the last call, name → read-only (n,) view (updated in place by each call)."""
+        return self._signals
+
+    def __call__(self, state, reference, dt: float) -> np.ndarray:
+        """τ = (τu [N], τr [N·m]) for state (6,)/(n, 6) = (x, y, ψ, u, v, r) and reference (6,)/(n, 6) =
+        (xd, yd, ẋd, ẏd, ẍd, ÿd) at the same instant; ``dt`` [s] is the control period."""
+        st = np.asarray(state, dtype=np.float64)
+        rf = np.asarray(reference, dtype=np.float64)
+        single = st.ndim == 1
+        if single:
+            st = st.reshape(1, 6)
+            rf = rf.reshape(1, 6)
+        if st.shape != (self.n, 6) or rf.shape != (self.n, 6):
+            raise ValueError(
+                f"state and reference must have shape (6,) or ({self.n}, 6) after reset({self.n}); "
+                f"got {np.shape(state)} and {np.shape(reference)}"
+            )
+        if not st.flags.c_contiguous:
+            st = np.ascontiguousarray(st)
+        if not rf.flags.c_contiguous:
+            rf = np.ascontiguousarray(rf)
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 [s], got {dt!r}")
+        kern = self._kernel_parallel if self.n >= PARALLEL_MIN_ROWS else self._kernel
+        kern(st, rf, float(dt), self.p, self.cs, self.obs, self.out, self.sig)
+        return self.out[0].copy() if single else self.out.copy()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(vessel={self.vessel.name!r}, gains={self._gains!r})"

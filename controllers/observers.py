@@ -1,0 +1,128 @@
+"""Nonlinear disturbance observer (Chen-type), CONTROL_DESIGN §3.5; replaces the paper's eqs. 42–47.
+
+Per channel, with the nominal diagonal model m ν̇ = f(ν) + τ + d:
+
+    surge f_u = m22 v r − d11 u,   yaw f_r = (m11 − m22) u v − d33 r,   sway (diagnostic) f_v = −m11 u r − d22 v
+    continuous:  d̂ = z + L m ν,  ż = −L z − L (f(ν) + τ + L m ν)   ⇒  d̂̇ = L (d − d̂)
+    discrete (trapezoidal in f, exact filter pole a = 1 − e^{−L dt}):
+    d̂_k = d̂_{k−1} + a·( m (ν_k − ν_{k−1})/dt − ½(f_k + f_{k−1}) − τ_{k−1} − d̂_{k−1} ),  d̂_0 = 0
+
+τ_{k−1} must be the *applied* (post-actuator) force: the observer keeps the last τ it was told
+(:meth:`NDO.applied`), or the controller's own saturated output if nobody tells it otherwise.
+d̂ is the lumped disturbance (environment + model error); d̂_v cannot be compensated (no sway
+actuator) and is only logged. Estimation error is bounded by sup|ḋ|/L.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+from usv_gym.vessels import VesselParams, get_vessel
+
+from .base import GainsBase
+
+__all__ = ["NDO", "NDOGains", "ndo_update_row", "NDO_COLS"]
+
+# state columns: estimates, previous ν, previous f, previous applied τ, initialised flag
+O_DU, O_DV, O_DR, O_U, O_V, O_R, O_FU, O_FV, O_FR, O_TU, O_TR, O_INIT = range(12)
+NOBS = 12
+NDO_COLS = ("d_hat_u", "d_hat_v", "d_hat_r")
+
+
+@dataclass(frozen=True)
+class NDOGains(GainsBase):
+    """Observer bandwidths (§3.8). Keep L·dt ≤ 0.5."""
+
+    L_u: float = 5.0  # 1/s, surge
+    L_r: float = 2.0  # 1/s, yaw
+    L_v: float = 2.0  # 1/s, sway (diagnostic only)
+
+    _RANGES: ClassVar = {n: (0.0, 1e3, True, False) for n in ("L_u", "L_r", "L_v")}
+    _DIMS: ClassVar = {"L_u": (0, -1), "L_r": (0, -1), "L_v": (0, -1)}
+
+
+@njit(cache=True, error_model="numpy")
+def ndo_update_row(ob, i, m11, m22, m33, d11, d22, d33, L_u, L_v, L_r, u, v, r, dt):
+    """Advance row i of the observer state ``ob`` to ν_k = (u, v, r) using its stored ν_{k−1}, f_{k−1}, τ_{k−1}.
+
+    Returns (d̂u [N], d̂v [N], d̂r [N·m]).
+    """
+    fu = m22 * v * r - d11 * u
+    fv = -m11 * u * r - d22 * v
+    fr = (m11 - m22) * u * v - d33 * r
+    if ob[i, O_INIT] != 0.0:
+        au = 1.0 - math.exp(-L_u * dt)
+        av = 1.0 - math.exp(-L_v * dt)
+        ar = 1.0 - math.exp(-L_r * dt)
+        ob[i, O_DU] += au * (m11 * (u - ob[i, O_U]) / dt - 0.5 * (fu + ob[i, O_FU]) - ob[i, O_TU] - ob[i, O_DU])
+        ob[i, O_DV] += av * (m22 * (v - ob[i, O_V]) / dt - 0.5 * (fv + ob[i, O_FV]) - ob[i, O_DV])
+        ob[i, O_DR] += ar * (m33 * (r - ob[i, O_R]) / dt - 0.5 * (fr + ob[i, O_FR]) - ob[i, O_TR] - ob[i, O_DR])
+    ob[i, O_U], ob[i, O_V], ob[i, O_R] = u, v, r
+    ob[i, O_FU], ob[i, O_FV], ob[i, O_FR] = fu, fv, fr
+    ob[i, O_INIT] = 1.0
+    return ob[i, O_DU], ob[i, O_DV], ob[i, O_DR]
+
+
+@njit(cache=True, error_model="numpy")
+def _ndo_update(ob, q, state, tau_prev, dt, out):
+    """Batch update. q = (m11, m22, m33, d11, d22, d33, L_u, L_v, L_r); tau_prev (n, 2) or empty."""
+    for i in range(ob.shape[0]):
+        if tau_prev.shape[0] == ob.shape[0]:
+            ob[i, O_TU], ob[i, O_TR] = tau_prev[i, 0], tau_prev[i, 1]
+        du, dv, dr = ndo_update_row(
+            ob, i, q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], state[i, 3], state[i, 4], state[i, 5], dt
+        )
+        out[i, 0], out[i, 1], out[i, 2] = du, dv, dr
+
+
+class NDO:
+    """The observer as an object: ``reset(n)``, ``update(state, dt, tau_prev=None) -> d̂ (n, 3)``, ``applied(τ)``.
+
+    :class:`~controllers.aismc_ndo.AISMCNDO` owns one and calls :func:`ndo_update_row` on its
+    ``state`` array from inside its own kernel (so no extra Python call per step).
+    """
+
+    def __init__(self, vessel: VesselParams | str = "paper", gains: NDOGains | None = None):
+        self.vessel = get_vessel(vessel)
+        self.gains = gains if gains is not None else NDOGains()
+        if not isinstance(self.gains, NDOGains):
+            raise ValueError(f"gains must be an NDOGains, got {type(self.gains).__name__}")
+        g = self.gains
+        self.q = np.array([*self.vessel.nominal_diagonal(), g.L_u, g.L_v, g.L_r])
+        self.n = 0
+        self.reset(1)
+
+    def reset(self, n: int = 1) -> None:
+        n = int(n)
+        if n != self.n:
+            self.n = n
+            self.state = np.zeros((n, NOBS))
+            self._out = np.zeros((n, 3))
+        self.state[:] = 0.0
+
+    def applied(self, tau) -> None:
+        """Record the applied τ = (τu [N], τr [N·m]) of the step just taken ((2,) or (n, 2))."""
+        self.state[:, O_TU : O_TR + 1] = np.asarray(tau, dtype=np.float64).reshape(-1, 2)
+
+    def update(self, state, dt: float, tau_prev=None) -> np.ndarray:
+        """Feed ν_k (from state (6,)/(n, 6)); returns d̂ = (d̂u [N], d̂v [N], d̂r [N·m]) as (3,)/(n, 3)."""
+        st = np.ascontiguousarray(np.asarray(state, dtype=np.float64).reshape(-1, 6))
+        tp = (
+            np.zeros((0, 2))
+            if tau_prev is None
+            else np.ascontiguousarray(np.asarray(tau_prev, dtype=np.float64).reshape(-1, 2))
+        )
+        if st.shape[0] != self.n:
+            raise ValueError(f"state must have {self.n} rows after reset({self.n}), got shape {np.shape(state)}")
+        _ndo_update(self.state, self.q, st, tp, float(dt), self._out)
+        return self._out[0].copy() if np.ndim(state) == 1 else self._out.copy()
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """Current d̂ (n, 3) view: (d̂u [N], d̂v [N], d̂r [N·m])."""
+        return self.state[:, O_DU : O_DR + 1]

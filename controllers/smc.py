@@ -1,0 +1,209 @@
+"""Conventional sliding-mode baseline (CONTROL_DESIGN §4): model-based equivalent control, first-order
+surfaces, fixed switching gains from the paper's Assumption-2 bounds, no integral, no adaptation, no NDO.
+
+    s1 = ue ;  τu = m11(α̇u − k1 s1 − ρ1 sw(s1/φ1)) − m22 v r + d11 u
+    s2 = re ;  τr = m33(α̇r − k2 s2 − ρ2 sw(s2/φ2)) − (m11 − m22) u v + d33 r
+
+``switching="sat"`` is "SMC (sat)" (same chattering mitigation as AISMC-NDO); ``"sign"`` is the
+classical law ("SMC (sign)"), which chatters. The heading loop (ψe → αr) is shared with AISMC-NDO.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from numba import njit, prange
+
+from usv_gym.core import _renamed
+from usv_gym.vessels import VesselParams
+
+from .base import Controller
+from .guidance import (
+    NCSG,
+    NPG,
+    P_D11,
+    P_D33,
+    P_M11,
+    P_M22,
+    P_M33,
+    P_TRMAX,
+    P_TUMAX,
+    GuidanceGains,
+    guidance_defaults,
+    guidance_row,
+    pack_guidance,
+    wrap,
+)
+
+__all__ = ["SMC", "SMCGains", "switch", "yaw_rate_reference", "SWITCHING"]
+
+SWITCHING = ("sat", "sign", "tanh")
+
+
+@njit(cache=True, error_model="numpy")
+def switch(z, mode):
+    """sw(z): 0 = sat(z) = clip(z, −1, 1), 1 = sign(z), 2 = tanh(z) (§3.6)."""
+    if mode == 0.0:
+        return min(max(z, -1.0), 1.0)
+    if mode == 1.0:
+        return 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
+    return math.tanh(z)
+
+
+@njit(cache=True, error_model="numpy")
+def yaw_rate_reference(k_psi, r_sat, psi, psid, psid_dot, psid_dd, r):
+    """Backstepping on the heading error (§3.4): returns (ψe, αr, α̇r).
+
+    αr = ψ̇d − r_sat·tanh(kψ ψe / r_sat) ≈ ψ̇d − kψ ψe, saturated so a large heading error asks for at
+    most r_sat of extra yaw rate."""
+    psie = wrap(psi - psid)
+    th = math.tanh(k_psi * psie / r_sat)
+    ar = psid_dot - r_sat * th
+    ard = psid_dd - k_psi * (1.0 - th * th) * (r - psid_dot)
+    return psie, ar, ard
+
+
+# packed parameters after the guidance block
+Q_KPSI, Q_RSAT, Q_K1, Q_K2, Q_RHO1, Q_RHO2, Q_PHI1, Q_PHI2, Q_SW = range(NPG, NPG + 9)
+NP_SMC = NPG + 9
+
+
+@dataclass(frozen=True)
+class SMCGains(GuidanceGains):
+    """Conventional SMC gains (§4), normalised per unit mass / inertia. Defaults: the paper's vessel."""
+
+    k_psi: float = 0.5  # 1/s, heading-error gain of αr
+    r_sat: float = 0.15  # rad/s, saturation of the heading correction in αr
+    k1: float = 0.5  # 1/s, surge reaching gain (SI gain m11·k1)
+    k2: float = 0.8  # 1/s, yaw-rate reaching gain (SI gain m33·k2)
+    rho1: float = 1e5 / 1.2e5  # m/s², switching gain = τwu*/m11 (paper's Assumption-2 bound)
+    rho2: float = 1e3 / 6.36e7  # rad/s², switching gain = τwr*/m33
+    phi1: float = 0.05  # m/s, surge boundary layer (sat/tanh only)
+    phi2: float = 0.005  # rad/s, yaw-rate boundary layer (sat/tanh only)
+    switching: str = "sat"  # "sat" (boundary layer), "sign" (classical), "tanh"
+
+    _RANGES: ClassVar = {
+        **GuidanceGains._RANGES,
+        "k_psi": (0.0, math.inf, True, False),
+        "r_sat": (0.0, math.inf, True, False),
+        "k1": (0.0, math.inf, False, False),
+        "k2": (0.0, math.inf, False, False),
+        "rho1": (0.0, math.inf, False, False),
+        "rho2": (0.0, math.inf, False, False),
+        "phi1": (0.0, math.inf, True, False),
+        "phi2": (0.0, math.inf, True, False),
+    }
+    _DIMS: ClassVar = {
+        **GuidanceGains._DIMS,
+        "k_psi": (0, -1),
+        "r_sat": (0, -1),
+        "k1": (0, -1),
+        "k2": (0, -1),
+        "rho1": (1, -2),
+        "rho2": (0, -2),
+        "phi1": (1, -1),
+        "phi2": (0, -1),
+    }
+    _CHOICES: ClassVar = {"switching": SWITCHING}
+
+
+def pack_smc(g: SMCGains, vessel: VesselParams, n_total: int):
+    p = pack_guidance(g, vessel, n_total)
+    p[Q_KPSI], p[Q_RSAT], p[Q_K1], p[Q_K2] = g.k_psi, g.r_sat, g.k1, g.k2
+    p[Q_RHO1], p[Q_RHO2], p[Q_PHI1], p[Q_PHI2] = g.rho1, g.rho2, g.phi1, g.phi2
+    p[Q_SW] = float(SWITCHING.index(g.switching))
+    return p
+
+
+SMC_SIGNALS = (
+    "s1",
+    "s2",
+    "ue",
+    "ve",
+    "re",
+    "psi_d",
+    "psi_e",
+    "alpha_u",
+    "alpha_v",
+    "alpha_r",
+    "rho1",
+    "rho2",
+    "sat_u",
+    "sat_r",
+    "W",
+    "Ug",
+)
+
+
+def _smc_step(state, ref, dt, p, cs, ob, out, sig):
+    for i in prange(state.shape[0]):
+        x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+        xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+            p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+        )
+        psie, ar, ard = yaw_rate_reference(p[i, Q_KPSI], p[i, Q_RSAT], psi, psid, psid_dot, psid_dd, r)
+        m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
+        s1 = u - au  # §4: first-order surfaces
+        s2 = r - ar
+        tu = (
+            m11 * (aud - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) - m22 * v * r + d11 * u
+        )
+        tr = (
+            m33 * (ard - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW]))
+            - (m11 - m22) * u * v
+            + d33 * r
+        )
+        tumax, trmax = p[i, P_TUMAX], p[i, P_TRMAX]
+        sat_u = not (abs(tu) <= tumax)
+        sat_r = not (abs(tr) <= trmax)
+        if not math.isfinite(tu):
+            tu = 0.0
+        if not math.isfinite(tr):
+            tr = 0.0
+        out[i, 0] = min(max(tu, -tumax), tumax)
+        out[i, 1] = min(max(tr, -trmax), trmax)
+        sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, s1, v - av, s2
+        sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
+        sig[i, 10], sig[i, 11], sig[i, 12], sig[i, 13] = (
+            p[i, Q_RHO1],
+            p[i, Q_RHO2],
+            (1.0 if sat_u else 0.0),
+            (1.0 if sat_r else 0.0),
+        )
+        sig[i, 14], sig[i, 15] = W, Ug
+
+
+_smc_kernel = njit(cache=True, error_model="numpy")(_smc_step)
+_smc_kernel_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_smc_step, "_parallel"))
+
+# CyberShip II (1:70 supply-ship model, L = 1.255 m): the paper defaults scaled by L/L_p and
+# (L/L_p)/(U/U_p), then adjusted where this hull differs (CONTROL_DESIGN notes for the paper hull do not
+# carry over): a lighter, quicker hull with a yaw time constant m33/d33 ≈ 1.5 s instead of 7.9 s.
+# Switching gains from the scaled Assumption-2 bounds: τwu* scaled by τ_max ratio (2/3e5) over m11.
+_CS2_RHO1 = 1e5 * (2.0 / 3.0e5) / 25.8  # m/s²
+_CS2_RHO2 = 1e3 * (1.5 / 2.0e6) / 2.76  # rad/s²
+
+
+class SMC(Controller):
+    """Conventional SMC (§4) on the shared guidance. ``SMC(vessel, SMCGains(switching="sign"))`` is SMC-sign."""
+
+    name = "smc"
+    SIGNALS = SMC_SIGNALS
+    NCS = NCSG
+    _kernel = staticmethod(_smc_kernel)
+    _kernel_parallel = staticmethod(_smc_kernel_parallel)
+    _gains_cls = SMCGains
+
+    @classmethod
+    def default_gains(cls, vessel: VesselParams) -> SMCGains:
+        if vessel.name == "djp-monohull":
+            return SMCGains()
+        g = SMCGains.scaled_to(vessel).replace(**guidance_defaults(vessel))
+        if vessel.name == "cybership2":
+            g = g.replace(rho1=_CS2_RHO1, rho2=_CS2_RHO2)
+        return g
+
+    def _pack(self):
+        return pack_smc(self._gains, self.vessel, NP_SMC)

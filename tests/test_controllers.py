@@ -1,0 +1,350 @@
+"""Controllers: closed-loop behaviour on the paper scenarios, limits, batching, the protocol and validation.
+
+Expected behaviour comes from CONTROL_DESIGN.md (§3.5 observer bound, §4 baselines, E1) and from
+physics, not from this code's own output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import controllers
+import usv_gym
+from controllers import base as ctrl_base
+from usv_gym import rollout
+from usv_gym.metrics import summarize
+
+ALL = controllers.names()
+PAPER = ("paper-line", "paper-sine")
+
+
+class _NoApplied:
+    """A controller proxy that hides ``applied()``, so the NDO only sees the controller's own saturated output."""
+
+    def __init__(self, c):
+        self._c, self.gains, self.reset = c, c.gains, c.reset
+
+    def __call__(self, *args):
+        return self._c(*args)
+
+    @property
+    def signals(self):
+        return self._c.signals
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    """Trajectories of every controller on both paper scenarios (computed once per module)."""
+    out = {}
+    for sc in PAPER:
+        env = gym.make("USVPathTracking-v0", scenario=sc)
+        for name in ALL:
+            out[sc, name] = rollout(env, controllers.make(name, "paper"))
+        env.close()
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- closed loop
+@pytest.mark.parametrize("scenario", PAPER)
+def test_aismc_ndo_converges_and_beats_pid(paper_runs, scenario):
+    a = summarize(paper_runs[scenario, "aismc-ndo"])
+    p = summarize(paper_runs[scenario, "pid"])
+    assert a["t_conv"] < 60.0
+    assert a["rmse_ss"] < 0.05
+    assert a["rmse_ss"] * 5.0 <= p["rmse_ss"]
+    assert not paper_runs[scenario, "aismc-ndo"].terminated
+
+
+@pytest.mark.parametrize("scenario", PAPER)
+def test_sign_smc_chatters_far_more(paper_runs, scenario):
+    sign = summarize(paper_runs[scenario, "smc-sign"])
+    for smooth in ("smc", "aismc-ndo"):
+        m = summarize(paper_runs[scenario, smooth])
+        assert sign["chattering_u"] > 100.0 * m["chattering_u"]
+    # the fixed switching gain ρ1 m11 = τwu* = 1e5 N flips each step: ≥ 1/3 of the 6e5 N range at 20 Hz
+    assert sign["chattering_u"] > 0.3 * 20.0 / 3.0
+
+
+@pytest.mark.parametrize("scenario", PAPER)
+def test_ndo_tracks_true_disturbance_within_bound(paper_runs, scenario):
+    tr = paper_runs[scenario, "aismc-ndo"]
+    g = controllers.make("aismc-ndo").gains
+    # §3.5: |d − d̂| ≤ sup|ḋ|/L once the initial transient has died out. Paper disturbance (Section 4):
+    # τwu = 1e4 (sin 0.2t + cos 0.5t) ⇒ sup|ḋu| ≤ 1e4 (0.2 + 0.5); τwr = 1e3 (sin 0.5t + cos 0.3t) ⇒ 1e3 (0.5 + 0.3)
+    bound_u = 1e4 * (0.2 + 0.5) / g.L_u
+    bound_r = 1e3 * (0.5 + 0.3) / g.L_r
+    tk = tr.t[:-1]
+    ss = tk[1:] >= tr.steady_from
+    # d̂ computed at t_k estimates the force felt over [t_{k−1}, t_k] (env info tau_env of step k−1)
+    err_u = tr.signals["d_hat_u"][1:] - tr.tau_env[:-1, 0]
+    err_r = tr.signals["d_hat_r"][1:] - tr.tau_env[:-1, 2]
+    assert np.max(np.abs(err_u[ss])) <= bound_u
+    assert np.max(np.abs(err_r[ss])) <= bound_r
+    # and it is an estimate, not noise: it explains most of the disturbance's variance
+    assert np.var(err_u[ss]) < 0.05 * np.var(tr.tau_env[:-1, 0][ss])
+
+
+def test_paper_literal_does_not_converge_on_line(paper_runs):
+    m = summarize(paper_runs["paper-line", "paper-literal"])
+    assert math.isinf(m["t_conv"])
+    assert m["rmse_ss"] > 1.0  # metres off a 32 m hull's path after 100 s (E1)
+    a = summarize(paper_runs["paper-line", "aismc-ndo"])
+    assert m["rmse_ss"] > 100.0 * a["rmse_ss"]
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_tau_within_limits_in_closed_loop(paper_runs, name):
+    for sc in PAPER:
+        tr = paper_runs[sc, name]
+        assert np.all(np.isfinite(tr.tau))
+        assert np.all(np.abs(tr.tau) <= np.asarray(tr.tau_max) * (1 + 1e-12))
+
+
+def test_ndo_uses_applied_tau_under_actuator_lag():
+    """With a 1 s actuator lag the applied τ differs from the command; feeding the NDO the applied τ (§3.0 step 2)
+    must give a better disturbance estimate than feeding it the controller's own command."""
+    env = gym.make("USVPathTracking-v0", scenario="paper-line", actuator_lag=1.0, horizon=120.0, steady_from=60.0)
+    errs = []
+    for wrap in (lambda c: c, _NoApplied):
+        tr = rollout(env, wrap(controllers.make("aismc-ndo")))
+        ss = tr.t[:-1][1:] >= 20.0
+        e = tr.signals["d_hat_u"][1:] - tr.tau_env[:-1, 0]
+        errs.append(np.sqrt(np.mean(e[ss] ** 2)))
+    assert errs[0] < 0.5 * errs[1]
+
+
+# ---------------------------------------------------------------------------------------------- CyberShip II
+def test_aismc_ndo_tracks_cybership2_line():
+    v = usv_gym.get_vessel("cybership2")
+    env = gym.make("USVPathTracking-v0", scenario="paper-line", vessel="cybership2")
+    a = rollout(env, controllers.make("aismc-ndo", v))
+    p = rollout(env, controllers.make("pid", v))
+    ma, mp = summarize(a), summarize(p)
+    assert not a.terminated
+    e0 = a.position_error[0]
+    assert ma["rmse_ss"] < 0.1 * v.length  # within a tenth of the hull length in the steady window
+    assert ma["rmse_ss"] < 0.1 * e0
+    assert ma["rmse_ss"] * 3.0 < mp["rmse_ss"]
+    assert np.all(np.abs(a.tau) <= np.asarray(v.tau_max) * (1 + 1e-12))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation: on the scaled paper sine (0.03–0.1 m/s) CyberShip II's "
+    "yaw-driven sway reverses the course response to heading; the shared guidance does not track it",
+)
+def test_aismc_ndo_tracks_cybership2_sine():
+    v = usv_gym.get_vessel("cybership2")
+    env = gym.make("USVPathTracking-v0", scenario="paper-sine", vessel="cybership2")
+    m = summarize(rollout(env, controllers.make("aismc-ndo", v)))
+    assert m["rmse_ss"] < 0.1 * v.length
+
+
+# ---------------------------------------------------------------------------------------------- limits, batching
+def _random_inputs(rng, n, vessel):
+    L, U = vessel.length, vessel.u_design
+    st = np.column_stack(
+        [
+            rng.uniform(-50, 50, n) * L,
+            rng.uniform(-50, 50, n) * L,
+            rng.uniform(-10, 10, n),
+            rng.uniform(-2, 2, n) * U,
+            rng.uniform(-1, 1, n) * U,
+            rng.uniform(-1, 1, n) * U / L,
+        ]
+    )
+    ref = np.column_stack(
+        [
+            rng.uniform(-50, 50, n) * L,
+            rng.uniform(-50, 50, n) * L,
+            rng.uniform(-1.5, 1.5, (n, 2)) * U,
+            rng.uniform(-0.1, 0.1, (n, 2)) * U,
+        ]
+    )
+    return st, ref
+
+
+@pytest.mark.parametrize("vessel", ["paper", "cybership2"])
+@pytest.mark.parametrize("name", ALL)
+def test_tau_finite_and_within_limits_for_random_and_extreme_inputs(name, vessel):
+    v = usv_gym.get_vessel(vessel)
+    c = controllers.make(name, v)
+    rng = np.random.default_rng(1)
+    n = 200
+    c.reset(n)
+    tmax = np.asarray(v.tau_max)
+    for _ in range(20):
+        st, ref = _random_inputs(rng, n, v)
+        st[:5] *= 1e6  # absurd but finite states
+        st[5, :] = 0.0
+        ref[5, :] = 0.0  # exactly on the reference, at rest (Ug = 0: held heading)
+        tau = c(st, ref, 0.05)
+        assert tau.shape == (n, 2)
+        assert np.all(np.isfinite(tau))
+        assert np.all(np.abs(tau) <= tmax)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_batch_equals_single(name):
+    v = usv_gym.get_vessel("paper")
+    rng = np.random.default_rng(2)
+    n = 3
+    batch = controllers.make(name, v)
+    batch.reset(n)
+    singles = [controllers.make(name, v) for _ in range(n)]
+    st0, ref0 = _random_inputs(rng, n, v)
+    for k in range(50):  # a smooth sequence so integrators, adaptive gains and the NDO all evolve
+        st = st0 + k * 0.05 * np.column_stack([st0[:, 3], st0[:, 4], st0[:, 5], np.zeros((n, 3))])
+        ref = ref0 + k * 0.05 * np.column_stack([ref0[:, 2:4], np.zeros((n, 4))])
+        tb = batch(st, ref, 0.05)
+        ts = np.array([s(st[i], ref[i], 0.05) for i, s in enumerate(singles)])
+        np.testing.assert_allclose(tb, ts, rtol=1e-12, atol=1e-9)
+        for key, val in batch.signals.items():
+            np.testing.assert_allclose(val, [s.signals[key][0] for s in singles], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["aismc-ndo", "pid"])
+def test_parallel_kernel_equals_serial(name, monkeypatch):
+    v = usv_gym.get_vessel("paper")
+    rng = np.random.default_rng(3)
+    n = 2 * ctrl_base.PARALLEL_MIN_ROWS
+    st, ref = _random_inputs(rng, n, v)
+    outs = []
+    for threshold in (10**9, 1):
+        monkeypatch.setattr(ctrl_base, "PARALLEL_MIN_ROWS", threshold)
+        c = controllers.make(name, v)
+        c.reset(n)
+        for _ in range(5):
+            tau = c(st, ref, 0.05)
+        outs.append(tau)
+    np.testing.assert_array_equal(outs[0], outs[1])
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_reset_clears_state(name):
+    v = usv_gym.get_vessel("paper")
+    st, ref = _random_inputs(np.random.default_rng(4), 1, v)
+    c = controllers.make(name, v)
+    first = [c(st[0], ref[0], 0.05) for _ in range(30)]
+    c.reset(1)
+    again = [c(st[0], ref[0], 0.05) for _ in range(30)]
+    np.testing.assert_array_equal(first, again)
+
+
+def test_signals_exposed_and_read_only():
+    c = controllers.make("aismc-ndo")
+    for key in (
+        "s1",
+        "s2",
+        "psi_d",
+        "d_hat_u",
+        "d_hat_r",
+        "d_hat_v",
+        "lambda1",
+        "lambda2",
+        "rho1",
+        "rho2",
+        "sat_u",
+        "sat_r",
+    ):
+        assert key in c.signals
+    with pytest.raises(ValueError):
+        c.signals["s1"][0] = 1.0
+    c(np.array([40.0, 20.0, 0.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 10.0, 1.0, 0.0, 0.0]), 0.05)
+    assert c.signals["sat_u"][0] == 1.0  # 44.7 m behind a 10 m/s target from rest: full thrust
+    assert c.signals["s1"][0] < 0.0  # u − αu < 0
+
+
+def test_shape_errors():
+    c = controllers.make("smc")
+    with pytest.raises(ValueError, match="reset"):
+        c(np.zeros((4, 6)), np.zeros((4, 6)), 0.05)
+    with pytest.raises(ValueError, match="dt"):
+        c(np.zeros(6), np.zeros(6), 0.0)
+
+
+# ---------------------------------------------------------------------------------------------- make() and gains
+def test_make_unknown_name_lists_valid_names():
+    with pytest.raises(ValueError) as exc:
+        controllers.make("lqr")
+    for name in ALL:
+        assert name in str(exc.value)
+
+
+def test_make_classes_and_overrides():
+    assert isinstance(controllers.make("pid"), controllers.PID)
+    assert isinstance(controllers.make("smc"), controllers.SMC)
+    assert controllers.make("smc-sign").gains.switching == "sign"
+    assert controllers.make("smc").gains.switching == "sat"
+    assert isinstance(controllers.make("aismc-ndo"), controllers.AISMCNDO)
+    assert isinstance(controllers.make("paper-literal"), controllers.PaperLiteral)
+    c = controllers.make("aismc-ndo", "paper", k=2.0, C=20.0)
+    assert (c.gains.k, c.gains.C) == (2.0, 20.0)
+    # the nominal model is the controller's own, independent of the plant
+    heavy = usv_gym.DJP_MONOHULL.perturbed(1.2, 1.0, name="heavy")
+    assert controllers.make("aismc-ndo", heavy).vessel is heavy
+
+
+@pytest.mark.parametrize(
+    ("name", "field", "value"),
+    [
+        ("aismc-ndo", "k", -1.0),
+        ("aismc-ndo", "L_u", 0.0),
+        ("smc", "phi1", 0.0),
+        ("pid", "omega_u", float("nan")),
+        ("aismc-ndo", "switching", "bang"),
+        ("paper-literal", "gamma1", -2.0),
+    ],
+)
+def test_gain_validation_names_parameter_and_value(name, field, value):
+    with pytest.raises(ValueError) as exc:
+        controllers.make(name, **{field: value})
+    msg = str(exc.value)
+    assert field in msg and str(value) in msg
+
+
+def test_unknown_gain_rejected():
+    with pytest.raises(ValueError, match="valid"):
+        controllers.make("pid", not_a_gain=1.0)
+
+
+def test_pid_pole_placement_matches_design_note():
+    si = controllers.PIDGains().si(usv_gym.get_vessel("paper"))
+    # CONTROL_DESIGN §4 lists these SI gains for ωu = 0.5, ωψ = 0.3 rad/s on the paper's vessel
+    assert si["Kp_u"] == pytest.approx(9.85e4, rel=1e-3)
+    assert si["Ki_u"] == pytest.approx(3.0e4, rel=1e-3)
+    assert si["Kd_psi"] == pytest.approx(4.92e7, rel=2e-3)
+    assert si["Kp_psi"] == pytest.approx(1.72e7, rel=2e-3)
+    assert si["Ki_psi"] == pytest.approx(1.72e6, rel=2e-3)
+
+
+def test_guidance_is_shared_and_matches_paper_eq6():
+    """At ψ = 0, αu = g1 = ẋd − k xe/W and αv = g2 (eq. 6), for every controller that exposes them."""
+    st = np.array([40.0, 20.0, 0.0, 0.0, 0.0, 0.0])
+    ref = np.array([0.0, 0.0, 10.0, 1.0, 0.0, 0.0])
+    W = math.sqrt(40.0**2 + 20.0**2 + 5.0)
+    for name in ALL:
+        c = controllers.make(name)
+        c(st, ref, 0.05)
+        assert c.signals["alpha_u"][0] == pytest.approx(10.0 - 40.0 / W)
+        assert c.signals["alpha_v"][0] == pytest.approx(1.0 - 20.0 / W)
+
+
+def test_ndo_class_estimates_constant_disturbance():
+    """The observer on its own: a constant surge force on a vessel at steady speed is recovered (§3.5)."""
+    v = usv_gym.get_vessel("paper")
+    ndo = controllers.NDO(v)
+    from usv_gym.dynamics import rk4_step
+
+    x = np.array([0.0, 0.0, 0.0, 5.0, 0.0, 0.0])
+    tau = np.array([1.0e5, 0.0])
+    d = 2.0e4  # N, an unmodelled constant surge force, applied as extra thrust to the plant only
+    for k in range(200):
+        est = ndo.update(x, 0.05, tau_prev=tau if k else None)
+        x, _ = rk4_step(v, x, (tau[0] + d, tau[1]), k * 0.05, 0.05)
+    assert est[0] == pytest.approx(d, rel=1e-3)
+    assert abs(est[2]) < 1.0

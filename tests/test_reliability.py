@@ -1,0 +1,151 @@
+"""Property-based and soak tests of the simulator, and determinism across processes."""
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from usv_gym.dynamics import rk4_step, state_derivative
+from usv_gym.paths import RandomPath
+from usv_gym.paths._kernel import path_eval
+from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
+
+finite = dict(allow_nan=False, allow_infinity=False)
+
+
+def _box(vessel):
+    U, L = vessel.u_design, vessel.length
+    return st.tuples(
+        st.floats(-1e4 * L, 1e4 * L, **finite),
+        st.floats(-1e4 * L, 1e4 * L, **finite),
+        st.floats(-50.0, 50.0, **finite),
+        st.floats(-3 * U, 3 * U, **finite),
+        st.floats(-U, U, **finite),
+        st.floats(-3 * U / L, 3 * U / L, **finite),
+    )
+
+
+@pytest.mark.parametrize("vessel", [DJP_MONOHULL, CYBERSHIP2], ids=lambda v: v.name)
+def test_derivatives_finite_in_physical_box(vessel):
+    @settings(max_examples=200, deadline=None)
+    @given(_box(vessel), st.floats(-1, 1, **finite), st.floats(-1, 1, **finite), st.floats(0, 1e4, **finite))
+    def check(X, au, ar, t):
+        d = state_derivative(vessel, np.array(X), (au * vessel.tau_max[0], ar * vessel.tau_max[1]), t)
+        assert np.all(np.isfinite(d))
+
+    check()
+
+
+def _kinetic(vessel, X):
+    nu = np.asarray(X[3:])
+    return 0.5 * nu @ vessel.M @ nu
+
+
+@settings(max_examples=60, deadline=None)
+@given(_box(DJP_MONOHULL))
+def test_calm_zero_input_kinetic_energy_never_increases(X):
+    # dT/dt = −νᵀ D ν ≤ 0 for the paper vessel's positive diagonal D (C(ν) is skew-symmetric).
+    v = DJP_MONOHULL
+    X = np.array(X)
+    T = _kinetic(v, X)
+    for k in range(40):
+        X, _ = rk4_step(v, X, (0.0, 0.0), 0.05 * k, 0.05)
+        T_new = _kinetic(v, X)
+        assert T_new <= T * (1 + 1e-12) + 1e-12
+        T = T_new
+
+
+def test_cybership2_identified_damping_is_not_dissipative_everywhere():
+    # A property of the published CyberShip II model, not of this code: its linear damping D_L has an
+    # indefinite symmetric part (Y_r = −7.25 against Y_v = −0.89, N_r = −1.9), so for small opposite-signed
+    # (v, r) the damping feeds energy in. The energy property above is therefore stated for the paper vessel.
+    nu = np.array([0.0, 0.01, -0.01])
+    assert nu @ CYBERSHIP2.D(nu) @ nu < 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_random_paths_are_continuous_with_continuous_derivatives(seed):
+    pp = RandomPath().sample(np.random.default_rng(seed), DJP_MONOHULL)[None, :]
+    ts = np.linspace(0.0, 500.0, 2001)
+    h = 1e-7
+    for t in ts[::50]:
+        a = np.array(path_eval(pp, 0, t - h))
+        b = np.array(path_eval(pp, 0, t + h))
+        assert np.all(np.abs(b[:4] - a[:4]) < 1e-3)  # position and velocity continuous
+    refs = np.array([path_eval(pp, 0, t) for t in ts])
+    assert np.all(np.isfinite(refs))
+    step = np.abs(np.diff(refs[:, :2], axis=0)).max()
+    assert step <= 1.3 * DJP_MONOHULL.u_design * (ts[1] - ts[0])
+
+
+def _soak(n_steps):
+    env = gym.make("USVPathTracking-v0", scenario="random", sea_state=6)
+    obs, _ = env.reset(seed=123)
+    rng = np.random.default_rng(0)
+    space = env.observation_space
+    episodes = 0
+    for a in rng.uniform(-1, 1, (n_steps, 2)):
+        obs, r, term, trunc, info = env.step(a)
+        assert np.all(np.isfinite(obs)) and space.contains(obs) and math.isfinite(r)
+        assert np.all(np.isfinite(info["state"])) and np.all(np.isfinite(info["tau_env"]))
+        assert np.all(np.abs(info["tau"]) <= env.unwrapped.tau_max)
+        if term or trunc:
+            episodes += 1
+            obs, _ = env.reset()
+    return episodes
+
+
+def test_soak_sea_state_6_short():
+    assert _soak(10_000) >= 1
+
+
+@pytest.mark.slow
+def test_soak_sea_state_6_full():
+    assert _soak(100_000) >= 10
+
+
+_DETERMINISM_SCRIPT = textwrap.dedent(
+    """
+    import hashlib, json, sys
+    import numpy as np, gymnasium as gym, usv_gym
+    out = {}
+    env = gym.make("USVPathTracking-v0", scenario="random")
+    obs, _ = env.reset(seed=7)
+    h = hashlib.sha256(obs.tobytes())
+    for a in np.random.default_rng(1).uniform(-1, 1, (600, 2)):
+        obs, r, te, tr, info = env.step(a)
+        h.update(obs.tobytes()); h.update(info["state"].tobytes()); h.update(np.float64(r).tobytes())
+        if te or tr:
+            obs, _ = env.reset()
+    out["single"] = h.hexdigest()
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=70, scenario="random")
+    obs, _ = venv.reset(seed=7)
+    h = hashlib.sha256(obs.tobytes())
+    for a in np.random.default_rng(2).uniform(-1, 1, (300, 70, 2)):
+        obs, r, te, tr, info = venv.step(a)
+        h.update(obs.tobytes()); h.update(info["state"].tobytes()); h.update(r.tobytes())
+    out["vector"] = h.hexdigest()
+    print(json.dumps(out))
+    """
+)
+
+
+def _run_script(script):
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_bitwise_determinism_across_processes():
+    a = _run_script(_DETERMINISM_SCRIPT)
+    b = _run_script(_DETERMINISM_SCRIPT)
+    assert a == b
+    c = _run_script(_DETERMINISM_SCRIPT.replace("reset(seed=7)", "reset(seed=8)"))
+    assert c["single"] != a["single"] and c["vector"] != a["vector"]

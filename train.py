@@ -1,0 +1,117 @@
+#!/usr/bin/env python
+"""Train the RL-SMC gain tuner (SB3 PPO on ``USVGainTuning-v0``), or resume a run.
+
+python train.py                                   # default config, seed 0 → runs/ppo_gain_tuning-seed0/
+python train.py --total-timesteps 50000 --name quick
+python train.py --resume runs/quick --total-timesteps 100000
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        description="Train PPO to tune the gains of the AISMC-NDO controller (RL-SMC). Writes runs/<name>/ with "
+        "model.zip, best_model.zip, vecnormalize.pkl, config.yml, evaluations.npz, training_curve.png and "
+        "checkpoints/ (atomically, so an interrupted run can be resumed).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="RL Zoo-style YAML hyperparameter file (default: agents/configs/ppo_gain_tuning.yml; with "
+        "--resume: the run's own config.yml)",
+    )
+    p.add_argument("--env", default=None, help="which entry (env id) of the config file to use, if it has several")
+    p.add_argument(
+        "--total-timesteps",
+        type=int,
+        default=None,
+        help="total environment steps of the run (with --resume: the new total, counted from 0)",
+    )
+    p.add_argument("--n-envs", type=int, default=None, help="parallel environments in the native vector env")
+    p.add_argument("--seed", type=int, default=0, help="seed of PPO and of the training envs (sub-env i: seed + i)")
+    p.add_argument("--out", type=Path, default=Path("runs"), help="directory that holds the run directories")
+    p.add_argument("--name", default=None, help="run directory name under --out (default: <config stem>-seed<seed>)")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR from its last checkpoint (timesteps and normalisation kept)",
+    )
+    p.add_argument("--tensorboard", type=Path, default=None, metavar="DIR", help="also log to TensorBoard in DIR")
+    p.add_argument(
+        "--eval-freq",
+        type=int,
+        default=20_000,
+        help="evaluate every this many environment steps (deterministic, held-out-style seeds)",
+    )
+    p.add_argument("--eval-episodes", type=int, default=8, help="episodes per evaluation")
+    p.add_argument("--checkpoint-freq", type=int, default=20_000, help="checkpoint every this many environment steps")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (1 is fastest for small MLPs)")
+    p.add_argument("--no-progress", action="store_true", help="disable the progress bar")
+    p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from agents.ppo import ConfigError, load_config, train
+
+    try:
+        for name in ("total_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "torch_threads"):
+            v = getattr(args, name)
+            if v is not None and v < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
+        if args.resume is not None:
+            run_dir = args.resume
+            if not run_dir.is_dir():
+                raise ConfigError(f"--resume: {run_dir} is not a run directory")
+            config = args.config or run_dir / "config.yml"
+        else:
+            config = args.config
+            stem = config.stem if config else "ppo_gain_tuning"
+            run_dir = args.out / (args.name or f"{stem}-seed{args.seed}")
+        cfg = load_config(config, args.env)
+        command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+        meta = train(
+            cfg,
+            run_dir,
+            total_timesteps=args.total_timesteps,
+            n_envs=args.n_envs,
+            seed=args.seed,
+            resume=args.resume is not None,
+            tensorboard=str(args.tensorboard) if args.tensorboard else None,
+            eval_freq=args.eval_freq,
+            n_eval_episodes=args.eval_episodes,
+            checkpoint_freq=args.checkpoint_freq,
+            torch_threads=args.torch_threads,
+            progress_bar=not args.no_progress,
+            command=command.strip(),
+            verbose=args.verbose,
+        )
+    except ConfigError as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            f"train.py: interrupted; checkpoint written, resume with: python train.py --resume {run_dir}",
+            file=sys.stderr,
+        )
+        return 130
+    print(
+        f"run written to {run_dir}: {meta['timesteps']} timesteps in {meta['wall_time_s']} s, "
+        f"best evaluation return {meta['eval_mean_reward_best']}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -19,9 +19,7 @@ import ast
 import csv
 import io
 import math
-import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +34,7 @@ import gymnasium as gym  # noqa: E402
 
 import controllers  # noqa: E402
 import usv_gym  # noqa: E402  (registers the env ids)
+from usv_gym.io import atomic_write_bytes as atomic_write  # noqa: E402
 from usv_gym.metrics import METRIC_NAMES, summarize  # noqa: E402
 from usv_gym.rollout import Trajectory  # noqa: E402
 from usv_gym.scenarios import SCENARIOS, make_scenario  # noqa: E402
@@ -61,6 +60,7 @@ COLORS = {
     "aismc-ndo": "tab:blue",
     "paper-literal": "tab:red",
     "rl-smc": "tab:purple",
+    "aismc-ndo-tuned": "tab:cyan",
 }
 LABELS = {
     "pid": "PID",
@@ -69,22 +69,56 @@ LABELS = {
     "aismc-ndo": "AISMC-NDO",
     "paper-literal": "paper eqs. 18-19 as printed",
     "rl-smc": "RL-SMC",
+    "aismc-ndo-tuned": "AISMC-NDO (tuned)",
 }
+# Default set for randomised comparisons (the paper reproduction runs every registered controller).
+COMPARISON_CONTROLLERS = ("pid", "smc", "aismc-ndo", "aismc-ndo-tuned", "rl-smc")
 
 
 # ---------------------------------------------------------------------------------------------- setup
-def register_rl_smc() -> bool:
-    """Register ``"rl-smc"`` (:class:`agents.rl_smc.RLSMC`) if a trained policy is shipped in agents/pretrained/
-    (model.zip + metadata.json); returns whether it is available. Without a policy it is simply left out."""
-    if "rl-smc" in controllers.CONTROLLERS:
-        return True
+def register_rl_smc(model: str | None = None) -> bool:
+    """Register ``"rl-smc"`` (:class:`agents.rl_smc.RLSMC`) from ``model`` (a policy directory with model.zip and
+    metadata.json, or a model .zip with metadata.json beside it) or, by default, the policy shipped in
+    agents/pretrained/. Returns whether it is available; without a policy it is simply left out."""
     try:
+        from agents.ppo import ConfigError
         from agents.rl_smc import RLSMC, pretrained_available
     except ImportError:  # the RL extra (stable-baselines3, torch) is not installed
+        if model is not None:
+            raise SystemExit("--model needs the RL extra: pip install 'usv-gym[rl]'") from None
         return False
-    if not pretrained_available(PRETRAINED):
+    if model is None:
+        if not pretrained_available(PRETRAINED):
+            return False
+        policy_dir, zip_path = PRETRAINED, None
+    else:
+        mp = Path(model)
+        policy_dir, zip_path = (mp, None) if mp.is_dir() else (mp.parent, mp)
+        try:  # fail now, with a one-line reason, rather than in the middle of a run
+            RLSMC("paper", policy_dir, zip_path)
+        except (ConfigError, FileNotFoundError) as exc:
+            raise SystemExit(f"--model: {exc}") from None
+    controllers.register("rl-smc", lambda vessel, **kw: RLSMC(vessel, policy_dir, zip_path, **kw), overwrite=True)
+    return True
+
+
+def register_tuned() -> bool:
+    """Register ``"aismc-ndo-tuned"``: AISMC-NDO with the fixed gains of agents/pretrained/tuned_gains.json
+    (differential evolution over the RL gain set on the training distribution, :mod:`agents.tune_fixed`)."""
+    path = PRETRAINED / "tuned_gains.json"
+    if not path.exists():
         return False
-    controllers.register("rl-smc", lambda vessel, **kw: RLSMC(vessel, PRETRAINED, **kw))
+    import json
+
+    data = json.loads(path.read_text())
+    gains, vessel_name = data["gains"], data.get("vessel", "djp-monohull")
+
+    def build(vessel, **kw):
+        if vessel.name != vessel_name:
+            raise SystemExit(f"aismc-ndo-tuned was tuned for {vessel_name!r}, not {vessel.name!r}")
+        return controllers.make(data.get("base_controller", "aismc-ndo"), vessel, **{**gains, **kw})
+
+    controllers.register("aismc-ndo-tuned", build, overwrite=True)
     return True
 
 
@@ -146,7 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="episode seeds, used by randomised scenarios (paths, sea states, mismatch): a range '0-99', "
         "a list '1,5,7' or both '0-9,42'. Deterministic scenarios give identical rows",
     )
-    p.add_argument("--out", default=str(ROOT / "results" / "paper"), help="output directory")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output directory (default: results/paper for the paper scenarios, else results/<scenarios>)",
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -169,6 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="convergence threshold [m] (default 1 m for the paper vessel, scaled by length for others)",
+    )
+    p.add_argument(
+        "--model",
+        default=None,
+        help="RL-SMC policy to evaluate as 'rl-smc': a run directory or policy directory (model.zip + metadata.json) "
+        "or a model .zip (default: the shipped agents/pretrained/)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -353,19 +397,6 @@ def _guidance_lower_bound(e0: float, e1: float, k: float, C: float) -> float:
 
 
 # ---------------------------------------------------------------------------------------------- output
-def atomic_write(path: Path, data: bytes | str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def metrics_rows(runs: list[Run], threshold_for) -> list[dict]:
     rows = []
     for run in runs:
@@ -405,10 +436,22 @@ def _mean_rows(rows: list[dict], scenario: str, controller: str) -> dict | None:
 
 
 def write_report(
-    path: Path, rows: list[dict], runs: list[Run], study: dict | None, figures: list[str], command: str, elapsed: float
+    path: Path,
+    rows: list[dict],
+    runs: list[Run],
+    study: dict | None,
+    figures: list[str],
+    command: str,
+    elapsed: float,
+    summary: list[dict] | None = None,
+    paper: bool = True,
 ) -> None:
     L = []
-    L.append("# Paper reproduction: AISMC-NDO path tracking (Chen et al., Appl. Sci. 2025, 15, 10368)\n")
+    L.append(
+        "# Paper reproduction: AISMC-NDO path tracking (Chen et al., Appl. Sci. 2025, 15, 10368)\n"
+        if paper
+        else "# Controller comparison\n"
+    )
     L.append(
         f"Produced by `{command}` in {elapsed:.1f} s. Metrics as defined in CONTROL_DESIGN.md §5, at the "
         "control period of each scenario; RMSE and IAE on the position error to the time-parameterised "
@@ -417,20 +460,21 @@ def write_report(
         "Chattering index CI = (1/T)Σ|Δτ|/τ_max [1/s]; effort = mean |τ| (kN, kN·m). Where several seeds were "
         "run the tables show the mean over seeds (metrics.csv has every row).\n"
     )
-    L.append("## The paper's Table 2 beside ours\n")
-    L.append(
-        "The paper does not say which scenario or time window Table 2 uses (CONTROL_DESIGN E14); a full-run "
-        "RMSE of 0.33 m is impossible from an initial error of 44.7 m or 25 m with a closing speed of "
-        "k = 1 m/s, so the comparable numbers are our steady-window columns.\n"
-    )
-    L.append("| controller | paper RMSE [m] | paper IAE [m·s] | paper t_c [s] | paper chattering | paper effort |")
-    L.append("|---|---|---|---|---|---|")
-    for nm, (rm, ia, tc, ch, ef) in PAPER_TABLE2.items():
-        L.append(f'| {LABELS[nm]} | {rm} | {ia} | {tc} | {ch} | {ef} "N·m" |')
-    L.append("")
+    if paper:
+        L.append("## The paper's Table 2 beside ours\n")
+        L.append(
+            "The paper does not say which scenario or time window Table 2 uses (CONTROL_DESIGN E14); a full-run "
+            "RMSE of 0.33 m is impossible from an initial error of 44.7 m or 25 m with a closing speed of "
+            "k = 1 m/s, so the comparable numbers are our steady-window columns.\n"
+        )
+        L.append("| controller | paper RMSE [m] | paper IAE [m·s] | paper t_c [s] | paper chattering | paper effort |")
+        L.append("|---|---|---|---|---|---|")
+        for nm, (rm, ia, tc, ch, ef) in PAPER_TABLE2.items():
+            L.append(f'| {LABELS[nm]} | {rm} | {ia} | {tc} | {ch} | {ef} "N·m" |')
+        L.append("")
     for run in runs:
         sc = run.scenario.name
-        L.append(f"### {sc} (ours)\n")
+        L.append(f"### {sc} (ours)\n" if paper else f"### {sc}: mean over seeds\n")
         L.append(
             "| controller | RMSE [m] | IAE [m·s] | RMSE_ss [m] | IAE_ss [m·s] | XTE_ss [m] | t_c [s] | CI_u [1/s] "
             "| CI_r [1/s] | mean abs τu [kN] | mean abs τr [kN·m] |"
@@ -449,7 +493,11 @@ def write_report(
         if term:
             L.append(f"\nTerminated (lost): {', '.join(term)}; their metrics cover the run up to termination.")
         L.append("")
-    L.append(_verdict(rows, runs))
+    if paper:
+        L.append(_verdict(rows, runs))
+    multi = [run for run in runs if len(run.seeds) > 1]
+    if multi and summary is not None:
+        L.append(comparison_text(rows, summary, multi))
     if study is not None:
         L.append(_study_text(study))
     if figures:
@@ -556,8 +604,202 @@ def _study_text(st: dict) -> str:
     return "\n".join(out)
 
 
+# ---------------------------------------------------------------------------------------------- comparison
+def summary_rows(rows: list[dict]) -> list[dict]:
+    """Mean, standard deviation and 95 % confidence interval (Student t) of every metric per scenario × controller.
+
+    Non-finite values (t_conv = ∞ when an episode never converges) are excluded from the statistics and
+    counted in ``n_finite``."""
+    from scipy import stats
+
+    out = []
+    keys = list(dict.fromkeys((r["scenario"], r["controller"]) for r in rows))
+    for sc, nm in keys:
+        sel = [r for r in rows if r["scenario"] == sc and r["controller"] == nm]
+        for k in METRIC_NAMES:
+            v = np.array([r[k] for r in sel], dtype=float)
+            f = v[np.isfinite(v)]
+            n = len(f)
+            mean = float(f.mean()) if n else float("nan")
+            sd = float(f.std(ddof=1)) if n > 1 else float("nan")
+            half = float(stats.t.ppf(0.975, n - 1) * sd / math.sqrt(n)) if n > 1 else float("nan")
+            out.append(
+                {
+                    "scenario": sc,
+                    "controller": nm,
+                    "metric": k,
+                    "n": len(v),
+                    "n_finite": n,
+                    "mean": mean,
+                    "std": sd,
+                    "ci95_low": mean - half,
+                    "ci95_high": mean + half,
+                    "median": float(np.median(v)) if len(v) else float("nan"),
+                }
+            )
+    return out
+
+
+def write_summary_csv(path: Path, summary: list[dict]) -> None:
+    buf = io.StringIO()
+    cols = ["scenario", "controller", "metric", "n", "n_finite", "mean", "std", "ci95_low", "ci95_high", "median"]
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in summary:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write(path, buf.getvalue())
+
+
+def _paired(rows, sc, a, b, metric):
+    """Per-seed values of ``metric`` for controllers a and b on the same episodes."""
+    va = {r["seed"]: r[metric] for r in rows if r["scenario"] == sc and r["controller"] == a}
+    vb = {r["seed"]: r[metric] for r in rows if r["scenario"] == sc and r["controller"] == b}
+    seeds = sorted(set(va) & set(vb))
+    return np.array([va[s] for s in seeds], dtype=float), np.array([vb[s] for s in seeds], dtype=float)
+
+
+def _ratio_ci(x, y):
+    """Ratio of means mean(x)/mean(y) with a 95 % paired bootstrap interval (fixed seed: reproducible)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(x) < 2:
+        return float("nan"), float("nan"), float("nan")
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, len(x), (2000, len(x)))
+    boot = x[idx].mean(axis=1) / y[idx].mean(axis=1)
+    return float(x.mean() / y.mean()), float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))
+
+
+def comparison_text(rows: list[dict], summary: list[dict], runs: list[Run]) -> str:
+    L = ["## Comparison over episodes\n"]
+    shown = (
+        "iae",
+        "rmse",
+        "rmse_ss",
+        "iae_ss",
+        "xte_ss",
+        "t_conv",
+        "chattering_u",
+        "chattering_r",
+        "effort_u",
+        "effort_r",
+    )
+    units = {
+        "iae": "m·s",
+        "rmse": "m",
+        "rmse_ss": "m",
+        "iae_ss": "m·s",
+        "xte_ss": "m",
+        "t_conv": "s",
+        "chattering_u": "1/s",
+        "chattering_r": "1/s",
+        "effort_u": "N",
+        "effort_r": "N·m",
+    }
+    for run in runs:
+        sc = run.scenario.name
+        L.append(f"### {sc}: mean [95 % CI] over {len(run.seeds)} episodes (seeds {run.seeds[0]}–{run.seeds[-1]})\n")
+        L.append("| controller | " + " | ".join(f"{k} [{units[k]}]" for k in shown) + " | lost |")
+        L.append("|---|" + "---|" * (len(shown) + 1))
+        for ci, nm in enumerate(run.names):
+            cells = []
+            for k in shown:
+                r = next(x for x in summary if x["scenario"] == sc and x["controller"] == nm and x["metric"] == k)
+                cell = f"{_fmt(r['mean'])} [{_fmt(r['ci95_low'])}, {_fmt(r['ci95_high'])}]"
+                if r["n_finite"] < r["n"]:
+                    cell += f" ({r['n'] - r['n_finite']} never)"
+                cells.append(cell)
+            lost = int(run.terminated[ci * len(run.seeds) : (ci + 1) * len(run.seeds)].sum())
+            L.append(f"| {LABELS.get(nm, nm)} | " + " | ".join(cells) + f" | {lost} |")
+        L.append("")
+        if {"rl-smc", "aismc-ndo"} <= set(run.names):
+            L.append(
+                "#### RL-SMC against its targets (paired over the same episodes; ratio of means, 95 % bootstrap CI)\n"
+            )
+            L.append("| quantity | ratio RL-SMC / reference | 95 % CI | target | met |")
+            L.append("|---|---|---|---|---|")
+            checks = [("iae", "aismc-ndo", "≤ 0.80 (IAE −20 %)", lambda r: r <= 0.8)]
+            if "aismc-ndo-tuned" in run.names:
+                checks.append(("iae", "aismc-ndo-tuned", "≤ 1.00 (no worse than tuned)", lambda r: r <= 1.0))
+            checks += [
+                ("rmse_ss", "aismc-ndo", "≤ 1.2", lambda r: r <= 1.2),
+                ("chattering_u", "aismc-ndo", "≤ 1.2", lambda r: r <= 1.2),
+                ("chattering_r", "aismc-ndo", "≤ 1.2", lambda r: r <= 1.2),
+            ]
+            for metric, ref, target, ok in checks:
+                x, y = _paired(rows, sc, "rl-smc", ref, metric)
+                ratio, lo, hi = _ratio_ci(x, y)
+                L.append(
+                    f"| {metric} vs {LABELS.get(ref, ref)} | {ratio:.3f} | [{lo:.3f}, {hi:.3f}] | {target} | "
+                    f"{'yes' if math.isfinite(ratio) and ok(ratio) else '**no**'} |"
+                )
+            L.append("")
+    return "\n".join(L)
+
+
+def comparison_figures(rows: list[dict], runs: list[Run], out: Path, save) -> None:
+    import matplotlib.pyplot as plt
+
+    metrics = ("iae", "rmse_ss", "xte_ss", "t_conv", "chattering_u", "chattering_r", "effort_u", "effort_r")
+    for run in runs:
+        sc = run.scenario.name
+        fig, axs = plt.subplots(2, 4, figsize=(15, 7))
+        for ax, k in zip(axs.ravel(), metrics):
+            data = [
+                np.array([r[k] for r in rows if r["scenario"] == sc and r["controller"] == nm], dtype=float)
+                for nm in run.names
+            ]
+            data = [d[np.isfinite(d)] for d in data]
+            bp = ax.boxplot(data, showfliers=True, patch_artist=True, widths=0.6)
+            for patch, nm in zip(bp["boxes"], run.names):
+                patch.set_facecolor(COLORS.get(nm, "0.7"))
+                patch.set_alpha(0.6)
+            ax.set_xticks(
+                range(1, len(run.names) + 1),
+                [LABELS.get(nm, nm) for nm in run.names],
+                rotation=30,
+                ha="right",
+                fontsize=7,
+            )
+            ax.set_title(k, fontsize=9)
+            if k not in ("t_conv",) and all(len(d) and np.all(d > 0) for d in data):
+                ax.set_yscale("log")
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"{sc}: per-episode metrics over {len(run.seeds)} episodes")
+        fig.tight_layout()
+        save(fig, f"{sc}_boxplots.png")
+        if "rl-smc" in run.names:
+            ci = run.names.index("rl-smc")
+            sig = run.signals[ci]
+            mult = {k[5:]: v for k, v in sig.items() if k.startswith("mult_")}
+            if not mult:
+                continue
+            tk = run.t[:-1]
+            fig, axs = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+            for name, v in mult.items():
+                axs[0].plot(tk, v, lw=1, label=name)
+            axs[0].axhline(1.0, color="k", lw=0.6)
+            axs[0].set(
+                yscale="log",
+                ylabel="gain multiplier θ/θ0",
+                title=f"{sc} (seed {run.seeds[0]}): gains chosen by the RL-SMC policy",
+            )
+            axs[0].legend(fontsize=7, ncol=5)
+            for nm in ("aismc-ndo", "aismc-ndo-tuned", "rl-smc"):
+                if nm in run.names:
+                    j = run.row(run.names.index(nm), 0)
+                    axs[1].semilogy(
+                        run.t, np.maximum(run.epos[:, j], 1e-4), color=COLORS.get(nm), lw=1, label=LABELS.get(nm, nm)
+                    )
+            axs[1].set(xlabel="t [s]", ylabel="position error [m]")
+            axs[1].legend(fontsize=8)
+            for a in axs:
+                a.grid(alpha=0.3, which="both")
+            save(fig, f"{sc}_rl_smc_gains.png")
+
+
 # ---------------------------------------------------------------------------------------------- figures
-def make_figures(runs: list[Run], study: dict | None, out: Path) -> list[str]:
+def make_figures(runs: list[Run], study: dict | None, out: Path, rows: list[dict] | None = None) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -736,6 +978,8 @@ def make_figures(runs: list[Run], study: dict | None, out: Path) -> list[str]:
         axs[1].legend(fontsize=7, ncol=2)
         axs[1].grid(alpha=0.3)
         save(fig, "fixed_time_study.png")
+    if rows is not None and any(len(run.seeds) > 1 for run in runs):
+        comparison_figures(rows, [run for run in runs if len(run.seeds) > 1], out, save)
     return written
 
 
@@ -743,17 +987,23 @@ def make_figures(runs: list[Run], study: dict | None, out: Path) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     args = build_parser().parse_args(argv)
-    rl = register_rl_smc()
+    rl = register_rl_smc(args.model)
+    register_tuned()
     all_names = controllers.names()
+    scen_names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    paper = set(scen_names) <= set(PAPER_SCENARIOS)
     if args.controllers is None:
-        names = all_names
+        names = (
+            [n for n in all_names if n != "aismc-ndo-tuned"]
+            if paper
+            else [n for n in COMPARISON_CONTROLLERS if n in all_names]
+        )
     else:
         names = [c.strip() for c in args.controllers.split(",") if c.strip()]
         bad = [c for c in names if c not in all_names]
         if bad:
             hint = "" if rl else " (rl-smc appears once agents/pretrained/ holds a policy)"
             raise SystemExit(f"unknown controller(s) {bad}; valid: {all_names}{hint}")
-    scen_names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
     bad = [s for s in scen_names if s not in SCENARIOS]
     if bad:
         raise SystemExit(f"unknown scenario(s) {bad}; valid: {sorted(SCENARIOS)}")
@@ -762,7 +1012,7 @@ def main(argv: list[str] | None = None) -> int:
         scenarios = [make_scenario(s, **overrides) for s in scen_names]
     except ValueError as exc:
         raise SystemExit(f"bad --set override: {exc}") from None
-    out = Path(args.out)
+    out = Path(args.out) if args.out else ROOT / "results" / ("paper" if paper else "-".join(scen_names))
 
     def threshold_for(sc) -> float:
         if args.threshold is not None:
@@ -771,7 +1021,7 @@ def main(argv: list[str] | None = None) -> int:
 
     distances = [float(x) for x in args.study_distances.split(",") if x.strip()]
     headings = [float(x) for x in args.study_headings.split(",") if x.strip()]
-    do_study = not args.no_study and "aismc-ndo" in names
+    do_study = not args.no_study and "aismc-ndo" in names and paper
     total = sum(sc.n_steps for sc in scenarios)
     if do_study:
         total += make_scenario("paper-line", **{**overrides, "horizon": max(distances) + 300.0}).n_steps
@@ -790,11 +1040,13 @@ def main(argv: list[str] | None = None) -> int:
         progress.close()
     rows = metrics_rows(runs, threshold_for)
     write_csv(out / "metrics.csv", rows)
-    figures = [] if args.no_figures else make_figures(runs, study, out)
+    summary = summary_rows(rows)
+    write_summary_csv(out / "summary.csv", summary)
+    figures = [] if args.no_figures else make_figures(runs, study, out, rows)
     cmd = "python evaluate.py" + (
         "" if argv is None and len(sys.argv) == 1 else " " + " ".join(sys.argv[1:] if argv is None else argv)
     )
-    write_report(out / "report.md", rows, runs, study, figures, cmd, time.perf_counter() - t_start)
+    write_report(out / "report.md", rows, runs, study, figures, cmd, time.perf_counter() - t_start, summary, paper)
     if not args.quiet:
         print(
             f"wrote {out / 'metrics.csv'}, {out / 'report.md'} and {len(figures)} figures "

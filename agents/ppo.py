@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .io import atomic_save, atomic_write, atomic_write_json, atomic_write_text
+from usv_gym.io import atomic_save, atomic_write, atomic_write_json, atomic_write_text
 
 __all__ = ["TrainConfig", "load_config", "train", "latest_checkpoint", "load_policy", "ConfigError", "EVAL_SEED_OFFSET"]
 

@@ -31,6 +31,23 @@ def pretrained_available(path: str | Path = PRETRAINED) -> bool:
     return (path / "model.zip").exists() and (path / "metadata.json").exists()
 
 
+def _policy_env_kwargs(policy_dir: Path) -> tuple[dict, dict]:
+    """(metadata, env_kwargs) of a shipped policy (metadata.json) or of a train.py run directory (config.yml)."""
+    meta_path, cfg_path = policy_dir / "metadata.json", policy_dir / "config.yml"
+    try:
+        if meta_path.exists():
+            meta = json.loads(meta_path.read_text())
+            return meta, dict(meta["env_kwargs"])
+        if cfg_path.exists():
+            from .ppo import load_config
+
+            cfg = load_config(cfg_path)
+            return {"config": str(cfg_path)}, dict(cfg.env_kwargs)
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise ConfigError(f"RL-SMC policy description in {policy_dir} is corrupt: {type(exc).__name__}") from None
+    raise ConfigError(f"no RL-SMC policy in {policy_dir} (expected metadata.json or a train.py config.yml)")
+
+
 class RLSMC:
     """PPO-scheduled gains on top of an analytic controller (default AISMC-NDO)."""
 
@@ -43,14 +60,7 @@ class RLSMC:
 
         self.vessel = get_vessel(vessel)
         policy_dir = Path(policy_dir)
-        meta_path = policy_dir / "metadata.json"
-        if not meta_path.exists():
-            raise ConfigError(f"no RL-SMC policy metadata at {meta_path}")
-        try:
-            self.meta = json.loads(meta_path.read_text())
-            env = self.meta["env_kwargs"]
-        except (json.JSONDecodeError, KeyError) as exc:
-            raise ConfigError(f"RL-SMC metadata {meta_path} is corrupt: {type(exc).__name__}") from None
+        self.meta, env = _policy_env_kwargs(policy_dir)
         if env.get("mode", "gains") != "gains":
             raise ConfigError("RLSMC deploys gain-mode policies only (mode='gains')")
         model_path = Path(model) if model is not None else policy_dir / "model.zip"

@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 from gymnasium.utils import seeding
 
+from usv_gym.io import atomic_write_json
+
 from .gain_tuning import GainTuningCore
-from .io import atomic_write_json
 
 __all__ = ["episode_returns", "tune", "load_tuned", "TUNED_PATH", "TRAIN_SEEDS"]
 

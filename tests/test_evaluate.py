@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import evaluate
@@ -140,12 +141,42 @@ def test_bad_names_exit_with_valid_list(tmp_path):
         evaluate.main(["--set", "horizonn=3", "--out", str(tmp_path), "--quiet"])
 
 
-def test_rl_smc_only_with_a_pretrained_policy():
+def test_rl_smc_registered_exactly_when_a_policy_is_shipped():
     pre = ROOT / "agents" / "pretrained"
-    if (pre / "model.zip").exists() and (pre / "metadata.json").exists():
-        pytest.skip("a pretrained policy is shipped; rl-smc is then part of the default run")
-    assert evaluate.register_rl_smc() is False
-    assert "rl-smc" not in evaluate.controllers.names()
+    shipped = (pre / "model.zip").exists() and (pre / "metadata.json").exists()
+    assert evaluate.register_rl_smc() is shipped
+    assert ("rl-smc" in evaluate.controllers.names()) is shipped
+
+
+def test_comparison_mode_writes_summary_with_confidence_intervals(tmp_path):
+    out = tmp_path / "cmp"
+    evaluate.main(
+        [
+            "--scenarios",
+            "random",
+            "--seeds",
+            "100000-100003",
+            "--controllers",
+            "pid,aismc-ndo",
+            "--set",
+            "horizon=40",
+            "--set",
+            "steady_from=20",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    summary = _read(out / "summary.csv")
+    iae = {r["controller"]: r for r in summary if r["metric"] == "iae"}
+    assert set(iae) == {"pid", "aismc-ndo"}
+    rows = [r for r in _read(out / "metrics.csv") if r["controller"] == "pid"]
+    vals = np.array([float(r["iae"]) for r in rows])
+    assert float(iae["pid"]["mean"]) == pytest.approx(vals.mean(), rel=1e-5)
+    assert float(iae["pid"]["ci95_low"]) < vals.mean() < float(iae["pid"]["ci95_high"])
+    assert (out / "random_boxplots.png").exists()
+    report = (out / "report.md").read_text()
+    assert "Comparison over episodes" in report and "Table 2" not in report
 
 
 class _Wrapped:

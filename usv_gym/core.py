@@ -24,6 +24,7 @@ termination = −w_lost on the step that terminates.
 from __future__ import annotations
 
 import math
+import time
 import types
 
 import numpy as np
@@ -140,7 +141,51 @@ def _renamed(fn, suffix: str):
 # without a reference count, so it never had those operations.
 sim_step = njit(cache=True, error_model="numpy", _nrt=False)(_sim_step)
 sim_step_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_sim_step, "_parallel"))
-PARALLEL_MIN_ROWS = 64
+PARALLEL_MIN_ROWS = 64  # below this the serial build always wins (a threaded call costs a few µs to start)
+
+
+class KernelChooser:
+    """Calls the faster of a serial and a threaded build of one kernel, timing both as it goes.
+
+    Threads pay off only while both cores are free. When another busy process shares the machine, a
+    threaded call waits at its closing barrier for a descheduled worker thread (OpenMP spins first),
+    measured at 30–60× the serial time for 256 vessels on a 2-core machine. The two builds give
+    bit-identical results, so the choice changes the speed only. Below ``min_rows`` rows the serial
+    build is always used. Otherwise the build in use is timed on every call (exponential average) and
+    the other one is re-timed once every ``interval`` calls; the interval doubles, up to 4096 calls,
+    each time the other build loses again, so probing costs well under 1 % in a steady state.
+    """
+
+    def __init__(self, serial, parallel, rows: int, min_rows: int | None = None):
+        self.kernels = (serial, parallel)
+        self.fixed = rows < (PARALLEL_MIN_ROWS if min_rows is None else min_rows)
+        self.current = 0 if self.fixed else 1
+        self.cost = [math.nan, math.nan]  # seconds per call; NaN = not timed yet
+        self.interval = self.countdown = 64
+
+    def __call__(self, *args) -> None:
+        if self.fixed:
+            self.kernels[0](*args)
+            return
+        self.countdown -= 1
+        probing = self.countdown <= 0
+        j = 1 - self.current if probing else self.current
+        t0 = time.perf_counter()
+        self.kernels[j](*args)
+        dt = time.perf_counter() - t0
+        other = self.cost[1 - j]
+        if probing or math.isnan(self.cost[j]):
+            self.cost[j] = dt
+        else:
+            self.cost[j] += 0.25 * (dt - self.cost[j])
+        if probing:
+            won = self.cost[j] < other
+            self.interval = 64 if won else min(2 * self.interval, 4096)
+            self.countdown = self.interval
+            if won:
+                self.current = j
+        elif self.cost[j] > other:  # the build in use became slower than the other's last timing
+            self.current = 1 - j
 
 
 class Simulator:
@@ -195,6 +240,7 @@ class Simulator:
         self._noise_std = None if sc.sensor_noise is None else np.asarray(sc.sensor_noise, dtype=float)
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
+        self._kernel = KernelChooser(sim_step, sim_step_parallel, n)
 
     # ------------------------------------------------------------------ reset
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -267,8 +313,7 @@ class Simulator:
     # ------------------------------------------------------------------ step
     def step(self, action: np.ndarray) -> None:
         """Advance all rows with normalised actions (N, 2); results are left in the arrays."""
-        kernel = sim_step_parallel if self.n >= PARALLEL_MIN_ROWS else sim_step
-        kernel(
+        self._kernel(
             self.state,
             self.meas,
             self.tau,

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write", "atomic_write_text", "atomic_write_json", "atomic_save"]
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_save"]
 
 
 @contextlib.contextmanager
@@ -30,6 +30,11 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_bytes(path, data: bytes | str) -> None:
+    with atomic_write(path, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
 
 
 def atomic_write_text(path, text: str) -> None:

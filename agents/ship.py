@@ -1,0 +1,82 @@
+"""Copy a finished ``train.py`` run into ``agents/pretrained/`` as the shipped RL-SMC policy.
+
+    python -m agents.ship runs/ppo_gain_tuning-seed0            # best model (by held-out-style evaluation)
+    python -m agents.ship runs/ppo_gain_tuning-seed0 --final    # the last model instead
+
+Writes ``model.zip``, ``vecnormalize.pkl`` and ``metadata.json`` (command, timesteps, wall time,
+evaluation score, the env keywords the policy was trained with) atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from usv_gym.io import atomic_save, atomic_write_json
+
+from .ppo import ConfigError, load_config
+
+PRETRAINED = Path(__file__).parent / "pretrained"
+
+
+def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
+    run_dir = Path(run_dir)
+    meta_path = run_dir / "run.json"
+    if not meta_path.exists():
+        raise ConfigError(f"{run_dir} is not a finished train.py run (no run.json)")
+    run = json.loads(meta_path.read_text())
+    cfg = load_config(run_dir / "config.yml")
+    model, stats = ("model.zip", "vecnormalize.pkl") if final else ("best_model.zip", "best_vecnormalize.pkl")
+    for f in (model, stats):
+        if not (run_dir / f).exists():
+            raise ConfigError(f"{run_dir / f} is missing")
+    ev = np.load(run_dir / "evaluations.npz")
+    means = ev["results"].mean(axis=1)
+    j = int(np.argmax(means)) if not final else len(means) - 1
+    dest.mkdir(parents=True, exist_ok=True)
+    atomic_save(dest / "model.zip", lambda p: shutil.copyfile(run_dir / model, p))
+    atomic_save(dest / "vecnormalize.pkl", lambda p: shutil.copyfile(run_dir / stats, p))
+    meta = {
+        "env_id": cfg.env_id,
+        "env_kwargs": cfg.env_kwargs,
+        "command": run.get("command", ""),
+        "timesteps_trained": run["timesteps"],
+        "timesteps": int(ev["timesteps"][j]),
+        "selected": "final model" if final else "best deterministic evaluation during training",
+        "eval_mean_return": float(means[j]),
+        "eval_episodes": int(ev["results"].shape[1]),
+        "wall_time_s": run.get("wall_time_s"),
+        "seed": run.get("seed"),
+        "cpu_count": run.get("cpu_count"),
+        "versions": run.get("versions"),
+        "seed_split": "training envs: generators seeded seed + i (i < n_envs) and continued; in-training "
+        "evaluation: seed + 1000000 onwards; held-out evaluation (evaluate.py): fresh generators seeded 100000+",
+    }
+    atomic_write_json(dest / "metadata.json", meta)
+    return meta
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description="Ship a train.py run as agents/pretrained/ (the default RL-SMC policy).")
+    p.add_argument("run_dir", type=Path, help="the run directory written by train.py")
+    p.add_argument("--final", action="store_true", help="ship the last model instead of the best evaluated one")
+    p.add_argument("--dest", type=Path, default=PRETRAINED, help="destination directory")
+    args = p.parse_args(argv)
+    try:
+        meta = ship(args.run_dir, args.final, args.dest)
+    except ConfigError as exc:
+        print(f"ship: error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"shipped {args.run_dir} ({meta['timesteps']} steps, eval return {meta['eval_mean_return']:.2f}) to {args.dest}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""train.py: a real (tiny) PPO run writes every file, reloads identically, resumes its timestep count;
+bad input exits with status 2 and one line; the shipped policy loads and runs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = """
+USVGainTuning-v0:
+  n_envs: 2
+  n_timesteps: 1024
+  policy: MlpPolicy
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 1
+  policy_kwargs: "dict(net_arch=[16], log_std_init=-1.0)"
+  env_kwargs:
+    scenario: random
+    horizon: 20.0
+"""
+
+
+def _train(*args, cwd=ROOT):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), "--no-progress", *args],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=cwd,
+    )
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("train")
+    cfg = tmp / "tiny.yml"
+    cfg.write_text(TINY)
+    res = _train(
+        "--config",
+        str(cfg),
+        "--out",
+        str(tmp),
+        "--name",
+        "smoke",
+        "--eval-freq",
+        "512",
+        "--eval-episodes",
+        "2",
+        "--checkpoint-freq",
+        "512",
+    )
+    assert res.returncode == 0, res.stderr
+    return tmp / "smoke"
+
+
+def test_smoke_run_writes_every_file(run_dir):
+    for name in (
+        "model.zip",
+        "best_model.zip",
+        "vecnormalize.pkl",
+        "config.yml",
+        "evaluations.npz",
+        "training_curve.png",
+        "run.json",
+        "checkpoints/latest.json",
+    ):
+        assert (run_dir / name).exists(), name
+    meta = json.loads((run_dir / "run.json").read_text())
+    assert meta["timesteps"] >= 1024 and meta["env_id"] == "USVGainTuning-v0"
+    ev = np.load(run_dir / "evaluations.npz")
+    assert len(ev["timesteps"]) >= 2 and ev["results"].shape[1] == 2
+    assert not list(run_dir.glob(".*tmp"))  # no temporary files left behind
+
+
+def test_saved_model_reloads_with_identical_actions(run_dir):
+    from agents.ppo import load_policy
+
+    m1, norm1 = load_policy(run_dir / "model.zip", run_dir / "vecnormalize.pkl")
+    m2, norm2 = load_policy(run_dir / "model.zip", run_dir / "vecnormalize.pkl")
+    env = gym.make("USVGainTuning-v0", scenario="random", horizon=20.0)
+    obs, _ = env.reset(seed=3)
+    for _ in range(10):
+        a1, _ = m1.predict(norm1(obs), deterministic=True)
+        a2, _ = m2.predict(norm2(obs), deterministic=True)
+        np.testing.assert_array_equal(a1, a2)
+        obs, _, te, tr, _ = env.step(a1)
+        if te or tr:
+            break
+    assert not np.allclose(norm1(obs), obs)  # the normalisation statistics were really applied
+
+
+def test_resume_continues_the_timestep_count(run_dir):
+    before = json.loads((run_dir / "checkpoints" / "latest.json").read_text())["timesteps"]
+    res = _train(
+        "--resume",
+        str(run_dir),
+        "--total-timesteps",
+        "2048",
+        "--eval-freq",
+        "512",
+        "--eval-episodes",
+        "2",
+        "--checkpoint-freq",
+        "512",
+    )
+    assert res.returncode == 0, res.stderr
+    meta = json.loads((run_dir / "run.json").read_text())
+    assert before >= 1024 and meta["timesteps"] >= 2048
+    ev = np.load(run_dir / "evaluations.npz")
+    assert np.all(np.diff(ev["timesteps"]) >= 0) and ev["timesteps"][-1] >= 2048  # history kept and extended
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--config", "/nonexistent.yml"], "config file not found"),
+        (["--total-timesteps", "0"], "--total-timesteps must be >= 1"),
+        (["--resume", "/nonexistent-run"], "not a run directory"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, needle):
+    res = _train(*args)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], res.stderr
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        ("USVGainTuning-v0: [unclosed", "not valid YAML"),
+        ("USVGainTuning-v0:\n  n_epochz: 3\n", "unknown PPO hyperparameter"),
+    ],
+)
+def test_bad_yaml_exits_2(tmp_path, content, needle):
+    cfg = tmp_path / "bad.yml"
+    cfg.write_text(content)
+    res = _train("--config", str(cfg), "--out", str(tmp_path))
+    assert res.returncode == 2 and needle in res.stderr and "Traceback" not in res.stderr
+
+
+def test_shipped_policy_runs_an_episode():
+    from agents.rl_smc import PRETRAINED, RLSMC, pretrained_available
+
+    if not pretrained_available(PRETRAINED):
+        pytest.fail("agents/pretrained/ must hold the shipped RL-SMC policy (model.zip + metadata.json)")
+    import usv_gym
+
+    meta = json.loads((PRETRAINED / "metadata.json").read_text())
+    assert {"command", "timesteps", "wall_time_s"} <= set(meta)
+    ctrl = RLSMC("paper")
+    traj = usv_gym.rollout(gym.make("USVPathTracking-v0", scenario="paper-sine", horizon=60.0), ctrl, seed=0)
+    assert traj.truncated and not traj.terminated
+    assert np.all(np.isfinite(traj.state))
+    assert any(k.startswith("mult_") for k in traj.signals)

@@ -3,7 +3,7 @@
     python -m agents.ship runs/ppo_gain_tuning-seed0            # best model (by held-out-style evaluation)
     python -m agents.ship runs/ppo_gain_tuning-seed0 --final    # the last model instead
 
-Writes ``model.zip``, ``vecnormalize.pkl`` and ``metadata.json`` (command, timesteps, wall time,
+Writes ``model.zip``, ``vecnormalize.pkl``, ``training_curve.png`` and ``metadata.json`` (command, timesteps, wall time,
 evaluation score, the env keywords the policy was trained with) atomically.
 """
 
@@ -41,6 +41,8 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     dest.mkdir(parents=True, exist_ok=True)
     atomic_save(dest / "model.zip", lambda p: shutil.copyfile(run_dir / model, p))
     atomic_save(dest / "vecnormalize.pkl", lambda p: shutil.copyfile(run_dir / stats, p))
+    if (run_dir / "training_curve.png").exists():
+        atomic_save(dest / "training_curve.png", lambda p: shutil.copyfile(run_dir / "training_curve.png", p))
     meta = {
         "env_id": cfg.env_id,
         "env_kwargs": cfg.env_kwargs,

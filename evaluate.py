@@ -10,6 +10,19 @@ beside ours, the fixed-time study, what reproduces and what does not) and PNG fi
 paper's Figures 3–13. Every file is written to a temporary name and moved into place (atomic).
 All controllers of one scenario run in one native vector env (one row per controller × seed), each
 controller batched over its seeds, so a run costs one compiled env step per control period.
+
+No lost work: each scenario's seeds are run in chunks (``--chunk-size``); after each chunk its per-episode
+metrics (full precision, with whether the episode terminated) are written atomically to
+``<out>/episodes/<scenario>/<chunk>.json``. ``--resume`` reuses the finished chunks of an interrupted run
+with the same settings (checked by a fingerprint of scenario, controllers, threshold and policy files) and
+runs only the missing ones, so its outputs are bitwise those of an uninterrupted run with the same chunks.
+Rows are independent: the analytic controllers' rows are bitwise the same for any chunking; RL-SMC's agree
+to ~1e-7 relative across chunk sizes (torch's float32 matrix products depend on the batch size). The
+figures need full histories of the first seed only: kept from the first chunk, or, when resuming with the
+first chunk done, that chunk is re-run (same batch, same histories).
+
+Bad input (unknown controller or scenario, bad --set/--seeds, missing or corrupt --model or tuned gains)
+exits with status 2 and one line ``evaluate.py: error: ...``.
 """
 
 from __future__ import annotations
@@ -17,7 +30,10 @@ from __future__ import annotations
 import argparse
 import ast
 import csv
+import dataclasses
+import hashlib
 import io
+import json
 import math
 import sys
 import time
@@ -34,10 +50,13 @@ import gymnasium as gym  # noqa: E402
 
 import controllers  # noqa: E402
 import usv_gym  # noqa: E402  (registers the env ids)
+from usv_gym.cli import OneLineArgumentParser, UsageError, one_line  # noqa: E402
 from usv_gym.io import atomic_write_bytes as atomic_write  # noqa: E402
+from usv_gym.io import atomic_write_json  # noqa: E402
 from usv_gym.metrics import METRIC_NAMES, summarize  # noqa: E402
 from usv_gym.rollout import Trajectory  # noqa: E402
 from usv_gym.scenarios import SCENARIOS, make_scenario  # noqa: E402
+from usv_gym.vessels import get_vessel  # noqa: E402
 
 PAPER_SCENARIOS = ("paper-line", "paper-sine")
 PRETRAINED = ROOT / "agents" / "pretrained"
@@ -73,6 +92,11 @@ LABELS = {
 }
 # Default set for randomised comparisons (the paper reproduction runs every registered controller).
 COMPARISON_CONTROLLERS = ("pid", "smc", "aismc-ndo", "aismc-ndo-tuned", "rl-smc")
+# Automatic chunk size: about this many (row × step) per chunk, a few seconds of simulation on one core.
+CHUNK_ROW_STEPS = 1_000_000
+EPISODES_FORMAT = 1  # version of the <out>/episodes/<scenario>/<chunk>.json files
+# policy files behind registered controllers, part of the resume fingerprint (name → files)
+_POLICY_FILES: dict[str, list[Path]] = {}
 
 
 # ---------------------------------------------------------------------------------------------- setup
@@ -85,7 +109,7 @@ def register_rl_smc(model: str | None = None) -> bool:
         from agents.rl_smc import RLSMC, pretrained_available
     except ImportError:  # the RL extra (stable-baselines3, torch) is not installed
         if model is not None:
-            raise SystemExit("--model needs the RL extra: pip install 'usv-gym[rl]'") from None
+            raise UsageError("--model needs the RL extra: pip install 'usv-gym[rl]'") from None
         return False
     if model is None:
         if not pretrained_available(PRETRAINED):
@@ -96,29 +120,50 @@ def register_rl_smc(model: str | None = None) -> bool:
         policy_dir, zip_path = (mp, None) if mp.is_dir() else (mp.parent, mp)
         try:  # fail now, with a one-line reason, rather than in the middle of a run
             RLSMC("paper", policy_dir, zip_path)
-        except (ConfigError, FileNotFoundError) as exc:
-            raise SystemExit(f"--model: {exc}") from None
-    controllers.register("rl-smc", lambda vessel, **kw: RLSMC(vessel, policy_dir, zip_path, **kw), overwrite=True)
+        except (ConfigError, OSError) as exc:
+            raise UsageError(f"--model: {exc}") from None
+
+    def build(vessel, **kw):
+        try:
+            return RLSMC(vessel, policy_dir, zip_path, **kw)
+        except (ConfigError, OSError) as exc:  # e.g. a corrupt shipped policy
+            raise UsageError(f"rl-smc policy in {policy_dir}: {exc}") from None
+
+    controllers.register("rl-smc", build, overwrite=True)
+    model_file = zip_path or policy_dir / "model.zip"  # (RLSMC reads the statistics beside the model)
+    _POLICY_FILES["rl-smc"] = [model_file, model_file.with_name("vecnormalize.pkl"), policy_dir / "metadata.json"]
     return True
 
 
-def register_tuned() -> bool:
+def register_tuned(path: Path | None = None) -> bool:
     """Register ``"aismc-ndo-tuned"``: AISMC-NDO with the fixed gains of agents/pretrained/tuned_gains.json
-    (differential evolution over the RL gain set on the training distribution, :mod:`agents.tune_fixed`)."""
-    path = PRETRAINED / "tuned_gains.json"
+    (differential evolution over the RL gain set on the training distribution, :mod:`agents.tune_fixed`).
+
+    Returns whether the file exists. A corrupt file (not JSON, missing keys, invalid gains) raises
+    :class:`UsageError`; the name is registered all the same, and building it raises that error."""
+    path = PRETRAINED / "tuned_gains.json" if path is None else Path(path)
     if not path.exists():
         return False
-    import json
-
-    data = json.loads(path.read_text())
-    gains, vessel_name = data["gains"], data.get("vessel", "djp-monohull")
+    error = None
+    try:
+        data = json.loads(path.read_text())
+        gains, vessel_name = dict(data["gains"]), data.get("vessel", "djp-monohull")
+        base = data.get("base_controller", "aismc-ndo")
+        controllers.make(base, vessel_name, **gains)  # validates the base name, the vessel and every gain
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        error = UsageError(f"{path} is corrupt: {one_line(exc) or type(exc).__name__}")
 
     def build(vessel, **kw):
-        if vessel.name != vessel_name:
-            raise SystemExit(f"aismc-ndo-tuned was tuned for {vessel_name!r}, not {vessel.name!r}")
-        return controllers.make(data.get("base_controller", "aismc-ndo"), vessel, **{**gains, **kw})
+        if error is not None:
+            raise error
+        if vessel.name != get_vessel(vessel_name).name:
+            raise UsageError(f"aismc-ndo-tuned was tuned for {vessel_name!r}, not {vessel.name!r}")
+        return controllers.make(base, vessel, **{**gains, **kw})
 
     controllers.register("aismc-ndo-tuned", build, overwrite=True)
+    _POLICY_FILES["aismc-ndo-tuned"] = [path]
+    if error is not None:
+        raise error
     return True
 
 
@@ -129,14 +174,19 @@ def parse_seeds(text: str) -> list[int]:
         part = part.strip()
         if not part:
             continue
-        if "-" in part[1:]:
-            a, b = part.split("-", 1) if not part.startswith("-") else (part, "")
-            lo, hi = int(a), int(b)
-            if hi < lo:
-                raise argparse.ArgumentTypeError(f"seed range {part!r} is empty")
-            seeds.extend(range(lo, hi + 1))
-        else:
-            seeds.append(int(part))
+        try:
+            if "-" in part[1:]:
+                a, b = part.split("-", 1) if not part.startswith("-") else (part, "")
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise argparse.ArgumentTypeError(f"seed range {part!r} is empty")
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected non-negative integers or ranges like '0-99', got {part!r}"
+            ) from None
     if not seeds or any(s < 0 for s in seeds):
         raise argparse.ArgumentTypeError(f"--seeds must list non-negative integers, got {text!r}")
     return list(dict.fromkeys(seeds))
@@ -146,7 +196,7 @@ def parse_overrides(items: list[str]) -> dict:
     out = {}
     for item in items:
         if "=" not in item:
-            raise argparse.ArgumentTypeError(f"--set expects FIELD=VALUE, got {item!r}")
+            raise UsageError(f"--set expects FIELD=VALUE, got {item!r}")
         key, val = item.split("=", 1)
         try:
             out[key.strip()] = ast.literal_eval(val)
@@ -155,11 +205,40 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def _number_list(positive: bool):
+    def parse(text: str) -> list[float]:
+        try:
+            vals = [float(x) for x in text.split(",") if x.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+        if not vals or not all(math.isfinite(v) and (v > 0 or not positive) for v in vals):
+            kind = "positive finite" if positive else "finite"
+            raise argparse.ArgumentTypeError(f"expected comma-separated {kind} numbers, got {text!r}")
+        return vals
+
+    return parse
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got {text!r}")
+        return v
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineArgumentParser(
         prog="evaluate.py",
         description="Closed-loop evaluation of the usv-gym controllers. With no arguments: the paper reproduction "
-        "(paper-line and paper-sine × every controller) into results/paper/.",
+        "(paper-line and paper-sine × every controller) into results/paper/. Per-episode results are written "
+        "chunk by chunk to <out>/episodes/ (see --chunk-size, --resume). Bad input exits with status 2 and a "
+        "one-line message.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
@@ -170,8 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controllers",
         default=None,
-        help="comma-separated controller names (default: all registered: "
-        f"{','.join(controllers.names())}, plus rl-smc if agents/pretrained/ holds a policy)",
+        help="comma-separated controller names. Default for the paper scenarios: every registered controller ("
+        f"{','.join(controllers.names())}, plus rl-smc if agents/pretrained/ holds a policy); for other scenarios: "
+        f"{','.join(COMPARISON_CONTROLLERS)} (aismc-ndo-tuned: the fixed gains of agents/pretrained/tuned_gains.json)",
     )
     p.add_argument(
         "--seeds",
@@ -199,12 +279,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--study-distances",
         default="5,10,20,50,100,200,350,500",
+        type=_number_list(positive=True),
         help="initial distances [m] of the fixed-time study (paper vessel, paper-line reference)",
     )
-    p.add_argument("--study-headings", default="0,90,180,270", help="initial headings [deg] of the fixed-time study")
+    p.add_argument(
+        "--study-headings",
+        default="0,90,180,270",
+        type=_number_list(positive=False),
+        help="initial headings [deg] of the fixed-time study",
+    )
     p.add_argument(
         "--threshold",
-        type=float,
+        type=_positive(float),
         default=None,
         help="convergence threshold [m] (default 1 m for the paper vessel, scaled by length for others)",
     )
@@ -214,7 +300,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="RL-SMC policy to evaluate as 'rl-smc': a run directory or policy directory (model.zip + metadata.json) "
         "or a model .zip (default: the shipped agents/pretrained/)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--chunk-size",
+        type=_positive(int),
+        default=None,
+        metavar="SEEDS",
+        help="seeds per chunk: each scenario's seeds run in chunks of this many (one batch of controllers × "
+        "chunk seeds each), and each finished chunk's per-episode metrics are written atomically to "
+        "<out>/episodes/<scenario>/<chunk>.json. Analytic controllers' results do not depend on it; RL-SMC's "
+        "agree to ~1e-7 relative (torch float32 batching). Default: automatic (deterministic), about "
+        f"{CHUNK_ROW_STEPS:.0e} (row × step) per chunk, a few seconds of work",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run into the same --out: reuse every finished chunk in <out>/episodes/ "
+        "produced with the same settings (scenario fields, controllers, threshold, policy files) and run only "
+        "the missing ones; the outputs equal those of an uninterrupted run (give the same --chunk-size, if any). "
+        "Without it every chunk is rerun",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes on stderr")
     return p
 
 
@@ -241,6 +346,19 @@ class Run:
 
     def row(self, ci: int, si: int) -> int:
         return ci * len(self.seeds) + si
+
+    def first_seed(self) -> Run:
+        """This run restricted to its first seed (what the figures need), as if run with that seed alone."""
+        j = [self.row(ci, 0) for ci in range(len(self.names))]
+        return dataclasses.replace(
+            self,
+            seeds=self.seeds[:1],
+            epos=self.epos[:, j],
+            xte=self.xte[:, j],
+            tau=self.tau[:, j],
+            end=self.end[j],
+            terminated=self.terminated[j],
+        )
 
     def trajectory(self, ci: int, si: int) -> Trajectory:
         j, m = self.row(ci, si), int(self.end[self.row(ci, si)])
@@ -396,7 +514,20 @@ def _guidance_lower_bound(e0: float, e1: float, k: float, C: float) -> float:
     return (F(e0) - F(e1)) / k
 
 
-# ---------------------------------------------------------------------------------------------- output
+# ---------------------------------------------------------------------------------------------- chunks
+@dataclass
+class ScenarioResult:
+    """Every controller × seed episode of one scenario: metric rows (order: controllers, then seeds),
+    whether each episode terminated (same order), and the first seed's full histories for the figures."""
+
+    scenario: object
+    names: list[str]
+    seeds: list[int]
+    rows: list[dict]
+    terminated: np.ndarray  # (len(names) * len(seeds),) bool, row ci * len(seeds) + si
+    first: Run | None = None
+
+
 def metrics_rows(runs: list[Run], threshold_for) -> list[dict]:
     rows = []
     for run in runs:
@@ -406,6 +537,134 @@ def metrics_rows(runs: list[Run], threshold_for) -> list[dict]:
                 m = summarize(run.trajectory(ci, si), threshold=thr)
                 rows.append({"scenario": run.scenario.name, "controller": nm, "seed": seed, **m})
     return rows
+
+
+def split_chunks(seeds: list[int], chunk_size: int) -> list[list[int]]:
+    return [seeds[i : i + chunk_size] for i in range(0, len(seeds), chunk_size)]
+
+
+def auto_chunk_size(n_controllers: int, n_steps: int) -> int:
+    """Seeds per chunk so that a chunk is about :data:`CHUNK_ROW_STEPS` (row × step): a few seconds."""
+    return max(1, CHUNK_ROW_STEPS // max(1, n_controllers * n_steps))
+
+
+def chunk_path(ep_dir: Path, k: int, chunk: list[int]) -> Path:
+    return ep_dir / f"{k:04d}_seeds{chunk[0]}-{chunk[-1]}.json"
+
+
+def _file_digest(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def fingerprint(scenario, names: list[str], threshold: float) -> str:
+    """What a chunk's rows depend on besides its seeds: the resolved scenario (every field), the controllers
+    in order, the convergence threshold and the bytes of the policy files behind registered controllers."""
+    policies = {nm: [_file_digest(Path(f)) for f in _POLICY_FILES.get(nm, [])] for nm in names}
+    key = {
+        "format": EPISODES_FORMAT,
+        "scenario": repr(scenario),
+        "controllers": list(names),
+        "threshold": repr(float(threshold)),
+        "policies": policies,
+    }
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+def write_chunk(path: Path, fp: str, scenario: str, names: list[str], seeds: list[int], run: Run, thr: float) -> list:
+    """Per-episode metrics of one finished chunk, at full precision (JSON floats round-trip exactly), atomically.
+    Returns the records (metric row + ``terminated``) in controller, then seed order."""
+    rows = metrics_rows([run], lambda sc: thr)
+    records = [{**r, "terminated": bool(run.terminated[j])} for j, r in enumerate(rows)]
+    atomic_write_json(
+        path,
+        {
+            "format": EPISODES_FORMAT,
+            "fingerprint": fp,
+            "scenario": scenario,
+            "controllers": names,
+            "seeds": seeds,
+            "rows": records,
+        },
+    )
+    return records
+
+
+def load_chunk(path: Path, fp: str, names: list[str], seeds: list[int]) -> list | None:
+    """The records of a finished chunk, or None if the file is missing, unreadable or for other settings."""
+    try:
+        data = json.loads(path.read_text())
+        if data["format"] != EPISODES_FORMAT or data["fingerprint"] != fp:
+            return None
+        if data["controllers"] != names or data["seeds"] != seeds:
+            return None
+        records = data["rows"]
+        expected = [(nm, s) for nm in names for s in seeds]
+        if [(r["controller"], r["seed"]) for r in records] != expected:
+            return None
+        for r in records:
+            if not isinstance(r["terminated"], bool) or not all(isinstance(r[k], (int, float)) for k in METRIC_NAMES):
+                return None
+        return records
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+@dataclass
+class ScenarioPlan:
+    """The chunks of one scenario; ``done[k]`` holds chunk k's reloaded records (``--resume``) or None (to run)."""
+
+    scenario: object
+    names: list[str]
+    seeds: list[int]
+    threshold: float
+    fingerprint: str
+    chunks: list[list[int]]
+    paths: list[Path]
+    done: list[list | None]
+
+    def steps(self, want_first: bool) -> int:
+        """Control steps this plan will simulate (for the progress bar)."""
+        n = sum(d is None for d in self.done) + (1 if want_first and self.done[0] is not None else 0)
+        return n * self.scenario.n_steps
+
+
+def plan_scenario(sc, names, seeds, chunk_size, thr, ep_dir: Path, resume: bool) -> ScenarioPlan:
+    fp = fingerprint(sc, names, thr)
+    chunks = split_chunks(seeds, chunk_size)
+    paths = [chunk_path(ep_dir, k, c) for k, c in enumerate(chunks)]
+    done = [load_chunk(pth, fp, names, c) if resume else None for pth, c in zip(paths, chunks)]
+    return ScenarioPlan(sc, list(names), list(seeds), thr, fp, chunks, paths, done)
+
+
+def evaluate_scenario(plan: ScenarioPlan, want_first: bool, progress=None) -> ScenarioResult:
+    """Run the missing chunks of ``plan`` (writing each as it finishes) and gather every episode."""
+    sc, names, seeds, thr, fp = plan.scenario, plan.names, plan.seeds, plan.threshold, plan.fingerprint
+    records: dict[tuple[str, int], dict] = {}
+    first = None
+    for k, (chunk, path, rec) in enumerate(zip(plan.chunks, plan.paths, plan.done)):
+        if rec is None:
+            run = run_scenario(sc, names, chunk, progress)
+            rec = write_chunk(path, fp, sc.name, names, chunk, run, thr)
+            if k == 0 and want_first:
+                first = run.first_seed()
+            del run
+        for r in rec:
+            records[(r["controller"], r["seed"])] = r
+    if want_first and first is None:
+        # resumed with the first chunk done: re-run that chunk (the same batch, so bitwise the same histories,
+        # RL-SMC included) for the first seed's figures; its rows were already loaded
+        first = run_scenario(sc, names, plan.chunks[0], progress).first_seed()
+    ordered = [records[(nm, s)] for nm in names for s in seeds]
+    rows = [{k: v for k, v in r.items() if k != "terminated"} for r in ordered]
+    terminated = np.array([r["terminated"] for r in ordered], dtype=bool)
+    scenario = first.scenario if first is not None else sc
+    return ScenarioResult(scenario, list(names), list(seeds), rows, terminated, first)
+
+
+# ---------------------------------------------------------------------------------------------- output
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -438,7 +697,7 @@ def _mean_rows(rows: list[dict], scenario: str, controller: str) -> dict | None:
 def write_report(
     path: Path,
     rows: list[dict],
-    runs: list[Run],
+    runs: list[ScenarioResult],
     study: dict | None,
     figures: list[str],
     command: str,
@@ -508,7 +767,7 @@ def write_report(
     atomic_write(path, "\n".join(L) + "\n")
 
 
-def _verdict(rows: list[dict], runs: list[Run]) -> str:
+def _verdict(rows: list[dict], runs: list[ScenarioResult]) -> str:
     names = {r["controller"] for r in rows}
     scen = [r.scenario.name for r in runs]
     out = ["## What reproduces and what does not\n"]
@@ -670,7 +929,7 @@ def _ratio_ci(x, y):
     return float(x.mean() / y.mean()), float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))
 
 
-def comparison_text(rows: list[dict], summary: list[dict], runs: list[Run]) -> str:
+def comparison_text(rows: list[dict], summary: list[dict], runs: list[ScenarioResult]) -> str:
     L = ["## Comparison over episodes\n"]
     shown = (
         "iae",
@@ -737,11 +996,12 @@ def comparison_text(rows: list[dict], summary: list[dict], runs: list[Run]) -> s
     return "\n".join(L)
 
 
-def comparison_figures(rows: list[dict], runs: list[Run], out: Path, save) -> None:
+def comparison_figures(rows: list[dict], results: list[ScenarioResult], out: Path, save) -> None:
     import matplotlib.pyplot as plt
 
     metrics = ("iae", "rmse_ss", "xte_ss", "t_conv", "chattering_u", "chattering_r", "effort_u", "effort_r")
-    for run in runs:
+    for res in results:
+        run = res.first  # the first seed's histories
         sc = run.scenario.name
         fig, axs = plt.subplots(2, 4, figsize=(15, 7))
         for ax, k in zip(axs.ravel(), metrics):
@@ -765,7 +1025,7 @@ def comparison_figures(rows: list[dict], runs: list[Run], out: Path, save) -> No
             if k not in ("t_conv",) and all(len(d) and np.all(d > 0) for d in data):
                 ax.set_yscale("log")
             ax.grid(alpha=0.3)
-        fig.suptitle(f"{sc}: per-episode metrics over {len(run.seeds)} episodes")
+        fig.suptitle(f"{sc}: per-episode metrics over {len(res.seeds)} episodes")
         fig.tight_layout()
         save(fig, f"{sc}_boxplots.png")
         if "rl-smc" in run.names:
@@ -799,13 +1059,17 @@ def comparison_figures(rows: list[dict], runs: list[Run], out: Path, save) -> No
 
 
 # ---------------------------------------------------------------------------------------------- figures
-def make_figures(runs: list[Run], study: dict | None, out: Path, rows: list[dict] | None = None) -> list[str]:
+def make_figures(
+    results: list[ScenarioResult], study: dict | None, out: Path, rows: list[dict] | None = None
+) -> list[str]:
+    """Every figure; the histories come from the first seed of each scenario (``ScenarioResult.first``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     written = []
+    runs = [res.first for res in results]
 
     def save(fig, name):
         buf = io.BytesIO()
@@ -978,19 +1242,34 @@ def make_figures(runs: list[Run], study: dict | None, out: Path, rows: list[dict
         axs[1].legend(fontsize=7, ncol=2)
         axs[1].grid(alpha=0.3)
         save(fig, "fixed_time_study.png")
-    if rows is not None and any(len(run.seeds) > 1 for run in runs):
-        comparison_figures(rows, [run for run in runs if len(run.seeds) > 1], out, save)
+    if rows is not None and any(len(res.seeds) > 1 for res in results):
+        comparison_figures(rows, [res for res in results if len(res.seeds) > 1], out, save)
     return written
 
 
 # ---------------------------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> int:
+    """The command line; bad input prints one line ``evaluate.py: error: ...`` and returns 2."""
+    try:
+        return _main(argv)
+    except UsageError as exc:
+        print(f"evaluate.py: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     t_start = time.perf_counter()
     args = build_parser().parse_args(argv)
     rl = register_rl_smc(args.model)
-    register_tuned()
+    tuned_error = None
+    try:
+        register_tuned()
+    except UsageError as exc:  # only an error if aismc-ndo-tuned is asked for
+        tuned_error = exc
     all_names = controllers.names()
     scen_names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    if not scen_names:
+        raise UsageError(f"--scenarios is empty; valid: {sorted(SCENARIOS)}")
     paper = set(scen_names) <= set(PAPER_SCENARIOS)
     if args.controllers is None:
         names = (
@@ -999,30 +1278,53 @@ def main(argv: list[str] | None = None) -> int:
             else [n for n in COMPARISON_CONTROLLERS if n in all_names]
         )
     else:
-        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        names = list(dict.fromkeys(c.strip() for c in args.controllers.split(",") if c.strip()))
         bad = [c for c in names if c not in all_names]
-        if bad:
+        if bad or not names:
             hint = "" if rl else " (rl-smc appears once agents/pretrained/ holds a policy)"
-            raise SystemExit(f"unknown controller(s) {bad}; valid: {all_names}{hint}")
+            raise UsageError(f"unknown controller(s) {bad}; valid: {all_names}{hint}")
+    if tuned_error is not None and "aismc-ndo-tuned" in names:
+        raise tuned_error
     bad = [s for s in scen_names if s not in SCENARIOS]
     if bad:
-        raise SystemExit(f"unknown scenario(s) {bad}; valid: {sorted(SCENARIOS)}")
+        raise UsageError(f"unknown scenario(s) {bad}; valid: {sorted(SCENARIOS)}")
     overrides = parse_overrides(args.overrides)
     try:
         scenarios = [make_scenario(s, **overrides) for s in scen_names]
-    except ValueError as exc:
-        raise SystemExit(f"bad --set override: {exc}") from None
+    except (ValueError, TypeError) as exc:
+        raise UsageError(f"bad --set override: {exc}") from None
+    for sc in scenarios:  # the steady-window metrics need a non-empty window
+        if sc.steady_from_s > sc.n_steps * sc.dt + 1e-9:
+            raise UsageError(
+                f"scenario {sc.name}: steady_from = {sc.steady_from:g} s is beyond the horizon {sc.horizon:g} s; "
+                f"lower it with --set steady_from=..."
+            )
     out = Path(args.out) if args.out else ROOT / "results" / ("paper" if paper else "-".join(scen_names))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot create the directory: {exc.strerror or exc}") from None
 
     def threshold_for(sc) -> float:
         if args.threshold is not None:
             return float(args.threshold)
         return 1.0 * sc.vessel_params.length / usv_gym.DJP_MONOHULL.length
 
-    distances = [float(x) for x in args.study_distances.split(",") if x.strip()]
-    headings = [float(x) for x in args.study_headings.split(",") if x.strip()]
+    def note(msg: str) -> None:
+        if not args.quiet:
+            print(msg, file=sys.stderr)
+
+    distances, headings = args.study_distances, args.study_headings
     do_study = not args.no_study and "aismc-ndo" in names and paper
-    total = sum(sc.n_steps for sc in scenarios)
+    want_first = not args.no_figures
+    plans = []
+    for sc in scenarios:
+        chunk = args.chunk_size or auto_chunk_size(len(names), sc.n_steps)
+        plan = plan_scenario(sc, names, args.seeds, chunk, threshold_for(sc), out / "episodes" / sc.name, args.resume)
+        if args.resume:
+            note(f"{sc.name}: {sum(d is not None for d in plan.done)} of {len(plan.chunks)} chunk(s) already done")
+        plans.append(plan)
+    total = sum(plan.steps(want_first) for plan in plans)
     if do_study:
         total += make_scenario("paper-line", **{**overrides, "horizon": max(distances) + 300.0}).n_steps
     progress = None
@@ -1030,7 +1332,7 @@ def main(argv: list[str] | None = None) -> int:
         from tqdm import tqdm
 
         progress = tqdm(total=total, unit="step", desc="simulating", file=sys.stderr)
-    runs = [run_scenario(sc, names, args.seeds, progress) for sc in scenarios]
+    results = [evaluate_scenario(plan, want_first, progress) for plan in plans]
     study = None
     if do_study:
         study_over = {k: v for k, v in overrides.items() if k in ("vessel", "dt", "disturbance", "sea_state")}
@@ -1038,21 +1340,19 @@ def main(argv: list[str] | None = None) -> int:
         study = fixed_time_study(distances, headings, study_over, threshold_for(sc0), progress)
     if progress is not None:
         progress.close()
-    rows = metrics_rows(runs, threshold_for)
+    rows = [r for res in results for r in res.rows]
     write_csv(out / "metrics.csv", rows)
     summary = summary_rows(rows)
     write_summary_csv(out / "summary.csv", summary)
-    figures = [] if args.no_figures else make_figures(runs, study, out, rows)
+    figures = [] if args.no_figures else make_figures(results, study, out, rows)
     cmd = "python evaluate.py" + (
         "" if argv is None and len(sys.argv) == 1 else " " + " ".join(sys.argv[1:] if argv is None else argv)
     )
-    write_report(out / "report.md", rows, runs, study, figures, cmd, time.perf_counter() - t_start, summary, paper)
-    if not args.quiet:
-        print(
-            f"wrote {out / 'metrics.csv'}, {out / 'report.md'} and {len(figures)} figures "
-            f"in {time.perf_counter() - t_start:.1f} s",
-            file=sys.stderr,
-        )
+    write_report(out / "report.md", rows, results, study, figures, cmd, time.perf_counter() - t_start, summary, paper)
+    note(
+        f"wrote {out / 'metrics.csv'}, {out / 'report.md'} and {len(figures)} figures "
+        f"in {time.perf_counter() - t_start:.1f} s"
+    )
     return 0
 
 

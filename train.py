@@ -13,12 +13,20 @@ import shlex
 import sys
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent
+if str(ROOT) not in sys.path:  # run from anywhere, before the package is (re)installed
+    sys.path.insert(0, str(ROOT))
+
+from usv_gym.cli import OneLineArgumentParser, one_line  # noqa: E402
+
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineArgumentParser(
+        prog="train.py",
         description="Train PPO to tune the gains of the AISMC-NDO controller (RL-SMC). Writes runs/<name>/ with "
         "model.zip, best_model.zip, vecnormalize.pkl, config.yml, evaluations.npz, training_curve.png and "
-        "checkpoints/ (atomically, so an interrupted run can be resumed).",
+        "checkpoints/ (atomically, so an interrupted run can be resumed). Bad flags, a missing or corrupt config, "
+        "checkpoint or model exit with status 2 and a one-line message.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
@@ -61,6 +69,41 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_env_kwargs(cfg, ConfigError) -> None:
+    """Build the training and evaluation envs once, so a bad ``env_kwargs`` entry (unknown scenario, negative
+    horizon, ...) is a one-line error now rather than a traceback from inside the vector env later."""
+    import gymnasium as gym
+
+    import usv_gym  # noqa: F401  (registers the env ids)
+
+    for key, kw in (("env_kwargs", cfg.env_kwargs), ("eval_env_kwargs", {**cfg.env_kwargs, **cfg.eval_env_kwargs})):
+        try:
+            env = gym.make(cfg.env_id, **kw)
+        except gym.error.Error as exc:
+            raise ConfigError(f"env id {cfg.env_id!r}: {exc}") from None
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+        env.close()
+
+
+def _check_checkpoint(run_dir: Path, ConfigError) -> None:
+    """--resume: the last checkpoint's model and normalisation statistics must load (one-line error if not)."""
+    from agents.ppo import latest_checkpoint, load_policy
+
+    try:
+        ckpt = latest_checkpoint(run_dir)
+    except (KeyError, TypeError, AttributeError):  # latest.json parses but is not a checkpoint record
+        ckpt = None
+    if ckpt is None:
+        raise ConfigError(
+            f"--resume: no complete checkpoint in {run_dir / 'checkpoints'} (latest.json missing or corrupt)"
+        )
+    try:
+        load_policy(ckpt["model"], ckpt.get("vecnormalize"))
+    except ConfigError as exc:
+        raise ConfigError(f"--resume: checkpoint in {run_dir / 'checkpoints'} cannot be loaded: {exc}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from agents.ppo import ConfigError, load_config, train
@@ -80,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
             stem = config.stem if config else "ppo_gain_tuning"
             run_dir = args.out / (args.name or f"{stem}-seed{args.seed}")
         cfg = load_config(config, args.env)
+        _check_env_kwargs(cfg, ConfigError)
+        if args.resume is not None:
+            _check_checkpoint(run_dir, ConfigError)
         command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
         meta = train(
             cfg,
@@ -98,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             verbose=args.verbose,
         )
     except ConfigError as exc:
-        print(f"train.py: error: {exc}", file=sys.stderr)
+        print(f"train.py: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(

@@ -28,7 +28,7 @@ from numba import njit, prange
 from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller
+from .base import Controller, guard_row
 from .guidance import (
     NCSG,
     NPG,
@@ -108,6 +108,7 @@ AISMC_SIGNALS = (
     "sat_r",
     "W",
     "Ug",
+    "fault",
 )
 
 
@@ -211,6 +212,7 @@ _project = njit(cache=True, error_model="numpy")(_project)
 
 def _aismc_step(state, ref, dt, p, cs, ob, out, sig):
     for i in prange(state.shape[0]):
+        guard_row(p, cs, ob, sig, i)  # 1. a non-finite internal state is reset ("fault" = 1)
         x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
         m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
         # 2. observer with (ν_{k−1}, τ_{k−1} applied, ν_k)  (§3.5)
@@ -356,10 +358,10 @@ class AISMCNDO(Controller):
         self.ndo.reset(n)
         self.obs = self.ndo.state  # the kernel updates the observer in place
 
-    def _init_rows(self, rows) -> None:
+    def _init_state(self, cs0) -> None:
         g: AISMCGains = self._gains
-        self.cs[rows, C_LAM1], self.cs[rows, C_LAM2] = g.lam1, g.lam2
-        self.cs[rows, C_RHO1], self.cs[rows, C_RHO2] = g.rho1, g.rho2
+        cs0[C_LAM1], cs0[C_LAM2] = g.lam1, g.lam2
+        cs0[C_RHO1], cs0[C_RHO2] = g.rho1, g.rho2
 
     def applied(self, tau) -> None:
         """The applied (post-actuator) τ of the step just taken, (2,) or (n, 2): fed to the NDO (§3.0 step 2)."""

@@ -8,7 +8,14 @@ that owns the kernel's preallocated arrays:
 * ``cs``     (n, NCS)    controller state: heading reference, integrators, adaptive gains, last τ;
 * ``obs``    (n, NOBS)   NDO state (AISMC-NDO only; a (n, 1) dummy otherwise);
 * ``out``    (n, 2)      τ = (τu [N], τr [N·m]) after saturation;
-* ``sig``    (n, NSIG)   internal signals, exposed by name through :attr:`Controller.signals`.
+* ``sig``    (n, NSIG)   internal signals, exposed by name through :attr:`Controller.signals`; the last one
+                         is always ``"fault"`` (see below).
+
+Fault containment: every kernel calls :func:`guard_row` first for each row. If any entry of the row's
+controller state ``cs`` or observer state ``obs`` is non-finite (a NaN measurement on the previous step, a
+corrupted array), the row's state is reset to its initial values (kept at the end of each ``p`` row) and
+the observer cleared, and the ``"fault"`` signal is 1.0 on that step (0.0 otherwise). The kernels also
+replace a non-finite τ by 0, so τ is always finite and within ``tau_max``.
 
 ``__call__`` only handles shapes and calls one kernel, so a single-vessel call costs a few µs and a
 batch of thousands costs one compiled loop (threaded above ``PARALLEL_MIN_ROWS`` rows).
@@ -22,12 +29,45 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
+from numba import njit
 
 from usv_gym.vessels import DJP_MONOHULL, VesselParams, get_vessel
 
-__all__ = ["Controller", "ControllerProtocol", "GainsBase", "PARALLEL_MIN_ROWS", "vessel_scales"]
+__all__ = [
+    "Controller",
+    "ControllerProtocol",
+    "GainsBase",
+    "PARALLEL_MIN_ROWS",
+    "FAULT_SIGNAL",
+    "guard_row",
+    "vessel_scales",
+]
 
 PARALLEL_MIN_ROWS = 64  # below this a threaded kernel costs more in start-up than it saves
+FAULT_SIGNAL = "fault"  # the last signal of every Controller: 1.0 on a step whose internal state was reset
+
+
+@njit(cache=True, error_model="numpy")
+def guard_row(p, cs, ob, sig, i):
+    """Fault containment for row ``i`` (called first in every controller kernel).
+
+    If any entry of ``cs[i]`` or ``ob[i]`` is NaN or ±inf, reset ``cs[i]`` to the initial state stored in the
+    last ``cs.shape[1]`` entries of ``p[i]`` and ``ob[i]`` to 0 (the observer re-initialises), and set the
+    last signal ``sig[i, -1]`` (``"fault"``) to 1.0; otherwise set it to 0.0. One multiply-add per entry."""
+    acc = 0.0
+    for j in range(cs.shape[1]):
+        acc += cs[i, j] * 0.0  # NaN iff some entry is NaN or ±inf
+    for j in range(ob.shape[1]):
+        acc += ob[i, j] * 0.0
+    if acc == 0.0:
+        sig[i, sig.shape[1] - 1] = 0.0
+        return
+    off = p.shape[1] - cs.shape[1]
+    for j in range(cs.shape[1]):
+        cs[i, j] = p[i, off + j]
+    for j in range(ob.shape[1]):
+        ob[i, j] = 0.0
+    sig[i, sig.shape[1] - 1] = 1.0
 
 
 @runtime_checkable
@@ -67,8 +107,13 @@ class GainsBase:
                         f"{type(self).__name__}.{name} must be one of {self._CHOICES[name]}, got {value!r}"
                     )
                 continue
-            if isinstance(value, bool):
+            if f.type in ("bool", bool):  # switches: exactly True or False
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ValueError(f"{type(self).__name__}.{name} must be True or False, got {value!r}")
+                object.__setattr__(self, name, bool(value))
                 continue
+            if isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{type(self).__name__}.{name} must be a finite number, got {value!r}")
             lo, hi, lo_open, hi_open = self._RANGES.get(name, (-math.inf, math.inf, False, False))
             ok = isinstance(value, (int, float)) and math.isfinite(float(value))
             if ok:
@@ -105,7 +150,8 @@ class GainsBase:
 
 class Controller:
     """Shared shell: buffers, shape handling, signals. Subclasses set the class attributes below and
-    implement ``_pack()`` (gains + nominal model → one row of ``p``) and, if needed, ``_init_rows()``."""
+    implement ``_pack()`` (gains + nominal model → one row of ``p``) and, if needed, ``_init_state()``.
+    ``SIGNALS`` must end with ``"fault"`` (written by :func:`guard_row`)."""
 
     name: ClassVar[str] = "controller"
     SIGNALS: ClassVar[tuple[str, ...]] = ()
@@ -114,6 +160,11 @@ class Controller:
     _kernel_parallel: ClassVar[Any] = None
     _gains_cls: ClassVar[type] = GainsBase
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if cls.SIGNALS and cls.SIGNALS[-1] != FAULT_SIGNAL:
+            raise TypeError(f"{cls.__name__}.SIGNALS must end with {FAULT_SIGNAL!r} (written by guard_row)")
+
     def __init__(self, vessel: VesselParams | str = "paper", gains: GainsBase | None = None):
         self.vessel = get_vessel(vessel)
         if gains is None:
@@ -121,7 +172,7 @@ class Controller:
         if not isinstance(gains, self._gains_cls):
             raise ValueError(f"gains must be a {self._gains_cls.__name__}, got {type(gains).__name__}")
         self._gains = gains
-        self._p1 = self._pack()
+        self._p1 = self._full_p()
         self.n = 0
         self.reset(1)
 
@@ -141,14 +192,21 @@ class Controller:
         if not isinstance(value, self._gains_cls):
             raise ValueError(f"gains must be a {self._gains_cls.__name__}, got {type(value).__name__}")
         self._gains = value
-        self._p1 = self._pack()
+        self._p1 = self._full_p()
         self.p[:] = self._p1
 
     def _pack(self) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _init_rows(self, rows) -> None:
-        """Set the non-zero initial values of the controller state on ``rows`` (adaptive gains λ⁰, ρ⁰, ...)."""
+    def _full_p(self) -> np.ndarray:
+        """One row of ``p``: the packed gains, then the initial controller state (what :func:`guard_row` and
+        :meth:`reset_rows` restore)."""
+        self._cs0 = np.zeros(self.NCS)
+        self._init_state(self._cs0)
+        return np.concatenate([self._pack(), self._cs0])
+
+    def _init_state(self, cs0: np.ndarray) -> None:
+        """Write the non-zero initial values of the controller state into ``cs0`` (NCS,) (adaptive gains λ⁰, ρ⁰)."""
 
     # ------------------------------------------------------------------ protocol
     def reset(self, n: int = 1) -> None:
@@ -176,11 +234,10 @@ class Controller:
         """Reset only ``rows`` (indices, mask or slice) of the batch: their gains back to ``gains``, their
         integrators, adaptive gains and observer cleared (the vector env resets vessels one at a time)."""
         self.p[rows] = self._p1
-        self.cs[rows] = 0.0
+        self.cs[rows] = self._cs0
         self.obs[rows] = 0.0
         self.out[rows] = 0.0
         self.sig[rows] = 0.0
-        self._init_rows(rows)
 
     def applied(self, tau) -> None:
         """The applied (post-actuator) τ of the step just taken, (2,) or (n, 2). Only controllers with a

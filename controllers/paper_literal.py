@@ -24,7 +24,7 @@ from numba import njit, prange
 from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller
+from .base import Controller, guard_row
 from .guidance import (
     NCSG,
     NPG,
@@ -61,6 +61,7 @@ LIT_SIGNALS = (
     "sat_u",
     "sat_r",
     "W",
+    "fault",
 )
 
 
@@ -108,6 +109,7 @@ class PaperLiteralGains(GuidanceGains):
 
 def _literal_step(state, ref, dt, p, cs, ob, out, sig):
     for i in prange(state.shape[0]):
+        guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
         x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
         xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
             p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
@@ -191,7 +193,7 @@ class PaperLiteral(Controller):
         p[E_G1], p[E_G2], p[E_KAP1], p[E_KAP2], p[E_DH0] = g.gamma1, g.gamma2, g.kappa1, g.kappa2, g.d_hat0
         return p
 
-    def _init_rows(self, rows) -> None:
+    def _init_state(self, cs0) -> None:
         g: PaperLiteralGains = self._gains
-        self.cs[rows, F_LAM1] = self.cs[rows, F_LAM2] = g.lam0
-        self.cs[rows, F_DH1] = self.cs[rows, F_DH2] = g.d_hat0
+        cs0[F_LAM1] = cs0[F_LAM2] = g.lam0
+        cs0[F_DH1] = cs0[F_DH2] = g.d_hat0

@@ -21,7 +21,7 @@ from numba import njit, prange
 from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller
+from .base import Controller, guard_row
 from .guidance import NCSG, NPG, P_TRMAX, P_TUMAX, GuidanceGains, guidance_defaults, guidance_row, pack_guidance, wrap
 
 __all__ = ["PID", "PIDGains"]
@@ -31,7 +31,21 @@ NP_PID = NPG + 6
 D_IU, D_IP, D_UEPREV, D_INIT = range(NCSG, NCSG + 4)
 NCS_PID = NCSG + 4
 
-PID_SIGNALS = ("ue", "ve", "psi_d", "psi_e", "alpha_u", "alpha_v", "int_u", "int_psi", "sat_u", "sat_r", "W", "Ug")
+PID_SIGNALS = (
+    "ue",
+    "ve",
+    "psi_d",
+    "psi_e",
+    "alpha_u",
+    "alpha_v",
+    "int_u",
+    "int_psi",
+    "sat_u",
+    "sat_r",
+    "W",
+    "Ug",
+    "fault",
+)
 
 
 @dataclass(frozen=True)
@@ -67,6 +81,7 @@ class PIDGains(GuidanceGains):
 
 def _pid_step(state, ref, dt, p, cs, ob, out, sig):
     for i in prange(state.shape[0]):
+        guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
         x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
         xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
             p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]

@@ -19,7 +19,7 @@ from numba import njit, prange
 from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller
+from .base import Controller, guard_row
 from .guidance import (
     NCSG,
     NPG,
@@ -134,11 +134,13 @@ SMC_SIGNALS = (
     "sat_r",
     "W",
     "Ug",
+    "fault",
 )
 
 
 def _smc_step(state, ref, dt, p, cs, ob, out, sig):
     for i in prange(state.shape[0]):
+        guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
         x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
         xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
             p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]

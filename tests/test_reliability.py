@@ -116,9 +116,10 @@ _DETERMINISM_SCRIPT = textwrap.dedent(
     """
     import hashlib, json, sys
     import numpy as np, gymnasium as gym, usv_gym
+    SEED = 7
     out = {}
     env = gym.make("USVPathTracking-v0", scenario="random")
-    obs, _ = env.reset(seed=7)
+    obs, _ = env.reset(seed=SEED)
     h = hashlib.sha256(obs.tobytes())
     for a in np.random.default_rng(1).uniform(-1, 1, (600, 2)):
         obs, r, te, tr, info = env.step(a)
@@ -127,12 +128,31 @@ _DETERMINISM_SCRIPT = textwrap.dedent(
             obs, _ = env.reset()
     out["single"] = h.hexdigest()
     venv = gym.make_vec("USVPathTracking-v0", num_envs=70, scenario="random")
-    obs, _ = venv.reset(seed=7)
+    obs, _ = venv.reset(seed=SEED)
     h = hashlib.sha256(obs.tobytes())
     for a in np.random.default_rng(2).uniform(-1, 1, (300, 70, 2)):
         obs, r, te, tr, info = venv.step(a)
         h.update(obs.tobytes()); h.update(info["state"].tobytes()); h.update(r.tobytes())
     out["vector"] = h.hexdigest()
+
+    def digest(traj):
+        h = hashlib.sha256()
+        for arr in (traj.state, traj.measurement, traj.reference, traj.tau, traj.tau_env, traj.reward):
+            h.update(np.ascontiguousarray(arr).tobytes())
+        for name in sorted(traj.signals):
+            h.update(name.encode()); h.update(np.ascontiguousarray(traj.signals[name]).tobytes())
+        return h.hexdigest()
+
+    import controllers
+    env = gym.make("USVPathTracking-v0", scenario="random", horizon=60.0)
+    out["aismc-ndo"] = digest(usv_gym.rollout(env, controllers.make("aismc-ndo"), seed=SEED))
+    try:
+        from agents.rl_smc import RLSMC, pretrained_available
+    except ImportError:
+        pass
+    else:
+        if pretrained_available():
+            out["rl-smc"] = digest(usv_gym.rollout(env, RLSMC("paper"), seed=SEED))
     print(json.dumps(out))
     """
 )
@@ -144,8 +164,131 @@ def _run_script(script):
 
 
 def test_bitwise_determinism_across_processes():
+    # single env, vector env, and full closed-loop rollouts (AISMC-NDO; RL-SMC with the shipped policy)
     a = _run_script(_DETERMINISM_SCRIPT)
     b = _run_script(_DETERMINISM_SCRIPT)
+    assert {"single", "vector", "aismc-ndo", "rl-smc"} <= set(a)
     assert a == b
-    c = _run_script(_DETERMINISM_SCRIPT.replace("reset(seed=7)", "reset(seed=8)"))
-    assert c["single"] != a["single"] and c["vector"] != a["vector"]
+    c = _run_script(_DETERMINISM_SCRIPT.replace("SEED = 7", "SEED = 8"))
+    assert set(c) == set(a) and all(c[k] != a[k] for k in a)  # another seed: other disturbances and paths
+
+
+# ------------------------------------------------------------------------------------------ controllers
+def _controller_names():
+    """Every registered controller, including rl-smc and aismc-ndo-tuned when agents/pretrained/ ships them."""
+    import controllers
+    import evaluate
+
+    evaluate.register_rl_smc()
+    evaluate.register_tuned()
+    return controllers.names()
+
+
+@pytest.fixture(scope="module")
+def all_controllers():
+    import controllers
+
+    return {name: controllers.make(name, "paper") for name in _controller_names()}
+
+
+def _ref_box(vessel):
+    U, L = vessel.u_design, vessel.length
+    return st.tuples(
+        st.floats(-1e4 * L, 1e4 * L, **finite),
+        st.floats(-1e4 * L, 1e4 * L, **finite),
+        st.floats(-3 * U, 3 * U, **finite),
+        st.floats(-3 * U, 3 * U, **finite),
+        st.floats(-U / 10, U / 10, **finite),
+        st.floats(-U / 10, U / 10, **finite),
+    )
+
+
+def test_every_registered_controller_is_checked():
+    assert {"pid", "smc", "smc-sign", "aismc-ndo", "paper-literal"} <= set(_controller_names())
+
+
+@pytest.mark.parametrize("name", _controller_names())
+def test_every_controller_tau_finite_and_within_limits(all_controllers, name):
+    import controllers
+
+    v = DJP_MONOHULL
+    tau_max = np.asarray(v.tau_max)
+    ctrl = all_controllers[name]
+
+    @settings(max_examples=25 if name == "rl-smc" else 60, deadline=None, derandomize=True)
+    @given(st.lists(st.tuples(_box(v), _ref_box(v)), min_size=1, max_size=4), st.sampled_from([0.01, 0.05, 0.2]))
+    def check(calls, dt):
+        ctrl.reset(1)
+        for X, ref in calls:
+            tau = np.asarray(ctrl(np.array(X), np.array(ref), dt))
+            assert tau.shape == (2,) and np.all(np.isfinite(tau)), (X, ref, tau)
+            assert np.all(np.abs(tau) <= tau_max), tau
+            if isinstance(ctrl, controllers.Controller):
+                assert ctrl.signals["fault"][0] == 0.0, (X, ref)  # internals stayed finite
+            if hasattr(ctrl, "applied"):
+                ctrl.applied(tau)
+
+    check()
+
+
+def test_nonfinite_internal_state_is_reset_and_reported():
+    import controllers
+
+    X = np.array([[40.0, 20.0, 0.3, 2.0, 0.1, 0.01]] * 3)
+    ref = np.array([[0.0, 0.0, 10.0, 1.0, 0.0, 0.0]] * 3)
+    for name in controllers.names():
+        c = controllers.make(name, "paper")
+        if not isinstance(c, controllers.Controller):
+            continue
+        for n in (3, controllers.base.PARALLEL_MIN_ROWS + 1):  # serial and threaded kernels
+            Xn, refn = np.resize(X, (n, 6)), np.resize(ref, (n, 6))
+            c.reset(n)
+            twin = controllers.make(name, "paper")  # the same batch without the fault
+            twin.reset(n)
+            c(Xn, refn, 0.05)
+            twin(Xn, refn, 0.05)
+            assert np.all(c.signals["fault"] == 0.0)
+            c.cs[1, :] = np.nan  # integrators, adaptive gains, heading state
+            if c.obs.shape[1] > 1:
+                c.obs[2, 0] = np.inf  # the NDO estimate
+            tau = c(Xn, refn, 0.05)
+            assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= np.asarray(c.vessel.tau_max)), name
+            expect = np.zeros(n)
+            expect[1] = 1.0
+            if c.obs.shape[1] > 1:
+                expect[2] = 1.0
+            np.testing.assert_array_equal(c.signals["fault"], expect, err_msg=name)
+            assert np.all(np.isfinite(c.cs)) and np.all(np.isfinite(c.obs)), name
+            # the reset rows behave like freshly reset vessels: the same τ as a new controller's first call
+            fresh = controllers.make(name, "paper")
+            fresh.reset(1)
+            np.testing.assert_array_equal(tau[1], fresh(Xn[1], refn[1], 0.05), err_msg=name)
+            twin_tau = twin(Xn, refn, 0.05)
+            np.testing.assert_array_equal(tau[0], twin_tau[0], err_msg=name)  # other rows are unaffected
+            np.testing.assert_array_equal(c.cs[0], twin.cs[0], err_msg=name)
+            c(Xn, refn, 0.05)
+            assert np.all(c.signals["fault"] == 0.0), name  # reported on the reset step only
+
+
+def test_nan_measurement_does_not_poison_the_controller():
+    import controllers
+
+    X = np.array([40.0, 20.0, 0.3, 2.0, 0.1, 0.01])
+    ref = np.array([0.0, 0.0, 10.0, 1.0, 0.0, 0.0])
+    poisoned = set()
+    for name in ("pid", "smc", "smc-sign", "aismc-ndo", "paper-literal"):
+        c = controllers.make(name, "paper")
+        a = c(X, ref, 0.05)
+        bad = c(np.full(6, np.nan), ref, 0.05)  # a sensor glitch
+        assert np.all(np.isfinite(bad)), name
+        corrupted = not (np.all(np.isfinite(c.cs)) and np.all(np.isfinite(c.obs)))
+        if corrupted:
+            poisoned.add(name)
+        after = c(X, ref, 0.05)  # internals the glitch made non-finite are reset on the next step
+        assert c.signals["fault"][0] == float(corrupted) and np.all(np.isfinite(after)), name
+        assert np.all(np.isfinite(c.cs)) and np.all(np.isfinite(c.obs)), name
+        c(X, ref, 0.05)
+        assert c.signals["fault"][0] == 0.0, name
+        c.reset(1)
+        np.testing.assert_array_equal(c(X, ref, 0.05), a)
+    assert {"pid", "aismc-ndo", "paper-literal"} <= poisoned  # integrators / NDO take the NaN: the guard matters

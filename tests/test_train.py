@@ -162,3 +162,92 @@ def test_shipped_policy_runs_an_episode():
     assert traj.truncated and not traj.terminated
     assert np.all(np.isfinite(traj.state))
     assert any(k.startswith("mult_") for k in traj.signals)
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--n-envs", "abc"], "argument --n-envs: invalid int value"),
+        (["--verbose", "5"], "argument --verbose: invalid choice"),
+        (["--no-such-flag"], "unrecognized arguments: --no-such-flag"),
+    ],
+)
+def test_bad_flags_exit_2_with_one_line_and_no_usage_block(args, needle):
+    res = _train(*args)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("train.py: error: ") and needle in lines[0], res.stderr
+    assert "usage:" not in res.stderr and "Traceback" not in res.stderr
+
+
+def test_bad_env_kwargs_and_corrupt_checkpoint_exit_2(tmp_path):
+    cfg = tmp_path / "bad_env.yml"
+    cfg.write_text(TINY.replace("scenario: random", "scenario: moon"))
+    res = _train("--config", str(cfg), "--out", str(tmp_path))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "env_kwargs" in lines[0] and "moon" in lines[0], res.stderr
+    # a run directory whose last checkpoint is garbage
+    run = tmp_path / "broken"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yml").write_text(TINY)
+    (run / "checkpoints" / "model_512_steps.zip").write_bytes(b"not a zip")
+    (run / "checkpoints" / "latest.json").write_text(
+        json.dumps({"timesteps": 512, "model": "model_512_steps.zip", "vecnormalize": None})
+    )
+    res = _train("--resume", str(run))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "cannot be loaded" in lines[0], res.stderr
+    (run / "checkpoints" / "latest.json").write_text("{}")
+    res = _train("--resume", str(run))
+    assert res.returncode == 2 and "no complete checkpoint" in res.stderr and "Traceback" not in res.stderr
+
+
+def _vecnormalize_stats(path):
+    import pickle
+
+    with open(path, "rb") as f:
+        vn = pickle.load(f)
+    return vn.obs_rms, vn.ret_rms
+
+
+def test_sigkill_mid_run_then_resume_keeps_timesteps_and_normalisation(tmp_path):
+    import os
+    import signal
+    import time
+
+    cfg = tmp_path / "tiny.yml"
+    cfg.write_text(TINY)
+    run = tmp_path / "killed"
+    log = open(tmp_path / "train.log", "w")
+    cmd = [sys.executable, str(ROOT / "train.py"), "--no-progress", "--config", str(cfg), "--out", str(tmp_path)]
+    cmd += ["--name", "killed", "--total-timesteps", "1000000", "--checkpoint-freq", "256", "--eval-freq", "1000000"]
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+    latest = run / "checkpoints" / "latest.json"
+    try:
+        deadline = time.monotonic() + 600
+        while not (latest.exists() and json.loads(latest.read_text())["timesteps"] >= 512):
+            assert proc.poll() is None, (tmp_path / "train.log").read_text()
+            assert time.monotonic() < deadline, "no checkpoint within 600 s"
+            time.sleep(0.1)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # no chance to write anything more
+        proc.wait()
+        log.close()
+    assert proc.returncode == -signal.SIGKILL
+    ckpt = json.loads(latest.read_text())
+    assert not (run / "model.zip").exists()  # it really died mid-run
+    obs_ckpt, ret_ckpt = _vecnormalize_stats(run / "checkpoints" / ckpt["vecnormalize"])
+    target = ckpt["timesteps"] + 512
+    res = _train("--resume", str(run), "--total-timesteps", str(target), "--checkpoint-freq", "256")
+    assert res.returncode == 0, res.stderr
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["timesteps"] >= target
+    after = json.loads(latest.read_text())
+    assert after["timesteps"] == meta["timesteps"]
+    # the statistics continued from the checkpoint's: one count per new env step, plus the reset at learn()
+    n_envs = 2
+    obs_end, ret_end = _vecnormalize_stats(run / "vecnormalize.pkl")
+    new_steps = meta["timesteps"] - ckpt["timesteps"]
+    assert obs_end.count == pytest.approx(obs_ckpt.count + new_steps + n_envs)
+    assert ret_end.count == pytest.approx(ret_ckpt.count + new_steps)
+    assert obs_ckpt.count > ckpt["timesteps"]  # (a restart from scratch would have lost these)

@@ -21,13 +21,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .disturbances._kernel import ENV_SCRATCH, env_forces, freeze_wave_rao
+from .disturbances._kernel import ENV_SCRATCH, env_forces_at, env_series, freeze_wave_rao
 from .vessels import VesselParams
 
 __all__ = [
     "NVP",
     "pack_vessel",
     "derivatives",
+    "derivatives_at",
     "rk4_batch",
     "rk4_row",
     "state_derivative",
@@ -110,8 +111,14 @@ def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     applied disturbance forces (sinusoid, wind, waves) and the force-equivalent of the current
     (the change in C_A and D caused by ν_r ≠ ν): exactly what an ideal observer would estimate.
     """
+    return derivatives_at(vp, dp, scratch, i, t, env_series(dp, i, t), x, y, psi, u, v, r, tau_u, tau_r)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def derivatives_at(vp, dp, scratch, i, t, series, x, y, psi, u, v, r, tau_u, tau_r):
+    """:func:`derivatives` with the time-only disturbance parts given: ``series = env_series(dp, i, t)``."""
     c, s = math.cos(psi), math.sin(psi)
-    fx_env, fy_env, fn_env, uc, vc = env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r)
+    fx_env, fy_env, fn_env, uc, vc = env_forces_at(dp, scratch, vp, i, t, series, x, y, psi, u, v, r)
     ur, vr_ = u - uc, v - vc
     # C_RB(ν)ν with M_RB = [[m11,0,0],[0,m22,m23],[0,m23,m33]] (Fossen 2021, §6.7, 3-DOF)
     a = vp[i, VP_M22RB] * v + vp[i, VP_M23RB] * r
@@ -141,23 +148,28 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     """One classical RK4 step of length dt [s] for row i of the batch arrays, in place.
 
     τ is held over the step (zero-order hold); disturbances are evaluated at the stage times
-    t, t + dt/2, t + dt/2, t + dt. ``tau_env_row`` receives the RK4-weighted mean of the
-    environmental force over the step (the force the vessel actually felt). If the new state is
-    not finite the row is left unchanged and False is returned. (Rows are addressed by index, not
-    as views, so that threads never touch shared reference counts.)
+    t, t + dt/2, t + dt/2, t + dt (their time-only parts, :func:`env_series`, once per distinct
+    time). ``tau_env_row`` receives the RK4-weighted mean of the environmental force over the step
+    (the force the vessel actually felt). If the new state is not finite the row is left unchanged
+    and False is returned. (Rows are addressed by index, not as views, so that threads never touch
+    shared reference counts.)
     """
     h2, h6 = 0.5 * dt, dt / 6.0
     x0, y0, s0, u0, v0, r0 = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
     tu, tr = tau[i, 0], tau[i, 1]
     p, q = vp, dp
     freeze_wave_rao(q, scratch, p, s0, i)  # hull transfer functions at ψ_k, held over the step
-    k1 = derivatives(p, q, scratch, i, t, x0, y0, s0, u0, v0, r0, tu, tr)
-    k2 = derivatives(
+    e0 = env_series(q, i, t)
+    eh = env_series(q, i, t + h2)  # stages 2 and 3 share their time
+    e1 = env_series(q, i, t + dt)
+    k1 = derivatives_at(p, q, scratch, i, t, e0, x0, y0, s0, u0, v0, r0, tu, tr)
+    k2 = derivatives_at(
         p,
         q,
         scratch,
         i,
         t + h2,
+        eh,
         x0 + h2 * k1[0],
         y0 + h2 * k1[1],
         s0 + h2 * k1[2],
@@ -167,12 +179,13 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
         tu,
         tr,
     )
-    k3 = derivatives(
+    k3 = derivatives_at(
         p,
         q,
         scratch,
         i,
         t + h2,
+        eh,
         x0 + h2 * k2[0],
         y0 + h2 * k2[1],
         s0 + h2 * k2[2],
@@ -182,12 +195,13 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
         tu,
         tr,
     )
-    k4 = derivatives(
+    k4 = derivatives_at(
         p,
         q,
         scratch,
         i,
         t + dt,
+        e1,
         x0 + dt * k3[0],
         y0 + dt * k3[1],
         s0 + dt * k3[2],

@@ -38,6 +38,18 @@ def _is_num(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(float(x))
 
 
+_SEQ_FIELDS = {
+    "sea_state_range": 2,
+    "paper_amplitudes": 3,
+    "initial_state": 6,
+    "initial_offset": 2,
+    "initial_speed": 2,
+    "actuator_rate": 2,
+    "sensor_noise": 6,
+}
+_OPTIONAL = ("initial_state", "actuator_rate", "sensor_noise")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Everything that defines an episode. Units: SI (m, s, rad, N, N·m)."""
@@ -70,6 +82,10 @@ class Scenario:
     def __post_init__(self):
         if not isinstance(self.name, str):
             raise _bad("name", self.name, "a string")
+        for nm, n in _SEQ_FIELDS.items():  # a scalar or string where a tuple belongs: ValueError, not TypeError
+            val = getattr(self, nm)
+            if val is not None and (isinstance(val, (str, bytes)) or not hasattr(val, "__len__") or len(val) != n):
+                raise _bad(nm, val, f"a sequence of {n} numbers" + (" or None" if nm in _OPTIONAL else ""))
         if not isinstance(self.vessel, VesselParams) and self.vessel not in VESSELS:
             raise _bad("vessel", self.vessel, f"a VesselParams or one of {sorted(VESSELS)}")
         if self.reference_vessel not in VESSELS:

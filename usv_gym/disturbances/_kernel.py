@@ -90,13 +90,16 @@ def freeze_wave_rao(dp, scratch, vp, psi, i):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
-    """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on row i."""
-    fx = 0.0
-    fy = 0.0
-    fn = 0.0
-    uc = 0.0
-    vc = 0.0
+def env_series(dp, i, t):
+    """The parts of row i's disturbances that depend on time only, at t [s].
+
+    Returns (X, Y, N) of the paper-style sinusoids [N, N, N·m], the current's speed V_c [m/s] and
+    direction β_c [rad], and the wind speed V_w [m/s] (mean plus gusts); zeros for parts that are off.
+    RK4 evaluates these once per distinct stage time (t, t + dt/2, t + dt), not once per stage.
+    """
+    sx = 0.0
+    sy = 0.0
+    sn = 0.0
     if dp[i, DP_SIN_ON] != 0.0:
         # Paper Section 4: τw(t) = A (sin ω1 t + cos ω2 t) per channel, written as Σ A sin(ω t + φ).
         for ch in range(3):
@@ -105,14 +108,16 @@ def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
                 o = DP_SIN + (ch * NS + j) * 3
                 acc += dp[i, o] * math.sin(dp[i, o + 1] * t + dp[i, o + 2])
             if ch == 0:
-                fx += acc
+                sx += acc
             elif ch == 1:
-                fy += acc
+                sy += acc
             else:
-                fn += acc
+                sn += acc
+    vcur = 0.0
+    bcur = 0.0
     if dp[i, DP_CUR_ON] != 0.0:
         # Slowly varying current: spectral realisation of a first-order Gauss–Markov process
-        # (Fossen 2021, §8.3), V_c kept within [V_min, V_max]. It enters the dynamics through ν_r.
+        # (Fossen 2021, §8.3), V_c kept within [V_min, V_max].
         o = DP_CUR
         vcur = dp[i, o]
         bcur = dp[i, o + 1]
@@ -122,6 +127,25 @@ def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
             q2 = o + 4 + 3 * NC + 3 * j
             bcur += dp[i, q2] * math.sin(dp[i, q2 + 1] * t + dp[i, q2 + 2])
         vcur = min(max(vcur, dp[i, o + 2]), dp[i, o + 3])
+    vw = 0.0
+    if dp[i, DP_WIND_ON] != 0.0:
+        o = DP_WIND
+        vw = dp[i, o]
+        for j in range(NG):
+            q = o + 6 + 3 * j
+            vw += dp[i, q] * math.sin(dp[i, q + 1] * t + dp[i, q + 2])
+        vw = max(vw, 0.0)
+    return sx, sy, sn, vcur, bcur, vw
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def env_forces_at(dp, scratch, vp, i, t, series, x, y, psi, u, v, r):
+    """:func:`env_forces` with the time-only parts given: ``series = env_series(dp, i, t)``."""
+    fx, fy, fn, vcur, bcur, vw = series
+    uc = 0.0
+    vc = 0.0
+    if dp[i, DP_CUR_ON] != 0.0:
+        # The current enters the dynamics through ν_r = ν − ν_c (body frame).
         uc = vcur * math.cos(bcur - psi)
         vc = vcur * math.sin(bcur - psi)
     if dp[i, DP_WIND_ON] != 0.0:
@@ -129,11 +153,6 @@ def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
         # C_N = c_n sin 2γ and γ = −atan2(v_rw, u_rw) (Fossen 2021, §10.1). Written without atan2:
         # V_rw² cos γ = V_rw u_rw, V_rw² sin γ = −V_rw v_rw, V_rw² sin 2γ = −2 u_rw v_rw.
         o = DP_WIND
-        vw = dp[i, o]
-        for j in range(NG):
-            q = o + 6 + 3 * j
-            vw += dp[i, q] * math.sin(dp[i, q + 1] * t + dp[i, q + 2])
-        vw = max(vw, 0.0)
         bw = dp[i, o + 1]
         urw = u - vw * math.cos(bw - psi)
         vrw = v - vw * math.sin(bw - psi)
@@ -154,3 +173,9 @@ def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
         fy += scratch[i, 3 * NW + 1]
         fn += scratch[i, 3 * NW + 2]
     return fx, fy, fn, uc, vc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
+    """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on row i."""
+    return env_forces_at(dp, scratch, vp, i, t, env_series(dp, i, t), x, y, psi, u, v, r)

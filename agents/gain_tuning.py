@@ -35,7 +35,9 @@ idx         quantity                                                          ra
 Reward per decision (weights are keyword arguments, reported in ``info["reward_terms"]``):
 ``tracking`` = −w_track · mean(e_p / L) over the period (its episode sum is −w·IAE/(L·T_a)),
 ``precision`` = −w_prec · mean(log(1 + e_p / (1e-3 L))), ``chattering`` = −w_chat · Σ|Δτ|/τ_max per
-second (the chattering index), ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``termination`` = −w_lost.
+second (the chattering index), ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``gain_rate`` = −w_rate ·
+mean|Δ log θ|/c per decision (default weight 0; the shipped config sets it, for smooth gain schedules),
+``termination`` = −w_lost.
 
 Training and evaluation seeds: training envs are seeded ``seed + i`` once and continue their
 generators; ``evaluate.py`` evaluates on fresh generators seeded from 100000 upward, which training
@@ -66,7 +68,7 @@ __all__ = [
 ]
 
 HELD_OUT_SEEDS = range(100_000, 101_000)
-REWARD_TERMS = ("tracking", "precision", "chattering", "effort", "termination")
+REWARD_TERMS = ("tracking", "precision", "chattering", "effort", "gain_rate", "termination")
 NOBS_BASE = 17
 
 
@@ -223,6 +225,7 @@ class GainTuningCore:
         reward_precision: float = 0.02,
         reward_chattering: float = 0.5,
         reward_effort: float = 0.05,
+        reward_gain_rate: float = 0.0,
         reward_lost: float = 100.0,
         controller_gains: dict | None = None,
         **scenario_overrides: Any,
@@ -246,6 +249,7 @@ class GainTuningCore:
             ("reward_precision", reward_precision),
             ("reward_chattering", reward_chattering),
             ("reward_effort", reward_effort),
+            ("reward_gain_rate", reward_gain_rate),
             ("reward_lost", reward_lost),
         ):
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
@@ -269,7 +273,9 @@ class GainTuningCore:
         self.residual_bound = float(residual_bound)
         self.k_act = len(self.gain_names) if mode == "gains" else 2
         self.nobs = NOBS_BASE + self.k_act
-        self.w = np.array([reward_tracking, reward_precision, reward_chattering, reward_effort, reward_lost])
+        self.w = np.array(
+            [reward_tracking, reward_precision, reward_chattering, reward_effort, reward_gain_rate, reward_lost]
+        )
         self.tau_max = np.array(self.vessel.tau_max)
         self.last_action = np.zeros((n, self.k_act))
         self.obs = np.zeros((n, self.nobs))
@@ -302,10 +308,13 @@ class GainTuningCore:
         """One decision: set gains (or the residual) from ``action`` (n, k) and run ``substeps`` control steps."""
         a = np.clip(action, -1.0, 1.0)
         if self.mode == "gains":
+            before = self.schedule.log.copy()
             self.schedule.update(a)
+            rate = np.abs(self.schedule.log - before).mean(axis=1) / self.schedule.c
             residual = None
         else:
             residual = self.residual_bound * a * self.tau_max
+            rate = np.abs(a - self.last_action).mean(axis=1)
         self.last_action[:] = a
         sim, ctrl, dt = self.sim, self.ctrl, self.dt
         n = self.n
@@ -344,7 +353,8 @@ class GainTuningCore:
         self.terms[:, 1] = -self.w[1] * prec_sum / m
         self.terms[:, 2] = -self.w[2] * chat / (m * dt)
         self.terms[:, 3] = -self.w[3] * eff / m
-        self.terms[:, 4] = np.where(code != 0, -self.w[4], 0.0)
+        self.terms[:, 4] = -self.w[4] * rate
+        self.terms[:, 5] = np.where(code != 0, -self.w[5], 0.0)
         self.reward[:] = self.terms.sum(axis=1)
         self.code[:] = code
         self.sat_frac[:] = sat / m
@@ -438,7 +448,9 @@ class USVGainTuningEnv(USVPathTrackingEnv):
         info["cross_track_error"] = float(info["cross_track_error"])
         info["iae"] = float(info["iae"])
         info["sea_state"] = int(info["sea_state"])
-        info["reward_terms"] = dict(zip(REWARD_TERMS, self.core.terms[0].tolist() if with_terms else [0.0] * 5))
+        info["reward_terms"] = dict(
+            zip(REWARD_TERMS, self.core.terms[0].tolist() if with_terms else [0.0] * len(REWARD_TERMS))
+        )
         return info
 
 

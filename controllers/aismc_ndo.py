@@ -25,10 +25,9 @@ from typing import ClassVar
 import numpy as np
 from numba import njit, prange
 
-from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller, guard_row
+from .base import Controller, compile_pair, guard_row
 from .guidance import (
     NCSG,
     NPG,
@@ -293,8 +292,7 @@ def _aismc_step(state, ref, dt, p, cs, ob, out, sig):
         sig[i, 17], sig[i, 18], sig[i, 19], sig[i, 20] = (1.0 if sat_u else 0.0), (1.0 if sat_r else 0.0), W, Ug
 
 
-_aismc_kernel = njit(cache=True, error_model="numpy")(_aismc_step)
-_aismc_kernel_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_aismc_step, "_parallel"))
+_aismc_kernel, _aismc_kernel_parallel = compile_pair(_aismc_step)
 
 
 class AISMCNDO(Controller):

@@ -31,6 +31,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from numba import njit
 
+from usv_gym.core import KernelChooser, _renamed
 from usv_gym.vessels import DJP_MONOHULL, VesselParams, get_vessel
 
 __all__ = [
@@ -44,6 +45,21 @@ __all__ = [
 ]
 
 PARALLEL_MIN_ROWS = 64  # below this a threaded kernel costs more in start-up than it saves
+
+
+def compile_pair(step):
+    """The serial and the threaded build of one control-law kernel, from one source.
+
+    The serial build runs without numba's reference counting (the kernels allocate nothing), which
+    removes the atomic incref/decref pairs around every inlined helper's array arguments (see
+    :mod:`usv_gym.core`); the threaded build is compiled under another name so the two never share a
+    cache entry.
+    """
+    serial = njit(cache=True, error_model="numpy", _nrt=False)(step)
+    parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(step, "_parallel"))
+    return serial, parallel
+
+
 FAULT_SIGNAL = "fault"  # the last signal of every Controller: 1.0 on a step whose internal state was reset
 
 
@@ -216,6 +232,8 @@ class Controller:
         n = int(n)
         if n != self.n:
             self.n = n
+            # serial below PARALLEL_MIN_ROWS; above, whichever build is faster on this (possibly busy) machine
+            self._chooser = KernelChooser(type(self)._kernel, type(self)._kernel_parallel, n, PARALLEL_MIN_ROWS)
             self.p = np.empty((n, self._p1.size))
             self.cs = np.zeros((n, self.NCS))
             self.obs = np.zeros((n, 1))
@@ -271,8 +289,7 @@ class Controller:
             rf = np.ascontiguousarray(rf)
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 [s], got {dt!r}")
-        kern = self._kernel_parallel if self.n >= PARALLEL_MIN_ROWS else self._kernel
-        kern(st, rf, float(dt), self.p, self.cs, self.obs, self.out, self.sig)
+        self._chooser(st, rf, float(dt), self.p, self.cs, self.obs, self.out, self.sig)
         return self.out[0].copy() if single else self.out.copy()
 
     def __repr__(self) -> str:

@@ -19,12 +19,11 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba import njit, prange
+from numba import prange
 
-from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller, guard_row
+from .base import Controller, compile_pair, guard_row
 from .guidance import (
     NCSG,
     NPG,
@@ -157,8 +156,7 @@ def _literal_step(state, ref, dt, p, cs, ob, out, sig):
         sig[i, 10], sig[i, 11], sig[i, 12] = (1.0 if sat_u else 0.0), (1.0 if sat_r else 0.0), W
 
 
-_lit_kernel = njit(cache=True, error_model="numpy")(_literal_step)
-_lit_kernel_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_literal_step, "_parallel"))
+_lit_kernel, _lit_kernel_parallel = compile_pair(_literal_step)
 
 
 class PaperLiteral(Controller):

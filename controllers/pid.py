@@ -16,12 +16,11 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba import njit, prange
+from numba import prange
 
-from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller, guard_row
+from .base import Controller, compile_pair, guard_row
 from .guidance import NCSG, NPG, P_TRMAX, P_TUMAX, GuidanceGains, guidance_defaults, guidance_row, pack_guidance, wrap
 
 __all__ = ["PID", "PIDGains"]
@@ -118,8 +117,7 @@ def _pid_step(state, ref, dt, p, cs, ob, out, sig):
         )
 
 
-_pid_kernel = njit(cache=True, error_model="numpy")(_pid_step)
-_pid_kernel_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_pid_step, "_parallel"))
+_pid_kernel, _pid_kernel_parallel = compile_pair(_pid_step)
 
 
 class PID(Controller):

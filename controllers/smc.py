@@ -16,10 +16,9 @@ from typing import ClassVar
 
 from numba import njit, prange
 
-from usv_gym.core import _renamed
 from usv_gym.vessels import VesselParams
 
-from .base import Controller, guard_row
+from .base import Controller, compile_pair, guard_row
 from .guidance import (
     NCSG,
     NPG,
@@ -177,8 +176,7 @@ def _smc_step(state, ref, dt, p, cs, ob, out, sig):
         sig[i, 14], sig[i, 15] = W, Ug
 
 
-_smc_kernel = njit(cache=True, error_model="numpy")(_smc_step)
-_smc_kernel_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_smc_step, "_parallel"))
+_smc_kernel, _smc_kernel_parallel = compile_pair(_smc_step)
 
 # CyberShip II (1:70 supply-ship model, L = 1.255 m): the paper defaults scaled by L/L_p and
 # (L/L_p)/(U/U_p), then adjusted where this hull differs (CONTROL_DESIGN notes for the paper hull do not

@@ -107,7 +107,7 @@ def test_reward_terms_and_info():
     env = gym.make("USVGainTuning-v0", **FAST)
     env.reset(seed=0)
     _, r, _, _, info = env.step(np.zeros(env.action_space.shape))
-    assert set(info["reward_terms"]) == {"tracking", "precision", "chattering", "effort", "termination"}
+    assert set(info["reward_terms"]) == {"tracking", "precision", "chattering", "effort", "gain_rate", "termination"}
     assert r == pytest.approx(sum(info["reward_terms"].values()))
     assert info["t"] == pytest.approx(1.0)
     assert info["iae"] > 0
@@ -162,3 +162,12 @@ def test_deployed_rl_smc_equals_the_training_env(tmp_path):
     traj = usv_gym.rollout(gym.make("USVPathTracking-v0", **kw), ctrl, seed=5)
     np.testing.assert_array_equal(traj.state[::20][: len(states)], np.array(states))
     assert np.ptp(np.array(gains), axis=0).max() > 0  # the policy really moved the gains
+
+
+def test_gain_rate_term_measures_the_change_of_log_gains():
+    core = GainTuningCore(1, reward_gain_rate=1.0, **FAST)
+    core.reset_row(0, np.random.default_rng(0))
+    core.step(np.ones((1, core.k_act)))  # every log-multiplier moves by the rate limit
+    assert core.terms[0, 4] == pytest.approx(-core.schedule.max_log_rate / core.schedule.c)
+    core.step(np.full((1, core.k_act), core.schedule.log[0, 0] / core.schedule.c))  # hold: no change
+    assert core.terms[0, 4] == pytest.approx(0.0, abs=1e-12)

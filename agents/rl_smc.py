@@ -64,7 +64,8 @@ class RLSMC:
         if env.get("mode", "gains") != "gains":
             raise ConfigError("RLSMC deploys gain-mode policies only (mode='gains')")
         model_path = Path(model) if model is not None else policy_dir / "model.zip"
-        stats = model_path.with_name("vecnormalize.pkl") if model is not None else policy_dir / "vecnormalize.pkl"
+        # model.zip ↔ vecnormalize.pkl, best_model.zip ↔ best_vecnormalize.pkl, model_N_steps ↔ vecnormalize_N_steps
+        stats = model_path.with_name(model_path.stem.replace("model", "vecnormalize") + ".pkl")
         self.model, self.normalize = load_policy(model_path, stats if stats.exists() else None)
         self.base = env.get("base_controller", "aismc-ndo")
         self.inner = controllers.make(self.base, self.vessel, **env.get("controller_gains", {}))

@@ -251,3 +251,15 @@ def test_sigkill_mid_run_then_resume_keeps_timesteps_and_normalisation(tmp_path)
     assert obs_end.count == pytest.approx(obs_ckpt.count + new_steps + n_envs)
     assert ret_end.count == pytest.approx(ret_ckpt.count + new_steps)
     assert obs_ckpt.count > ckpt["timesteps"]  # (a restart from scratch would have lost these)
+
+
+def test_rl_smc_loads_a_run_directory_and_its_best_model(run_dir):
+    from agents.ppo import load_policy
+    from agents.rl_smc import RLSMC
+
+    obs = np.linspace(-1, 1, 27).astype(np.float32)
+    for name, stats in (("model.zip", "vecnormalize.pkl"), ("best_model.zip", "best_vecnormalize.pkl")):
+        ctrl = RLSMC("paper", policy_dir=run_dir, model=run_dir / name)  # env keywords from the run's config.yml
+        _, norm = load_policy(run_dir / name, run_dir / stats)
+        np.testing.assert_array_equal(ctrl.normalize(obs), norm(obs))
+    assert RLSMC("paper", policy_dir=run_dir).inner.name == "aismc-ndo"

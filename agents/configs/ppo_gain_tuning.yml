@@ -20,3 +20,4 @@ USVGainTuning-v0:
     base_controller: aismc-ndo
     action_period: 1.0
     mode: gains
+    reward_gain_rate: 0.5

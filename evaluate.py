@@ -54,6 +54,7 @@ from usv_gym.cli import OneLineArgumentParser, UsageError, one_line  # noqa: E40
 from usv_gym.io import atomic_write_bytes as atomic_write  # noqa: E402
 from usv_gym.io import atomic_write_json  # noqa: E402
 from usv_gym.metrics import METRIC_NAMES, summarize  # noqa: E402
+from usv_gym.parallel import BACKENDS, BackendError, run_tasks  # noqa: E402
 from usv_gym.rollout import Trajectory  # noqa: E402
 from usv_gym.scenarios import SCENARIOS, make_scenario  # noqa: E402
 from usv_gym.vessels import get_vessel  # noqa: E402
@@ -319,6 +320,29 @@ def build_parser() -> argparse.ArgumentParser:
         "the missing ones; the outputs equal those of an uninterrupted run (give the same --chunk-size, if any). "
         "Without it every chunk is rerun",
     )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="where the chunks run: 'serial' (this process), 'processes' (local worker processes) or 'dask' "
+        "(a Dask cluster, see --scheduler; needs pip install 'usv-gym[distributed]'). Results are identical "
+        "for every backend and worker count. Default: processes when a scenario has several chunks and more "
+        "than 16 episodes, else serial",
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive(int),
+        default=None,
+        help="worker processes for --backend processes, or for the LocalCluster that --backend dask starts when "
+        "no --scheduler is given (default: the usable CPU cores)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="with --backend dask: an existing scheduler ('tcp://host:8786') or a scheduler file (*.json, e.g. "
+        "from dask-jobqueue or dask-mpi); without it a LocalCluster is started",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes on stderr")
     return p
 
@@ -573,11 +597,33 @@ def fingerprint(scenario, names: list[str], threshold: float) -> str:
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
-def write_chunk(path: Path, fp: str, scenario: str, names: list[str], seeds: list[int], run: Run, thr: float) -> list:
-    """Per-episode metrics of one finished chunk, at full precision (JSON floats round-trip exactly), atomically.
-    Returns the records (metric row + ``terminated``) in controller, then seed order."""
+def chunk_records(run: Run, thr: float) -> list:
+    """Per-episode records of one finished chunk (metric row + ``terminated``), in controller, then seed order."""
     rows = metrics_rows([run], lambda sc: thr)
-    records = [{**r, "terminated": bool(run.terminated[j])} for j, r in enumerate(rows)]
+    return [{**r, "terminated": bool(run.terminated[j])} for j, r in enumerate(rows)]
+
+
+def run_chunk(task: dict, progress=None) -> tuple[list, Run | None]:
+    """One chunk: the unit of work of every backend. A pure function of ``task`` (scenario, controllers, seeds,
+    threshold, policy), so it gives the same records in this process, a worker process or a Dask worker.
+    Returns (records, the first seed's full histories if ``task["want_first"]``)."""
+    import os
+
+    marker = os.environ.get("USV_GYM_FAIL_ONCE")  # test hook: the first task to see it fails once
+    if marker and not os.path.exists(marker):
+        open(marker, "w").close()
+        raise RuntimeError("injected failure (USV_GYM_FAIL_ONCE)")
+    names = task["names"]
+    if "rl-smc" in names and "rl-smc" not in controllers.CONTROLLERS:
+        register_rl_smc(task["model"])
+    if "aismc-ndo-tuned" in names and "aismc-ndo-tuned" not in controllers.CONTROLLERS:
+        register_tuned()
+    run = run_scenario(task["scenario"], names, task["seeds"], progress)
+    return chunk_records(run, task["threshold"]), (run.first_seed() if task["want_first"] else None)
+
+
+def write_chunk(path: Path, fp: str, scenario: str, names: list[str], seeds: list[int], records: list) -> list:
+    """Write one finished chunk's records at full precision (JSON floats round-trip exactly), atomically."""
     atomic_write_json(
         path,
         {
@@ -639,20 +685,57 @@ def plan_scenario(sc, names, seeds, chunk_size, thr, ep_dir: Path, resume: bool)
     return ScenarioPlan(sc, list(names), list(seeds), thr, fp, chunks, paths, done)
 
 
-def evaluate_scenario(plan: ScenarioPlan, want_first: bool, progress=None) -> ScenarioResult:
-    """Run the missing chunks of ``plan`` (writing each as it finishes) and gather every episode."""
+def evaluate_scenario(
+    plan: ScenarioPlan,
+    want_first: bool,
+    progress=None,
+    backend: str = "serial",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    model: str | None = None,
+) -> ScenarioResult:
+    """Run the missing chunks of ``plan`` on ``backend`` (writing each as it arrives) and gather every episode."""
     sc, names, seeds, thr, fp = plan.scenario, plan.names, plan.seeds, plan.threshold, plan.fingerprint
     records: dict[tuple[str, int], dict] = {}
     first = None
-    for k, (chunk, path, rec) in enumerate(zip(plan.chunks, plan.paths, plan.done)):
-        if rec is None:
-            run = run_scenario(sc, names, chunk, progress)
-            rec = write_chunk(path, fp, sc.name, names, chunk, run, thr)
-            if k == 0 and want_first:
-                first = run.first_seed()
-            del run
+    todo = [k for k, rec in enumerate(plan.done) if rec is None]
+    for rec in plan.done:
+        for r in rec or ():
+            records[(r["controller"], r["seed"])] = r
+    tasks = [
+        {
+            "scenario": sc,
+            "names": names,
+            "seeds": plan.chunks[k],
+            "threshold": thr,
+            "model": model,
+            "want_first": want_first and k == 0,
+        }
+        for k in todo
+    ]
+
+    def arrived(j, result):
+        nonlocal first
+        k = todo[j]
+        rec, fs = result
+        write_chunk(plan.paths[k], fp, sc.name, names, plan.chunks[k], rec)
         for r in rec:
             records[(r["controller"], r["seed"])] = r
+        if fs is not None:
+            first = fs
+        if progress is not None and backend != "serial":
+            progress.update(sc.n_steps)
+
+    if backend == "serial":
+        fn = lambda task: run_chunk(task, progress)  # noqa: E731  (in-process: the progress bar advances per step)
+    else:
+        import evaluate as this  # importable by name, so worker processes and Dask can unpickle the task function
+
+        fn = this.run_chunk
+    try:
+        run_tasks(fn, tasks, backend, workers, scheduler, on_result=arrived)
+    except BackendError as exc:
+        raise UsageError(str(exc)) from None
     if want_first and first is None:
         # resumed with the first chunk done: re-run that chunk (the same batch, so bitwise the same histories,
         # RL-SMC included) for the first seed's figures; its rows were already loaded
@@ -1332,7 +1415,16 @@ def _main(argv: list[str] | None) -> int:
         from tqdm import tqdm
 
         progress = tqdm(total=total, unit="step", desc="simulating", file=sys.stderr)
-    results = [evaluate_scenario(plan, want_first, progress) for plan in plans]
+    backend = args.backend
+    if backend is None:
+        many = any(len(pl.chunks) > 1 and len(pl.seeds) * len(names) > 16 for pl in plans)
+        backend = "processes" if many else "serial"
+    if args.scheduler is not None and backend != "dask":
+        raise UsageError("--scheduler needs --backend dask")
+    results = [
+        evaluate_scenario(plan, want_first, progress, backend, args.workers, args.scheduler, args.model)
+        for plan in plans
+    ]
     study = None
     if do_study:
         study_over = {k: v for k, v in overrides.items() if k in ("vessel", "dt", "disturbance", "sea_state")}

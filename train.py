@@ -4,6 +4,8 @@
 python train.py                                   # default config, seed 0 → runs/ppo_gain_tuning-seed0/
 python train.py --total-timesteps 50000 --name quick
 python train.py --resume runs/quick --total-timesteps 100000
+python train.py --seeds 0,1,2 --backend processes   # one task per seed → runs/ppo_gain_tuning-seed{0,1,2}/
+python train.py --seeds 0-7 --backend dask --scheduler tcp://head:8786
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ if str(ROOT) not in sys.path:  # run from anywhere, before the package is (re)in
     sys.path.insert(0, str(ROOT))
 
 from usv_gym.cli import OneLineArgumentParser, one_line  # noqa: E402
+from usv_gym.parallel import BACKENDS, BackendError, run_tasks  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,7 +69,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (1 is fastest for small MLPs)")
     p.add_argument("--no-progress", action="store_true", help="disable the progress bar")
     p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
+    p.add_argument(
+        "--seeds",
+        default=None,
+        help="train several seeds as separate tasks ('0,1,2' or '0-7'); each writes its own "
+        "<out>/<name or config stem>-seed<k>/ (replaces --seed; not with --resume)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="serial",
+        help="where the --seeds tasks run: this process, local worker processes, or a Dask cluster "
+        "(pip install 'usv-gym[distributed]'); a failed task is retried",
+    )
+    p.add_argument("--workers", type=int, default=None, help="worker processes (processes backend or LocalCluster)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="with --backend dask: an existing scheduler 'tcp://host:8786' or a scheduler file (*.json); "
+        "default: a LocalCluster",
+    )
     return p
+
+
+def train_task(task: dict) -> dict:
+    """One seed of a ``--seeds`` run (the unit of work of every backend); returns the run's metadata."""
+    from agents.ppo import load_config, train
+
+    cfg = load_config(task["config"], task["env"])
+    return train(cfg, Path(task["run_dir"]), **task["train_kwargs"])
 
 
 def _check_env_kwargs(cfg, ConfigError) -> None:
@@ -109,7 +141,15 @@ def main(argv: list[str] | None = None) -> int:
     from agents.ppo import ConfigError, load_config, train
 
     try:
-        for name in ("total_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "torch_threads"):
+        for name in (
+            "total_timesteps",
+            "n_envs",
+            "eval_freq",
+            "eval_episodes",
+            "checkpoint_freq",
+            "torch_threads",
+            "workers",
+        ):
             v = getattr(args, name)
             if v is not None and v < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
@@ -127,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume is not None:
             _check_checkpoint(run_dir, ConfigError)
         command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+        if args.seeds is not None or args.backend != "serial":
+            return _train_seeds(args, config, command.strip(), ConfigError)
         meta = train(
             cfg,
             run_dir,
@@ -156,6 +198,69 @@ def main(argv: list[str] | None = None) -> int:
         f"run written to {run_dir}: {meta['timesteps']} timesteps in {meta['wall_time_s']} s, "
         f"best evaluation return {meta['eval_mean_reward_best']}"
     )
+    return 0
+
+
+def _parse_seed_list(text: str, ConfigError) -> list[int]:
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part[1:]:
+                a, b = part.split("-", 1)
+                seeds.extend(range(int(a), int(b) + 1))
+            else:
+                seeds.append(int(part))
+        except ValueError:
+            raise ConfigError(f"--seeds must be integers like '0,1,2' or '0-7', got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise ConfigError(f"--seeds must list non-negative integers, got {text!r}")
+    return list(dict.fromkeys(seeds))
+
+
+def _train_seeds(args, config, command: str, ConfigError) -> int:
+    """``--seeds``: one training per seed on the chosen backend, collected as they finish."""
+    if args.resume is not None:
+        raise ConfigError("--seeds cannot be combined with --resume; resume each run directory on its own")
+    seeds = _parse_seed_list(args.seeds, ConfigError) if args.seeds is not None else [args.seed]
+    stem = args.name or (config.stem if config else "ppo_gain_tuning")
+    kw = dict(
+        total_timesteps=args.total_timesteps,
+        n_envs=args.n_envs,
+        resume=False,
+        tensorboard=str(args.tensorboard) if args.tensorboard else None,
+        eval_freq=args.eval_freq,
+        n_eval_episodes=args.eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+        torch_threads=args.torch_threads,
+        progress_bar=False,
+        command=command,
+        verbose=args.verbose,
+    )
+    tasks = [
+        {
+            "config": str(config) if config else None,
+            "env": args.env,
+            "run_dir": str(args.out / f"{stem}-seed{k}"),
+            "train_kwargs": {**kw, "seed": k},
+        }
+        for k in seeds
+    ]
+    import train as this  # importable by name, so worker processes and Dask can unpickle the task function
+
+    def arrived(i, meta):
+        print(
+            f"seed {seeds[i]}: {tasks[i]['run_dir']}: {meta['timesteps']} timesteps in {meta['wall_time_s']} s, "
+            f"best evaluation return {meta['eval_mean_reward_best']}",
+            flush=True,
+        )
+
+    try:
+        run_tasks(this.train_task, tasks, args.backend, args.workers, args.scheduler, on_result=arrived)
+    except BackendError as exc:
+        raise ConfigError(str(exc)) from None
     return 0
 
 

@@ -165,3 +165,21 @@ def test_train_several_seeds_as_tasks(tmp_path):
         run = tmp_path / f"tiny-seed{k}"
         assert (run / "model.zip").exists() and (run / "run.json").exists()
         assert f'"seed": {k}' in (run / "run.json").read_text()
+
+
+def _die_once(task):
+    import os
+
+    value, marker = task
+    if marker is not None and not Path(marker).exists():
+        Path(marker).write_text("died once")
+        os._exit(1)  # the worker process is lost mid-run
+    return value + 100
+
+
+@pytest.mark.parametrize("backend", [b for b in _backends() if b != "serial"])
+def test_a_lost_worker_has_its_tasks_rescheduled(tmp_path, backend):
+    marker = tmp_path / "marker"
+    tasks = [(i, str(marker) if i == 1 else None) for i in range(4)]
+    assert run_tasks(_die_once, tasks, backend, workers=2) == [100, 101, 102, 103]
+    assert marker.exists()

@@ -25,8 +25,6 @@ from typing import ClassVar
 import numpy as np
 from numba import njit, prange
 
-from usv_gym.vessels import VesselParams
-
 from .base import Controller, compile_pair, guard_row
 from .guidance import (
     NCSG,
@@ -39,7 +37,6 @@ from .guidance import (
     P_M33,
     P_TRMAX,
     P_TUMAX,
-    guidance_defaults,
     guidance_row,
     pack_guidance,
 )
@@ -304,12 +301,6 @@ class AISMCNDO(Controller):
     _kernel = staticmethod(_aismc_kernel)
     _kernel_parallel = staticmethod(_aismc_kernel_parallel)
     _gains_cls = AISMCGains
-
-    @classmethod
-    def default_gains(cls, vessel: VesselParams) -> AISMCGains:
-        if vessel.name == "djp-monohull":
-            return AISMCGains()
-        return AISMCGains.scaled_to(vessel).replace(**guidance_defaults(vessel))
 
     def _pack(self) -> np.ndarray:
         g: AISMCGains = self._gains

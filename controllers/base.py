@@ -195,8 +195,13 @@ class Controller:
     # ------------------------------------------------------------------ gains
     @classmethod
     def default_gains(cls, vessel: VesselParams) -> GainsBase:
-        """Defaults for ``vessel`` (subclasses override for presets)."""
-        return cls._gains_cls.scaled_to(vessel)
+        """Defaults for ``vessel``: the design values on the paper's vessel; elsewhere the paper values scaled
+        dimensionally, with the per-vessel guidance changes of :func:`controllers.guidance.guidance_defaults`."""
+        from .guidance import guidance_defaults
+
+        if vessel.name == "djp-monohull":
+            return cls._gains_cls()
+        return cls._gains_cls.scaled_to(vessel).replace(**guidance_defaults(vessel))
 
     @property
     def gains(self) -> GainsBase:

@@ -21,8 +21,6 @@ from typing import ClassVar
 
 from numba import prange
 
-from usv_gym.vessels import VesselParams
-
 from .base import Controller, compile_pair, guard_row
 from .guidance import (
     NCSG,
@@ -34,7 +32,6 @@ from .guidance import (
     P_TRMAX,
     P_TUMAX,
     GuidanceGains,
-    guidance_defaults,
     guidance_row,
     pack_guidance,
 )
@@ -168,14 +165,6 @@ class PaperLiteral(Controller):
     _kernel = staticmethod(_lit_kernel)
     _kernel_parallel = staticmethod(_lit_kernel_parallel)
     _gains_cls = PaperLiteralGains
-
-    @classmethod
-    def default_gains(cls, vessel: VesselParams) -> PaperLiteralGains:
-        return (
-            PaperLiteralGains()
-            if vessel.name == "djp-monohull"
-            else PaperLiteralGains.scaled_to(vessel).replace(**guidance_defaults(vessel))
-        )
 
     def _pack(self):
         g: PaperLiteralGains = self._gains

@@ -21,7 +21,7 @@ from numba import prange
 from usv_gym.vessels import VesselParams
 
 from .base import Controller, compile_pair, guard_row
-from .guidance import NCSG, NPG, P_TRMAX, P_TUMAX, GuidanceGains, guidance_defaults, guidance_row, pack_guidance, wrap
+from .guidance import NCSG, NPG, P_TRMAX, P_TUMAX, GuidanceGains, guidance_row, pack_guidance, wrap
 
 __all__ = ["PID", "PIDGains"]
 
@@ -129,14 +129,6 @@ class PID(Controller):
     _kernel = staticmethod(_pid_kernel)
     _kernel_parallel = staticmethod(_pid_kernel_parallel)
     _gains_cls = PIDGains
-
-    @classmethod
-    def default_gains(cls, vessel: VesselParams) -> PIDGains:
-        return (
-            PIDGains()
-            if vessel.name == "djp-monohull"
-            else PIDGains.scaled_to(vessel).replace(**guidance_defaults(vessel))
-        )
 
     def _pack(self):
         p = pack_guidance(self._gains, self.vessel, NP_PID)

@@ -30,7 +30,6 @@ from .guidance import (
     P_TRMAX,
     P_TUMAX,
     GuidanceGains,
-    guidance_defaults,
     guidance_row,
     pack_guidance,
     wrap,
@@ -198,9 +197,7 @@ class SMC(Controller):
 
     @classmethod
     def default_gains(cls, vessel: VesselParams) -> SMCGains:
-        if vessel.name == "djp-monohull":
-            return SMCGains()
-        g = SMCGains.scaled_to(vessel).replace(**guidance_defaults(vessel))
+        g = super().default_gains(vessel)
         if vessel.name == "cybership2":
             g = g.replace(rho1=_CS2_RHO1, rho2=_CS2_RHO2)
         return g

@@ -25,7 +25,7 @@ from typing import ClassVar
 import numpy as np
 from numba import njit, prange
 
-from .base import Controller, compile_pair, guard_row
+from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import (
     NCSG,
     NPG,
@@ -260,15 +260,7 @@ def _aismc_step(state, ref, dt, p, cs, ob, out, sig):
         v2 = ard - lam2 * re - lam2_dot * Ir - p[i, A_K2] * s2 - rho2 * switch(s2 / p[i, A_PHI2], p[i, A_SW])
         tr = m33 * v2 - (m11 - m22) * u * v + d33 * r - (dhr if comp else 0.0)
         # 5. saturation; a non-finite command (never for finite input) becomes 0
-        tumax, trmax = p[i, P_TUMAX], p[i, P_TRMAX]
-        sat_u = not (abs(tu) <= tumax)
-        sat_r = not (abs(tr) <= trmax)
-        if not math.isfinite(tu):
-            tu = 0.0
-        if not math.isfinite(tr):
-            tr = 0.0
-        tu = min(max(tu, -tumax), tumax)
-        tr = min(max(tr, -trmax), trmax)
+        tu, tr, sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
         out[i, 0], out[i, 1] = tu, tr
         ob[i, O_TU], ob[i, O_TR] = tu, tr  # assumed applied unless applied() says otherwise
         # 6. conditional integration: freeze a saturated channel's integrator and adaptive gains

@@ -40,7 +40,9 @@ __all__ = [
     "GainsBase",
     "PARALLEL_MIN_ROWS",
     "FAULT_SIGNAL",
+    "compile_pair",
     "guard_row",
+    "saturate",
     "vessel_scales",
 ]
 
@@ -61,6 +63,17 @@ def compile_pair(step):
 
 
 FAULT_SIGNAL = "fault"  # the last signal of every Controller: 1.0 on a step whose internal state was reset
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def saturate(tu, tr, tumax, trmax):
+    """§3.0 step 5 for every controller: (τu, τr) clipped to ±τ_max, plus the saturation flags that freeze
+    the integrators (anti-windup). A non-finite command (never for a finite input) becomes 0."""
+    sat_u = not (abs(tu) <= tumax)
+    sat_r = not (abs(tr) <= trmax)
+    tu = min(max(tu, -tumax), tumax) if math.isfinite(tu) else 0.0
+    tr = min(max(tr, -trmax), trmax) if math.isfinite(tr) else 0.0
+    return tu, tr, sat_u, sat_r
 
 
 @njit(cache=True, error_model="numpy")

@@ -21,7 +21,7 @@ from typing import ClassVar
 
 from numba import prange
 
-from .base import Controller, compile_pair, guard_row
+from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import (
     NCSG,
     NPG,
@@ -127,15 +127,7 @@ def _literal_step(state, ref, dt, p, cs, ob, out, sig):
         sg2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
         tu = -p[i, E_K1] * s1 - dh1 * sg1 + m11 * (aud - lam1 * ue - l1d * Iu) + d11 * u  # (18)
         tr = -p[i, E_K2] * s2 - dh2 * sg2 + m22 * (avd - lam2 * ve - l2d * Iv) + d22 * v  # (19), as printed
-        tumax, trmax = p[i, P_TUMAX], p[i, P_TRMAX]
-        sat_u = not (abs(tu) <= tumax)
-        sat_r = not (abs(tr) <= trmax)
-        if not math.isfinite(tu):
-            tu = 0.0
-        if not math.isfinite(tr):
-            tr = 0.0
-        out[i, 0] = min(max(tu, -tumax), tumax)
-        out[i, 1] = min(max(tr, -trmax), trmax)
+        out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
         first = cs[i, F_INIT] == 0.0
         ds1 = 0.0 if first else s1 - cs[i, F_S1P]  # κ ṡ integrates to κ Δs (E6)
         ds2 = 0.0 if first else s2 - cs[i, F_S2P]

@@ -20,7 +20,7 @@ from numba import prange
 
 from usv_gym.vessels import VesselParams
 
-from .base import Controller, compile_pair, guard_row
+from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import NCSG, NPG, P_TRMAX, P_TUMAX, GuidanceGains, guidance_row, pack_guidance, wrap
 
 __all__ = ["PID", "PIDGains"]
@@ -91,15 +91,7 @@ def _pid_step(state, ref, dt, p, cs, ob, out, sig):
         ue_dot = (ue - cs[i, D_UEPREV]) / dt if cs[i, D_INIT] != 0.0 else 0.0
         tu = -p[i, B_KPU] * ue - p[i, B_KIU] * Iu - p[i, B_KDU] * ue_dot
         tr = -p[i, B_KPP] * psie - p[i, B_KIP] * Ip - p[i, B_KDP] * (r - psid_dot)
-        tumax, trmax = p[i, P_TUMAX], p[i, P_TRMAX]
-        sat_u = not (abs(tu) <= tumax)
-        sat_r = not (abs(tr) <= trmax)
-        if not math.isfinite(tu):
-            tu = 0.0
-        if not math.isfinite(tr):
-            tr = 0.0
-        out[i, 0] = min(max(tu, -tumax), tumax)
-        out[i, 1] = min(max(tr, -trmax), trmax)
+        out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
         if not sat_u:  # conditional integration
             cs[i, D_IU] = Iu + dt * ue
         if not sat_r:

@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from usv_gym.vessels import VesselParams
 
-from .base import Controller, compile_pair, guard_row
+from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import (
     NCSG,
     NPG,
@@ -155,15 +155,7 @@ def _smc_step(state, ref, dt, p, cs, ob, out, sig):
             - (m11 - m22) * u * v
             + d33 * r
         )
-        tumax, trmax = p[i, P_TUMAX], p[i, P_TRMAX]
-        sat_u = not (abs(tu) <= tumax)
-        sat_r = not (abs(tr) <= trmax)
-        if not math.isfinite(tu):
-            tu = 0.0
-        if not math.isfinite(tr):
-            tr = 0.0
-        out[i, 0] = min(max(tu, -tumax), tumax)
-        out[i, 1] = min(max(tr, -trmax), trmax)
+        out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
         sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, s1, v - av, s2
         sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
         sig[i, 10], sig[i, 11], sig[i, 12], sig[i, 13] = (

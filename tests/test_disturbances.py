@@ -166,3 +166,55 @@ def test_make_disturbance_names_and_errors():
         SeaState(7)
     with pytest.raises(ValueError, match="Waves.hs"):
         Waves(hs=-1.0)
+
+
+def _wave_force_direct(dp, vessel, t, x, y, psi_frozen):
+    """The first-order wave force written out again from the box-hull formulas (MODELS.md / the kernel's
+    docstring), every phase from libm: the reference for the kernel's rotated phases."""
+    from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
+
+    w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
+    P, om, k, beta, ph, qd = w[:, 0], w[:, 1], w[:, 2], w[:, 3], w[:, 4], w[:, 5]
+    L, B = vessel.length, vessel.beam
+    mu = beta - psi_frozen
+    hx, hy = 0.5 * k * np.cos(mu) * L, 0.5 * k * np.sin(mu) * B
+    sinc = np.sinc(np.array([hx, hy]) / math.pi)  # numpy's sinc is sin(πx)/(πx)
+    dsinc = (np.array([hx, hy]) * np.cos([hx, hy]) - np.sin([hx, hy])) / np.array([hx, hy]) ** 2
+    ax = -2 * P * B * np.sin(hx) * sinc[1]
+    ay = -2 * P * L * np.sin(hy) * sinc[0]
+    an = P * (B * B * np.sin(hx) * dsinc[1] - L * L * np.sin(hy) * dsinc[0])
+    th = om * t - k * (x * np.cos(beta) + y * np.sin(beta)) + ph
+    drift = (np.sum(qd * B * np.cos(mu) * np.abs(np.cos(mu))), np.sum(qd * L * np.sin(mu) * np.abs(np.sin(mu))))
+    return np.array([ax @ np.sin(th) + drift[0], ay @ np.sin(th) + drift[1], an @ np.cos(th)])
+
+
+@pytest.mark.parametrize("h", [0.025, 0.5, 4.0])  # 4 s: phase increments beyond 1 rad take the libm branch
+def test_wave_phases_rotated_across_rk4_stages_equal_direct_evaluation(h):
+    """Inside a step the kernel rotates the wave phases stored at the step's start by each stage's
+    increment (no libm call); the force must equal evaluating every phase afresh."""
+    from usv_gym.disturbances._kernel import ENV_SCRATCH, env_forces_at, prepare_step
+    from usv_gym.dynamics import pack_vessel
+
+    vessel = DJP_MONOHULL
+    dp = Waves(hs=2.0, tp=6.0, direction=0.4, spreading=0.5).sample(np.random.default_rng(5), vessel)
+    vp, sc = pack_vessel(vessel)[None, :], np.zeros((1, ENV_SCRATCH))
+    t0, x0, y0, psi = 123.4, 17.0, -8.0, 0.7
+    prepare_step(dp[None, :], sc, vp, 0, t0, h, x0, y0, psi)
+    rng = np.random.default_rng(0)
+    for slot in (0, 1, 2):
+        dx, dy = (rng.uniform(-1, 1, 2) * 3.0 * h) if slot else (0.0, 0.0)
+        t, x, y = t0 + slot * h, x0 + dx, y0 + dy
+        psi_stage = psi + 0.01 * slot  # heading at the stage; the transfer functions stay frozen at psi
+        got = env_forces_at(dp[None, :], sc, vp, 0, t, slot, x, y, math.cos(psi_stage), math.sin(psi_stage), 0, 0)
+        want = _wave_force_direct(dp, vessel, t, x, y, psi)
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(np.array(got[:3]), want, rtol=0, atol=1e-12 * scale)
+
+
+def test_sincos_near_matches_libm():
+    from usv_gym.disturbances._kernel import sincos_near
+
+    z = np.concatenate([np.linspace(-1.0, 1.0, 4001), [1e-300, -1e-12, 1.0000001, -3.0, 40.0]])
+    got = np.array([sincos_near(float(v)) for v in z])
+    np.testing.assert_allclose(got[:, 0], np.sin(z), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(got[:, 1], np.cos(z), rtol=0, atol=4e-16)

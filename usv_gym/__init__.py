@@ -8,9 +8,13 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from .rollout import Trajectory, rollout
-from .scenarios import SCENARIOS, Scenario, make_scenario
-from .vessels import CYBERSHIP2, DJP_MONOHULL, VESSELS, VesselParams, get_vessel
+from . import _cache
+
+_cache.check()  # before any kernel loads: drop cached kernels built from older sources
+
+from .rollout import Trajectory, rollout  # noqa: E402  (after the cache check)
+from .scenarios import SCENARIOS, Scenario, make_scenario  # noqa: E402
+from .vessels import CYBERSHIP2, DJP_MONOHULL, VESSELS, VesselParams, get_vessel  # noqa: E402
 
 __version__ = "0.1.0"
 

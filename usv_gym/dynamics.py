@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .disturbances._kernel import ENV_SCRATCH, env_forces_at, env_series, freeze_wave_rao
+from .disturbances._kernel import ENV_SCRATCH, env_forces_at, prepare_step
 from .vessels import VesselParams
 
 __all__ = [
@@ -110,15 +110,18 @@ def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     Returns (ẋ, ẏ, ψ̇, u̇, v̇, ṙ, τenv_X, τenv_Y, τenv_N). The environmental force is the sum of the
     applied disturbance forces (sinusoid, wind, waves) and the force-equivalent of the current
     (the change in C_A and D caused by ν_r ≠ ν): exactly what an ideal observer would estimate.
+    A single evaluation; inside a step, RK4 calls :func:`derivatives_at` on the prepared step.
     """
-    return derivatives_at(vp, dp, scratch, i, t, env_series(dp, i, t), x, y, psi, u, v, r, tau_u, tau_r)
+    prepare_step(dp, scratch, vp, i, t, 0.0, x, y, psi)
+    return derivatives_at(vp, dp, scratch, i, t, 0, x, y, psi, u, v, r, tau_u, tau_r)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def derivatives_at(vp, dp, scratch, i, t, series, x, y, psi, u, v, r, tau_u, tau_r):
-    """:func:`derivatives` with the time-only disturbance parts given: ``series = env_series(dp, i, t)``."""
+def derivatives_at(vp, dp, scratch, i, t, slot, x, y, psi, u, v, r, tau_u, tau_r):
+    """:func:`derivatives` at a stage of a step prepared by
+    :func:`~usv_gym.disturbances._kernel.prepare_step` (``slot`` 0, 1, 2 = t0, t0 + h, t0 + 2h)."""
     c, s = math.cos(psi), math.sin(psi)
-    fx_env, fy_env, fn_env, uc, vc = env_forces_at(dp, scratch, vp, i, t, series, x, y, psi, u, v, r)
+    fx_env, fy_env, fn_env, uc, vc = env_forces_at(dp, scratch, vp, i, t, slot, x, y, c, s, u, v)
     ur, vr_ = u - uc, v - vc
     # C_RB(ν)ν with M_RB = [[m11,0,0],[0,m22,m23],[0,m23,m33]] (Fossen 2021, §6.7, 3-DOF)
     a = vp[i, VP_M22RB] * v + vp[i, VP_M23RB] * r
@@ -148,9 +151,9 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     """One classical RK4 step of length dt [s] for row i of the batch arrays, in place.
 
     τ is held over the step (zero-order hold); disturbances are evaluated at the stage times
-    t, t + dt/2, t + dt/2, t + dt (their time-only parts, :func:`env_series`, once per distinct
-    time). ``tau_env_row`` receives the RK4-weighted mean of the environmental force over the step
-    (the force the vessel actually felt). If the new state is not finite the row is left unchanged
+    t, t + dt/2, t + dt/2, t + dt (the time-only parts once per distinct time, see ``prepare_step``).
+    ``tau_env`` row i receives the RK4-weighted mean of the environmental force over the step (the
+    force the vessel actually felt). If the new state is not finite the row is left unchanged
     and False is returned. (Rows are addressed by index, not as views, so that threads never touch
     shared reference counts.)
     """
@@ -158,18 +161,16 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     x0, y0, s0, u0, v0, r0 = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
     tu, tr = tau[i, 0], tau[i, 1]
     p, q = vp, dp
-    freeze_wave_rao(q, scratch, p, s0, i)  # hull transfer functions at ψ_k, held over the step
-    e0 = env_series(q, i, t)
-    eh = env_series(q, i, t + h2)  # stages 2 and 3 share their time
-    e1 = env_series(q, i, t + dt)
-    k1 = derivatives_at(p, q, scratch, i, t, e0, x0, y0, s0, u0, v0, r0, tu, tr)
+    # wave transfer functions at ψ_k, wave phases at X_k, time-only parts at t, t + dt/2 (stages 2, 3), t + dt
+    prepare_step(q, scratch, p, i, t, h2, x0, y0, s0)
+    k1 = derivatives_at(p, q, scratch, i, t, 0, x0, y0, s0, u0, v0, r0, tu, tr)
     k2 = derivatives_at(
         p,
         q,
         scratch,
         i,
         t + h2,
-        eh,
+        1,
         x0 + h2 * k1[0],
         y0 + h2 * k1[1],
         s0 + h2 * k1[2],
@@ -185,7 +186,7 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
         scratch,
         i,
         t + h2,
-        eh,
+        1,
         x0 + h2 * k2[0],
         y0 + h2 * k2[1],
         s0 + h2 * k2[2],
@@ -201,7 +202,7 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
         scratch,
         i,
         t + dt,
-        e1,
+        2,
         x0 + dt * k3[0],
         y0 + dt * k3[1],
         s0 + dt * k3[2],
@@ -258,7 +259,6 @@ def state_derivative(vessel: VesselParams, state, tau, t: float = 0.0, disturban
     dp = _as_dp(disturbance_params)
     scratch = np.empty((1, ENV_SCRATCH))
     X = np.asarray(state, dtype=np.float64)
-    freeze_wave_rao(dp[None, :], scratch, vp[None, :], X[2], 0)
     out = derivatives(vp[None, :], dp[None, :], scratch, 0, float(t), *X, float(tau[0]), float(tau[1]))
     return np.array(out[:6])
 

@@ -33,7 +33,6 @@ from ._kernel import (
     NW,
     WAVE_FIELDS,
     env_forces,
-    freeze_wave_rao,
 )
 
 __all__ = [
@@ -100,8 +99,7 @@ class Realisation:
     def _eval(self, t, state):
         x, y, psi, u, v, r = (float(s) for s in state)
         dp = self.params[None, :]
-        freeze_wave_rao(dp, self._scratch, self._vp, psi, 0)
-        return env_forces(dp, self._scratch, self._vp, 0, float(t), x, y, psi, u, v, r)
+        return env_forces(dp, self._scratch, self._vp, 0, float(t), x, y, psi, u, v)
 
 
 @dataclass(frozen=True)

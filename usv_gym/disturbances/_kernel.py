@@ -28,154 +28,228 @@ WAVE_FIELDS = 8
 NW = 16
 DP_WAVE = DP_WIND + 6 + 3 * NG
 NDP = DP_WAVE + WAVE_FIELDS * NW
-# per-step scratch: NW × (A_X, A_Y, A_N) frozen hull transfer functions + mean drift (X, Y, N)
-ENV_SCRATCH = 3 * NW + 3
+# per-step scratch, filled by :func:`prepare_step` at the start of each step: NW × (A_X, A_Y, A_N) frozen
+# hull transfer functions, the mean drift (X, Y, N), NW × (sin θ_j, cos θ_j) of the wave phases at the
+# step's start, that start (t [s], x [m], y [m]), and the time-only parts at the three RK4 stage times
+# (slots 0, 1, 2 = t, t + h, t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]).
+SC_DRIFT = 3 * NW
+SC_PHASE = SC_DRIFT + 3
+SC_T0 = SC_PHASE + 2 * NW
+SC_SERIES = SC_T0 + 3
+NSERIES = 7
+ENV_SCRATCH = SC_SERIES + 3 * NSERIES
 
 # indices into the packed vessel vector (duplicated from dynamics to avoid an import cycle)
 _VP_LENGTH, _VP_BEAM, _VP_AFW, _VP_ALW = 32, 33, 35, 36
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _sinc(z):
-    if abs(z) < 1e-4:
-        return 1.0 - z * z / 6.0
-    return math.sin(z) / z
+# Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, k = 1…8 and 1…9
+_S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8 = (float((-1) ** k / math.factorial(2 * k + 1)) for k in range(1, 9))
+_C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9 = (float((-1) ** k / math.factorial(2 * k)) for k in range(1, 10))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _dsinc(z):
-    """d/dz (sin z / z)."""
+def sincos_near(z):
+    """(sin z, cos z) for the small phase increments inside one step, without a libm call.
+
+    For |z| ≤ 1 the Taylor series to z¹⁷ / z¹⁸ (Horner in z²) has truncation error below 1e-17, under
+    half an ulp of the result; larger arguments (a coarse dt on a fast-wave scale model) use libm.
+    """
+    if not abs(z) <= 1.0:
+        return math.sin(z), math.cos(z)
+    w = z * z
+    s = _S8
+    s = _S7 + w * s
+    s = _S6 + w * s
+    s = _S5 + w * s
+    s = _S4 + w * s
+    s = _S3 + w * s
+    s = _S2 + w * s
+    s = _S1 + w * s
+    c = _C9
+    c = _C8 + w * c
+    c = _C7 + w * c
+    c = _C6 + w * c
+    c = _C5 + w * c
+    c = _C4 + w * c
+    c = _C3 + w * c
+    c = _C2 + w * c
+    c = _C1 + w * c
+    return z + z * w * s, 1.0 + w * c
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sinc_dsinc(z, sz, cz):
+    """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0)."""
     if abs(z) < 1e-3:
-        return -z / 3.0 + z * z * z / 30.0
-    return (z * math.cos(z) - math.sin(z)) / (z * z)
+        return 1.0 - z * z / 6.0, -z / 3.0 + z * z * z / 30.0
+    return sz / z, (z * cz - sz) / (z * z)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def freeze_wave_rao(dp, scratch, vp, psi, i):
-    """Froude–Krylov force transfer functions of a box hull (L × B × T) for each wave component.
+def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
+    """Start of a step of row i at (t [s], x [m], y [m], ψ [rad]): everything the stages reuse, into ``scratch``.
 
-    For an incident component η = a cos θ0, θ0 = ωt − k(x cos β + y sin β) + φ, and μ = β − ψ,
-    integrating the linear dynamic pressure ρ g a e^{kz} over the hull's vertical faces gives
-    (Faltinsen 1990, *Sea Loads on Ships and Offshore Structures*, §3, Froude–Krylov part only):
+    The wave quantities (:func:`_freeze_waves`) and the time-only parts at t, t + h, t + 2h
+    (:func:`_series3`; RK4 uses h = dt/2; h = 0 for a single evaluation)."""
+    if dp[i, DP_WAVE_ON] != 0.0:
+        _freeze_waves(dp, scratch, vp, i, t, x, y, psi)
+    _series3(dp, scratch, i, t, h)
 
-        X = −2 P B sin(k_x L/2) sinc(k_y B/2) sin θ0
-        Y = −2 P L sin(k_y B/2) sinc(k_x L/2) sin θ0
-        N =  P [B² sin(k_x L/2) sinc′(k_y B/2) − L² sin(k_y B/2) sinc′(k_x L/2)] cos θ0
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _freeze_waves(dp, scratch, vp, i, t, x, y, psi):
+    """The wave quantities held (hull transfer functions) or reused (phases) over one step.
+
+    Froude–Krylov force transfer functions of a box hull (L × B × T) for each wave component. For an
+    incident component η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, and μ = β − ψ, integrating the
+    linear dynamic pressure ρ g a e^{kz} over the hull's vertical faces gives (Faltinsen 1990, *Sea
+    Loads on Ships and Offshore Structures*, §3, Froude–Krylov part only):
+
+        X = −2 P B sin(k_x L/2) sinc(k_y B/2) sin θ
+        Y = −2 P L sin(k_y B/2) sinc(k_x L/2) sin θ
+        N =  P [B² sin(k_x L/2) sinc′(k_y B/2) − L² sin(k_y B/2) sinc′(k_x L/2)] cos θ
 
     with P = ρ g a (1 − e^{−kT})/k, k_x = k cos μ, k_y = k sin μ. The heading-dependent factors are
-    frozen at ψ_k for one step (ψ changes by |r|·dt ≲ 0.6° per step); the phases θ0 still follow the
-    RK4 stage times and positions, so the encounter frequency is exact. The mean drift force of a
+    frozen at ψ_k for one step (ψ changes by |r|·dt ≲ 0.6° per step). The phases θ follow the RK4
+    stage times and positions exactly: their sines and cosines at the step's start are stored here, and
+    :func:`env_forces_at` rotates them by each stage's small increment. The mean drift force of a
     wall-sided hull is ½ρ g a² R(k) per metre of projected length, pushing along the wave direction.
     """
-    if dp[i, DP_WAVE_ON] == 0.0:
-        return
     L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
+    cp, sp = math.cos(psi), math.sin(psi)
     xd = 0.0
     yd = 0.0
     for j in range(NW):
         o = DP_WAVE + WAVE_FIELDS * j
-        P, k, beta, qd = dp[i, o], dp[i, o + 2], dp[i, o + 3], dp[i, o + 5]
-        mu = beta - psi
-        cm, sm = math.cos(mu), math.sin(mu)
-        hx, hy = 0.5 * k * cm * L, 0.5 * k * sm * B
-        shx, shy = math.sin(hx), math.sin(hy)
-        scratch[i, 3 * j] = -2.0 * P * B * shx * _sinc(hy)
-        scratch[i, 3 * j + 1] = -2.0 * P * L * shy * _sinc(hx)
-        scratch[i, 3 * j + 2] = P * (B * B * shx * _dsinc(hy) - L * L * shy * _dsinc(hx))
-        xd += qd * B * cm * abs(cm)
-        yd += qd * L * sm * abs(sm)
-    scratch[i, 3 * NW] = xd
-    scratch[i, 3 * NW + 1] = yd
-    scratch[i, 3 * NW + 2] = 0.0
+        P, k, qd, kcb, ksb = dp[i, o], dp[i, o + 2], dp[i, o + 5], dp[i, o + 6], dp[i, o + 7]
+        kx = kcb * cp + ksb * sp  # k cos μ, μ = β − ψ
+        ky = ksb * cp - kcb * sp  # k sin μ
+        hx, hy = 0.5 * kx * L, 0.5 * ky * B
+        shx, chx = math.sin(hx), math.cos(hx)
+        shy, chy = math.sin(hy), math.cos(hy)
+        sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
+        sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
+        scratch[i, 3 * j] = -2.0 * P * B * shx * sinc_y
+        scratch[i, 3 * j + 1] = -2.0 * P * L * shy * sinc_x
+        scratch[i, 3 * j + 2] = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)
+        xd += qd * B * kx * abs(kx) / (k * k)  # q B cos μ |cos μ|
+        yd += qd * L * ky * abs(ky) / (k * k)
+        th = dp[i, o + 1] * t - (kcb * x + ksb * y) + dp[i, o + 4]
+        scratch[i, SC_PHASE + 2 * j] = math.sin(th)
+        scratch[i, SC_PHASE + 2 * j + 1] = math.cos(th)
+    scratch[i, SC_DRIFT] = xd
+    scratch[i, SC_DRIFT + 1] = yd
+    scratch[i, SC_DRIFT + 2] = 0.0
+    scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def env_series(dp, i, t):
-    """The parts of row i's disturbances that depend on time only, at t [s].
+def _sines3(dp, scratch, i, o, n, t, h, col):
+    """Add Σ_j A_j sin(ω_j τ + φ_j) over the n (A, ω, φ) triples at dp[i, o:] to series column ``col``
+    of the three slots τ = t, t + h, t + 2h. One libm sine and cosine per term, at t; the later
+    times rotate them by ω h (:func:`sincos_near`)."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for j in range(n):
+        q = o + 3 * j
+        amp, om = dp[i, q], dp[i, q + 1]
+        th = om * t + dp[i, q + 2]
+        s0, c0 = math.sin(th), math.cos(th)
+        sd, cd = sincos_near(om * h)
+        s1, c1 = s0 * cd + c0 * sd, c0 * cd - s0 * sd
+        s2 = s1 * cd + c1 * sd
+        a0 += amp * s0
+        a1 += amp * s1
+        a2 += amp * s2
+    scratch[i, SC_SERIES + col] += a0
+    scratch[i, SC_SERIES + NSERIES + col] += a1
+    scratch[i, SC_SERIES + 2 * NSERIES + col] += a2
 
-    Returns (X, Y, N) of the paper-style sinusoids [N, N, N·m], the current's speed V_c [m/s] and
-    direction β_c [rad], and the wind speed V_w [m/s] (mean plus gusts); zeros for parts that are off.
-    RK4 evaluates these once per distinct stage time (t, t + dt/2, t + dt), not once per stage.
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _series3(dp, scratch, i, t, h):
+    """The parts of row i's disturbances that depend on time only, into the three series slots.
+
+    Per slot: the paper-style sinusoids (X [N], Y [N], N [N·m]), then the current and the wind velocity
+    in the earth frame (V_cx, V_cy, V_wx, V_wy [m/s]); zeros for parts that are off.
     """
-    sx = 0.0
-    sy = 0.0
-    sn = 0.0
+    for j in range(3 * NSERIES):
+        scratch[i, SC_SERIES + j] = 0.0
     if dp[i, DP_SIN_ON] != 0.0:
         # Paper Section 4: τw(t) = A (sin ω1 t + cos ω2 t) per channel, written as Σ A sin(ω t + φ).
         for ch in range(3):
-            acc = 0.0
-            for j in range(NS):
-                o = DP_SIN + (ch * NS + j) * 3
-                acc += dp[i, o] * math.sin(dp[i, o + 1] * t + dp[i, o + 2])
-            if ch == 0:
-                sx += acc
-            elif ch == 1:
-                sy += acc
-            else:
-                sn += acc
-    vcur = 0.0
-    bcur = 0.0
+            _sines3(dp, scratch, i, DP_SIN + 3 * NS * ch, NS, t, h, ch)
     if dp[i, DP_CUR_ON] != 0.0:
         # Slowly varying current: spectral realisation of a first-order Gauss–Markov process
-        # (Fossen 2021, §8.3), V_c kept within [V_min, V_max].
+        # (Fossen 2021, §8.3), V_c kept within [V_min, V_max]; β_c the direction it flows toward.
+        # Columns 3 and 4 first receive the sums for V_c and β_c, then hold the velocity.
         o = DP_CUR
-        vcur = dp[i, o]
-        bcur = dp[i, o + 1]
-        for j in range(NC):
-            q = o + 4 + 3 * j
-            vcur += dp[i, q] * math.sin(dp[i, q + 1] * t + dp[i, q + 2])
-            q2 = o + 4 + 3 * NC + 3 * j
-            bcur += dp[i, q2] * math.sin(dp[i, q2 + 1] * t + dp[i, q2 + 2])
-        vcur = min(max(vcur, dp[i, o + 2]), dp[i, o + 3])
-    vw = 0.0
+        _sines3(dp, scratch, i, o + 4, NC, t, h, 3)
+        _sines3(dp, scratch, i, o + 4 + 3 * NC, NC, t, h, 4)
+        for k in range(3):
+            c = SC_SERIES + NSERIES * k
+            vc = min(max(dp[i, o] + scratch[i, c + 3], dp[i, o + 2]), dp[i, o + 3])
+            bc = dp[i, o + 1] + scratch[i, c + 4]
+            scratch[i, c + 3], scratch[i, c + 4] = vc * math.cos(bc), vc * math.sin(bc)
     if dp[i, DP_WIND_ON] != 0.0:
+        # Mean wind plus Harris-spectrum gusts, along the mean direction β̄_w (toward).
         o = DP_WIND
-        vw = dp[i, o]
-        for j in range(NG):
-            q = o + 6 + 3 * j
-            vw += dp[i, q] * math.sin(dp[i, q + 1] * t + dp[i, q + 2])
-        vw = max(vw, 0.0)
-    return sx, sy, sn, vcur, bcur, vw
+        _sines3(dp, scratch, i, o + 6, NG, t, h, 5)
+        cb, sb = math.cos(dp[i, o + 1]), math.sin(dp[i, o + 1])
+        for k in range(3):
+            c = SC_SERIES + NSERIES * k
+            vw = max(dp[i, o] + scratch[i, c + 5], 0.0)
+            scratch[i, c + 5], scratch[i, c + 6] = vw * cb, vw * sb
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def env_forces_at(dp, scratch, vp, i, t, series, x, y, psi, u, v, r):
-    """:func:`env_forces` with the time-only parts given: ``series = env_series(dp, i, t)``."""
-    fx, fy, fn, vcur, bcur, vw = series
+def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
+    """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on
+    row i at a stage of the step prepared by :func:`prepare_step`: time t [s] (``slot`` 0, 1, 2 for
+    t0, t0 + h, t0 + 2h), position (x, y) [m], heading as cos ψ, sin ψ, velocity (u, v) [m/s]."""
+    c = SC_SERIES + NSERIES * slot
+    fx, fy, fn = scratch[i, c], scratch[i, c + 1], scratch[i, c + 2]
+    vcx, vcy, vwx, vwy = scratch[i, c + 3], scratch[i, c + 4], scratch[i, c + 5], scratch[i, c + 6]
     uc = 0.0
     vc = 0.0
     if dp[i, DP_CUR_ON] != 0.0:
-        # The current enters the dynamics through ν_r = ν − ν_c (body frame).
-        uc = vcur * math.cos(bcur - psi)
-        vc = vcur * math.sin(bcur - psi)
+        # The current enters the dynamics through ν_r = ν − ν_c, ν_c = R(ψ)ᵀ V_c (body frame).
+        uc = cpsi * vcx + spsi * vcy
+        vc = -spsi * vcx + cpsi * vcy
     if dp[i, DP_WIND_ON] != 0.0:
         # τ_wind = ½ ρ_a V_rw² (C_X A_FW, C_Y A_LW, C_N A_LW L_oa) with C_X = −c_x cos γ, C_Y = c_y sin γ,
         # C_N = c_n sin 2γ and γ = −atan2(v_rw, u_rw) (Fossen 2021, §10.1). Written without atan2:
         # V_rw² cos γ = V_rw u_rw, V_rw² sin γ = −V_rw v_rw, V_rw² sin 2γ = −2 u_rw v_rw.
         o = DP_WIND
-        bw = dp[i, o + 1]
-        urw = u - vw * math.cos(bw - psi)
-        vrw = v - vw * math.sin(bw - psi)
+        urw = u - (cpsi * vwx + spsi * vwy)
+        vrw = v - (-spsi * vwx + cpsi * vwy)
         vrel = math.sqrt(urw * urw + vrw * vrw)
         half_rho = dp[i, o + 5]
         fx += -half_rho * dp[i, o + 2] * vp[i, _VP_AFW] * vrel * urw
         fy += -half_rho * dp[i, o + 3] * vp[i, _VP_ALW] * vrel * vrw
         fn += -2.0 * half_rho * dp[i, o + 4] * vp[i, _VP_ALW] * vp[i, _VP_LENGTH] * urw * vrw
     if dp[i, DP_WAVE_ON] != 0.0:
+        # θ_j = θ_j(step start) + ω_j (t − t0) − k_j·(p − p0): rotate the stored phase by the increment.
+        tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
         for j in range(NW):
             o = DP_WAVE + WAVE_FIELDS * j
-            th = dp[i, o + 1] * t - (dp[i, o + 6] * x + dp[i, o + 7] * y) + dp[i, o + 4]
-            sth, cth = math.sin(th), math.cos(th)
+            sd, cd = sincos_near(dp[i, o + 1] * tt - (dp[i, o + 6] * dx + dp[i, o + 7] * dy))
+            s0, c0 = scratch[i, SC_PHASE + 2 * j], scratch[i, SC_PHASE + 2 * j + 1]
+            sth, cth = s0 * cd + c0 * sd, c0 * cd - s0 * sd
             fx += scratch[i, 3 * j] * sth
             fy += scratch[i, 3 * j + 1] * sth
             fn += scratch[i, 3 * j + 2] * cth
-        fx += scratch[i, 3 * NW]
-        fy += scratch[i, 3 * NW + 1]
-        fn += scratch[i, 3 * NW + 2]
+        fx += scratch[i, SC_DRIFT]
+        fy += scratch[i, SC_DRIFT + 1]
+        fn += scratch[i, SC_DRIFT + 2]
     return fx, fy, fn, uc, vc
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v, r):
-    """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on row i."""
-    return env_forces_at(dp, scratch, vp, i, t, env_series(dp, i, t), x, y, psi, u, v, r)
+def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v):
+    """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on
+    row i at time t [s] and state (x, y [m], ψ [rad], u, v [m/s]): a single evaluation."""
+    prepare_step(dp, scratch, vp, i, t, 0.0, x, y, psi)
+    return env_forces_at(dp, scratch, vp, i, t, 0, x, y, math.cos(psi), math.sin(psi), u, v)

@@ -52,8 +52,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numba import njit, prange
 
-from usv_gym.core import OBS_CLIP, TERMINATION_REASONS, Simulator
+from usv_gym.core import OBS_CLIP, TERMINATION_REASONS, KernelChooser, Simulator, _renamed, sim_row
 from usv_gym.env import USVPathTrackingEnv
 from usv_gym.scenarios import make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv
@@ -204,6 +205,95 @@ def gain_observation(meas, ref, sig, sat_frac, tail, vessel) -> np.ndarray:
     return np.clip(o, -OBS_CLIP, OBS_CLIP)
 
 
+# accumulator columns of one decision, per row
+ACC_E, ACC_PREC, ACC_CHAT, ACC_EFF, ACC_SAT_U, ACC_SAT_R = range(6)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _no_applied(ob, tau, i):
+    pass
+
+
+def _decision(
+    substeps, dt, residual_on, residual, tau_max, length, noise_seq, p, cs, ob, out, sig,
+    state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
+    code, acc, code_out,
+):  # fmt: skip
+    """One decision of every row: ``substeps`` control steps of (controller → [residual] → plant), fused.
+
+    Template: ``_ctrl_row`` and ``_applied_row`` are bound per controller (:func:`decision_kernels`). Per
+    control step and row this is exactly the controller's own kernel, then :func:`usv_gym.core.sim_row`
+    (the one body of ``Simulator.step``) with action τ/τ_max, then the applied τ back to the observer;
+    the per-decision reward sums go to ``acc`` (columns ``ACC_*``) over the steps before the row first
+    ends, and the code it ended with to ``code_out`` (0 = still running). ``noise_seq`` (n, substeps, 6)
+    holds the sensor noise of each step, or has 0 steps when there is none.
+    """
+    tmu, tmr = tau_max[0], tau_max[1]
+    sat_u_lim, sat_r_lim = tmu * (1.0 - 1e-9), tmr * (1.0 - 1e-9)
+    noisy = noise_seq.shape[1] > 0
+    for i in prange(state.shape[0]):
+        alive = True
+        ended = 0
+        e_sum = 0.0
+        prec = 0.0
+        chat = 0.0
+        eff = 0.0
+        sat_u = 0.0
+        sat_r = 0.0
+        for s in range(substeps):
+            _ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound per controller)
+            tu, tr = out[i, 0], out[i, 1]
+            if residual_on:
+                tu = min(max(tu + residual[i, 0], -tmu), tmu)
+                tr = min(max(tr + residual[i, 1], -tmr), tmr)
+            if abs(tu) >= sat_u_lim:
+                sat_u += 1.0
+            if abs(tr) >= sat_r_lim:
+                sat_r += 1.0
+            prev_u, prev_r = tau[i, 0], tau[i, 1]
+            if noisy:
+                for j in range(6):
+                    noise[i, j] = noise_seq[i, s, j]
+            action[i, 0], action[i, 1] = tu / tmu, tr / tmr
+            sim_row(
+                state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward,
+                epos, xte, code, i,
+            )  # fmt: skip
+            _applied_row(ob, tau, i)  # noqa: F821  (bound per controller)
+            if alive:
+                e = epos[i]
+                e_sum += e
+                prec += math.log1p(e / (1e-3 * length))
+                chat += abs(tau[i, 0] - prev_u) / tmu + abs(tau[i, 1] - prev_r) / tmr
+                a_u, a_r = tau[i, 0] / tmu, tau[i, 1] / tmr
+                eff += a_u * a_u + a_r * a_r
+                if code[i] != 0:
+                    ended = code[i]
+                    alive = False
+        acc[i, ACC_E], acc[i, ACC_PREC], acc[i, ACC_CHAT], acc[i, ACC_EFF] = e_sum, prec, chat, eff
+        acc[i, ACC_SAT_U], acc[i, ACC_SAT_R] = sat_u, sat_r
+        code_out[i] = ended
+
+
+_DECISION_KERNELS: dict[type, tuple] = {}
+
+
+def decision_kernels(ctrl_cls) -> tuple:
+    """(serial, threaded) builds of :func:`_decision` for one controller class, compiled once per process
+    (and cached on disk by numba under a per-controller name)."""
+    if ctrl_cls not in _DECISION_KERNELS:
+        bind = {"_ctrl_row": ctrl_cls._row, "_applied_row": ctrl_cls._applied_row or _no_applied}
+        name = "_" + ctrl_cls.__name__.lower()
+        serial = njit(cache=True, error_model="numpy", _nrt=False)(_renamed(_decision, name, **bind))
+        parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_decision, name + "_parallel", **bind))
+        _DECISION_KERNELS[ctrl_cls] = (serial, parallel)
+    return _DECISION_KERNELS[ctrl_cls]
+
+
+# One decision of one row is 20 control steps (~20–60 µs): threads pay off from a handful of rows.
+DECISION_PARALLEL_MIN_ROWS = 4
+
+
 class GainTuningCore:
     """N vessels with a batched controller in the loop; the interface mirrors :class:`Simulator`
     (``reset_row``, ``step``, ``obs``, ``reward``, ``code``, ``terms``, ``n_steps``) so the path-tracking
@@ -286,6 +376,13 @@ class GainTuningCore:
         self.iae = np.zeros(n)
         self._noise_std = None  # sensor noise is drawn inside, per control step, from each row's generator
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._noise_seq = np.zeros((n, self.substeps if self.sim._noise_std is not None else 0, 6))
+        self._action = np.zeros((n, 2))
+        self._acc = np.zeros((n, 6))
+        self._no_residual = np.zeros((1, 2))
+        self._code = np.zeros(n, dtype=np.int8)
+        serial, parallel = decision_kernels(type(self.ctrl))
+        self._kernel = KernelChooser(serial, parallel, n, DECISION_PARALLEL_MIN_ROWS)
 
     # ------------------------------------------------------------------ Simulator-like interface
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -316,37 +413,21 @@ class GainTuningCore:
             residual = self.residual_bound * a * self.tau_max
             rate = np.abs(a - self.last_action).mean(axis=1)
         self.last_action[:] = a
-        sim, ctrl, dt = self.sim, self.ctrl, self.dt
-        n = self.n
-        alive = np.ones(n, dtype=bool)
-        code = np.zeros(n, dtype=np.int8)
-        e_sum = np.zeros(n)
-        prec_sum = np.zeros(n)
-        chat = np.zeros(n)
-        eff = np.zeros(n)
-        sat = np.zeros((n, 2))
-        L = self.vessel.length
-        noisy = sim._noise_std is not None
-        for _ in range(self.substeps):
-            tau = ctrl(sim.meas, sim.ref, dt)
-            if residual is not None:
-                tau = np.clip(tau + residual, -self.tau_max, self.tau_max)
-            sat += np.abs(tau) >= self.tau_max * (1.0 - 1e-9)
-            prev = sim.tau.copy()
-            if noisy:
-                for i in range(n):
-                    sim.draw_noise(i, self._rngs[i])
-            sim.step(tau / self.tau_max)
-            ctrl.applied(sim.tau)
-            live = alive.astype(float)
-            e = sim.epos
-            e_sum += live * e
-            prec_sum += live * np.log1p(e / (1e-3 * L))
-            chat += live * (np.abs(sim.tau - prev) / self.tau_max).sum(axis=1)
-            eff += live * ((sim.tau / self.tau_max) ** 2).sum(axis=1)
-            ended = alive & (sim.code != 0)
-            code[ended] = sim.code[ended]
-            alive &= sim.code == 0
+        sim, ctrl = self.sim, self.ctrl
+        if sim._noise_std is not None:  # each row's generator, in the order the steps consume it
+            for i in range(self.n):
+                self._noise_seq[i] = sim._noise_std * self._rngs[i].standard_normal((self.substeps, 6))
+        self._kernel(
+            self.substeps, self.dt, residual is not None, self._no_residual if residual is None else residual,
+            self.tau_max, self.vessel.length, self._noise_seq, ctrl.p, ctrl.cs, ctrl.obs, ctrl.out, ctrl.sig,
+            sim.state, sim.meas, sim.tau, self._action, sim.k, sim.s_ct, sim.vp, sim.dp, sim.pp, sim.cf, sim.noise,
+            sim.scratch, sim.obs, sim.ref, sim.tau_env, sim.terms, sim.reward, sim.epos, sim.xte, sim.code,
+            self._acc, self._code,
+        )  # fmt: skip
+        acc, code = self._acc, self._code
+        e_sum, prec_sum, chat, eff = acc[:, ACC_E], acc[:, ACC_PREC], acc[:, ACC_CHAT], acc[:, ACC_EFF]
+        sat = acc[:, ACC_SAT_U : ACC_SAT_R + 1]
+        dt, L = self.dt, self.vessel.length
         m = float(self.substeps)
         self.iae += e_sum * dt
         self.terms[:, 0] = -self.w[0] * e_sum / (m * L)

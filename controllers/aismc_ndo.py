@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import (
@@ -206,82 +206,83 @@ def _project(x, xdot, lo, hi):
 _project = njit(cache=True, error_model="numpy")(_project)
 
 
-def _aismc_step(state, ref, dt, p, cs, ob, out, sig):
-    for i in prange(state.shape[0]):
-        guard_row(p, cs, ob, sig, i)  # 1. a non-finite internal state is reset ("fault" = 1)
-        x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-        m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
-        # 2. observer with (ν_{k−1}, τ_{k−1} applied, ν_k)  (§3.5)
-        dhu, dhv, dhr = ndo_update_row(
-            ob, i, m11, m22, m33, d11, p[i, P_D22], d33, p[i, A_LU], p[i, A_LV], p[i, A_LR], u, v, r, dt
+def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
+    guard_row(p, cs, ob, sig, i)  # 1. a non-finite internal state is reset ("fault" = 1)
+    x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+    m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
+    # 2. observer with (ν_{k−1}, τ_{k−1} applied, ν_k)  (§3.5)
+    dhu, dhv, dhr = ndo_update_row(
+        ob, i, m11, m22, m33, d11, p[i, P_D22], d33, p[i, A_LU], p[i, A_LV], p[i, A_LR], u, v, r, dt
+    )
+    # 3. guidance and heading reference (§3.2), heading backstepping (§3.4)
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    psie, ar, ard = yaw_rate_reference(p[i, A_KPSI], p[i, A_RSAT], psi, psid, psid_dot, psid_dd, r)
+    integ = p[i, A_INT] != 0.0
+    adapt = p[i, A_ADAPT] != 0.0
+    comp = p[i, A_NDO] != 0.0
+    # 4a. surge ISMC (§3.3)
+    ue = u - au
+    Iu = cs[i, C_IU] if integ else 0.0
+    lam1, rho1 = cs[i, C_LAM1], cs[i, C_RHO1]
+    s1 = ue + lam1 * Iu
+    lam1_dot, rho1_dot = 0.0, 0.0
+    if adapt:
+        lam1_dot = _project(
+            lam1,
+            p[i, A_GL1] * min(ue * ue, p[i, A_EU] ** 2) - p[i, A_SIGL] * (lam1 - p[i, A_LAM10]),
+            0.0,
+            p[i, A_LAM1MAX],
         )
-        # 3. guidance and heading reference (§3.2), heading backstepping (§3.4)
-        xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-            p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+        rho1_dot = _project(rho1, p[i, A_GR1] * abs(s1) - p[i, A_SR1] * (rho1 - p[i, A_RHO10]), 0.0, p[i, A_RHO1MAX])
+    v1 = aud - lam1 * ue - lam1_dot * Iu - p[i, A_K1] * s1 - rho1 * switch(s1 / p[i, A_PHI1], p[i, A_SW])
+    tu = m11 * v1 - m22 * v * r + d11 * u - (dhu if comp else 0.0)
+    # 4b. yaw-rate ISMC (§3.4)
+    re = r - ar
+    Ir = cs[i, C_IR] if integ else 0.0
+    lam2, rho2 = cs[i, C_LAM2], cs[i, C_RHO2]
+    s2 = re + lam2 * Ir
+    lam2_dot, rho2_dot = 0.0, 0.0
+    if adapt:
+        lam2_dot = _project(
+            lam2,
+            p[i, A_GL2] * min(re * re, p[i, A_ER] ** 2) - p[i, A_SIGL] * (lam2 - p[i, A_LAM20]),
+            0.0,
+            p[i, A_LAM2MAX],
         )
-        psie, ar, ard = yaw_rate_reference(p[i, A_KPSI], p[i, A_RSAT], psi, psid, psid_dot, psid_dd, r)
-        integ = p[i, A_INT] != 0.0
-        adapt = p[i, A_ADAPT] != 0.0
-        comp = p[i, A_NDO] != 0.0
-        # 4a. surge ISMC (§3.3)
-        ue = u - au
-        Iu = cs[i, C_IU] if integ else 0.0
-        lam1, rho1 = cs[i, C_LAM1], cs[i, C_RHO1]
-        s1 = ue + lam1 * Iu
-        lam1_dot, rho1_dot = 0.0, 0.0
-        if adapt:
-            lam1_dot = _project(
-                lam1,
-                p[i, A_GL1] * min(ue * ue, p[i, A_EU] ** 2) - p[i, A_SIGL] * (lam1 - p[i, A_LAM10]),
-                0.0,
-                p[i, A_LAM1MAX],
-            )
-            rho1_dot = _project(
-                rho1, p[i, A_GR1] * abs(s1) - p[i, A_SR1] * (rho1 - p[i, A_RHO10]), 0.0, p[i, A_RHO1MAX]
-            )
-        v1 = aud - lam1 * ue - lam1_dot * Iu - p[i, A_K1] * s1 - rho1 * switch(s1 / p[i, A_PHI1], p[i, A_SW])
-        tu = m11 * v1 - m22 * v * r + d11 * u - (dhu if comp else 0.0)
-        # 4b. yaw-rate ISMC (§3.4)
-        re = r - ar
-        Ir = cs[i, C_IR] if integ else 0.0
-        lam2, rho2 = cs[i, C_LAM2], cs[i, C_RHO2]
-        s2 = re + lam2 * Ir
-        lam2_dot, rho2_dot = 0.0, 0.0
-        if adapt:
-            lam2_dot = _project(
-                lam2,
-                p[i, A_GL2] * min(re * re, p[i, A_ER] ** 2) - p[i, A_SIGL] * (lam2 - p[i, A_LAM20]),
-                0.0,
-                p[i, A_LAM2MAX],
-            )
-            rho2_dot = _project(
-                rho2, p[i, A_GR2] * abs(s2) - p[i, A_SR2] * (rho2 - p[i, A_RHO20]), 0.0, p[i, A_RHO2MAX]
-            )
-        v2 = ard - lam2 * re - lam2_dot * Ir - p[i, A_K2] * s2 - rho2 * switch(s2 / p[i, A_PHI2], p[i, A_SW])
-        tr = m33 * v2 - (m11 - m22) * u * v + d33 * r - (dhr if comp else 0.0)
-        # 5. saturation; a non-finite command (never for finite input) becomes 0
-        tu, tr, sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
-        out[i, 0], out[i, 1] = tu, tr
-        ob[i, O_TU], ob[i, O_TR] = tu, tr  # assumed applied unless applied() says otherwise
-        # 6. conditional integration: freeze a saturated channel's integrator and adaptive gains
-        if not sat_u:
-            if integ:
-                cs[i, C_IU] = Iu + dt * ue
-            cs[i, C_LAM1] = min(max(lam1 + dt * lam1_dot, 0.0), p[i, A_LAM1MAX])
-            cs[i, C_RHO1] = min(max(rho1 + dt * rho1_dot, 0.0), p[i, A_RHO1MAX])
-        if not sat_r:
-            if integ:
-                cs[i, C_IR] = Ir + dt * re
-            cs[i, C_LAM2] = min(max(lam2 + dt * lam2_dot, 0.0), p[i, A_LAM2MAX])
-            cs[i, C_RHO2] = min(max(rho2 + dt * rho2_dot, 0.0), p[i, A_RHO2MAX])
-        sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, ue, v - av, re
-        sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
-        sig[i, 10], sig[i, 11], sig[i, 12] = dhu, dhv, dhr
-        sig[i, 13], sig[i, 14], sig[i, 15], sig[i, 16] = lam1, lam2, rho1, rho2
-        sig[i, 17], sig[i, 18], sig[i, 19], sig[i, 20] = (1.0 if sat_u else 0.0), (1.0 if sat_r else 0.0), W, Ug
+        rho2_dot = _project(rho2, p[i, A_GR2] * abs(s2) - p[i, A_SR2] * (rho2 - p[i, A_RHO20]), 0.0, p[i, A_RHO2MAX])
+    v2 = ard - lam2 * re - lam2_dot * Ir - p[i, A_K2] * s2 - rho2 * switch(s2 / p[i, A_PHI2], p[i, A_SW])
+    tr = m33 * v2 - (m11 - m22) * u * v + d33 * r - (dhr if comp else 0.0)
+    # 5. saturation; a non-finite command (never for finite input) becomes 0
+    tu, tr, sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
+    out[i, 0], out[i, 1] = tu, tr
+    ob[i, O_TU], ob[i, O_TR] = tu, tr  # assumed applied unless applied() says otherwise
+    # 6. conditional integration: freeze a saturated channel's integrator and adaptive gains
+    if not sat_u:
+        if integ:
+            cs[i, C_IU] = Iu + dt * ue
+        cs[i, C_LAM1] = min(max(lam1 + dt * lam1_dot, 0.0), p[i, A_LAM1MAX])
+        cs[i, C_RHO1] = min(max(rho1 + dt * rho1_dot, 0.0), p[i, A_RHO1MAX])
+    if not sat_r:
+        if integ:
+            cs[i, C_IR] = Ir + dt * re
+        cs[i, C_LAM2] = min(max(lam2 + dt * lam2_dot, 0.0), p[i, A_LAM2MAX])
+        cs[i, C_RHO2] = min(max(rho2 + dt * rho2_dot, 0.0), p[i, A_RHO2MAX])
+    sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, ue, v - av, re
+    sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
+    sig[i, 10], sig[i, 11], sig[i, 12] = dhu, dhv, dhr
+    sig[i, 13], sig[i, 14], sig[i, 15], sig[i, 16] = lam1, lam2, rho1, rho2
+    sig[i, 17], sig[i, 18], sig[i, 19], sig[i, 20] = (1.0 if sat_u else 0.0), (1.0 if sat_r else 0.0), W, Ug
 
 
-_aismc_kernel, _aismc_kernel_parallel = compile_pair(_aismc_step)
+_aismc_row, _aismc_kernel, _aismc_kernel_parallel = compile_pair(_aismc_row)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _aismc_applied_row(ob, tau, i):
+    """Row i's applied (post-actuator) τ for the NDO's next update (§3.0 step 2); :meth:`AISMCNDO.applied`."""
+    ob[i, O_TU], ob[i, O_TR] = tau[i, 0], tau[i, 1]
 
 
 class AISMCNDO(Controller):
@@ -290,8 +291,10 @@ class AISMCNDO(Controller):
     name = "aismc-ndo"
     SIGNALS = AISMC_SIGNALS
     NCS = NCS_AISMC
+    _row = staticmethod(_aismc_row)
     _kernel = staticmethod(_aismc_kernel)
     _kernel_parallel = staticmethod(_aismc_kernel_parallel)
+    _applied_row = staticmethod(_aismc_applied_row)
     _gains_cls = AISMCGains
 
     def _pack(self) -> np.ndarray:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from usv_gym.core import KernelChooser, _renamed
 from usv_gym.vessels import DJP_MONOHULL, VesselParams, get_vessel
@@ -49,17 +49,27 @@ __all__ = [
 PARALLEL_MIN_ROWS = 64  # below this a threaded kernel costs more in start-up than it saves
 
 
-def compile_pair(step):
-    """The serial and the threaded build of one control-law kernel, from one source.
+def _batch(state, ref, dt, p, cs, ob, out, sig):
+    """Template of every controller's batch kernel: the row law ``_row`` (bound per controller) on each row."""
+    for i in prange(state.shape[0]):
+        _row(state, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound by compile_pair)
 
-    The serial build runs without numba's reference counting (the kernels allocate nothing), which
-    removes the atomic incref/decref pairs around every inlined helper's array arguments (see
-    :mod:`usv_gym.core`); the threaded build is compiled under another name so the two never share a
-    cache entry.
+
+def compile_pair(row):
+    """(row law, serial batch kernel, threaded batch kernel) from one control law written for row ``i``:
+    ``row(state, ref, dt, p, cs, ob, out, sig, i)``.
+
+    The row law is compiled to be inlined: into the batch kernels here and into the gain-tuning env's
+    fused decision kernel (:mod:`agents.gain_tuning`). The serial build runs without numba's reference
+    counting (the kernels allocate nothing), which removes the atomic incref/decref pairs around every
+    inlined helper's array arguments (see :mod:`usv_gym.core`); each build is compiled under its own
+    name so no two share a cache entry.
     """
-    serial = njit(cache=True, error_model="numpy", _nrt=False)(step)
-    parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(step, "_parallel"))
-    return serial, parallel
+    row_jit = njit(cache=True, error_model="numpy", inline="always")(row)
+    name = row.__name__.removesuffix("_row")
+    serial = njit(cache=True, error_model="numpy", _nrt=False)(_renamed(_batch, name, _row=row_jit))
+    parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_batch, name + "_parallel", _row=row_jit))
+    return row_jit, serial, parallel
 
 
 FAULT_SIGNAL = "fault"  # the last signal of every Controller: 1.0 on a step whose internal state was reset
@@ -185,8 +195,10 @@ class Controller:
     name: ClassVar[str] = "controller"
     SIGNALS: ClassVar[tuple[str, ...]] = ()
     NCS: ClassVar[int] = 1
+    _row: ClassVar[Any] = None  # the control law for one row (inlinable), from compile_pair
     _kernel: ClassVar[Any] = None
     _kernel_parallel: ClassVar[Any] = None
+    _applied_row: ClassVar[Any] = None  # records the applied τ of row i in ``obs`` (NDO controllers); None: ignored
     _gains_cls: ClassVar[type] = GainsBase
 
     def __init_subclass__(cls, **kwargs):

@@ -19,8 +19,6 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba import prange
-
 from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import (
     NCSG,
@@ -103,49 +101,48 @@ class PaperLiteralGains(GuidanceGains):
             raise ValueError(f"PaperLiteralGains.lam0 must be in [0, lam_max = {self.lam_max}], got {self.lam0}")
 
 
-def _literal_step(state, ref, dt, p, cs, ob, out, sig):
-    for i in prange(state.shape[0]):
-        guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
-        x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-        xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-            p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
-        )
-        m11, m22, d11, d22 = p[i, P_M11], p[i, P_M22], p[i, P_D11], p[i, P_D22]
-        ue, ve = u - au, v - av  # (13)-(15)
-        Iu, Iv = cs[i, F_IU], cs[i, F_IV]
-        lam1, lam2 = cs[i, F_LAM1], cs[i, F_LAM2]
-        s1, s2 = ue + lam1 * Iu, ve + lam2 * Iv  # (16)
-        lmax = p[i, E_LAMMAX]
-        l1d = p[i, E_GL] * ue * ue - p[i, E_SL] * lam1  # (17)
-        l2d = p[i, E_GL] * ve * ve - p[i, E_SL] * lam2
-        if lam1 >= lmax and l1d > 0.0:
-            l1d = 0.0
-        if lam2 >= lmax and l2d > 0.0:
-            l2d = 0.0
-        dh1, dh2 = cs[i, F_DH1], cs[i, F_DH2]
-        sg1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
-        sg2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
-        tu = -p[i, E_K1] * s1 - dh1 * sg1 + m11 * (aud - lam1 * ue - l1d * Iu) + d11 * u  # (18)
-        tr = -p[i, E_K2] * s2 - dh2 * sg2 + m22 * (avd - lam2 * ve - l2d * Iv) + d22 * v  # (19), as printed
-        out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
-        first = cs[i, F_INIT] == 0.0
-        ds1 = 0.0 if first else s1 - cs[i, F_S1P]  # κ ṡ integrates to κ Δs (E6)
-        ds2 = 0.0 if first else s2 - cs[i, F_S2P]
-        if not sat_u:
-            cs[i, F_IU] = Iu + dt * ue
-            cs[i, F_LAM1] = min(max(lam1 + dt * l1d, 0.0), lmax)
-            cs[i, F_DH1] = dh1 + dt * p[i, E_G1] * abs(s1) + p[i, E_KAP1] * ds1  # (20)
-        if not sat_r:
-            cs[i, F_IV] = Iv + dt * ve
-            cs[i, F_LAM2] = min(max(lam2 + dt * l2d, 0.0), lmax)
-            cs[i, F_DH2] = dh2 + dt * p[i, E_G2] * abs(s2) + p[i, E_KAP2] * ds2  # (21)
-        cs[i, F_S1P], cs[i, F_S2P], cs[i, F_INIT] = s1, s2, 1.0
-        sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4], sig[i, 5] = s1, s2, ue, ve, au, av
-        sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = lam1, lam2, dh1, dh2
-        sig[i, 10], sig[i, 11], sig[i, 12] = (1.0 if sat_u else 0.0), (1.0 if sat_r else 0.0), W
+def _literal_row(state, ref, dt, p, cs, ob, out, sig, i):
+    guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
+    x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    m11, m22, d11, d22 = p[i, P_M11], p[i, P_M22], p[i, P_D11], p[i, P_D22]
+    ue, ve = u - au, v - av  # (13)-(15)
+    Iu, Iv = cs[i, F_IU], cs[i, F_IV]
+    lam1, lam2 = cs[i, F_LAM1], cs[i, F_LAM2]
+    s1, s2 = ue + lam1 * Iu, ve + lam2 * Iv  # (16)
+    lmax = p[i, E_LAMMAX]
+    l1d = p[i, E_GL] * ue * ue - p[i, E_SL] * lam1  # (17)
+    l2d = p[i, E_GL] * ve * ve - p[i, E_SL] * lam2
+    if lam1 >= lmax and l1d > 0.0:
+        l1d = 0.0
+    if lam2 >= lmax and l2d > 0.0:
+        l2d = 0.0
+    dh1, dh2 = cs[i, F_DH1], cs[i, F_DH2]
+    sg1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
+    sg2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
+    tu = -p[i, E_K1] * s1 - dh1 * sg1 + m11 * (aud - lam1 * ue - l1d * Iu) + d11 * u  # (18)
+    tr = -p[i, E_K2] * s2 - dh2 * sg2 + m22 * (avd - lam2 * ve - l2d * Iv) + d22 * v  # (19), as printed
+    out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
+    first = cs[i, F_INIT] == 0.0
+    ds1 = 0.0 if first else s1 - cs[i, F_S1P]  # κ ṡ integrates to κ Δs (E6)
+    ds2 = 0.0 if first else s2 - cs[i, F_S2P]
+    if not sat_u:
+        cs[i, F_IU] = Iu + dt * ue
+        cs[i, F_LAM1] = min(max(lam1 + dt * l1d, 0.0), lmax)
+        cs[i, F_DH1] = dh1 + dt * p[i, E_G1] * abs(s1) + p[i, E_KAP1] * ds1  # (20)
+    if not sat_r:
+        cs[i, F_IV] = Iv + dt * ve
+        cs[i, F_LAM2] = min(max(lam2 + dt * l2d, 0.0), lmax)
+        cs[i, F_DH2] = dh2 + dt * p[i, E_G2] * abs(s2) + p[i, E_KAP2] * ds2  # (21)
+    cs[i, F_S1P], cs[i, F_S2P], cs[i, F_INIT] = s1, s2, 1.0
+    sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4], sig[i, 5] = s1, s2, ue, ve, au, av
+    sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = lam1, lam2, dh1, dh2
+    sig[i, 10], sig[i, 11], sig[i, 12] = (1.0 if sat_u else 0.0), (1.0 if sat_r else 0.0), W
 
 
-_lit_kernel, _lit_kernel_parallel = compile_pair(_literal_step)
+_lit_row, _lit_kernel, _lit_kernel_parallel = compile_pair(_literal_row)
 
 
 class PaperLiteral(Controller):
@@ -154,6 +151,7 @@ class PaperLiteral(Controller):
     name = "paper-literal"
     SIGNALS = LIT_SIGNALS
     NCS = NCS_LIT
+    _row = staticmethod(_lit_row)
     _kernel = staticmethod(_lit_kernel)
     _kernel_parallel = staticmethod(_lit_kernel_parallel)
     _gains_cls = PaperLiteralGains

@@ -16,8 +16,6 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba import prange
-
 from usv_gym.vessels import VesselParams
 
 from .base import Controller, compile_pair, guard_row, saturate
@@ -78,38 +76,37 @@ class PIDGains(GuidanceGains):
         }
 
 
-def _pid_step(state, ref, dt, p, cs, ob, out, sig):
-    for i in prange(state.shape[0]):
-        guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
-        x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-        xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-            p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
-        )
-        ue = u - au
-        psie = wrap(psi - psid)
-        Iu, Ip = cs[i, D_IU], cs[i, D_IP]
-        ue_dot = (ue - cs[i, D_UEPREV]) / dt if cs[i, D_INIT] != 0.0 else 0.0
-        tu = -p[i, B_KPU] * ue - p[i, B_KIU] * Iu - p[i, B_KDU] * ue_dot
-        tr = -p[i, B_KPP] * psie - p[i, B_KIP] * Ip - p[i, B_KDP] * (r - psid_dot)
-        out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
-        if not sat_u:  # conditional integration
-            cs[i, D_IU] = Iu + dt * ue
-        if not sat_r:
-            cs[i, D_IP] = Ip + dt * psie
-        cs[i, D_UEPREV] = ue
-        cs[i, D_INIT] = 1.0
-        sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4], sig[i, 5] = ue, v - av, psid, psie, au, av
-        sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9], sig[i, 10], sig[i, 11] = (
-            Iu,
-            Ip,
-            (1.0 if sat_u else 0.0),
-            (1.0 if sat_r else 0.0),
-            W,
-            Ug,
-        )
+def _pid_row(state, ref, dt, p, cs, ob, out, sig, i):
+    guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
+    x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    ue = u - au
+    psie = wrap(psi - psid)
+    Iu, Ip = cs[i, D_IU], cs[i, D_IP]
+    ue_dot = (ue - cs[i, D_UEPREV]) / dt if cs[i, D_INIT] != 0.0 else 0.0
+    tu = -p[i, B_KPU] * ue - p[i, B_KIU] * Iu - p[i, B_KDU] * ue_dot
+    tr = -p[i, B_KPP] * psie - p[i, B_KIP] * Ip - p[i, B_KDP] * (r - psid_dot)
+    out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
+    if not sat_u:  # conditional integration
+        cs[i, D_IU] = Iu + dt * ue
+    if not sat_r:
+        cs[i, D_IP] = Ip + dt * psie
+    cs[i, D_UEPREV] = ue
+    cs[i, D_INIT] = 1.0
+    sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4], sig[i, 5] = ue, v - av, psid, psie, au, av
+    sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9], sig[i, 10], sig[i, 11] = (
+        Iu,
+        Ip,
+        (1.0 if sat_u else 0.0),
+        (1.0 if sat_r else 0.0),
+        W,
+        Ug,
+    )
 
 
-_pid_kernel, _pid_kernel_parallel = compile_pair(_pid_step)
+_pid_row, _pid_kernel, _pid_kernel_parallel = compile_pair(_pid_row)
 
 
 class PID(Controller):
@@ -118,6 +115,7 @@ class PID(Controller):
     name = "pid"
     SIGNALS = PID_SIGNALS
     NCS = NCS_PID
+    _row = staticmethod(_pid_row)
     _kernel = staticmethod(_pid_kernel)
     _kernel_parallel = staticmethod(_pid_kernel_parallel)
     _gains_cls = PIDGains

@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba import njit, prange
+from numba import njit
 
 from usv_gym.vessels import VesselParams
 
@@ -136,38 +136,35 @@ SMC_SIGNALS = (
 )
 
 
-def _smc_step(state, ref, dt, p, cs, ob, out, sig):
-    for i in prange(state.shape[0]):
-        guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
-        x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-        xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-            p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
-        )
-        psie, ar, ard = yaw_rate_reference(p[i, Q_KPSI], p[i, Q_RSAT], psi, psid, psid_dot, psid_dd, r)
-        m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
-        s1 = u - au  # §4: first-order surfaces
-        s2 = r - ar
-        tu = (
-            m11 * (aud - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) - m22 * v * r + d11 * u
-        )
-        tr = (
-            m33 * (ard - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW]))
-            - (m11 - m22) * u * v
-            + d33 * r
-        )
-        out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
-        sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, s1, v - av, s2
-        sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
-        sig[i, 10], sig[i, 11], sig[i, 12], sig[i, 13] = (
-            p[i, Q_RHO1],
-            p[i, Q_RHO2],
-            (1.0 if sat_u else 0.0),
-            (1.0 if sat_r else 0.0),
-        )
-        sig[i, 14], sig[i, 15] = W, Ug
+def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
+    guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
+    x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    psie, ar, ard = yaw_rate_reference(p[i, Q_KPSI], p[i, Q_RSAT], psi, psid, psid_dot, psid_dd, r)
+    m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
+    s1 = u - au  # §4: first-order surfaces
+    s2 = r - ar
+    tu = m11 * (aud - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) - m22 * v * r + d11 * u
+    tr = (
+        m33 * (ard - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW]))
+        - (m11 - m22) * u * v
+        + d33 * r
+    )
+    out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
+    sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, s1, v - av, s2
+    sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
+    sig[i, 10], sig[i, 11], sig[i, 12], sig[i, 13] = (
+        p[i, Q_RHO1],
+        p[i, Q_RHO2],
+        (1.0 if sat_u else 0.0),
+        (1.0 if sat_r else 0.0),
+    )
+    sig[i, 14], sig[i, 15] = W, Ug
 
 
-_smc_kernel, _smc_kernel_parallel = compile_pair(_smc_step)
+_smc_row, _smc_kernel, _smc_kernel_parallel = compile_pair(_smc_row)
 
 # CyberShip II (1:70 supply-ship model, L = 1.255 m): the paper defaults scaled by L/L_p and
 # (L/L_p)/(U/U_p), then adjusted where this hull differs (CONTROL_DESIGN notes for the paper hull do not
@@ -183,6 +180,7 @@ class SMC(Controller):
     name = "smc"
     SIGNALS = SMC_SIGNALS
     NCS = NCSG
+    _row = staticmethod(_smc_row)
     _kernel = staticmethod(_smc_kernel)
     _kernel_parallel = staticmethod(_smc_kernel_parallel)
     _gains_cls = SMCGains

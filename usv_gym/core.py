@@ -85,52 +85,68 @@ def observe(meas, ref, tau, vp, cf, obs, i):
     observe_row(meas, ref, tau, vp, cf, obs, i)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def sim_row(
+    state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
+    code, i,
+):  # fmt: skip
+    """Advance row i one control step (see the module docstring for what is computed).
+
+    The one body behind :func:`sim_step` and the gain-tuning env's fused decision kernel."""
+    dt = cf[i, CF_DT]
+    du = 0.0
+    for ch in range(2):
+        tmax = vp[i, VP_TAUMAX_U + ch]
+        prev = tau[i, ch]
+        new = actuate(prev, action[i, ch], tmax, dt, cf[i, CF_LAG], cf[i, CF_RATE_U + ch])
+        tau[i, ch] = new
+        du += ((new - prev) / tmax) ** 2
+    terms[i, RT_SMOOTH] = -cf[i, CF_WS] * 0.5 * du
+    finite = rk4_row(state, tau, k[i] * dt, dt, vp, dp, scratch, tau_env, i)
+    k[i] += 1
+    rr = path_eval(pp, i, k[i] * dt)
+    for j in range(6):
+        ref[i, j] = rr[j]
+        meas[i, j] = state[i, j] + noise[i, j]
+    ex, ey = state[i, 0] - rr[0], state[i, 1] - rr[1]
+    e = math.sqrt(ex * ex + ey * ey)
+    epos[i] = e
+    s_new, d = nearest(pp, i, state[i, 0], state[i, 1], s_ct[i], 2)
+    s_ct[i] = s_new
+    xte[i] = d
+    terms[i, RT_TRACK] = -cf[i, CF_WT] * min(e / cf[i, CF_L], 10.0)
+    a_u = tau[i, 0] / vp[i, VP_TAUMAX_U]
+    a_r = tau[i, 1] / vp[i, VP_TAUMAX_R]
+    terms[i, RT_EFFORT] = -cf[i, CF_WE] * 0.5 * (a_u * a_u + a_r * a_r)
+    c = CODE_OK
+    if not finite:
+        c = CODE_NONFINITE
+    elif not (e <= cf[i, CF_LOST]):
+        c = CODE_LOST
+    code[i] = c
+    terms[i, RT_TERM] = -cf[i, CF_WL] if c != CODE_OK else 0.0
+    reward[i] = terms[i, RT_TRACK] + terms[i, RT_EFFORT] + terms[i, RT_SMOOTH] + terms[i, RT_TERM]
+    observe_row(meas, ref, tau, vp, cf, obs, i)
+
+
 def _sim_step(
     state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte, code
 ):
-    """Advance every row one control step (see the module docstring for what is computed)."""
+    """Advance every row one control step."""
     for i in prange(state.shape[0]):
-        dt = cf[i, CF_DT]
-        du = 0.0
-        for ch in range(2):
-            tmax = vp[i, VP_TAUMAX_U + ch]
-            prev = tau[i, ch]
-            new = actuate(prev, action[i, ch], tmax, dt, cf[i, CF_LAG], cf[i, CF_RATE_U + ch])
-            tau[i, ch] = new
-            du += ((new - prev) / tmax) ** 2
-        terms[i, RT_SMOOTH] = -cf[i, CF_WS] * 0.5 * du
-        finite = rk4_row(state, tau, k[i] * dt, dt, vp, dp, scratch, tau_env, i)
-        k[i] += 1
-        rr = path_eval(pp, i, k[i] * dt)
-        for j in range(6):
-            ref[i, j] = rr[j]
-            meas[i, j] = state[i, j] + noise[i, j]
-        ex, ey = state[i, 0] - rr[0], state[i, 1] - rr[1]
-        e = math.sqrt(ex * ex + ey * ey)
-        epos[i] = e
-        s_new, d = nearest(pp, i, state[i, 0], state[i, 1], s_ct[i], 2)
-        s_ct[i] = s_new
-        xte[i] = d
-        terms[i, RT_TRACK] = -cf[i, CF_WT] * min(e / cf[i, CF_L], 10.0)
-        a_u = tau[i, 0] / vp[i, VP_TAUMAX_U]
-        a_r = tau[i, 1] / vp[i, VP_TAUMAX_R]
-        terms[i, RT_EFFORT] = -cf[i, CF_WE] * 0.5 * (a_u * a_u + a_r * a_r)
-        c = CODE_OK
-        if not finite:
-            c = CODE_NONFINITE
-        elif not (e <= cf[i, CF_LOST]):
-            c = CODE_LOST
-        code[i] = c
-        terms[i, RT_TERM] = -cf[i, CF_WL] if c != CODE_OK else 0.0
-        reward[i] = terms[i, RT_TRACK] + terms[i, RT_EFFORT] + terms[i, RT_SMOOTH] + terms[i, RT_TERM]
-        observe_row(meas, ref, tau, vp, cf, obs, i)
+        sim_row(
+            state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos,
+            xte, code, i,
+        )  # fmt: skip
 
 
-def _renamed(fn, suffix: str):
-    """The same code under another name, so numba caches the two compilations separately."""
-    g = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + suffix, fn.__defaults__, fn.__closure__)
-    g.__qualname__ = fn.__qualname__ + suffix
-    return g
+def _renamed(fn, suffix: str, **bind):
+    """The same code under another name (and with the globals in ``bind`` replaced), so that numba
+    compiles and caches each variant separately."""
+    g = {**fn.__globals__, **bind} if bind else fn.__globals__
+    h = types.FunctionType(fn.__code__, g, fn.__name__ + suffix, fn.__defaults__, fn.__closure__)
+    h.__qualname__ = fn.__qualname__ + suffix
+    return h
 
 
 # One source, two compilations: serial for small batches (no thread start-up), threaded for large ones.

@@ -166,13 +166,16 @@ class GainSchedule:
         self.apply()
 
     def apply(self, rows=None) -> None:
-        rows = np.arange(self.log.shape[0]) if rows is None else np.atleast_1d(rows)
+        rows = slice(None) if rows is None else np.atleast_1d(rows)
         th = self.theta0 * np.exp(self.log[rows])
         if self._ik is not None and self._iC is not None:  # k/√C ≤ bandwidth_max  ⇒  C ≥ (k/bw)²
             th[:, self._iC] = np.maximum(th[:, self._iC], (th[:, self._ik] / self.bandwidth_max) ** 2)
         for j in self._iL:  # L·dt ≤ 0.5
             th[:, j] = np.minimum(th[:, j], 0.5 / self.dt)
-        self.ctrl.p[np.ix_(rows, self.index)] = th
+        if isinstance(rows, slice):
+            self.ctrl.p[:, self.index] = th
+        else:
+            self.ctrl.p[np.ix_(rows, self.index)] = th
 
     def theta(self) -> np.ndarray:
         """Current gain values (n, k), after the constraints."""
@@ -182,27 +185,40 @@ class GainSchedule:
 _SIG_SCALE = ("psi_e", "ue", "ve", "re", "s1", "s2", "d_hat_u", "d_hat_r", "d_hat_v")
 
 
-def gain_observation(meas, ref, sig, sat_frac, tail, vessel) -> np.ndarray:
-    """The gain tuner's observation (n, 17 + k) from the measurement, reference, controller signals,
-    saturation fractions and the tail (log θ / c, or the last residual action); see the module docstring."""
-    n = meas.shape[0]
+@njit(cache=True, error_model="numpy")
+def _gain_observation(meas, ref, sig, cols, scale, sat_frac, tail, L, U, out):
+    """Rows of the observation (see the module docstring); ``cols[j]`` is the column of ``sig`` holding
+    the j-th entry of ``_SIG_SCALE`` (−1: the controller has no such signal, the entry is 0)."""
+    for i in range(meas.shape[0]):
+        ex, ey = meas[i, 0] - ref[i, 0], meas[i, 1] - ref[i, 1]
+        c, s = math.cos(meas[i, 2]), math.sin(meas[i, 2])
+        out[i, 0] = (c * ex + s * ey) / L
+        out[i, 1] = (-s * ex + c * ey) / L
+        out[i, 2] = math.log10(math.hypot(ex, ey) / L + 1e-4) / 4.0
+        for j in range(cols.shape[0]):
+            out[i, 3 + j] = sig[i, cols[j]] * scale[j] if cols[j] >= 0 else 0.0
+        out[i, 12], out[i, 13], out[i, 14] = meas[i, 3] / U, meas[i, 4] / U, meas[i, 5] * L / U
+        out[i, 15], out[i, 16] = sat_frac[i, 0], sat_frac[i, 1]
+        for j in range(tail.shape[1]):
+            out[i, NOBS_BASE + j] = tail[i, j]
+        for j in range(out.shape[1]):
+            x = out[i, j]
+            out[i, j] = min(max(x, -OBS_CLIP), OBS_CLIP) if math.isfinite(x) else 0.0
+
+
+def gain_observation(meas, ref, sig, names, sat_frac, tail, vessel) -> np.ndarray:
+    """The gain tuner's observation (n, 17 + k) from the measurement and reference (n, 6), the controller's
+    signal matrix ``sig`` (n, m) with column names ``names`` (``Controller.sig``, ``Controller.SIGNALS``),
+    saturation fractions (n, 2) and the tail (log θ / c, or the last residual action); see the module
+    docstring. Non-finite entries become 0."""
     L, U = vessel.length, vessel.u_design
     tmu, tmr = vessel.tau_max
-    o = np.zeros((n, NOBS_BASE + tail.shape[1]))
-    ex, ey = meas[:, 0] - ref[:, 0], meas[:, 1] - ref[:, 1]
-    c, s = np.cos(meas[:, 2]), np.sin(meas[:, 2])
-    o[:, 0] = (c * ex + s * ey) / L
-    o[:, 1] = (-s * ex + c * ey) / L
-    o[:, 2] = np.log10(np.hypot(ex, ey) / L + 1e-4) / 4.0
-    scale = (1.0 / math.pi, 1 / U, 1 / U, L / U, 1 / U, L / U, 1 / tmu, 1 / tmr, 1 / tmu)
-    for j, (name, k) in enumerate(zip(_SIG_SCALE, scale)):
-        if name in sig:
-            o[:, 3 + j] = sig[name] * k
-    o[:, 12], o[:, 13], o[:, 14] = meas[:, 3] / U, meas[:, 4] / U, meas[:, 5] * L / U
-    o[:, 15:17] = sat_frac
-    o[:, 17:] = tail
-    o[~np.isfinite(o)] = 0.0
-    return np.clip(o, -OBS_CLIP, OBS_CLIP)
+    cols = np.array([names.index(k) if k in names else -1 for k in _SIG_SCALE], dtype=np.int64)
+    scale = np.array([1.0 / math.pi, 1 / U, 1 / U, L / U, 1 / U, L / U, 1 / tmu, 1 / tmr, 1 / tmu])
+    out = np.empty((meas.shape[0], NOBS_BASE + tail.shape[1]))
+    f = np.ascontiguousarray
+    _gain_observation(f(meas), f(ref), f(sig), cols, scale, f(sat_frac), f(tail), float(L), float(U), out)
+    return out
 
 
 # accumulator columns of one decision, per row
@@ -443,9 +459,11 @@ class GainTuningCore:
 
     def _observe(self, rows) -> None:
         r = slice(None) if rows is None else rows
-        sig = {k: v[r] for k, v in self.ctrl.signals.items()}
         tail = self.schedule.log[r] / self.schedule.c if self.mode == "gains" else self.last_action[r]
-        self.obs[r] = gain_observation(self.sim.meas[r], self.sim.ref[r], sig, self.sat_frac[r], tail, self.vessel)
+        sim, ctrl = self.sim, self.ctrl
+        self.obs[r] = gain_observation(
+            sim.meas[r], sim.ref[r], ctrl.sig[r], ctrl.SIGNALS, self.sat_frac[r], tail, self.vessel
+        )
 
     # -------------------------------------------------------------- info
     def info_arrays(self) -> dict:

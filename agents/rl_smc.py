@@ -105,7 +105,9 @@ class RLSMC:
             self._substeps = max(1, int(round(self.action_period / dt)))
         if self._count % self._substeps == 0:
             frac = self._sat / self._substeps if self._count else self._sat
-            obs = gain_observation(st2, rf2, self.inner.signals, frac, self.schedule.log / self.schedule.c, self.vessel)
+            obs = gain_observation(
+                st2, rf2, self.inner.sig, self.inner.SIGNALS, frac, self.schedule.log / self.schedule.c, self.vessel
+            )
             action, _ = self.model.predict(self.normalize(obs.astype(np.float32)), deterministic=True)
             self.schedule.update(np.asarray(action, dtype=np.float64).reshape(self.n, -1))
             self._sat[:] = 0.0

@@ -171,3 +171,58 @@ def test_gain_rate_term_measures_the_change_of_log_gains():
     assert core.terms[0, 4] == pytest.approx(-core.schedule.max_log_rate / core.schedule.c)
     core.step(np.full((1, core.k_act), core.schedule.log[0, 0] / core.schedule.c))  # hold: no change
     assert core.terms[0, 4] == pytest.approx(0.0, abs=1e-12)
+
+
+def _decision_by_hand(core, action, rngs):
+    """One decision written out with the public pieces, step by step (controller call → plant step →
+    applied τ), as the env did before its loop was fused into one kernel: the reference for the kernel."""
+    sim, ctrl = core.sim, core.ctrl
+    a = np.clip(action, -1.0, 1.0)
+    residual = None
+    if core.mode == "gains":
+        core.schedule.update(a)
+    else:
+        residual = core.residual_bound * a * core.tau_max
+    alive = np.ones(core.n, dtype=bool)
+    e_sum = np.zeros(core.n)
+    for _ in range(core.substeps):
+        tau = ctrl(sim.meas, sim.ref, core.dt)
+        if residual is not None:
+            tau = np.clip(tau + residual, -core.tau_max, core.tau_max)
+        if sim._noise_std is not None:
+            for i in range(core.n):
+                sim.draw_noise(i, rngs[i])
+        sim.step(tau / core.tau_max)
+        ctrl.applied(sim.tau)
+        e_sum += np.where(alive, sim.epos, 0.0)
+        alive &= sim.code == 0
+    return e_sum
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(base_controller="aismc-ndo"),
+        dict(base_controller="smc", mode="residual"),
+        dict(base_controller="pid", sensor_noise=(0.5, 0.5, 0.01, 0.05, 0.05, 0.005)),
+    ],
+)
+@pytest.mark.parametrize("n", [3, 70])  # serial and threaded builds of the fused kernel
+def test_fused_decision_kernel_equals_the_step_by_step_loop(kw, n):
+    fused, hand = GainTuningCore(n, **FAST, **kw), GainTuningCore(n, **FAST, **kw)
+    hand_rngs = [np.random.default_rng(1000 + i) for i in range(n)]
+    for i in range(n):  # same episodes; the reference's generators then feed its sensor noise
+        fused.reset_row(i, np.random.default_rng(1000 + i))
+        hand.reset_row(i, hand_rngs[i])
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        action = rng.uniform(-1.2, 1.2, (n, fused.k_act))
+        fused.step(action)
+        e_sum = _decision_by_hand(hand, action, hand_rngs)
+        for name in ("state", "meas", "tau", "ref", "epos", "code"):
+            np.testing.assert_array_equal(getattr(fused.sim, name), getattr(hand.sim, name), err_msg=name)
+        np.testing.assert_array_equal(fused.ctrl.cs, hand.ctrl.cs)
+        np.testing.assert_array_equal(fused.ctrl.obs, hand.ctrl.obs)
+        np.testing.assert_array_equal(fused.ctrl.sig, hand.ctrl.sig)
+        np.testing.assert_allclose(-fused.terms[:, 0] * fused.substeps * fused.vessel.length, e_sum, rtol=1e-12)
+        assert np.all(np.isfinite(fused.obs))

@@ -237,7 +237,7 @@ def _decision(
 ):  # fmt: skip
     """One decision of every row: ``substeps`` control steps of (controller → [residual] → plant), fused.
 
-    Template: ``_ctrl_row`` and ``_applied_row`` are bound per controller (:func:`decision_kernels`). Per
+    Template: ``_ctrl_row``, ``_sim_row`` and ``_applied_row`` are bound by :func:`decision_kernels`. Per
     control step and row this is exactly the controller's own kernel, then :func:`usv_gym.core.sim_row`
     (the one body of ``Simulator.step``) with action τ/τ_max, then the applied τ back to the observer;
     the per-decision reward sums go to ``acc`` (columns ``ACC_*``) over the steps before the row first
@@ -271,7 +271,7 @@ def _decision(
                 for j in range(6):
                     noise[i, j] = noise_seq[i, s, j]
             action[i, 0], action[i, 1] = tu / tmu, tr / tmr
-            sim_row(
+            _sim_row(  # noqa: F821  (bound in decision_kernels)
                 state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward,
                 epos, xte, code, i,
             )  # fmt: skip
@@ -294,11 +294,28 @@ def _decision(
 _DECISION_KERNELS: dict[type, tuple] = {}
 
 
+def _called(fn, suffix: str):
+    """A separately compiled (called, not inlined) build of an inlinable row function."""
+    return njit(cache=True, error_model="numpy", _nrt=False)(_renamed(fn.py_func, suffix))
+
+
+_SIM_ROW_CALLED = _called(sim_row, "_called")
+
+
 def decision_kernels(ctrl_cls) -> tuple:
     """(serial, threaded) builds of :func:`_decision` for one controller class, compiled once per process
-    (and cached on disk by numba under a per-controller name)."""
+    (and cached on disk by numba under a per-controller name).
+
+    The plant and control-law rows are bound as separately compiled functions rather than inlined at
+    numba's IR level: inlined, the fused body is so large that compiling it took about a minute
+    (serial) to several (threaded); called, each piece is compiled once and LLVM still inlines where
+    it pays. No reference counting in the called rows (``_nrt=False``; they allocate nothing)."""
     if ctrl_cls not in _DECISION_KERNELS:
-        bind = {"_ctrl_row": ctrl_cls._row, "_applied_row": ctrl_cls._applied_row or _no_applied}
+        bind = {
+            "_ctrl_row": _called(ctrl_cls._row, "_called"),
+            "_sim_row": _SIM_ROW_CALLED,
+            "_applied_row": ctrl_cls._applied_row or _no_applied,
+        }
         name = "_" + ctrl_cls.__name__.lower()
         serial = njit(cache=True, error_model="numpy", _nrt=False)(_renamed(_decision, name, **bind))
         parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_decision, name + "_parallel", **bind))

@@ -200,14 +200,14 @@ def _decision_by_hand(core, action, rngs):
 
 
 @pytest.mark.parametrize(
-    "kw",
+    "kw, n",
     [
-        dict(base_controller="aismc-ndo"),
-        dict(base_controller="smc", mode="residual"),
-        dict(base_controller="pid", sensor_noise=(0.5, 0.5, 0.01, 0.05, 0.05, 0.005)),
+        (dict(base_controller="aismc-ndo"), 3),
+        (dict(base_controller="aismc-ndo"), 70),  # the threaded build (each build costs ~0.5 min to compile)
+        (dict(base_controller="smc", mode="residual"), 3),
+        (dict(base_controller="pid", sensor_noise=(0.5, 0.5, 0.01, 0.05, 0.05, 0.005)), 3),
     ],
 )
-@pytest.mark.parametrize("n", [3, 70])  # serial and threaded builds of the fused kernel
 def test_fused_decision_kernel_equals_the_step_by_step_loop(kw, n):
     fused, hand = GainTuningCore(n, **FAST, **kw), GainTuningCore(n, **FAST, **kw)
     hand_rngs = [np.random.default_rng(1000 + i) for i in range(n)]

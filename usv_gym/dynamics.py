@@ -160,67 +160,25 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     h2, h6 = 0.5 * dt, dt / 6.0
     x0, y0, s0, u0, v0, r0 = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
     tu, tr = tau[i, 0], tau[i, 1]
-    p, q = vp, dp
     # wave transfer functions at ψ_k, wave phases at X_k, time-only parts at t, t + dt/2 (stages 2, 3), t + dt
-    prepare_step(q, scratch, p, i, t, h2, x0, y0, s0)
-    k1 = derivatives_at(p, q, scratch, i, t, 0, x0, y0, s0, u0, v0, r0, tu, tr)
-    k2 = derivatives_at(
-        p,
-        q,
-        scratch,
-        i,
-        t + h2,
-        1,
-        x0 + h2 * k1[0],
-        y0 + h2 * k1[1],
-        s0 + h2 * k1[2],
-        u0 + h2 * k1[3],
-        v0 + h2 * k1[4],
-        r0 + h2 * k1[5],
-        tu,
-        tr,
-    )
-    k3 = derivatives_at(
-        p,
-        q,
-        scratch,
-        i,
-        t + h2,
-        1,
-        x0 + h2 * k2[0],
-        y0 + h2 * k2[1],
-        s0 + h2 * k2[2],
-        u0 + h2 * k2[3],
-        v0 + h2 * k2[4],
-        r0 + h2 * k2[5],
-        tu,
-        tr,
-    )
-    k4 = derivatives_at(
-        p,
-        q,
-        scratch,
-        i,
-        t + dt,
-        2,
-        x0 + dt * k3[0],
-        y0 + dt * k3[1],
-        s0 + dt * k3[2],
-        u0 + dt * k3[3],
-        v0 + dt * k3[4],
-        r0 + dt * k3[5],
-        tu,
-        tr,
-    )
-    nx = x0 + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-    ny = y0 + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-    ns = s0 + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-    nu = u0 + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-    nv = v0 + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-    nr = r0 + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-    tau_env[i, 0] = (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]) / 6.0
-    tau_env[i, 1] = (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]) / 6.0
-    tau_env[i, 2] = (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]) / 6.0
+    prepare_step(dp, scratch, vp, i, t, h2, x0, y0, s0)
+    # Stage j evaluates f at X_k + c_j·h·k_{j−1} (c = 0, ½, ½, 1) and adds b_j·k_j (b = 1, 2, 2, 1) to the
+    # sums of Σ b_j k_j. Written as a loop, not four copies, so that the compiled body stays small.
+    kx = ky = ks = ku = kv = kr = 0.0  # k_{j−1}
+    ax = ay = a_s = au = av = ar = ex = ey = en = 0.0  # Σ b_j k_j (state derivative, environmental force)
+    for j in range(4):
+        c = 0.0 if j == 0 else (h2 if j < 3 else dt)
+        slot = 0 if j == 0 else (1 if j < 3 else 2)
+        kx, ky, ks, ku, kv, kr, fx, fy, fn = derivatives_at(
+            vp, dp, scratch, i, t + c, slot, x0 + c * kx, y0 + c * ky, s0 + c * ks, u0 + c * ku, v0 + c * kv,
+            r0 + c * kr, tu, tr,
+        )  # fmt: skip
+        b = 1.0 if j == 0 or j == 3 else 2.0
+        ax, ay, a_s, au, av, ar = ax + b * kx, ay + b * ky, a_s + b * ks, au + b * ku, av + b * kv, ar + b * kr
+        ex, ey, en = ex + b * fx, ey + b * fy, en + b * fn
+    nx, ny, ns = x0 + h6 * ax, y0 + h6 * ay, s0 + h6 * a_s
+    nu, nv, nr = u0 + h6 * au, v0 + h6 * av, r0 + h6 * ar
+    tau_env[i, 0], tau_env[i, 1], tau_env[i, 2] = ex / 6.0, ey / 6.0, en / 6.0
     if not math.isfinite(nx + ny + ns + nu + nv + nr):
         return False
     state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5] = nx, ny, ns, nu, nv, nr

@@ -46,6 +46,7 @@ never uses (``HELD_OUT_SEEDS``).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -206,15 +207,22 @@ def _gain_observation(meas, ref, sig, cols, scale, sat_frac, tail, L, U, out):
             out[i, j] = min(max(x, -OBS_CLIP), OBS_CLIP) if math.isfinite(x) else 0.0
 
 
+@functools.lru_cache(maxsize=64)
+def _observation_constants(names: tuple, L: float, U: float, tmu: float, tmr: float):
+    """Signal columns and scales of the observation for one controller and vessel (read-only arrays)."""
+    cols = np.array([names.index(k) if k in names else -1 for k in _SIG_SCALE], dtype=np.int64)
+    scale = np.array([1.0 / math.pi, 1 / U, 1 / U, L / U, 1 / U, L / U, 1 / tmu, 1 / tmr, 1 / tmu])
+    cols.flags.writeable = scale.flags.writeable = False
+    return cols, scale
+
+
 def gain_observation(meas, ref, sig, names, sat_frac, tail, vessel) -> np.ndarray:
     """The gain tuner's observation (n, 17 + k) from the measurement and reference (n, 6), the controller's
     signal matrix ``sig`` (n, m) with column names ``names`` (``Controller.sig``, ``Controller.SIGNALS``),
     saturation fractions (n, 2) and the tail (log θ / c, or the last residual action); see the module
     docstring. Non-finite entries become 0."""
     L, U = vessel.length, vessel.u_design
-    tmu, tmr = vessel.tau_max
-    cols = np.array([names.index(k) if k in names else -1 for k in _SIG_SCALE], dtype=np.int64)
-    scale = np.array([1.0 / math.pi, 1 / U, 1 / U, L / U, 1 / U, L / U, 1 / tmu, 1 / tmr, 1 / tmu])
+    cols, scale = _observation_constants(tuple(names), L, U, *vessel.tau_max)
     out = np.empty((meas.shape[0], NOBS_BASE + tail.shape[1]))
     f = np.ascontiguousarray
     _gain_observation(f(meas), f(ref), f(sig), cols, scale, f(sat_frac), f(tail), float(L), float(U), out)

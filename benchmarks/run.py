@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import platform
 import statistics
@@ -411,10 +410,10 @@ def _plot(curves: dict, png: Path) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    tmp = png.with_name(png.stem + ".tmp.png")
-    fig.savefig(tmp)
+    from usv_gym.io import atomic_save
+
+    atomic_save(png, fig.savefig)
     plt.close(fig)
-    os.replace(tmp, png)
 
 
 def _ratio_result(bid, name, s, unit, ref_name, r, target) -> Result:
@@ -523,17 +522,10 @@ def table(results: list[Result]) -> str:
 
 
 def write_json(path: Path, payload: dict) -> None:
-    """Write atomically: a temporary file in the same directory, then rename over the target."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(payload, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """Write atomically (a temporary file beside ``path``, then a rename)."""
+    from usv_gym.io import atomic_write_json
+
+    atomic_write_json(path, payload)
 
 
 def build_parser() -> argparse.ArgumentParser:

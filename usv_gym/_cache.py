@@ -14,9 +14,9 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import importlib.util
-import os
-import tempfile
 from pathlib import Path
+
+from .io import atomic_write_text
 
 STAMP = "usv_gym_kernel_sources.sha256"
 KERNEL_PACKAGES = ("usv_gym", "controllers", "agents")  # with their subpackages
@@ -62,18 +62,6 @@ def cache_dirs(src: Path) -> list[Path]:
     return out
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def check(dirs: list[Path] | None = None) -> list[Path]:
     """Delete cached kernels whose sources may have changed; returns the cache files removed.
 
@@ -102,7 +90,7 @@ def check(dirs: list[Path] | None = None) -> list[Path]:
                     with contextlib.suppress(FileNotFoundError):
                         f.unlink()
                         removed.append(f)
-                _write_atomic(stamp, digest + "\n")
+                atomic_write_text(stamp, digest + "\n")
             except OSError:
                 continue
     return removed

@@ -115,7 +115,8 @@ def _scan(name: str, f: Path, tree: ast.Module, modules: dict[str, Path]):
 def _kernel_modules(modules: dict[str, Path], trees: dict[str, ast.Module]) -> set[str]:
     """The kernel modules among ``modules`` (see the module docstring); ``trees`` holds the parsed ones."""
     scans = {m: _scan(m, modules[m], t, modules) for m, t in trees.items()}
-    kernel = {m for m, (_, numba, _) in scans.items() if numba and modules[m] != Path(__file__)}
+    this = Path(__file__).resolve()  # this guard imports numba only for its cache locators
+    kernel = {m for m, (_, numba, _) in scans.items() if numba and modules[m].resolve() != this}
     factories: set[tuple[str, str]] = set()
     grown = True
     while grown:  # modules importing a factory define kernels too; a factory may wrap another factory

@@ -4,6 +4,7 @@
 python train.py                                   # default config, seed 0 → runs/ppo_gain_tuning-seed0/
 python train.py --total-timesteps 50000 --name quick
 python train.py --resume runs/quick --total-timesteps 100000
+python train.py --name quick --overwrite            # delete runs/quick/ and start again
 python train.py --seeds 0,1,2 --backend processes   # one task per seed → runs/ppo_gain_tuning-seed{0,1,2}/
 python train.py --seeds 0-7 --backend dask --scheduler tcp://head:8786
 """
@@ -29,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train PPO to tune the gains of the AISMC-NDO controller (RL-SMC). Writes runs/<name>/ with "
         "model.zip, best_model.zip, vecnormalize.pkl, config.yml, evaluations.npz, training_curve.png and "
         "checkpoints/ (atomically, so an interrupted run can be resumed). Bad flags, a missing or corrupt config, "
-        "checkpoint or model exit with status 2 and a one-line message.",
+        "checkpoint or model, an existing run directory, an unsafe --name or an unwritable --out exit with status 2 "
+        "and a one-line message. model.zip and vecnormalize.pkl are pickles: resume only runs you trust.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
@@ -37,25 +39,39 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         help="RL Zoo-style YAML hyperparameter file (default: agents/configs/ppo_gain_tuning.yml; with "
-        "--resume: the run's own config.yml)",
+        "--resume: the run's own config.yml); every value is checked (policy_kwargs is parsed, never executed)",
     )
     p.add_argument("--env", default=None, help="which entry (env id) of the config file to use, if it has several")
     p.add_argument(
         "--total-timesteps",
         type=int,
         default=None,
-        help="total environment steps of the run (with --resume: the new total, counted from 0)",
+        help="total environment steps of the run (with --resume: the new total, counted from 0); PPO learns in "
+        "whole rollouts of n_steps × n_envs steps, so a total that is not a multiple is rounded up (a note says so)",
     )
     p.add_argument("--n-envs", type=int, default=None, help="parallel environments in the native vector env")
     p.add_argument("--seed", type=int, default=0, help="seed of PPO and of the training envs (sub-env i: seed + i)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="directory that holds the run directories")
-    p.add_argument("--name", default=None, help="run directory name under --out (default: <config stem>-seed<seed>)")
+    p.add_argument(
+        "--name",
+        default=None,
+        help="run directory name under --out, a single directory name (letters, digits, '.', '_', '-', '+', '='; "
+        "no '/'; default: <config stem>-seed<seed>)",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="if the run directory already holds a run, delete train.py's files there and start again (without "
+        "it, an existing run directory is refused: continue it with --resume or choose a new --name)",
+    )
     p.add_argument(
         "--resume",
         type=Path,
         default=None,
         metavar="RUN_DIR",
-        help="continue the run in RUN_DIR from its last checkpoint (timesteps and normalisation kept)",
+        help="continue the run in RUN_DIR from its last checkpoint (timesteps, normalisation, evaluation history "
+        "and monitor.csv kept). Checkpoints are pickles (SB3's model.zip, VecNormalize's .pkl): loading one "
+        "runs any code it contains, so resume only run directories you trust",
     )
     p.add_argument("--tensorboard", type=Path, default=None, metavar="DIR", help="also log to TensorBoard in DIR")
     p.add_argument(
@@ -101,45 +117,11 @@ def train_task(task: dict) -> dict:
     return train(cfg, Path(task["run_dir"]), **task["train_kwargs"])
 
 
-def _check_env_kwargs(cfg, ConfigError) -> None:
-    """Build the training and evaluation envs once, so a bad ``env_kwargs`` entry (unknown scenario, negative
-    horizon, ...) is a one-line error now rather than a traceback from inside the vector env later."""
-    import gymnasium as gym
-
-    import usv_gym  # noqa: F401  (registers the env ids)
-
-    for key, kw in (("env_kwargs", cfg.env_kwargs), ("eval_env_kwargs", {**cfg.env_kwargs, **cfg.eval_env_kwargs})):
-        try:
-            env = gym.make(cfg.env_id, **kw)
-        except gym.error.Error as exc:
-            raise ConfigError(f"env id {cfg.env_id!r}: {exc}") from None
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(f"{key}: {exc}") from None
-        env.close()
-
-
-def _check_checkpoint(run_dir: Path, ConfigError) -> None:
-    """--resume: the last checkpoint's model and normalisation statistics must load (one-line error if not)."""
-    from agents.ppo import latest_checkpoint, load_policy
-
-    try:
-        ckpt = latest_checkpoint(run_dir)
-    except (KeyError, TypeError, AttributeError):  # latest.json parses but is not a checkpoint record
-        ckpt = None
-    if ckpt is None:
-        raise ConfigError(
-            f"--resume: no complete checkpoint in {run_dir / 'checkpoints'} (latest.json missing or corrupt)"
-        )
-    try:
-        load_policy(ckpt["model"], ckpt.get("vecnormalize"))
-    except ConfigError as exc:
-        raise ConfigError(f"--resume: checkpoint in {run_dir / 'checkpoints'} cannot be loaded: {exc}") from None
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from agents.ppo import ConfigError, load_config, train
+    from agents.ppo import ConfigError, check_envs, check_resume, check_run_name, load_config, train
 
+    run_dir = None
     try:
         for name in (
             "total_timesteps",
@@ -153,7 +135,11 @@ def main(argv: list[str] | None = None) -> int:
             v = getattr(args, name)
             if v is not None and v < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
+        if args.name is not None:
+            check_run_name(args.name)
         if args.resume is not None:
+            if args.overwrite:
+                raise ConfigError("--overwrite cannot be combined with --resume")
             run_dir = args.resume
             if not run_dir.is_dir():
                 raise ConfigError(f"--resume: {run_dir} is not a run directory")
@@ -163,9 +149,9 @@ def main(argv: list[str] | None = None) -> int:
             stem = config.stem if config else "ppo_gain_tuning"
             run_dir = args.out / (args.name or f"{stem}-seed{args.seed}")
         cfg = load_config(config, args.env)
-        _check_env_kwargs(cfg, ConfigError)
+        check_envs(cfg)
         if args.resume is not None:
-            _check_checkpoint(run_dir, ConfigError)
+            check_resume(run_dir)
         command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
         if args.seeds is not None or args.backend != "serial":
             return _train_seeds(args, config, command.strip(), ConfigError)
@@ -176,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             n_envs=args.n_envs,
             seed=args.seed,
             resume=args.resume is not None,
+            overwrite=args.overwrite,
             tensorboard=str(args.tensorboard) if args.tensorboard else None,
             eval_freq=args.eval_freq,
             n_eval_episodes=args.eval_episodes,
@@ -184,9 +171,14 @@ def main(argv: list[str] | None = None) -> int:
             progress_bar=not args.no_progress,
             command=command.strip(),
             verbose=args.verbose,
+            notify=lambda msg: print(f"train.py: note: {one_line(msg)}", file=sys.stderr, flush=True),
         )
     except ConfigError as exc:
         print(f"train.py: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the disk filled up or --out became read-only mid-run
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"train.py: error: cannot write {where}{one_line(exc.strerror or exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(
@@ -226,10 +218,16 @@ def _train_seeds(args, config, command: str, ConfigError) -> int:
         raise ConfigError("--seeds cannot be combined with --resume; resume each run directory on its own")
     seeds = _parse_seed_list(args.seeds, ConfigError) if args.seeds is not None else [args.seed]
     stem = args.name or (config.stem if config else "ppo_gain_tuning")
+    from agents.ppo import prepare_run_dir
+
+    run_dirs = [args.out / f"{stem}-seed{k}" for k in seeds]
+    for d in run_dirs:  # refuse (or, with --overwrite, clear) every run directory before any task starts
+        prepare_run_dir(d, overwrite=args.overwrite)
     kw = dict(
         total_timesteps=args.total_timesteps,
         n_envs=args.n_envs,
         resume=False,
+        overwrite=True,  # checked above; a retried task starts its directory again
         tensorboard=str(args.tensorboard) if args.tensorboard else None,
         eval_freq=args.eval_freq,
         n_eval_episodes=args.eval_episodes,
@@ -243,10 +241,10 @@ def _train_seeds(args, config, command: str, ConfigError) -> int:
         {
             "config": str(config) if config else None,
             "env": args.env,
-            "run_dir": str(args.out / f"{stem}-seed{k}"),
+            "run_dir": str(d),
             "train_kwargs": {**kw, "seed": k},
         }
-        for k in seeds
+        for k, d in zip(seeds, run_dirs, strict=True)
     ]
     import train as this  # importable by name, so worker processes and Dask can unpickle the task function
 

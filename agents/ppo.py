@@ -15,7 +15,6 @@ run killed at any point can be resumed from its last checkpoint:
 from __future__ import annotations
 
 import ast
-import inspect
 import json
 import math
 import os
@@ -27,54 +26,340 @@ from typing import Any
 import numpy as np
 import yaml
 
-from usv_gym.io import atomic_save, atomic_write, atomic_write_json, atomic_write_text
+from usv_gym.cli import UsageError
+from usv_gym.io import atomic_save, atomic_write, atomic_write_json, atomic_write_text, remove_stale_temp_files
 
-__all__ = ["TrainConfig", "load_config", "train", "latest_checkpoint", "load_policy", "ConfigError", "EVAL_SEED_OFFSET"]
+__all__ = [
+    "TrainConfig",
+    "load_config",
+    "train",
+    "latest_checkpoint",
+    "load_policy",
+    "parse_policy_kwargs",
+    "format_policy_kwargs",
+    "check_gain_env_kwargs",
+    "check_envs",
+    "check_resume",
+    "prepare_run_dir",
+    "check_run_name",
+    "rollout_notice",
+    "ConfigError",
+    "EVAL_SEED_OFFSET",
+]
 
 DEFAULT_CONFIG = Path(__file__).parent / "configs" / "ppo_gain_tuning.yml"
 EVAL_SEED_OFFSET = 1_000_000  # EvalCallback episodes: seed + this (training uses seed + i, i < n_envs)
 _ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "policy_kwargs", "env_kwargs", "eval_env_kwargs"}
 
 
-class ConfigError(ValueError):
-    """A configuration file or value is invalid (the message names the key and what is allowed)."""
+class ConfigError(UsageError, ValueError):
+    """A configuration file or value, a run directory or a saved policy is invalid (the message, one line,
+    names the key or file and what is allowed). A :class:`usv_gym.cli.UsageError`, so every CLI prints it as
+    one line and exits with status 2."""
 
 
-def _ppo_params() -> set[str]:
-    from stable_baselines3 import PPO
-
-    return set(inspect.signature(PPO.__init__).parameters) - {
-        "self",
-        "policy",
-        "env",
-        "policy_kwargs",
-        "_init_setup_model",
-    }
+# ------------------------------------------------------------------------------------------- values
 
 
-def _parse_policy_kwargs(value: Any) -> dict:
-    """RL Zoo writes ``policy_kwargs`` as a string such as ``"dict(net_arch=[64, 64], log_std_init=-1)"``."""
+def _is_real(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+class _Range:
+    """An allowed value: a real or integer number in an interval (optionally None), or a bool."""
+
+    def __init__(self, kind: str, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False, optional=False):
+        self.kind, self.lo, self.hi, self.lo_open, self.hi_open, self.optional = (
+            kind,
+            lo,
+            hi,
+            lo_open,
+            hi_open,
+            optional,
+        )
+
+    def describe(self) -> str:
+        if self.kind == "bool":
+            text = "true or false"
+        else:
+            noun = "an integer" if self.kind == "int" else "a finite number"
+            if self.hi == math.inf:
+                text = f"{noun} {'>' if self.lo_open else '>='} {self.lo:g}"
+            else:
+                text = f"{noun} in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        return text + (" or null" if self.optional else "")
+
+    def check(self, key: str, v):
+        if v is None and self.optional:
+            return None
+        if self.kind == "bool":
+            if isinstance(v, (bool, np.bool_)):
+                return bool(v)
+        elif _is_real(v) and math.isfinite(v):
+            ok_lo = v > self.lo if self.lo_open else v >= self.lo
+            ok_hi = v < self.hi if self.hi_open else v <= self.hi
+            if self.kind == "int" and float(v) != int(v):
+                ok_lo = False
+            if ok_lo and ok_hi:
+                return int(v) if self.kind == "int" else float(v)
+        raise ConfigError(f"{key} must be {self.describe()}, got {v!r}")
+
+
+def _unit(**kw):
+    return _Range("float", 0.0, 1.0, **kw)
+
+
+# PPO's keyword arguments that a config file may set, with their allowed values (SB3 2.x PPO).
+PPO_HYPERPARAMETERS: dict[str, _Range] = {
+    "learning_rate": _Range("float", 0.0, 1.0, lo_open=True),
+    "n_steps": _Range("int", 1),
+    "batch_size": _Range("int", 2),  # SB3: > 1 (advantage normalisation needs two samples)
+    "n_epochs": _Range("int", 1),
+    "gamma": _unit(),
+    "gae_lambda": _unit(),
+    "clip_range": _Range("float", 0.0, 1.0, lo_open=True),
+    "clip_range_vf": _Range("float", 0.0, lo_open=True, optional=True),
+    "normalize_advantage": _Range("bool"),
+    "ent_coef": _Range("float", 0.0),
+    "vf_coef": _Range("float", 0.0),
+    "max_grad_norm": _Range("float", 0.0, lo_open=True),
+    "use_sde": _Range("bool"),
+    "sde_sample_freq": _Range("int", -1),
+    "target_kl": _Range("float", 0.0, lo_open=True, optional=True),
+    "stats_window_size": _Range("int", 1),
+}
+# PPO keywords train.py sets itself, and where from
+_SET_BY_TRAIN = {
+    "seed": "--seed",
+    "device": "train.py (cpu)",
+    "tensorboard_log": "--tensorboard",
+    "verbose": "--verbose",
+    "env": "train.py",
+    "rollout_buffer_class": "not configurable",
+    "rollout_buffer_kwargs": "not configurable",
+    "_init_setup_model": "not configurable",
+}
+# VecNormalize's keywords a config's ``normalize`` may set
+NORMALIZE_KEYS: dict[str, _Range] = {
+    "norm_obs": _Range("bool"),
+    "norm_reward": _Range("bool"),
+    "clip_obs": _Range("float", 0.0, lo_open=True),
+    "clip_reward": _Range("float", 0.0, lo_open=True),
+    "gamma": _unit(),
+    "epsilon": _Range("float", 0.0, lo_open=True),
+}
+POLICIES = ("MlpPolicy",)  # the observations are flat float32 vectors
+
+
+# ------------------------------------------------------------------------------------------- policy_kwargs
+#
+# RL Zoo writes ``policy_kwargs`` as Python source, e.g. "dict(net_arch=[64, 64], activation_fn=nn.Tanh)", and
+# evaluates it; evaluating a config file would run any code it holds. Here it is parsed with ``ast`` into
+# literals (numbers, strings, booleans, None, lists, tuples, dict(...) / {...}) plus the fixed names below,
+# and every key is checked against what SB3's ActorCriticPolicy accepts. Nothing in the string is executed.
+
+ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU", "SELU", "CELU", "Sigmoid", "Softplus", "Mish")
+OPTIMIZERS = ("Adam", "AdamW", "RMSprop", "SGD")
+_ACT_PREFIXES = ("nn.", "th.nn.", "torch.nn.")
+_OPT_PREFIXES = ("optim.", "th.optim.", "torch.optim.")
+MAX_LAYER = 65536  # units per hidden layer (a typo like 6400000 would exhaust memory)
+
+
+def _allowed_names() -> dict[str, tuple[str, str]]:
+    """Dotted name → (kind, canonical name): ``nn.Tanh``, ``th.nn.Tanh``, ``torch.nn.Tanh``, ``th.optim.Adam``..."""
+    out = {}
+    for a in ACTIVATIONS:
+        for p in _ACT_PREFIXES:
+            out[p + a] = ("activation", "nn." + a)
+    for o in OPTIMIZERS:
+        for p in _OPT_PREFIXES:
+            out[p + o] = ("optimizer", "th.optim." + o)
+    return out
+
+
+_NAMES = _allowed_names()
+
+
+def _resolve_name(canonical: str):
+    import torch
+
+    kind, attr = canonical.split(".", 1)[0], canonical.rsplit(".", 1)[1]
+    return getattr(torch.nn, attr) if kind == "nn" else getattr(torch.optim, attr)
+
+
+class _Named:
+    """A whitelisted name found in the string (resolved to the torch class after validation)."""
+
+    def __init__(self, kind: str, canonical: str):
+        self.kind, self.canonical = kind, canonical
+
+    def __repr__(self):
+        return self.canonical
+
+
+def _literal(node: ast.AST, key: str):
+    """A policy_kwargs value from its syntax tree: literals, containers, dict(...) and whitelisted names only."""
+    if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+        v = _literal(node.operand, key)
+        if _is_real(v):
+            return -v if isinstance(node.op, ast.USub) else v
+    elif isinstance(node, (ast.List, ast.Tuple)):
+        return [_literal(e, key) for e in node.elts]
+    elif isinstance(node, ast.Dict):
+        if any(k is None or not (isinstance(k, ast.Constant) and isinstance(k.value, str)) for k in node.keys):
+            raise ConfigError(f"{key}: dictionary keys must be strings, got {ast.unparse(node)!r}")
+        return {k.value: _literal(v, f"{key}.{k.value}") for k, v in zip(node.keys, node.values, strict=True)}
+    elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+        if node.args or any(kw.arg is None for kw in node.keywords):
+            raise ConfigError(f"{key}: dict(...) takes keyword arguments only, got {ast.unparse(node)!r}")
+        return {kw.arg: _literal(kw.value, f"{key}.{kw.arg}") for kw in node.keywords}
+    elif isinstance(node, (ast.Attribute, ast.Name)):
+        dotted = _dotted(node)
+        if dotted in _NAMES:
+            return _Named(*_NAMES[dotted])
+    raise ConfigError(
+        f"{key}: {ast.unparse(node)!r} is not allowed; policy_kwargs may hold numbers, strings, true/false/None, "
+        f"lists, dict(...) and the names nn.<{'|'.join(ACTIVATIONS)}> or th.optim.<{'|'.join(OPTIMIZERS)}>"
+    )
+
+
+def _dotted(node: ast.AST) -> str | None:
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name):
+        return None
+    return ".".join([node.id, *reversed(parts)])
+
+
+def _net_arch(v, key):
+    def layers(x, k):
+        if not isinstance(x, list) or not all(_is_real(n) and math.isfinite(n) and n == int(n) for n in x):
+            raise ConfigError(f"{k} must be a list of layer sizes (integers in [1, {MAX_LAYER}]), got {x!r}")
+        if not all(1 <= n <= MAX_LAYER for n in x):
+            raise ConfigError(f"{k} must be a list of layer sizes (integers in [1, {MAX_LAYER}]), got {x!r}")
+        return [int(n) for n in x]
+
+    if isinstance(v, dict):
+        bad = sorted(set(v) - {"pi", "vf"})
+        if bad or not v:
+            raise ConfigError(f"{key} as a dict must have keys pi and/or vf (SB3 2.x), got {sorted(v)}")
+        return {k: layers(x, f"{key}.{k}") for k, x in v.items()}
+    return layers(v, key)
+
+
+def _named(kind):
+    def check(v, key):
+        if isinstance(v, str) and v in _NAMES:  # YAML mapping form: activation_fn: nn.Tanh
+            v = _Named(*_NAMES[v])
+        elif isinstance(v, type):  # a TrainConfig built in Python with the class itself
+            hit = [c for c in {c for _, c in _NAMES.values()} if _resolve_name(c) is v]
+            v = _Named(kind, hit[0]) if hit else v
+        if not (isinstance(v, _Named) and v.kind == kind):
+            names = ACTIVATIONS if kind == "activation" else OPTIMIZERS
+            prefix = "nn." if kind == "activation" else "th.optim."
+            raise ConfigError(f"{key} must be one of {[prefix + n for n in names]}, got {v!r}")
+        return v
+
+    return check
+
+
+def _kwargs_dict(v, key):
+    if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):
+        raise ConfigError(f"{key} must be a mapping of names to numbers or true/false, got {v!r}")
+    for k, x in v.items():
+        if not (isinstance(x, bool) or (_is_real(x) and math.isfinite(x))):
+            raise ConfigError(f"{key}.{k} must be a finite number or true/false, got {x!r}")
+    return dict(v)
+
+
+def _range_check(r):
+    return lambda v, key: r.check(key, v)
+
+
+# ActorCriticPolicy's keyword arguments (SB3 2.x) that a config may set
+POLICY_KWARGS = {
+    "net_arch": _net_arch,
+    "activation_fn": _named("activation"),
+    "ortho_init": _range_check(_Range("bool")),
+    "log_std_init": _range_check(_Range("float", -20.0, 20.0)),
+    "full_std": _range_check(_Range("bool")),
+    "use_expln": _range_check(_Range("bool")),
+    "squash_output": _range_check(_Range("bool")),
+    "share_features_extractor": _range_check(_Range("bool")),
+    "optimizer_class": _named("optimizer"),
+    "optimizer_kwargs": _kwargs_dict,
+}
+
+
+def _validate_policy_kwargs(d) -> dict:
+    if not isinstance(d, dict):
+        raise ConfigError(f"policy_kwargs must be a mapping or a 'dict(...)' string, got {type(d).__name__}")
+    unknown = sorted(str(k) for k in set(d) - set(POLICY_KWARGS))
+    if unknown:
+        raise ConfigError(f"policy_kwargs: unknown key(s) {unknown}; allowed: {sorted(POLICY_KWARGS)}")
+    return {k: POLICY_KWARGS[k](v, f"policy_kwargs.{k}") for k, v in d.items()}
+
+
+def _canonical_policy_kwargs(value: Any) -> dict:
+    """policy_kwargs (None, a mapping, or an RL Zoo ``dict(...)``/``{...}`` string) → validated dict whose
+    whitelisted names are :class:`_Named` placeholders. Never evaluates the string."""
     if value is None:
         return {}
-    if isinstance(value, dict):
-        return dict(value)
-    if not isinstance(value, str):
-        raise ConfigError(f"policy_kwargs must be a mapping or a 'dict(...)' string, got {value!r}")
-    import torch.nn as nn
+    if isinstance(value, str):
+        if len(value) > 10_000:
+            raise ConfigError(f"policy_kwargs is too long ({len(value)} characters, at most 10000)")
+        try:
+            tree = ast.parse(value.strip(), mode="eval")
+            value = _literal(tree.body, "policy_kwargs")
+        except SyntaxError as exc:
+            raise ConfigError(f"policy_kwargs is not a valid dict(...) expression: {exc.msg}") from None
+        except (ValueError, RecursionError, MemoryError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f"policy_kwargs is not a valid dict(...) expression: {type(exc).__name__}") from None
+        if not isinstance(value, dict):
+            raise ConfigError(f"policy_kwargs must be a dict(...) or {{...}} expression, got {ast.unparse(tree)!r}")
+    return _validate_policy_kwargs(value)
 
-    tree = ast.parse(value, mode="eval")
-    allowed_names = {"dict", "nn", "True", "False", "None"}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Name) and node.id not in allowed_names:
-            raise ConfigError(
-                f"policy_kwargs may use only dict(...), lists, numbers and nn.<Activation>; found {node.id!r}"
-            )
-        if isinstance(node, ast.Attribute) and not (isinstance(node.value, ast.Name) and node.value.id == "nn"):
-            raise ConfigError(f"policy_kwargs: only attributes of nn are allowed, got {ast.unparse(node)!r}")
-    result = eval(compile(tree, "<policy_kwargs>", "eval"), {"__builtins__": {}}, {"dict": dict, "nn": nn})
-    if not isinstance(result, dict):
-        raise ConfigError(f"policy_kwargs must evaluate to a dict, got {type(result).__name__}")
-    return result
+
+def parse_policy_kwargs(value: Any) -> dict:
+    """The one parser of ``policy_kwargs``: validated keyword arguments for SB3's ``ActorCriticPolicy``, with the
+    whitelisted names resolved to torch classes. Raises :class:`ConfigError` (one line, naming the key and what is
+    allowed) for anything else; nothing in a string is executed."""
+
+    def resolve(v):
+        if isinstance(v, _Named):
+            return _resolve_name(v.canonical)
+        if isinstance(v, dict):
+            return {k: resolve(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [resolve(x) for x in v]
+        return v
+
+    return resolve(_canonical_policy_kwargs(value))
+
+
+def format_policy_kwargs(value: Any) -> str | None:
+    """The RL Zoo ``dict(...)`` string of ``policy_kwargs`` (validated; ``parse_policy_kwargs`` reads it back)."""
+    d = _canonical_policy_kwargs(value)
+    if not d:
+        return None
+
+    def fmt(v):
+        if isinstance(v, dict):
+            return "dict(" + ", ".join(f"{k}={fmt(x)}" for k, x in v.items()) + ")"
+        if isinstance(v, list):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        return repr(v)
+
+    return fmt(d)
+
+
+# ------------------------------------------------------------------------------------------- config
 
 
 def _parse_normalize(value: Any) -> dict | None:
@@ -85,16 +370,45 @@ def _parse_normalize(value: Any) -> dict | None:
     if isinstance(value, str):
         try:
             value = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
             raise ConfigError(f"normalize must be true/false or a dict literal string, got {value!r}") from None
     if not isinstance(value, dict):
         raise ConfigError(f"normalize must be true/false or a dict, got {value!r}")
-    return dict(value)
+    unknown = sorted(str(k) for k in set(value) - set(NORMALIZE_KEYS))
+    if unknown:
+        raise ConfigError(f"normalize: unknown key(s) {unknown}; allowed: {sorted(NORMALIZE_KEYS)}")
+    return {k: NORMALIZE_KEYS[k].check(f"normalize.{k}", v) for k, v in value.items()}
 
 
-@dataclass
+def check_gain_env_kwargs(kw: dict, where: str = "env_kwargs") -> None:
+    """The gain-tuning keywords whose bad values the env would accept silently or crash on: ``gain_names``
+    (a non-empty list of distinct names, not a plain string), ``max_log_rate`` (None or > 0), ``action_period``
+    and ``c`` (> 0). Shared by train.py's config and RL-SMC's metadata.json."""
+    if "gain_names" in kw and kw["gain_names"] is not None:
+        g = kw["gain_names"]
+        if not isinstance(g, (list, tuple)) or not g or not all(isinstance(x, str) for x in g) or len(set(g)) != len(g):
+            raise ConfigError(f"{where}.gain_names must be a non-empty list of distinct gain names, got {g!r}")
+    for key, r in (
+        ("max_log_rate", _Range("float", 0.0, lo_open=True, optional=True)),
+        ("action_period", _Range("float", 0.0, lo_open=True)),
+        ("c", _Range("float", 0.0, lo_open=True)),
+    ):
+        if key in kw:
+            r.check(f"{where}.{key}", kw[key])
+    if "base_controller" in kw:
+        from .gain_tuning import GAIN_SETS
+
+        if kw["base_controller"] not in GAIN_SETS:
+            raise ConfigError(
+                f"{where}.base_controller must be one of {list(GAIN_SETS)}, got {kw['base_controller']!r}"
+            )
+
+
+@dataclass(frozen=True)
 class TrainConfig:
-    """A resolved training configuration."""
+    """A validated training configuration (RL Zoo entry). Every field is checked at construction; a bad value
+    raises :class:`ConfigError` naming the key and the allowed range. ``policy_kwargs`` is kept as its canonical
+    ``dict(...)`` string (:func:`parse_policy_kwargs` turns it into keyword arguments)."""
 
     env_id: str
     n_envs: int = 8
@@ -107,23 +421,40 @@ class TrainConfig:
     eval_env_kwargs: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if not isinstance(self.n_envs, int) or isinstance(self.n_envs, bool) or self.n_envs < 1:
-            raise ConfigError(f"n_envs must be an integer >= 1, got {self.n_envs!r}")
-        if (
-            not isinstance(self.n_timesteps, (int, float))
-            or not math.isfinite(self.n_timesteps)
-            or self.n_timesteps < 1
-        ):
-            raise ConfigError(f"n_timesteps must be a number >= 1, got {self.n_timesteps!r}")
-        self.n_timesteps = int(self.n_timesteps)
-        valid = _ppo_params()
-        unknown = sorted(set(self.ppo) - valid)
-        if unknown:
-            raise ConfigError(f"unknown PPO hyperparameter(s) {unknown}; valid: {sorted(valid | _ZOO_KEYS)}")
+        put = object.__setattr__
+        put(self, "n_envs", _Range("int", 1).check("n_envs", self.n_envs))
+        put(self, "n_timesteps", _Range("int", 1).check("n_timesteps", self.n_timesteps))
+        if self.policy not in POLICIES:
+            raise ConfigError(f"policy must be one of {list(POLICIES)}, got {self.policy!r}")
+        if self.normalize is not None:
+            put(self, "normalize", _parse_normalize(self.normalize))
+        if not isinstance(self.ppo, dict):
+            raise ConfigError(f"PPO hyperparameters must be a mapping, got {self.ppo!r}")
+        ppo = {}
+        for k, v in self.ppo.items():
+            if k in _SET_BY_TRAIN:
+                raise ConfigError(f"{k} cannot be set in a config file (set by {_SET_BY_TRAIN[k]})")
+            if k not in PPO_HYPERPARAMETERS:
+                raise ConfigError(
+                    f"unknown PPO hyperparameter {k!r}; valid: {sorted(set(PPO_HYPERPARAMETERS) | _ZOO_KEYS)}"
+                )
+            ppo[k] = PPO_HYPERPARAMETERS[k].check(k, v)
+        put(self, "ppo", ppo)
+        if ppo.get("n_steps", 2048) * self.n_envs < 2:
+            raise ConfigError(f"n_steps × n_envs must be >= 2 (SB3), got {ppo.get('n_steps', 2048)} × {self.n_envs}")
         for key in ("env_kwargs", "eval_env_kwargs"):
-            if not isinstance(getattr(self, key), dict):
-                raise ConfigError(f"{key} must be a mapping, got {getattr(self, key)!r}")
-        _parse_policy_kwargs(self.policy_kwargs)  # validate early
+            v = getattr(self, key)
+            if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):
+                raise ConfigError(f"{key} must be a mapping of keyword names to values, got {v!r}")
+            put(self, key, dict(v))
+        check_gain_env_kwargs(self.env_kwargs, "env_kwargs")
+        check_gain_env_kwargs({**self.env_kwargs, **self.eval_env_kwargs}, "eval_env_kwargs")
+        put(self, "policy_kwargs", format_policy_kwargs(self.policy_kwargs))
+
+    @property
+    def rollout(self) -> int:
+        """Environment steps of one PPO rollout (n_steps × n_envs): PPO learns in whole rollouts."""
+        return self.ppo.get("n_steps", 2048) * self.n_envs
 
     def to_zoo(self) -> dict:
         entry = {
@@ -133,9 +464,7 @@ class TrainConfig:
             "normalize": repr(self.normalize) if self.normalize is not None else False,
         }
         if self.policy_kwargs is not None:
-            entry["policy_kwargs"] = (
-                self.policy_kwargs if isinstance(self.policy_kwargs, str) else repr(self.policy_kwargs)
-            )
+            entry["policy_kwargs"] = self.policy_kwargs
         entry.update(self.ppo)
         entry["env_kwargs"] = self.env_kwargs
         entry["eval_env_kwargs"] = self.eval_env_kwargs
@@ -150,24 +479,161 @@ def load_config(path: str | os.PathLike | None = None, env_id: str | None = None
             data = yaml.safe_load(f)
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a directory") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {path} cannot be read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file {path} is not UTF-8 text") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"config file {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict) or not data:
         raise ConfigError(f"config file {path} must map an env id to hyperparameters (RL Zoo format)")
     if env_id is None:
         if len(data) != 1:
-            raise ConfigError(f"config file {path} has several entries {sorted(data)}; choose one with --env")
+            raise ConfigError(f"config file {path} has several entries {sorted(map(str, data))}; choose one with --env")
         env_id = next(iter(data))
     if env_id not in data:
-        raise ConfigError(f"config file {path} has no entry {env_id!r}; entries: {sorted(data)}")
-    entry = dict(data[env_id] or {})
+        raise ConfigError(f"config file {path} has no entry {env_id!r}; entries: {sorted(map(str, data))}")
+    entry = data[env_id]
+    if entry is None:
+        entry = {}
+    if not isinstance(entry, dict):
+        raise ConfigError(
+            f"config file {path}: entry {env_id!r} must be a mapping of hyperparameters, got a {type(entry).__name__}"
+        )
+    entry = dict(entry)
+    if not all(isinstance(k, str) for k in entry):
+        raise ConfigError(f"config file {path}: entry {env_id!r} has non-string keys {sorted(map(str, entry))}")
     kw = {k: entry.pop(k) for k in list(entry) if k in _ZOO_KEYS}
-    if "normalize" in kw:
-        kw["normalize"] = _parse_normalize(kw["normalize"])
     for k in ("env_kwargs", "eval_env_kwargs"):
         if kw.get(k) is None:
             kw.pop(k, None)
-    return TrainConfig(env_id=env_id, ppo=entry, **kw)
+    if "normalize" in kw and kw["normalize"] is False:
+        kw["normalize"] = None
+    return TrainConfig(env_id=str(env_id), ppo=entry, **kw)
+
+
+def check_envs(cfg: TrainConfig) -> None:
+    """Build the training and evaluation envs once, so a bad ``env_kwargs`` entry (unknown scenario, negative
+    horizon, an ``action_period`` that is not a whole number of control steps or does not divide the horizon)
+    is a one-line :class:`ConfigError` now rather than a traceback, or a silently shortened last decision, later."""
+    import gymnasium as gym
+
+    import usv_gym  # noqa: F401  (registers the env ids)
+
+    for key, kw in (("env_kwargs", cfg.env_kwargs), ("eval_env_kwargs", {**cfg.env_kwargs, **cfg.eval_env_kwargs})):
+        try:
+            env = gym.make(cfg.env_id, **kw)
+        except gym.error.Error as exc:
+            raise ConfigError(f"env id {cfg.env_id!r}: {exc}") from None
+        except (ValueError, TypeError, KeyError, OverflowError) as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+        try:
+            core = getattr(env.unwrapped, "core", None)
+            if core is not None and hasattr(core, "substeps"):
+                period = float(kw.get("action_period", core.action_period))
+                if not math.isclose(core.substeps * core.dt, period, rel_tol=1e-9, abs_tol=1e-12):
+                    raise ConfigError(
+                        f"{key}.action_period must be a whole number of control steps (dt = {core.dt:g} s), "
+                        f"got {period!r}"
+                    )
+                if core.sim.n_steps % core.substeps:
+                    raise ConfigError(
+                        f"{key}.action_period must divide the horizon ({core.sim.n_steps} control steps of "
+                        f"{core.dt:g} s), got {period!r} s = {core.substeps} steps"
+                    )
+        finally:
+            env.close()
+
+
+def check_run_name(name: str) -> str:
+    """A run name must be one safe path component (letters, digits, '.', '_', '-', '+', '='; not starting with
+    '.' or '-'), so ``--out/<name>`` stays inside ``--out``."""
+    import re
+
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._+=-]{0,199}", name):
+        raise ConfigError(
+            f"--name must be a single directory name (letters, digits, '.', '_', '-', '+', '='; no '/', not "
+            f"starting with '.' or '-'), got {name!r}"
+        )
+    return name
+
+
+# what train.py writes into a run directory (--overwrite deletes these and nothing else)
+RUN_FILES = (
+    "model.zip",
+    "best_model.zip",
+    "vecnormalize.pkl",
+    "best_vecnormalize.pkl",
+    "config.yml",
+    "evaluations.npz",
+    "monitor.csv",
+    "training_curve.png",
+    "run.json",
+)
+
+
+def prepare_run_dir(run_dir: str | os.PathLike, resume: bool = False, overwrite: bool = False) -> Path:
+    """Create (or check) a run directory before training and remove temporary files a killed run left behind.
+
+    A new run refuses a directory that already holds files (a second run would mix its checkpoints, evaluations
+    and monitor with the first one's) unless ``overwrite``, which deletes train.py's files there first (and
+    refuses if the directory holds anything else). Raises :class:`ConfigError` if the location is not writable.
+    """
+    import shutil
+
+    run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ConfigError(f"run directory {run_dir} exists and is not a directory")
+    if not resume and run_dir.is_dir() and any(run_dir.iterdir()):
+        if not overwrite:
+            raise ConfigError(
+                f"run directory {run_dir} already exists; continue it with --resume {run_dir}, choose a new --name, "
+                "or pass --overwrite to delete it and start again"
+            )
+        ours = set(RUN_FILES) | {"checkpoints"}
+        foreign = sorted(p.name for p in run_dir.iterdir() if p.name not in ours and not _is_temp(p))
+        if foreign:
+            raise ConfigError(
+                f"--overwrite: {run_dir} holds files train.py did not write ({', '.join(foreign[:5])}); "
+                "not deleting it, choose a new --name"
+            )
+        try:
+            for p in run_dir.iterdir():
+                shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+        except OSError as exc:
+            raise ConfigError(f"--overwrite: cannot clear {run_dir}: {exc.strerror or exc}") from None
+    try:
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        atomic_write_text(run_dir / "checkpoints" / ".write-test", "")
+        (run_dir / "checkpoints" / ".write-test").unlink()
+        for d in (run_dir, run_dir / "checkpoints"):
+            remove_stale_temp_files(d)
+    except OSError as exc:
+        raise ConfigError(f"run directory {run_dir} is not writable: {exc.strerror or exc}") from None
+    return run_dir
+
+
+def _is_temp(p: Path) -> bool:
+    from usv_gym.io import is_temp_file
+
+    return is_temp_file(p)
+
+
+def rollout_notice(cfg: TrainConfig, total: int, start: int = 0, n_envs: int | None = None) -> str | None:
+    """PPO collects whole rollouts (n_steps × n_envs steps): the message saying where a run asked to stop at
+    ``total`` will really stop, or None if that is ``total``."""
+    rollout = cfg.ppo.get("n_steps", 2048) * int(n_envs or cfg.n_envs)
+    remaining = total - start
+    if remaining <= 0 or remaining % rollout == 0:
+        return None
+    end = start + math.ceil(remaining / rollout) * rollout
+    return (
+        f"total timesteps {total} is not a whole number of rollouts (n_steps × n_envs = {rollout}"
+        + (f", from step {start}" if start else "")
+        + f"); PPO learns in whole rollouts, so the run stops at {end} timesteps"
+    )
 
 
 # ------------------------------------------------------------------------------------------- callbacks
@@ -205,16 +671,56 @@ def _callbacks():
                 self.dir / "latest.json",
                 {"timesteps": n, "model": model_path.name, "vecnormalize": stats_path.name if stats_path else None},
             )
-            old = sorted(self.dir.glob("model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))[: -self.keep]
-            for p in old:
-                p.unlink(missing_ok=True)
-                (self.dir / p.name.replace("model_", "vecnormalize_").replace(".zip", ".pkl")).unlink(missing_ok=True)
+            # keep the newest ``keep`` checkpoints (by step; never the one latest.json names)
+            old = sorted(_checkpoint_steps(self.dir))[: -self.keep]
+            for k in old:
+                if k == n:
+                    continue
+                (self.dir / f"model_{k}_steps.zip").unlink(missing_ok=True)
+                (self.dir / f"vecnormalize_{k}_steps.pkl").unlink(missing_ok=True)
             return model_path
+
+    class EpisodeLog(BaseCallback):
+        """``monitor.csv`` (SB3 Monitor format plus the run's true step): one row per finished training episode,
+        ``r`` (return), ``l`` (length), ``t`` (wall seconds since the run began, over all sessions) and
+        ``total_timesteps`` (PPO's step count when it ended). Appended, so a resumed run keeps its history."""
+
+        def __init__(self, run_dir: Path, resume_from: int | None, wall_before: float):
+            super().__init__()
+            self.path = run_dir / "monitor.csv"
+            self.wall_before = wall_before
+            self.t0 = time.time()
+            self._f = None
+            self.resume_from = resume_from
+
+        def _on_training_start(self) -> None:
+            _prepare_monitor(self.path, self.resume_from)
+            self._f = open(self.path, "a", encoding="utf-8")
+
+        def _on_step(self) -> bool:
+            rows = []
+            for info in self.locals.get("infos", ()):
+                ep = info.get("episode")
+                if ep is not None:
+                    t = self.wall_before + time.time() - self.t0
+                    rows.append(f"{float(ep['r']):.6g},{int(ep['l'])},{t:.6g},{int(self.model.num_timesteps)}\n")
+            if rows:
+                self._f.write("".join(rows))
+                self._f.flush()
+            return True
+
+        def close(self) -> None:
+            if self._f is not None:
+                self._f.close()
+                self._f = None
+
+        def _on_training_end(self) -> None:
+            self.close()
 
     class AtomicEval(BaseCallback):
         """Deterministic evaluation every ``eval_freq`` vector steps; best model and history saved atomically."""
 
-        def __init__(self, eval_env, run_dir: Path, eval_freq: int, n_eval_episodes: int):
+        def __init__(self, eval_env, run_dir: Path, eval_freq: int, n_eval_episodes: int, resume_from=None):
             super().__init__()
             self.eval_env = eval_env
             self.run_dir = run_dir
@@ -225,14 +731,17 @@ def _callbacks():
             self.lengths: list[list[int]] = []
             self.best = -np.inf
             path = run_dir / "evaluations.npz"
-            if path.exists():  # resuming: keep the history
-                d = np.load(path)
-                self.timesteps, self.results, self.lengths = (
-                    d["timesteps"].tolist(),
-                    d["results"].tolist(),
-                    d["ep_lengths"].tolist(),
-                )
-                self.best = float(np.max(np.mean(d["results"], axis=1))) if len(self.results) else -np.inf
+            if resume_from is not None and path.exists():  # resuming: keep the history up to the checkpoint
+                try:
+                    with np.load(path) as d:
+                        keep = d["timesteps"] <= resume_from
+                        self.timesteps = d["timesteps"][keep].tolist()
+                        self.results = d["results"][keep].tolist()
+                        self.lengths = d["ep_lengths"][keep].tolist()
+                except (OSError, ValueError, KeyError, IndexError, EOFError):
+                    self.timesteps, self.results, self.lengths = [], [], []
+                if self.results:
+                    self.best = float(np.max(np.mean(np.array(self.results), axis=1)))
 
         def _on_step(self) -> bool:
             if self.n_calls % self.eval_freq == 0:
@@ -273,37 +782,125 @@ def _callbacks():
 
         _eval_seed = 0
 
-    return AtomicCheckpoint, AtomicEval
+    return AtomicCheckpoint, AtomicEval, EpisodeLog
 
 
 # ------------------------------------------------------------------------------------------- training
 
 
 def latest_checkpoint(run_dir: str | os.PathLike) -> dict | None:
-    """The last complete checkpoint of a run (``checkpoints/latest.json``), or None."""
-    p = Path(run_dir) / "checkpoints" / "latest.json"
-    if not p.exists():
-        return None
+    """The last complete checkpoint of a run (``checkpoints/latest.json``), or None if there is none or the
+    record is corrupt."""
+    d = Path(run_dir) / "checkpoints"
     try:
-        info = json.loads(p.read_text())
-    except json.JSONDecodeError:
+        info = json.loads((d / "latest.json").read_text())
+        n, model, stats = int(info["timesteps"]), info["model"], info.get("vecnormalize")
+        if not isinstance(model, str) or not (stats is None or isinstance(stats, str)):
+            return None
+        if Path(model).name != model or (stats is not None and Path(stats).name != stats):
+            return None  # a checkpoint record names files inside checkpoints/ only
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
         return None
-    model = Path(run_dir) / "checkpoints" / info["model"]
-    if not model.exists():
+    if not (d / model).is_file():
         return None
-    info["model"] = model
-    info["vecnormalize"] = Path(run_dir) / "checkpoints" / info["vecnormalize"] if info.get("vecnormalize") else None
-    return info
+    return {**info, "timesteps": n, "model": d / model, "vecnormalize": d / stats if stats else None}
 
 
-def _make_envs(cfg: TrainConfig, n_envs: int, seed: int, run_dir: Path, n_eval_envs: int):
+def check_resume(run_dir: str | os.PathLike) -> dict:
+    """--resume: the run's last checkpoint (model and normalisation statistics) must load; returns it or
+    raises :class:`ConfigError` with a one-line reason."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(f"--resume: {run_dir} is not a run directory")
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        raise ConfigError(
+            f"--resume: no complete checkpoint in {run_dir / 'checkpoints'} (latest.json missing or corrupt)"
+        )
+    try:
+        load_policy(ckpt["model"], ckpt.get("vecnormalize"))
+    except ConfigError as exc:
+        raise ConfigError(f"--resume: checkpoint in {run_dir / 'checkpoints'} cannot be loaded: {exc}") from None
+    return ckpt
+
+
+def _checkpoint_steps(directory: Path) -> list[int]:
+    steps = []
+    for p in directory.glob("model_*_steps.zip"):
+        try:
+            steps.append(int(p.stem.split("_")[1]))
+        except (IndexError, ValueError):
+            continue
+    return steps
+
+
+def _drop_orphan_checkpoints(run_dir: Path, upto: int) -> None:
+    """Resuming from step ``upto``: checkpoints written after it (by a process killed before it updated
+    latest.json) belong to a discarded branch; delete them so rotation never keeps them over new ones."""
+    d = run_dir / "checkpoints"
+    for k in _checkpoint_steps(d):
+        if k > upto:
+            (d / f"model_{k}_steps.zip").unlink(missing_ok=True)
+            (d / f"vecnormalize_{k}_steps.pkl").unlink(missing_ok=True)
+
+
+MONITOR_COLUMNS = ("r", "l", "t", "total_timesteps")
+
+
+def _prepare_monitor(path: Path, resume_from: int | None) -> None:
+    """A fresh run starts ``monitor.csv`` with its header; a resumed one keeps the rows logged up to the
+    checkpoint it resumes from (rows after it came from work the kill discarded) and appends."""
+    header = "#" + json.dumps({"t_start": time.time(), "format": "usv-gym monitor 1"}) + "\n"
+    header += ",".join(MONITOR_COLUMNS) + "\n"
+    keep: list[str] = []
+    if resume_from is not None and path.exists():
+        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+        if len(lines) >= 2 and lines[0].startswith("#"):
+            header = lines[0] + "\n" + ",".join(MONITOR_COLUMNS) + "\n"
+            old_cols = lines[1].split(",")
+            for ln in lines[2:]:
+                f = ln.split(",")
+                if len(f) != len(old_cols):
+                    continue  # a torn last line
+                row = dict(zip(old_cols, f, strict=True))
+                try:
+                    step = int(row["total_timesteps"]) if row.get("total_timesteps") else None
+                    float(row["r"]), int(row["l"])
+                except (KeyError, ValueError):
+                    continue
+                if step is not None and step > resume_from:
+                    continue
+                keep.append(",".join([row["r"], row["l"], row.get("t", ""), "" if step is None else str(step)]))
+    atomic_write_text(path, header + "".join(ln + "\n" for ln in keep))
+
+
+def read_monitor(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """``monitor.csv`` as arrays ``r``, ``l`` and ``total_timesteps`` (NaN where unknown: SB3-format files)."""
+    r, lengths, steps = [], [], []
+    with open(path, encoding="utf-8", errors="replace") as f:
+        lines = f.read().splitlines()
+    cols = lines[1].split(",") if len(lines) > 1 else []
+    for ln in lines[2:]:
+        fields = ln.split(",")
+        if len(fields) != len(cols):
+            continue  # a torn line
+        row = dict(zip(cols, fields, strict=True))
+        try:
+            vals = (float(row["r"]), int(float(row["l"])), float(row.get("total_timesteps") or "nan"))
+        except (KeyError, ValueError):
+            continue
+        r.append(vals[0])
+        lengths.append(vals[1])
+        steps.append(vals[2])
+    return {"r": np.array(r, dtype=float), "l": np.array(lengths, dtype=int), "total_timesteps": np.array(steps)}
+
+
+def _make_envs(cfg: TrainConfig, n_envs: int, seed: int, n_eval_envs: int):
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from usv_gym.sb3 import make_sb3_vec_env
 
-    train_env = VecMonitor(
-        make_sb3_vec_env(cfg.env_id, n_envs=n_envs, seed=seed, **cfg.env_kwargs), filename=str(run_dir / "monitor.csv")
-    )
+    train_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_envs, seed=seed, **cfg.env_kwargs))
     eval_kwargs = {**cfg.env_kwargs, **cfg.eval_env_kwargs}
     eval_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_eval_envs, seed=seed + EVAL_SEED_OFFSET, **eval_kwargs))
     if cfg.normalize is not None:
@@ -324,6 +921,7 @@ def train(
     n_envs: int | None = None,
     seed: int = 0,
     resume: bool = False,
+    overwrite: bool = False,
     tensorboard: str | None = None,
     eval_freq: int = 20_000,
     n_eval_episodes: int = 8,
@@ -332,16 +930,23 @@ def train(
     progress_bar: bool = True,
     command: str = "",
     verbose: int = 0,
+    notify=None,
 ) -> dict:
     """Train (or resume) PPO on ``cfg`` and write the run directory. Returns the run's metadata.
 
-    ``eval_freq`` and ``checkpoint_freq`` are in total environment steps (over all envs).
+    ``eval_freq`` and ``checkpoint_freq`` are in total environment steps (over all envs). A new run refuses a
+    directory that already holds a run unless ``overwrite`` (see :func:`prepare_run_dir`). ``notify(message)``
+    receives notices such as :func:`rollout_notice` (default: ``warnings.warn``).
     On KeyboardInterrupt (SIGINT) a checkpoint is written before re-raising.
     """
+    import dataclasses
+    import warnings
+
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
+    notify = notify or (lambda msg: warnings.warn(msg, stacklevel=3))
     torch.set_num_threads(int(torch_threads))
     run_dir = Path(run_dir)
     total = int(total_timesteps or cfg.n_timesteps)
@@ -351,17 +956,27 @@ def train(
     ckpt = latest_checkpoint(run_dir) if resume else None
     if resume and ckpt is None:
         raise ConfigError(f"--resume: no checkpoint found in {run_dir / 'checkpoints'}")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    prepare_run_dir(run_dir, resume=resume, overwrite=overwrite)
+    if ckpt is not None:
+        _drop_orphan_checkpoints(run_dir, ckpt["timesteps"])
     meta_path = run_dir / "run.json"
-    meta = json.loads(meta_path.read_text()) if (resume and meta_path.exists()) else {}
-    cfg.n_envs, cfg.n_timesteps = n_envs, total
+    meta = {}
+    if resume and meta_path.exists():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (ValueError, UnicodeDecodeError):
+            meta = {}
+        meta = meta if isinstance(meta, dict) else {}
+    cfg = dataclasses.replace(cfg, n_envs=n_envs, n_timesteps=total)
     if resume and "seed" in meta:
         seed = int(meta["seed"])  # the run keeps its own seed (evaluation episodes stay the same)
-    resolved = cfg.to_zoo()
-    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(resolved, sort_keys=False))
+    notice = rollout_notice(cfg, total, ckpt["timesteps"] if ckpt else 0)
+    if notice:
+        notify(notice)
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(cfg.to_zoo(), sort_keys=False))
 
     n_eval_envs = max(1, min(4, n_eval_episodes))
-    train_env, eval_env = _make_envs(cfg, n_envs, seed, run_dir, n_eval_envs)
+    train_env, eval_env = _make_envs(cfg, n_envs, seed, n_eval_envs)
     if ckpt is not None:
         if ckpt.get("vecnormalize") is not None and isinstance(train_env, VecNormalize):
             stats = VecNormalize.load(str(ckpt["vecnormalize"]), train_env.venv)
@@ -376,31 +991,36 @@ def train(
             device="cpu",
             tensorboard_log=tensorboard,
             verbose=verbose,
-            policy_kwargs=_parse_policy_kwargs(cfg.policy_kwargs),
+            policy_kwargs=parse_policy_kwargs(cfg.policy_kwargs),
             **cfg.ppo,
         )
-    Checkpoint, Eval = _callbacks()
+    Checkpoint, Eval, EpisodeLog = _callbacks()
     checkpoint = Checkpoint(run_dir, max(1, checkpoint_freq // n_envs))
-    evaluator = Eval(eval_env, run_dir, max(1, eval_freq // n_envs), n_eval_episodes)
+    resume_from = ckpt["timesteps"] if ckpt else None
+    evaluator = Eval(eval_env, run_dir, max(1, eval_freq // n_envs), n_eval_episodes, resume_from)
     evaluator._eval_seed = seed + EVAL_SEED_OFFSET
     remaining = total - model.num_timesteps
     t0 = time.time()
-    wall_before = float(meta.get("wall_time_s", 0.0))
+    wall_before = float(meta.get("wall_time_s", 0.0) or 0.0)
+    episodes = EpisodeLog(run_dir, resume_from, wall_before)
     try:
         if remaining > 0:
             model.learn(
                 total_timesteps=remaining,
-                callback=[checkpoint, evaluator],
+                callback=[episodes, checkpoint, evaluator],
                 progress_bar=progress_bar,
                 reset_num_timesteps=ckpt is None,
                 tb_log_name=run_dir.name,
             )
     except KeyboardInterrupt:
+        episodes.close()
         checkpoint.save()
         _write_meta(
             meta_path, meta, model, cfg, seed, command, wall_before + time.time() - t0, evaluator, interrupted=True
         )
         raise
+    finally:
+        episodes.close()
     if not evaluator.timesteps or evaluator.timesteps[-1] != model.num_timesteps:
         evaluator.evaluate()
     checkpoint.save()
@@ -455,18 +1075,16 @@ def plot_training_curve(run_dir: str | os.PathLike) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
     mon = run_dir / "monitor.csv"
     if mon.exists():
-        try:
-            data = np.genfromtxt(mon, delimiter=",", skip_header=2, usecols=(0, 1))
-            data = np.atleast_2d(data)
-            if data.size:
-                steps = np.cumsum(data[:, 1])
-                ax.plot(steps, data[:, 0], ".", ms=2, alpha=0.3, color="tab:blue", label="training episodes")
-                if len(data) >= 20:
-                    w = max(5, len(data) // 50)
-                    smooth = np.convolve(data[:, 0], np.ones(w) / w, mode="valid")
-                    ax.plot(steps[w - 1 :], smooth, color="tab:blue", lw=1.5, label=f"training (mean of {w})")
-        except ValueError:
-            pass
+        d = read_monitor(mon)
+        # x: PPO's step count when each episode ended (continues across --resume); SB3-format files
+        # without it fall back to the cumulative episode length
+        steps = np.where(np.isfinite(d["total_timesteps"]), d["total_timesteps"], np.cumsum(d["l"]))
+        if len(steps):
+            ax.plot(steps, d["r"], ".", ms=2, alpha=0.3, color="tab:blue", label="training episodes")
+            if len(steps) >= 20:
+                w = max(5, len(steps) // 50)
+                smooth = np.convolve(d["r"], np.ones(w) / w, mode="valid")
+                ax.plot(steps[w - 1 :], smooth, color="tab:blue", lw=1.5, label=f"training (mean of {w})")
     ev = run_dir / "evaluations.npz"
     if ev.exists():
         d = np.load(ev)
@@ -498,33 +1116,64 @@ def load_policy(model_path: str | os.PathLike, vecnormalize_path: str | os.PathL
     """Load a saved PPO model (and its observation normalisation) for inference.
 
     Returns ``(model, normalize)`` where ``normalize(obs)`` applies the saved statistics (identity if none).
-    Raises ConfigError with a one-line reason for a missing or corrupt file.
+    Raises :class:`ConfigError` with a one-line reason for a missing, truncated or corrupt file, a statistics
+    file that is not SB3's ``VecNormalize``, or statistics whose size does not match the model's observation.
+
+    Both files are pickles (SB3's format): loading one runs code it contains, so load only files you trust.
     """
     import pickle
-    import zipfile
 
+    from gymnasium import spaces
     from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
 
     model_path = Path(model_path)
-    if not model_path.exists():
+    if not model_path.is_file():
         raise ConfigError(f"model file not found: {model_path}")
     try:
         model = PPO.load(str(model_path), device="cpu")
-    except (zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
-        raise ConfigError(f"model file {model_path} is not a loadable SB3 PPO model: {type(exc).__name__}") from None
+    except Exception as exc:  # a truncated or foreign file fails in zipfile, torch, pickle or SB3's checks
+        raise ConfigError(f"model file {model_path} is not a loadable SB3 PPO model: {_reason(exc)}") from None
+    obs_space = model.observation_space
+    if not (isinstance(obs_space, spaces.Box) and len(obs_space.shape) == 1):
+        raise ConfigError(f"model file {model_path}: expected a flat Box observation space, got {obs_space}")
     if vecnormalize_path is None:
         return model, lambda obs: obs
     vecnormalize_path = Path(vecnormalize_path)
-    if not vecnormalize_path.exists():
+    if not vecnormalize_path.is_file():
         raise ConfigError(f"normalisation statistics not found: {vecnormalize_path}")
     try:
         with open(vecnormalize_path, "rb") as f:
             vn = pickle.load(f)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError) as exc:
-        raise ConfigError(f"statistics file {vecnormalize_path} is corrupt: {type(exc).__name__}") from None
-    mean, var, eps, clip = vn.obs_rms.mean, vn.obs_rms.var, vn.epsilon, vn.clip_obs
+    except Exception as exc:
+        raise ConfigError(f"statistics file {vecnormalize_path} is corrupt: {_reason(exc)}") from None
+    if not isinstance(vn, VecNormalize):
+        raise ConfigError(
+            f"statistics file {vecnormalize_path} is not SB3 VecNormalize statistics (it holds a {type(vn).__name__})"
+        )
+    if not getattr(vn, "norm_obs", True):
+        return model, lambda obs: obs
+    try:
+        mean = np.asarray(vn.obs_rms.mean, dtype=np.float64)
+        var = np.asarray(vn.obs_rms.var, dtype=np.float64)
+        eps, clip = float(vn.epsilon), float(vn.clip_obs)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise ConfigError(f"statistics file {vecnormalize_path} is incomplete: {_reason(exc)}") from None
+    if mean.shape != obs_space.shape or var.shape != obs_space.shape:
+        raise ConfigError(
+            f"statistics file {vecnormalize_path} is for observations of shape {mean.shape}, but model "
+            f"{model_path.name} takes {obs_space.shape}"
+        )
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0) and eps > 0 and clip > 0):
+        raise ConfigError(f"statistics file {vecnormalize_path} holds non-finite or negative statistics")
 
     def normalize(obs):
         return np.clip((obs - mean) / np.sqrt(var + eps), -clip, clip).astype(np.float32)
 
     return model, normalize
+
+
+def _reason(exc: BaseException) -> str:
+    """``ExcType: first line of the message`` (one line, at most 200 characters)."""
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg[:200]}" if msg else type(exc).__name__

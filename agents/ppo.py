@@ -392,6 +392,7 @@ def check_gain_env_kwargs(kw: dict, where: str = "env_kwargs") -> None:
         ("max_log_rate", _Range("float", 0.0, lo_open=True, optional=True)),
         ("action_period", _Range("float", 0.0, lo_open=True)),
         ("c", _Range("float", 0.0, lo_open=True)),
+        ("bandwidth_ratio_max", _Range("float", 1.0, lo_open=True)),
     ):
         if key in kw:
             r.check(f"{where}.{key}", kw[key])
@@ -895,6 +896,14 @@ def read_monitor(path: str | os.PathLike) -> dict[str, np.ndarray]:
     return {"r": np.array(r, dtype=float), "l": np.array(lengths, dtype=int), "total_timesteps": np.array(steps)}
 
 
+def monitor_points(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """(step, return) of each training episode, as training_curve.png plots them: the step is PPO's step count
+    when the episode ended (it continues across --resume); SB3-format rows without it fall back to the
+    cumulative episode length."""
+    d = read_monitor(path)
+    return np.where(np.isfinite(d["total_timesteps"]), d["total_timesteps"], np.cumsum(d["l"])), d["r"]
+
+
 def _make_envs(cfg: TrainConfig, n_envs: int, seed: int, n_eval_envs: int):
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -1075,15 +1084,12 @@ def plot_training_curve(run_dir: str | os.PathLike) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
     mon = run_dir / "monitor.csv"
     if mon.exists():
-        d = read_monitor(mon)
-        # x: PPO's step count when each episode ended (continues across --resume); SB3-format files
-        # without it fall back to the cumulative episode length
-        steps = np.where(np.isfinite(d["total_timesteps"]), d["total_timesteps"], np.cumsum(d["l"]))
+        steps, returns = monitor_points(mon)
         if len(steps):
-            ax.plot(steps, d["r"], ".", ms=2, alpha=0.3, color="tab:blue", label="training episodes")
+            ax.plot(steps, returns, ".", ms=2, alpha=0.3, color="tab:blue", label="training episodes")
             if len(steps) >= 20:
                 w = max(5, len(steps) // 50)
-                smooth = np.convolve(d["r"], np.ones(w) / w, mode="valid")
+                smooth = np.convolve(returns, np.ones(w) / w, mode="valid")
                 ax.plot(steps[w - 1 :], smooth, color="tab:blue", lw=1.5, label=f"training (mean of {w})")
     ev = run_dir / "evaluations.npz"
     if ev.exists():

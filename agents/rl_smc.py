@@ -19,7 +19,7 @@ import numpy as np
 from usv_gym.vessels import VesselParams, get_vessel
 
 from .gain_tuning import GainSchedule, gain_observation
-from .ppo import ConfigError, load_policy
+from .ppo import ConfigError, check_gain_env_kwargs, load_policy
 
 __all__ = ["RLSMC", "PRETRAINED", "pretrained_available"]
 
@@ -31,21 +31,47 @@ def pretrained_available(path: str | Path = PRETRAINED) -> bool:
     return (path / "model.zip").exists() and (path / "metadata.json").exists()
 
 
-def _policy_env_kwargs(policy_dir: Path) -> tuple[dict, dict]:
-    """(metadata, env_kwargs) of a shipped policy (metadata.json) or of a train.py run directory (config.yml)."""
+def _policy_env_kwargs(policy_dir: Path) -> tuple[dict, dict, Path]:
+    """(metadata, env_kwargs, the file they came from) of a shipped policy (metadata.json) or of a train.py run
+    directory (config.yml), checked like a training config (:func:`agents.ppo.check_gain_env_kwargs`)."""
     meta_path, cfg_path = policy_dir / "metadata.json", policy_dir / "config.yml"
-    try:
-        if meta_path.exists():
-            meta = json.loads(meta_path.read_text())
-            return meta, dict(meta["env_kwargs"])
-        if cfg_path.exists():
-            from .ppo import load_config
+    if meta_path.exists():
+        try:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+            env = meta["env_kwargs"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"RL-SMC policy description {meta_path} is corrupt: {type(exc).__name__}") from None
+        if not isinstance(env, dict) or not all(isinstance(k, str) for k in env):
+            raise ConfigError(f"{meta_path}: env_kwargs must be a mapping, got {env!r}")
+        check_gain_env_kwargs(env, f"{meta_path.name} env_kwargs")
+        return meta, dict(env), meta_path
+    if cfg_path.exists():
+        from .ppo import load_config
 
-            cfg = load_config(cfg_path)
-            return {"config": str(cfg_path)}, dict(cfg.env_kwargs)
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ConfigError(f"RL-SMC policy description in {policy_dir} is corrupt: {type(exc).__name__}") from None
+        cfg = load_config(cfg_path)  # validates it
+        return {"config": str(cfg_path)}, dict(cfg.env_kwargs), cfg_path
     raise ConfigError(f"no RL-SMC policy in {policy_dir} (expected metadata.json or a train.py config.yml)")
+
+
+def _check_policy_matches(model, env: dict, where: str) -> tuple[str, ...]:
+    """The policy's observation and action sizes must be those of the gain set the description names; returns
+    the gain names. (Two gain sets of the same size cannot be told apart from the model alone.)"""
+    from .gain_tuning import NOBS_BASE, _gain_sets
+
+    base = env.get("base_controller", "aismc-ndo")
+    table = _gain_sets()[base]
+    names = tuple(env["gain_names"]) if env.get("gain_names") is not None else tuple(table)
+    unknown = [g for g in names if g not in table]
+    if unknown:
+        raise ConfigError(f"{where}: gain_names {unknown} are not tunable for {base}; valid: {list(table)}")
+    k = len(names)
+    act, obs = tuple(model.action_space.shape or ()), tuple(model.observation_space.shape or ())
+    if act != (k,) or obs != (NOBS_BASE + k,):
+        raise ConfigError(
+            f"{where} does not match the model: base_controller {base!r} with {k} gains {list(names)} needs actions "
+            f"of shape ({k},) and observations ({NOBS_BASE + k},), the model has {act} and {obs}"
+        )
+    return names
 
 
 class RLSMC:
@@ -60,15 +86,19 @@ class RLSMC:
 
         self.vessel = get_vessel(vessel)
         policy_dir = Path(policy_dir)
-        self.meta, env = _policy_env_kwargs(policy_dir)
+        self.meta, env, source = _policy_env_kwargs(policy_dir)
         if env.get("mode", "gains") != "gains":
             raise ConfigError("RLSMC deploys gain-mode policies only (mode='gains')")
         model_path = Path(model) if model is not None else policy_dir / "model.zip"
         # model.zip ↔ vecnormalize.pkl, best_model.zip ↔ best_vecnormalize.pkl, model_N_steps ↔ vecnormalize_N_steps
         stats = model_path.with_name(model_path.stem.replace("model", "vecnormalize") + ".pkl")
         self.model, self.normalize = load_policy(model_path, stats if stats.exists() else None)
+        _check_policy_matches(self.model, env, str(source))
         self.base = env.get("base_controller", "aismc-ndo")
-        self.inner = controllers.make(self.base, self.vessel, **env.get("controller_gains", {}))
+        try:
+            self.inner = controllers.make(self.base, self.vessel, **env.get("controller_gains", {}))
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ConfigError(f"{source}: controller_gains: {exc}") from None
         self.action_period = float(env.get("action_period", 1.0))
         self._sched_args = (
             self.base,

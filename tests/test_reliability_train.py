@@ -1,0 +1,505 @@
+"""Reliability of the training layer (issue 11, items 3, 4, 7, 8, 9, 15): config files never run code, every bad
+value is a one-line exit-2 error naming its key, run directories are never mixed or escaped, resumed runs keep
+their history, killed writers leave nothing behind."""
+
+import json
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+ROOT = Path(__file__).resolve().parents[1]
+PRETRAINED = ROOT / "agents" / "pretrained"
+TINY = {
+    "n_envs": 2,
+    "n_timesteps": 1024,
+    "policy": "MlpPolicy",
+    "normalize": "{'norm_obs': True, 'norm_reward': True}",
+    "n_steps": 256,
+    "batch_size": 256,
+    "n_epochs": 1,
+    "policy_kwargs": "dict(net_arch=[16], log_std_init=-1.0, activation_fn=nn.Tanh)",
+    "env_kwargs": {"scenario": "random", "horizon": 20.0},
+}
+FAST = ["--eval-freq", "512", "--eval-episodes", "2", "--checkpoint-freq", "512"]
+
+
+def _yaml(entry=None, **env_kwargs) -> str:
+    e = {**TINY, **(entry or {})}
+    e["env_kwargs"] = {**TINY["env_kwargs"], **env_kwargs}
+    return yaml.safe_dump({"USVGainTuning-v0": e}, sort_keys=False)
+
+
+def _run(script, *args, timeout=600, cwd=ROOT):
+    return subprocess.run(
+        [sys.executable, *([str(ROOT / script)] if script.endswith(".py") else ["-m", script]), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+
+
+def _train(*args, **kw):
+    return _run("train.py", "--no-progress", *args, **kw)
+
+
+def _one_error_line(res, prog):
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2, (res.returncode, res.stderr[-2000:])
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), res.stderr[-2000:]
+    assert "Traceback" not in res.stderr
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """One tiny real run (2 rollouts of 512 steps), asked for 1000 steps: not a whole number of rollouts."""
+    tmp = tmp_path_factory.mktemp("run")
+    cfg = tmp / "tiny.yml"
+    cfg.write_text(_yaml())
+    res = _train("--config", str(cfg), "--out", str(tmp), "--name", "r", "--total-timesteps", "1000", *FAST)
+    assert res.returncode == 0, res.stderr
+    return {"dir": tmp / "r", "config": cfg, "stderr": res.stderr, "tmp": tmp}
+
+
+# --------------------------------------------------------------------------------- item 3: policy_kwargs
+
+
+def _escapes(sentinel: Path) -> list[str]:
+    s = repr(str(sentinel))
+    return [
+        f"dict(net_arch=nn.__builtins__['open']({s}, 'w'))",
+        f"dict(activation_fn=nn.__builtins__['exec'](\"__builtins__['open']({s}, 'w')\", nn.__dict__))",
+        f"dict(activation_fn=__import__('pathlib').Path({s}).touch())",
+        f"dict(activation_fn=nn.Tanh.__init__.__globals__['__builtins__']['open']({s}, 'w'))",
+        f"dict(net_arch=(lambda: open({s}, 'w'))())",
+        f"dict(net_arch=open({s}, 'w'))",
+        f"dict(net_arch=[64 for _ in open({s}, 'w')])",
+        f"{{'net_arch': getattr(nn, '__builtins__')['open']({s}, 'w')}}",
+        f"dict(**nn.__builtins__['open']({s}, 'w'))",
+    ]
+
+
+@pytest.mark.parametrize("i", range(9))
+def test_policy_kwargs_escape_attempts_run_nothing(tmp_path, i):
+    from agents.ppo import ConfigError, parse_policy_kwargs
+
+    sentinel = tmp_path / "SENTINEL"
+    text = _escapes(sentinel)[i]
+    with pytest.raises(ConfigError, match="policy_kwargs"):
+        parse_policy_kwargs(text)
+    assert not sentinel.exists()
+
+
+def test_policy_kwargs_accepts_rl_zoo_forms_and_names_the_bad_key():
+    import torch.nn as nn
+    import torch.optim as optim
+
+    from agents.ppo import ConfigError, format_policy_kwargs, parse_policy_kwargs
+
+    d = parse_policy_kwargs(
+        "dict(log_std_init=-0.5, ortho_init=False, net_arch=dict(pi=[64, 64], vf=[32]), activation_fn=nn.ReLU, "
+        "optimizer_class=th.optim.RMSprop, optimizer_kwargs=dict(alpha=0.99, eps=1e-5))"
+    )
+    assert d == {
+        "log_std_init": -0.5,
+        "ortho_init": False,
+        "net_arch": {"pi": [64, 64], "vf": [32]},
+        "activation_fn": nn.ReLU,
+        "optimizer_class": optim.RMSprop,
+        "optimizer_kwargs": {"alpha": 0.99, "eps": 1e-5},
+    }
+    assert parse_policy_kwargs("{'net_arch': [8, 8], 'activation_fn': torch.nn.ELU}")["activation_fn"] is nn.ELU
+    assert parse_policy_kwargs({"activation_fn": "nn.SiLU"})["activation_fn"] is nn.SiLU  # YAML mapping form
+    for act in ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU"):
+        text = format_policy_kwargs(f"dict(activation_fn=nn.{act}, net_arch=[4])")
+        assert parse_policy_kwargs(text)["activation_fn"] is getattr(nn, act)  # round trip through config.yml
+    for bad, key in (
+        ("dict(activation_fn=nn.Tanhh)", "policy_kwargs.activation_fn"),
+        ("dict(activation_fn=nn.Tanh())", "policy_kwargs.activation_fn"),
+        ("dict(net_arch=[dict(pi=[64], vf=[64])])", "policy_kwargs.net_arch"),  # SB3 < 1.8 form
+        ("dict(net_arch=[0])", "policy_kwargs.net_arch"),
+        ("dict(net_arch=dict(pi=[8], qf=[8]))", "policy_kwargs.net_arch"),
+        ("dict(log_std_init=1e999)", "policy_kwargs.log_std_init"),
+        ("dict(features_extractor_class=nn.Tanh)", "unknown key"),
+        ("[64, 64]", "policy_kwargs"),
+        ("dict(net_arch=[64,", "policy_kwargs"),
+        ("dict(" * 5000, "policy_kwargs"),
+    ):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as exc:
+            parse_policy_kwargs(bad)
+        assert "\n" not in str(exc.value)
+
+
+def test_no_path_that_reads_policy_kwargs_runs_code(tmp_path):
+    """train.py --config, train.py --resume, python -m agents.ship and evaluate.py --model all read a config file."""
+    sentinel = tmp_path / "SENTINEL"
+    evil = _yaml({"policy_kwargs": _escapes(sentinel)[0]})
+    cfg = tmp_path / "evil.yml"
+    cfg.write_text(evil)
+    run = tmp_path / "evil_run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yml").write_text(evil)
+    (run / "run.json").write_text(json.dumps({"timesteps": 512}))
+    shutil.copyfile(PRETRAINED / "model.zip", run / "model.zip")
+    cases = [
+        ("train.py", ["--config", str(cfg), "--out", str(tmp_path)]),
+        ("train.py", ["--resume", str(run)]),
+        ("agents.ship", [str(run), "--dest", str(tmp_path / "dest")]),
+        ("evaluate.py", ["--model", str(run), "--out", str(tmp_path / "ev"), "--quiet"]),
+    ]
+    for script, args in cases:
+        res = _run(script, *args, timeout=300)
+        prog = {"train.py": "train.py", "agents.ship": "ship", "evaluate.py": "evaluate.py"}[script]
+        line = _one_error_line(res, prog)
+        assert "policy_kwargs" in line and "not allowed" in line, (script, line)
+        assert not sentinel.exists(), script
+
+
+# --------------------------------------------------------------------------------- item 8: config values
+
+
+BAD_CONFIGS = [
+    ({"learning_rate": "fast"}, {}, "learning_rate"),
+    ({"n_steps": 0}, {}, "n_steps"),
+    ({"batch_size": 0}, {}, "batch_size"),
+    ({"n_epochs": -1}, {}, "n_epochs"),
+    ({"policy": "TransformerPolicy"}, {}, "policy"),
+    ({"policy_kwargs": "dict(net_arch=[64], activation_fn=nn.Swish)"}, {}, "policy_kwargs.activation_fn"),
+    ({"normalize": "{'norm_obs': True, 'norm_rewards': True}"}, {}, "normalize"),
+    ({"gamma": float("nan")}, {}, "gamma"),
+    ({"gamma": 2.0}, {}, "gamma"),
+    ({"gae_lambda": -0.1}, {}, "gae_lambda"),
+    ({"seed": 3}, {}, "seed"),
+    ({"n_envs": 0}, {}, "n_envs"),
+    ({}, {"gain_names": []}, "gain_names"),
+    ({}, {"gain_names": "k"}, "gain_names"),
+    ({}, {"max_log_rate": float("nan")}, "max_log_rate"),
+    ({}, {"max_log_rate": -0.1}, "max_log_rate"),
+    ({}, {"action_period": 0.7}, "action_period"),  # 14 control steps; the 400-step horizon is not a multiple
+    ({}, {"action_period": 0.07}, "action_period"),  # not a whole number of 0.05 s control steps
+]
+
+
+@pytest.mark.parametrize(
+    "entry, env_kwargs, key", BAD_CONFIGS, ids=[f"{k}-{i}" for i, (*_, k) in enumerate(BAD_CONFIGS)]
+)
+def test_bad_config_value_exits_2_naming_the_key(tmp_path, capsys, entry, env_kwargs, key):
+    import train
+
+    cfg = tmp_path / "bad.yml"
+    cfg.write_text(_yaml(entry, **env_kwargs))
+    assert train.main(["--no-progress", "--config", str(cfg), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("train.py: error: ") and key in lines[0], err
+    assert not (tmp_path / "bad-seed0").exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("USVGainTuning-v0:\n  - n_steps\n  - 512\n", "must be a mapping"),
+        ("USVGainTuning-v0:\n  n_steps: 512\n  env_kwargs: [1, 2]\n", "env_kwargs"),
+    ],
+)
+def test_config_entry_that_is_a_list_exits_2(tmp_path, capsys, text, needle):
+    import train
+
+    cfg = tmp_path / "bad.yml"
+    cfg.write_text(text)
+    assert train.main(["--config", str(cfg), "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], lines
+
+
+def test_config_validation_is_one_frozen_dataclass():
+    import dataclasses
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    from agents.ppo import PPO_HYPERPARAMETERS, ConfigError, TrainConfig, load_config
+
+    cfg = load_config()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.n_envs = 3
+    assert set(PPO_HYPERPARAMETERS) <= set(inspect.signature(PPO.__init__).parameters)  # names SB3 really takes
+    with pytest.raises(ConfigError, match=r"n_steps must be an integer >= 1, got 0"):
+        TrainConfig("USVGainTuning-v0", ppo={"n_steps": 0})
+    assert TrainConfig("USVGainTuning-v0", n_timesteps=2.5e6).n_timesteps == 2_500_000
+
+
+# --------------------------------------------------------------------------------- item 8: loaders
+
+
+def _policy_copy(tmp_path) -> Path:
+    d = tmp_path / "policy"
+    d.mkdir()
+    for f in ("model.zip", "vecnormalize.pkl", "metadata.json"):
+        shutil.copyfile(PRETRAINED / f, d / f)
+    return d
+
+
+def _break(d: Path, what: str) -> str:
+    """Damage a copy of the shipped policy; returns a word the one-line error must contain."""
+    meta = json.loads((d / "metadata.json").read_text())
+    if what == "truncated-model":
+        data = (d / "model.zip").read_bytes()
+        (d / "model.zip").write_bytes(data[: len(data) // 2])
+        return "model.zip"
+    if what == "vecnormalize-dict":
+        (d / "vecnormalize.pkl").write_bytes(pickle.dumps({"obs_rms": 1}))
+        return "VecNormalize"
+    if what == "vecnormalize-garbage":
+        (d / "vecnormalize.pkl").write_bytes(b"\x80\x04garbage")
+        return "vecnormalize.pkl"
+    if what == "vecnormalize-wrong-size":
+        import gymnasium as gym
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+        import usv_gym  # noqa: F401
+
+        vn = VecNormalize(DummyVecEnv([lambda: gym.make("USVPathTracking-v0")]))
+        vn.save(str(d / "vecnormalize.pkl"))
+        return "shape"
+    edits = {
+        "gain-names": ("gain_names", ["k", "C"]),
+        "gain-names-string": ("gain_names", "k"),
+        "base-controller": ("base_controller", "smc"),
+        "unknown-base": ("base_controller", "lqr"),
+        "action-period": ("action_period", -1),
+        "max-log-rate": ("max_log_rate", float("nan")),
+    }
+    key, value = edits[what]
+    meta["env_kwargs"][key] = value
+    (d / "metadata.json").write_text(json.dumps(meta))
+    return key if what not in ("gain-names", "base-controller") else "does not match the model"
+
+
+BROKEN = [
+    "truncated-model",
+    "vecnormalize-dict",
+    "vecnormalize-garbage",
+    "vecnormalize-wrong-size",
+    "gain-names",
+    "gain-names-string",
+    "base-controller",
+    "unknown-base",
+    "action-period",
+    "max-log-rate",
+]
+
+
+@pytest.mark.parametrize("what", BROKEN)
+def test_broken_policy_is_a_one_line_error_in_rl_smc(tmp_path, what):
+    from agents.ppo import ConfigError
+    from agents.rl_smc import RLSMC
+    from usv_gym.cli import UsageError
+
+    d = _policy_copy(tmp_path)
+    needle = _break(d, what)
+    with pytest.raises(ConfigError) as exc:
+        RLSMC("paper", d)
+    assert isinstance(exc.value, UsageError) and needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("what", ["truncated-model", "vecnormalize-dict", "gain-names", "action-period"])
+def test_evaluate_model_dir_broken_policy_exits_2(tmp_path, what):
+    d = _policy_copy(tmp_path)
+    needle = _break(d, what)
+    res = _run(
+        "evaluate.py",
+        *("--model", str(d), "--scenarios", "paper-line", "--controllers", "rl-smc", "--no-figures", "--no-study"),
+        *("--set", "horizon=2.0", "--quiet", "--out", str(tmp_path / "ev")),
+        timeout=300,
+    )
+    line = _one_error_line(res, "evaluate.py")
+    assert "--model" in line and needle in line, line
+
+
+def test_resume_from_truncated_copy_of_shipped_model_exits_2(run, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(run["dir"], d)
+    ckpt = json.loads((d / "checkpoints" / "latest.json").read_text())
+    data = (PRETRAINED / "model.zip").read_bytes()
+    (d / "checkpoints" / ckpt["model"]).write_bytes(data[: len(data) // 2])
+    line = _one_error_line(_train("--resume", str(d)), "train.py")
+    assert "cannot be loaded" in line and ckpt["model"] in line
+    shutil.copyfile(run["dir"] / "checkpoints" / ckpt["model"], d / "checkpoints" / ckpt["model"])
+    (d / "checkpoints" / ckpt["vecnormalize"]).write_bytes(pickle.dumps([1, 2, 3]))
+    line = _one_error_line(_train("--resume", str(d)), "train.py")
+    assert "not SB3 VecNormalize statistics" in line
+
+
+def test_unwritable_output_location_exits_2(tmp_path, run, capsys):
+    import train
+    from agents import ship
+
+    def one_line(code, prog):
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and err[0].startswith(f"{prog}: error: "), err
+        return err[0]
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    code = train.main(["--no-progress", "--config", str(run["config"]), "--out", str(blocker / "runs")])
+    assert "not writable" in one_line(code, "train.py")
+    code = ship.main([str(run["dir"]), "--dest", str(blocker / "dest")])
+    assert "not writable" in one_line(code, "ship")
+    if os.geteuid() != 0:  # root writes through permission bits
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        try:
+            code = train.main(["--no-progress", "--config", str(run["config"]), "--out", str(ro)])
+            assert "not writable" in one_line(code, "train.py")
+        finally:
+            ro.chmod(0o755)
+
+
+# --------------------------------------------------------------------------------- item 4: existing run
+
+
+def test_rerun_into_existing_run_dir_is_refused_and_leaves_it_intact(run):
+    d = run["dir"]
+    before = {p: p.stat().st_mtime_ns for p in d.rglob("*")}
+    res = _train("--config", str(run["config"]), "--out", str(d.parent), "--name", d.name, *FAST)
+    line = _one_error_line(res, "train.py")
+    assert "--resume" in line and "--name" in line and "--overwrite" in line
+    assert {p: p.stat().st_mtime_ns for p in d.rglob("*")} == before
+
+
+def test_overwrite_starts_clean(run, tmp_path):
+    d = tmp_path / "r"
+    shutil.copytree(run["dir"], d)
+    (d / "checkpoints" / "model_99999_steps.zip").write_bytes(b"old run")  # a later checkpoint of the old run
+    res = _train("--config", str(run["config"]), "--out", str(tmp_path), "--name", "r", "--overwrite", *FAST)
+    assert res.returncode == 0, res.stderr
+    ckpts = sorted(p.name for p in (d / "checkpoints").glob("model_*_steps.zip"))
+    latest = json.loads((d / "checkpoints" / "latest.json").read_text())
+    assert ckpts == ["model_1024_steps.zip", "model_512_steps.zip"] and (d / "checkpoints" / latest["model"]).exists()
+    ev = np.load(d / "evaluations.npz")
+    assert ev["timesteps"].tolist() == [512, 1024]  # one run's evaluations, not two runs' mixed
+    # --overwrite never deletes what train.py did not write
+    (d / "notes.txt").write_text("mine")
+    res = _train("--config", str(run["config"]), "--out", str(tmp_path), "--name", "r", "--overwrite")
+    assert "notes.txt" in _one_error_line(res, "train.py") and (d / "notes.txt").exists()
+
+
+# --------------------------------------------------------------------------------- item 15: names, temp files
+
+
+@pytest.mark.parametrize("name", ["../../x", "../x", "/tmp/x", "a/b", ".hidden", "..", "-x", ""])
+def test_unsafe_run_name_exits_2_and_writes_nothing(tmp_path, capsys, name):
+    import train
+
+    out = tmp_path / "a" / "b"
+    out.mkdir(parents=True)
+    assert train.main(["--out", str(out), f"--name={name}"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "--name" in lines[0], lines
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b"]
+
+
+KILLED_WRITER = textwrap.dedent(
+    """
+    import os, signal, sys
+    from usv_gym.io import atomic_save, atomic_write
+
+    def saver(p):
+        with open(p, "wb") as f:
+            f.write(b"PK half a zip")
+            f.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    if sys.argv[2] == "save":
+        atomic_save(sys.argv[1], saver)
+    else:
+        with atomic_write(sys.argv[1], "w") as f:
+            f.write("{")
+            f.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+    """
+)
+
+
+def _kill_a_writer(target: Path, kind: str) -> None:
+    res = subprocess.run(
+        [sys.executable, "-c", KILLED_WRITER, str(target), kind],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        timeout=60,
+    )
+    assert res.returncode == -signal.SIGKILL, res.stderr
+
+
+def test_writers_clean_up_on_exceptions(tmp_path):
+    from usv_gym.io import atomic_save, atomic_write_json, is_temp_file
+
+    def failing(p):
+        Path(p).write_bytes(b"partial")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_save(tmp_path / "model.zip", failing)
+    with pytest.raises(TypeError):
+        atomic_write_json(tmp_path / "x.json", {"a": object()} | {1j: 2})
+    assert list(tmp_path.iterdir()) == []
+    _kill_a_writer(tmp_path / "model.zip", "save")
+    _kill_a_writer(tmp_path / "latest.json", "write")
+    left = list(tmp_path.iterdir())
+    assert len(left) == 2 and all(is_temp_file(p) for p in left)  # SIGKILL leaves them: recognisable as ours
+
+
+def _monitor_rows(path: Path) -> list[dict]:
+    """monitor.csv rows (SB3 Monitor layout: a '#' JSON line, a header line, then rows), read without the library."""
+    import csv
+
+    with open(path) as f:
+        f.readline()
+        return list(csv.DictReader(f))
+
+
+def test_total_timesteps_not_a_whole_rollout_gives_a_note(run):
+    notes = [ln for ln in run["stderr"].splitlines() if ln.startswith("train.py: note: ")]
+    assert len(notes) == 1 and "512" in notes[0] and "1024" in notes[0], run["stderr"]  # 1000 → 2 rollouts of 512
+    assert json.loads((run["dir"] / "run.json").read_text())["timesteps"] == 1024
+
+
+def test_resume_keeps_monitor_history_removes_stale_temp_files_and_plots_true_steps(run):
+    d = run["dir"]
+    before = _monitor_rows(d / "monitor.csv")
+    assert len(before) >= 20
+    _kill_a_writer(d / "checkpoints" / "model_1536_steps.zip", "save")  # killed mid-checkpoint
+    _kill_a_writer(d / "checkpoints" / "latest.json", "write")
+    _kill_a_writer(d / "model.zip", "save")
+    stale = [p for p in [*d.iterdir(), *(d / "checkpoints").iterdir()] if p.name.startswith(".")]
+    assert len(stale) == 3
+    res = _train("--resume", str(d), "--total-timesteps", "1536", *FAST)
+    assert res.returncode == 0, res.stderr
+    after = _monitor_rows(d / "monitor.csv")
+    n = len(before)
+    assert [r["r"] for r in after[:n]] == [r["r"] for r in before]  # the history before the resume is kept
+    assert not any(p.exists() for p in stale)  # the killed writers' temporary files are gone
+    assert not [p for p in [*d.iterdir(), *(d / "checkpoints").iterdir()] if p.name.startswith(".")]
+    steps = np.array([float(r["total_timesteps"]) for r in after])  # PPO's step count at each episode's end
+    assert np.all(np.diff(steps) >= 0) and steps[n - 1] <= 1024 < steps[n] and steps[-1] <= 1536
+    assert len(after) - n >= 10
+    from agents.ppo import monitor_points
+
+    x, y = monitor_points(d / "monitor.csv")  # what training_curve.png plots
+    np.testing.assert_array_equal(x, steps)
+    np.testing.assert_array_equal(y, [float(r["r"]) for r in after])

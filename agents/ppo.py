@@ -5,11 +5,21 @@ to ``n_envs``, ``n_timesteps``, ``policy``, ``normalize``, ``policy_kwargs`` (a 
 as in RL Zoo) and PPO's keyword arguments; this project adds ``env_kwargs`` and
 ``eval_env_kwargs`` (keywords for ``gymnasium.make_vec``).
 
+Every value is validated once, in :class:`TrainConfig` (a frozen dataclass): a bad one raises
+:class:`ConfigError` naming the key and the allowed range. ``policy_kwargs`` is parsed with ``ast`` into
+literals and a fixed table of names (:func:`parse_policy_kwargs`), never evaluated.
+
 Everything a run writes goes to ``runs/<name>/`` atomically (temporary file, fsync, rename), so a
 run killed at any point can be resumed from its last checkpoint:
 
-    model.zip  best_model.zip  vecnormalize.pkl  best_vecnormalize.pkl  config.yml
+    model.zip  best_model.zip  vecnormalize.pkl  best_vecnormalize.pkl  config.yml  run.json
     evaluations.npz  monitor.csv  training_curve.png  checkpoints/  checkpoints/latest.json
+
+A new run refuses a directory that already holds one (``overwrite=True`` / ``--overwrite`` deletes train.py's
+files first). A resumed run keeps ``monitor.csv`` (one row per training episode, with PPO's step count in
+``total_timesteps``) and ``evaluations.npz`` up to its checkpoint and appends to them, and removes the
+temporary files a killed process left. ``model.zip`` and the ``.pkl`` statistics are pickles (SB3's format):
+loading one runs code it contains, so load only files you trust.
 """
 
 from __future__ import annotations

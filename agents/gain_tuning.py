@@ -55,10 +55,10 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit, prange
 
-from usv_gym.core import OBS_CLIP, TERMINATION_REASONS, KernelChooser, Simulator, _renamed, sim_row
+from usv_gym.core import OBS_CLIP, KernelChooser, Simulator, _renamed, sim_row
 from usv_gym.env import USVPathTrackingEnv
-from usv_gym.scenarios import make_scenario
-from usv_gym.vector_env import USVPathTrackingVectorEnv
+from usv_gym.scenarios import MAX_WEIGHT, _is_num, make_scenario
+from usv_gym.vector_env import USVPathTrackingVectorEnv, _with_reasons
 
 __all__ = [
     "GainTuningCore",
@@ -139,13 +139,19 @@ class GainSchedule:
         dt: float,
     ):
         table = _gain_sets()[base_controller]
+        if gain_names is not None and (isinstance(gain_names, (str, bytes)) or not hasattr(gain_names, "__iter__")):
+            raise ValueError(f"gain_names must be a list of names from {list(table)} (None: all), got {gain_names!r}")
         names = tuple(gain_names) if gain_names is not None else tuple(table)
+        if not names:
+            raise ValueError(f"gain_names must name at least one gain of {list(table)} (or be None for all), got []")
         unknown = [g for g in names if g not in table]
         if unknown:
             raise ValueError(f"gain_names {unknown} are not tunable for {base_controller}; valid: {list(table)}")
-        if not (isinstance(c, (int, float)) and math.isfinite(c) and c > 0):
+        if not (_is_num(c) and c > 0):
             raise ValueError(f"c must be a finite number > 0, got {c!r}")
         self.ctrl, self.names, self.c, self.dt = ctrl, names, float(c), float(dt)
+        if max_log_rate is not None and not (_is_num(max_log_rate) and max_log_rate > 0):
+            raise ValueError(f"max_log_rate must be None (c/4) or a finite number > 0, got {max_log_rate!r}")
         self.max_log_rate = float(max_log_rate) if max_log_rate is not None else 0.25 * self.c
         self.index = np.array([table[g] for g in names], dtype=np.int64)
         self.theta0 = ctrl.p[0, self.index].copy()
@@ -231,6 +237,7 @@ def gain_observation(meas, ref, sig, names, sat_frac, tail, vessel) -> np.ndarra
 
 # accumulator columns of one decision, per row
 ACC_E, ACC_PREC, ACC_CHAT, ACC_EFF, ACC_SAT_U, ACC_SAT_R = range(6)
+ACC_MAX = 1e20  # cap of each per-decision sum (all are >= 0): with weights <= MAX_WEIGHT rewards stay finite
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -373,7 +380,7 @@ class GainTuningCore:
             ("residual_bound", residual_bound, 0.0),
             ("bandwidth_ratio_max", bandwidth_ratio_max, 1.0),
         ):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > lo):
+            if not (_is_num(val) and val > lo):
                 raise ValueError(f"{name} must be a finite number > {lo}, got {val!r}")
         for name, val in (
             ("reward_tracking", reward_tracking),
@@ -383,8 +390,8 @@ class GainTuningCore:
             ("reward_gain_rate", reward_gain_rate),
             ("reward_lost", reward_lost),
         ):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+            if not (_is_num(val) and 0 <= val <= MAX_WEIGHT):
+                raise ValueError(f"{name} must be a number in [0, {MAX_WEIGHT:g}], got {val!r}")
         self.scenario = make_scenario(scenario, **scenario_overrides)
         self.sim = Simulator(self.scenario, n)
         self.n = n
@@ -405,7 +412,8 @@ class GainTuningCore:
         self.k_act = len(self.gain_names) if mode == "gains" else 2
         self.nobs = NOBS_BASE + self.k_act
         self.w = np.array(
-            [reward_tracking, reward_precision, reward_chattering, reward_effort, reward_gain_rate, reward_lost]
+            [reward_tracking, reward_precision, reward_chattering, reward_effort, reward_gain_rate, reward_lost],
+            dtype=np.float64,
         )
         self.tau_max = np.array(self.vessel.tau_max)
         self.last_action = np.zeros((n, self.k_act))
@@ -442,8 +450,11 @@ class GainTuningCore:
     def draw_noise(self, i, rng):  # pragma: no cover - the core draws its own noise
         pass
 
-    def step(self, action: np.ndarray) -> None:
-        """One decision: set gains (or the residual) from ``action`` (n, k) and run ``substeps`` control steps."""
+    def step(self, action: np.ndarray, live: np.ndarray | None = None) -> None:
+        """One decision: set gains (or the residual) from ``action`` (n, k) and run ``substeps`` control steps.
+
+        Sensor noise is drawn from the generators of the ``live`` rows only (all when None): a row the
+        vector env resets after this call must not consume its generator first."""
         a = np.clip(action, -1.0, 1.0)
         if self.mode == "gains":
             before = self.schedule.log.copy()
@@ -456,7 +467,7 @@ class GainTuningCore:
         self.last_action[:] = a
         sim, ctrl = self.sim, self.ctrl
         if sim._noise_std is not None:  # each row's generator, in the order the steps consume it
-            for i in range(self.n):
+            for i in range(self.n) if live is None else np.flatnonzero(live):
                 self._noise_seq[i] = sim._noise_std * self._rngs[i].standard_normal((self.substeps, 6))
         self._kernel(
             self.substeps, self.dt, residual is not None, self._no_residual if residual is None else residual,
@@ -466,6 +477,8 @@ class GainTuningCore:
             self._acc, self._code,
         )  # fmt: skip
         acc, code = self._acc, self._code
+        if code.any():  # the step a row ends may overflow its error sums (e.g. a far initial_state): cap them
+            np.minimum(acc, ACC_MAX, out=acc)
         e_sum, prec_sum, chat, eff = acc[:, ACC_E], acc[:, ACC_PREC], acc[:, ACC_CHAT], acc[:, ACC_EFF]
         sat = acc[:, ACC_SAT_U : ACC_SAT_R + 1]
         dt, L = self.dt, self.vessel.length
@@ -616,16 +629,14 @@ class USVGainTuningVectorEnv(USVPathTrackingVectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._mask = np.ones(self.num_envs, dtype=bool)
 
-    def _info(self, mask, terminated=None) -> dict:
+    def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
+        self.core.step(a, live)
+
+    def _info(self, mask, reasons=None) -> dict:
         info = self.core.info_arrays()
         info["reward_terms"] = {name: self.core.terms[:, j].copy() for j, name in enumerate(REWARD_TERMS)}
         for name in REWARD_TERMS:
             info["reward_terms"]["_" + name] = mask
         for key in list(info):
             info["_" + key] = mask
-        if terminated is not None and terminated.any():
-            reasons = np.full(self.num_envs, "", dtype=object)
-            for i in np.flatnonzero(terminated):
-                reasons[i] = TERMINATION_REASONS[int(self.core.code[i])]
-            info["termination_reason"], info["_termination_reason"] = reasons, terminated.copy()
-        return info
+        return _with_reasons(info, reasons)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .core import NOBS, OBS_CLIP, REWARD_TERMS, TERMINATION_REASONS, Simulator
+from .core import CODE_NONFINITE, NOBS, OBS_CLIP, REWARD_TERMS, TERMINATION_REASONS, Simulator
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingEnv", "observation_space", "action_space"]
@@ -25,11 +25,37 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 
-def check_action(a: np.ndarray, n: int, k: int = 2) -> np.ndarray:
-    """Actions as float64 (n, k); NaN or inf raises, values outside [-1, 1] are clipped downstream."""
+def check_seed(seed):
+    """A reset seed as a Python int (numpy integers accepted) or None; anything else raises ValueError."""
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
+        return int(seed)
+    raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+
+
+def clear_nonfinite_force(sim, rows) -> None:
+    """On a "non-finite state" termination the state keeps its last finite value, but the force felt
+    over the failed step (``tau_env``) may have overflowed: its non-finite entries are reported as 0."""
+    tau_env = getattr(sim, "tau_env", None)  # the gain-tuning core reports no tau_env
+    if tau_env is None:
+        return
+    for i in rows:
+        if sim.code[i] == CODE_NONFINITE:
+            te = tau_env[i]
+            te[~np.isfinite(te)] = 0.0
+
+
+def check_action(a: np.ndarray, n: int, k: int = 2, single: bool = False) -> np.ndarray:
+    """Actions as float64 (n, k); NaN or inf raises, values outside [-1, 1] are clipped downstream.
+
+    The shape must be exactly (n, k): a transposed (k, n) or flat (n·k,) batch is refused, not
+    reshaped (it would give rows each other's actions). ``single=True`` (a single env, n = 1) takes
+    (k,) and also (1, k)."""
     arr = np.asarray(a, dtype=np.float64)
-    if arr.size != k * n:
-        raise ValueError(f"action must have shape {(n, k) if n > 1 else (k,)}, got shape {np.shape(a)}")
+    if arr.shape != (n, k) and not (single and arr.shape == (k,)):
+        want = f"({k},) or (1, {k})" if single else f"({n}, {k})"
+        raise ValueError(f"action must have shape {want}, got shape {np.shape(a)}")
     arr = arr.reshape(n, k)
     # A finite sum means every entry is finite (one reduction); otherwise look at each entry, since
     # finite entries can still overflow the sum.
@@ -135,7 +161,7 @@ class USVPathTrackingEnv(gym.Env):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         self.sim.reset_row(0, self.np_random, options)
         self._steps = 0
         if self.render_mode is not None:
@@ -146,7 +172,7 @@ class USVPathTrackingEnv(gym.Env):
 
     def step(self, action):
         sim = self.sim
-        a = check_action(action, 1, self.action_space.shape[0])
+        a = check_action(action, 1, self.action_space.shape[0], single=True)
         if sim._noise_std is not None:
             sim.draw_noise(0, self.np_random)
         sim.step(a)
@@ -159,6 +185,8 @@ class USVPathTrackingEnv(gym.Env):
             self._track.append(tuple(sim.state[0, :3]))
             if self.render_mode == "human":
                 self.render()
+        if terminated:
+            clear_nonfinite_force(sim, (0,))
         info = self._info(True)
         if terminated:
             info["termination_reason"] = TERMINATION_REASONS[code]

@@ -1,7 +1,8 @@
 """Adapter from this package's native vector envs to a Stable-Baselines3 ``VecEnv``.
 
 SB3 expects same-step autoreset with the last observation in ``infos[i]["terminal_observation"]``
-and ``infos[i]["TimeLimit.truncated"]`` for time limits. :class:`SB3VecEnv` runs the native vector
+and ``infos[i]["TimeLimit.truncated"]`` for time limits; a terminated sub-env's info also carries
+``termination_reason``. :class:`SB3VecEnv` runs the native vector
 env in ``"SameStep"`` mode and translates, without any per-env Python stepping.
 
     from stable_baselines3 import PPO
@@ -67,9 +68,12 @@ class SB3VecEnv(VecEnv):
                 infos[i][key] = vals[i]
         if dones.any():
             final_obs = info["final_obs"]
+            reasons = info.get("termination_reason")
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = final_obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                if terminated[i]:
+                    infos[i]["termination_reason"] = reasons[i]
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

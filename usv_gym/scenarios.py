@@ -21,7 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import warnings
 from dataclasses import dataclass, fields
+
+import numpy as np
 
 from .disturbances import DISTURBANCE_NAMES, Disturbance
 from .paths import PATH_NAMES, Path
@@ -35,7 +39,36 @@ def _bad(name, value, allowed):
 
 
 def _is_num(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(float(x))
+    """A finite real number: Python or numpy ints and floats (not bools), small enough for a float."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, (bool, np.bool_))
+
+
+def _plain(x):
+    """numpy scalars as Python numbers (the fields are documented as int / float)."""
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    return x
+
+
+# Bounds of the fields that would otherwise overflow to non-finite observations or rewards.
+DT_MIN = 1e-9  # s: smallest control period (the soak tests cover 1e-9 to 1 s)
+MAX_STEPS = 1e12  # horizon / dt: beyond this an episode could never end, and step counts lose precision
+MAX_OFFSET = 1e4  # vessel lengths: largest random initial offset
+MAX_SPEED = 10.0  # × reference speed: largest random initial speed
+MAX_WEIGHT = 1e6  # reward weights: keeps every reward finite even in float32 (SB3)
+# which names of usv_gym.disturbances.make_disturbance read the sea state
+_SEA_STATE_PARTS = ("sea-state", "current", "wind", "waves")
 
 
 _SEQ_FIELDS = {
@@ -82,30 +115,36 @@ class Scenario:
     def __post_init__(self):
         if not isinstance(self.name, str):
             raise _bad("name", self.name, "a string")
-        for nm, n in _SEQ_FIELDS.items():  # a scalar or string where a tuple belongs: ValueError, not TypeError
+        for nm, n in _SEQ_FIELDS.items():  # a scalar, string or mapping where a tuple belongs: ValueError
             val = getattr(self, nm)
-            if val is not None and (isinstance(val, (str, bytes)) or not hasattr(val, "__len__") or len(val) != n):
+            if val is None:
+                continue
+            if not isinstance(val, (list, tuple, np.ndarray)) or getattr(val, "ndim", 1) != 1 or len(val) != n:
                 raise _bad(nm, val, f"a sequence of {n} numbers" + (" or None" if nm in _OPTIONAL else ""))
-        if not isinstance(self.vessel, VesselParams) and self.vessel not in VESSELS:
+            object.__setattr__(self, nm, tuple(_plain(x) for x in val))
+        for f in fields(self):  # numpy scalars are numbers: store them as the Python ones
+            object.__setattr__(self, f.name, _plain(getattr(self, f.name)))
+        if not isinstance(self.vessel, VesselParams) and not (isinstance(self.vessel, str) and self.vessel in VESSELS):
             raise _bad("vessel", self.vessel, f"a VesselParams or one of {sorted(VESSELS)}")
-        if self.reference_vessel not in VESSELS:
+        if not (isinstance(self.reference_vessel, str) and self.reference_vessel in VESSELS):
             raise _bad("reference_vessel", self.reference_vessel, f"one of {sorted(VESSELS)}")
-        if not isinstance(self.path, Path) and self.path not in PATH_NAMES:
+        if not isinstance(self.path, Path) and not (isinstance(self.path, str) and self.path in PATH_NAMES):
             raise _bad("path", self.path, f"a usv_gym.paths.Path or one of {PATH_NAMES}")
+        names = ()
         if not isinstance(self.disturbance, Disturbance):
             names = self.disturbance.split("+") if isinstance(self.disturbance, str) else self.disturbance
-            if not isinstance(names, (list, tuple)) or any(n not in DISTURBANCE_NAMES for n in names):
+            if not isinstance(names, (list, tuple)) or any(
+                not isinstance(n, str) or n not in DISTURBANCE_NAMES for n in names
+            ):
                 raise _bad(
                     "disturbance",
                     self.disturbance,
                     f"a Disturbance or names from {DISTURBANCE_NAMES} (joined with '+')",
                 )
-        if self.sea_state is not None and (
-            isinstance(self.sea_state, bool) or not isinstance(self.sea_state, int) or not 0 <= self.sea_state <= 6
-        ):
+        if self.sea_state is not None and not (_is_int(self.sea_state) and 0 <= self.sea_state <= 6):
             raise _bad("sea_state", self.sea_state, "an integer in 0..6 or None (random)")
         lo, hi = self.sea_state_range
-        if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo <= hi <= 6):
+        if not (_is_int(lo) and _is_int(hi) and 0 <= lo <= hi <= 6):
             raise _bad("sea_state_range", self.sea_state_range, "(low, high) integers with 0 <= low <= high <= 6")
         if len(self.paper_amplitudes) != 3 or not all(_is_num(a) and a >= 0 for a in self.paper_amplitudes):
             raise _bad("paper_amplitudes", self.paper_amplitudes, "3 finite numbers >= 0 (N, N, N*m)")
@@ -114,15 +153,19 @@ class Scenario:
             if len(st) != 6 or not all(_is_num(x) for x in st):
                 raise _bad("initial_state", self.initial_state, "6 finite numbers (x, y, psi, u, v, r) or None")
             object.__setattr__(self, "initial_state", tuple(float(x) for x in st))
-        for nm, (a, b) in (("initial_offset", self.initial_offset), ("initial_speed", self.initial_speed)):
-            if not (_is_num(a) and _is_num(b) and 0 <= a <= b):
-                raise _bad(nm, (a, b), "(low, high) with 0 <= low <= high")
+        for nm, (a, b), top, unit in (
+            ("initial_offset", self.initial_offset, MAX_OFFSET, "vessel lengths"),
+            ("initial_speed", self.initial_speed, MAX_SPEED, "x reference speed"),
+        ):
+            if not (_is_num(a) and _is_num(b) and 0 <= a <= b <= top):
+                raise _bad(nm, (a, b), f"(low, high) with 0 <= low <= high <= {top:g} ({unit})")
         if not (_is_num(self.initial_heading_error) and 0 <= self.initial_heading_error <= math.pi):
             raise _bad("initial_heading_error", self.initial_heading_error, "a number in [0, pi] rad")
-        if not (_is_num(self.dt) and 0 < self.dt <= 1.0):
-            raise _bad("dt", self.dt, "a number in (0, 1] s")
-        if not (_is_num(self.horizon) and self.horizon >= self.dt):
-            raise _bad("horizon", self.horizon, f"a number >= dt = {self.dt} s")
+        if not (_is_num(self.dt) and DT_MIN <= self.dt <= 1.0):
+            raise _bad("dt", self.dt, f"a number in [{DT_MIN:g}, 1] s")
+        top = MAX_STEPS * self.dt / self.scales[2]  # horizon is written for the reference vessel
+        if not (_is_num(self.horizon) and self.dt <= self.horizon <= top):
+            raise _bad("horizon", self.horizon, f"a number in [dt, {MAX_STEPS:g} steps] = [{self.dt}, {top:g}] s")
         if not (_is_num(self.steady_from) and self.steady_from >= 0):
             raise _bad("steady_from", self.steady_from, "a number >= 0 s (a window beyond the horizon is empty)")
         if not (_is_num(self.actuator_lag) and self.actuator_lag >= 0):
@@ -131,17 +174,35 @@ class Scenario:
             len(self.actuator_rate) != 2 or not all(_is_num(x) and x > 0 for x in self.actuator_rate)
         ):
             raise _bad("actuator_rate", self.actuator_rate, "None or (tau_u_rate > 0 [N/s], tau_r_rate > 0 [N*m/s])")
-        if self.sensor_noise is not None and (
-            len(self.sensor_noise) != 6 or not all(_is_num(x) and x >= 0 for x in self.sensor_noise)
-        ):
-            raise _bad("sensor_noise", self.sensor_noise, "None or 6 standard deviations >= 0")
+        if self.sensor_noise is not None:
+            ves = self.vessel_params
+            L, U = ves.length, ves.u_design
+            # Beyond these the noisy observation entry saturates at its clip (±10) anyway; far beyond, the
+            # measurement would overflow.
+            top = (10 * L, 10 * L, math.pi, 10 * U, 10 * U, 10 * U / L)
+            if not all(_is_num(x) and 0 <= x <= m for x, m in zip(self.sensor_noise, top)):
+                raise _bad(
+                    "sensor_noise",
+                    self.sensor_noise,
+                    "None or 6 standard deviations (x, y, psi, u, v, r) in [0, (10 L, 10 L, pi, 10 U, 10 U, 10 U/L)]"
+                    f" = [0, ({', '.join(f'{m:.4g}' for m in top)})] for this vessel",
+                )
         if not (_is_num(self.model_mismatch) and 0 <= self.model_mismatch < 1):
             raise _bad("model_mismatch", self.model_mismatch, "a number in [0, 1)")
         if not (_is_num(self.lost_distance) and self.lost_distance > 0):
             raise _bad("lost_distance", self.lost_distance, "a number > 0 (vessel lengths)")
         for nm in ("reward_tracking", "reward_effort", "reward_smoothness", "reward_lost"):
-            if not (_is_num(getattr(self, nm)) and getattr(self, nm) >= 0):
-                raise _bad(nm, getattr(self, nm), "a number >= 0")
+            if not (_is_num(getattr(self, nm)) and 0 <= getattr(self, nm) <= MAX_WEIGHT):
+                raise _bad(nm, getattr(self, nm), f"a number in [0, {MAX_WEIGHT:g}]")
+        if isinstance(self.disturbance, Disturbance) or not any(n in _SEA_STATE_PARTS for n in names):
+            if self.sea_state != 3:  # the default is silent: the paper presets leave it at 3
+                level = "random (sea_state=None)" if self.sea_state is None else f"sea_state={self.sea_state}"
+                warnings.warn(
+                    f"{level} has no effect with disturbance={self.disturbance!r}: only the disturbances "
+                    f"{_SEA_STATE_PARTS} read the sea state (use e.g. disturbance='sea-state')",
+                    UserWarning,
+                    stacklevel=_stacklevel(),
+                )
 
     # ---------------------------------------------------------------------------- scaling
     @property
@@ -188,6 +249,19 @@ class Scenario:
         if unknown:
             raise ValueError(f"unknown scenario field(s) {unknown}; valid fields: {sorted(valid)}")
         return dataclasses.replace(self, **changes)
+
+
+def _stacklevel() -> int:
+    """The stack level of the first frame outside this package and Gymnasium (where the user's call is)."""
+    import sys
+
+    f, level = sys._getframe(1), 1
+    while f.f_back is not None and (
+        f.f_globals.get("__name__", "").startswith(("usv_gym", "gymnasium", "dataclasses", "agents.gain"))
+        or f.f_code.co_filename == "<string>"  # the dataclass's generated __init__
+    ):
+        f, level = f.f_back, level + 1
+    return level
 
 
 SCENARIOS: dict[str, Scenario] = {

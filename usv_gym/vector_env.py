@@ -10,10 +10,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .core import REWARD_TERMS, TERMINATION_REASONS, Simulator
-from .env import action_space, check_action, observation_space
+from .env import action_space, check_action, check_seed, clear_nonfinite_force, observation_space
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingVectorEnv"]
+
+
+def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
+    if reasons is not None:
+        info["termination_reason"], info["_termination_reason"] = reasons, reasons != ""
+    return info
 
 
 class USVPathTrackingVectorEnv(VectorEnv):
@@ -94,73 +100,107 @@ class USVPathTrackingVectorEnv(VectorEnv):
         n = self.num_envs
         if seed is None:
             seeds = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [check_seed(seed) + i for i in range(n)]
+        elif isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == n:
+            try:
+                seeds = [check_seed(s) for s in seed]
+            except ValueError:
+                raise ValueError(f"seed must be None, an int >= 0 or a list of {n} such ints, got {seed!r}") from None
         else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed must be None, an int or a list of {n} ints, got {seed!r}")
+            raise ValueError(f"seed must be None, an int >= 0 or a list of {n} ints, got {seed!r}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
-        rows = range(n) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
-        init = options.pop("initial_state", None)
+        if mask is not None:
+            m = np.asarray(mask)
+            if m.shape != (n,) or m.dtype != bool:
+                raise ValueError(
+                    f"options['reset_mask'] must be {n} booleans (one per sub-env), got shape {m.shape} of {m.dtype}"
+                )
+            mask = m
+        rows = range(n) if mask is None else np.flatnonzero(mask)
+        raw = options.pop("initial_state", None)
+        init = None
+        if raw is not None:
+            try:
+                init = np.asarray(raw, dtype=np.float64)
+            except (TypeError, ValueError):  # ragged or not numbers
+                init = np.array(np.nan)
+            if init.shape not in ((6,), (n, 6)) or not np.isfinite(init).all():
+                raise ValueError(
+                    f"options['initial_state'] must be 6 finite numbers (x, y, psi, u, v, r) or an ({n}, 6) array "
+                    f"of them, got {raw!r}"
+                )
         for i in rows:
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
-            row_opts = (
-                {}
-                if init is None
-                else {"initial_state": np.asarray(init, dtype=float).reshape(-1, 6)[0 if np.size(init) == 6 else i]}
-            )
+            row_opts = {} if init is None else {"initial_state": init if init.ndim == 1 else init[i]}
             if options:
                 row_opts.update(options)
             self.sim.reset_row(int(i), self._rngs[i], row_opts)
             self._steps[i] = 0
             self._needs_reset[i] = False
-        return self.sim.obs.astype(np.float32), self._info(
-            np.ones(n, dtype=bool) if mask is None else np.asarray(mask, bool)
-        )
+        return self.sim.obs.astype(np.float32), self._info(np.ones(n, dtype=bool) if mask is None else mask)
 
     def step(self, actions):
         sim, n = self.sim, self.num_envs
         a = check_action(actions, n, self.single_action_space.shape[0])
-        if sim._noise_std is not None:
-            for i in range(n):
-                sim.draw_noise(i, self._rngs[i])
-        sim.step(a)
+        mode = self.autoreset_mode
+        # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
+        # they draw no step noise, so each row's generator is consumed exactly as by a single env.
+        pending = self._needs_reset if mode is AutoresetMode.NEXT_STEP else None
+        self._advance(a, None if pending is None or not pending.any() else ~pending)
         self._steps += 1
-        code = sim.code
-        terminated = code != 0
+        terminated = sim.code != 0
         truncated = ~terminated & (self._steps >= sim.n_steps)
         rewards = sim.reward.copy()
-        mode = self.autoreset_mode
-        if mode is AutoresetMode.NEXT_STEP and self._needs_reset.any():
-            rows = np.flatnonzero(self._needs_reset)
+        if pending is not None and pending.any():
+            rows = np.flatnonzero(pending)
             for i in rows:
                 sim.reset_row(int(i), self._rngs[i])
                 self._steps[i] = 0
             rewards[rows] = 0.0
             terminated[rows] = False
             truncated[rows] = False
-            self._needs_reset[rows] = False
-        info = self._info(self._mask, terminated)
+        # Read the termination codes now: a SAME_STEP autoreset below clears them.
+        reasons = self._reasons(terminated)
+        if reasons is not None:
+            clear_nonfinite_force(sim, np.flatnonzero(terminated))
+        info = self._info(self._mask, reasons)
         done = terminated | truncated
         if mode is AutoresetMode.NEXT_STEP:
             self._needs_reset = done  # a fresh array, not returned
         elif mode is AutoresetMode.SAME_STEP and done.any():
             rows = np.flatnonzero(done)
             final_obs = np.full(n, None, dtype=object)
-            final_info = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in info.items()}
             for i in rows:
                 final_obs[i] = sim.obs[i].astype(np.float32)
                 sim.reset_row(int(i), self._rngs[i])
                 self._steps[i] = 0
-            info = self._info(self._mask, terminated)
+            final_info = info  # the step's info (reasons included); the returned one shows the fresh rows
+            info = self._info(self._mask, reasons)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
         return sim.obs.astype(np.float32), rewards, terminated, truncated, info
 
-    def _info(self, mask: np.ndarray, terminated: np.ndarray | None = None) -> dict:
+    def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
+        """One step of every row; step noise is drawn for the ``live`` rows (all when None)."""
+        sim = self.sim
+        if sim._noise_std is not None:
+            for i in range(self.num_envs) if live is None else np.flatnonzero(live):
+                sim.draw_noise(int(i), self._rngs[i])
+        sim.step(a)
+
+    def _reasons(self, terminated: np.ndarray) -> np.ndarray | None:
+        """``termination_reason`` per row ("" where not terminated), None if no row terminated."""
+        if not terminated.any():
+            return None
+        reasons = np.full(self.num_envs, "", dtype=object)
+        for i in np.flatnonzero(terminated):
+            reasons[i] = TERMINATION_REASONS[int(self.sim.code[i])]
+        return reasons
+
+    def _info(self, mask: np.ndarray, reasons: np.ndarray | None = None) -> dict:
         sim = self.sim
         columns = sim.terms.T.copy()  # one copy; each term is a contiguous row of it
         terms = {name: columns[j] for j, name in enumerate(REWARD_TERMS)}
@@ -180,12 +220,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         }
         for key in list(info):
             info["_" + key] = mask
-        if terminated is not None and terminated.any():
-            reasons = np.full(self.num_envs, "", dtype=object)
-            for i in np.flatnonzero(terminated):
-                reasons[i] = TERMINATION_REASONS[int(sim.code[i])]
-            info["termination_reason"], info["_termination_reason"] = reasons, terminated.copy()
-        return info
+        return _with_reasons(info, reasons)
 
     def close_extras(self, **kwargs):
         pass

@@ -78,7 +78,7 @@ class USVPathTrackingEnv(gym.Env):
     ## Action space
     ``Box(-1, 1, (2,), float32)``: normalised (τ_u, τ_r). τ = a·τ_max, then the actuator model
     (optional lag and rate limit, saturation always; :mod:`usv_gym.actuators`). Values outside
-    [-1, 1] are clipped; NaN or inf raises ``ValueError``.
+    [-1, 1] are clipped; NaN or inf raises ``ValueError``, and so does any shape but (2,) or (1, 2).
 
     ## Observation space
     ``Box(float32, (11,))``, normalised by the vessel length L and design speed U: body-frame
@@ -98,7 +98,9 @@ class USVPathTrackingEnv(gym.Env):
     ## Episode end
     ``terminated`` when the position error exceeds ``lost_distance`` vessel lengths or the state
     becomes non-finite (``info["termination_reason"]`` says which); ``truncated`` at the scenario
-    horizon (``horizon`` seconds for the reference vessel, scaled to this vessel).
+    horizon (``horizon`` seconds for the reference vessel, scaled to this vessel). On a non-finite
+    step the state keeps its last finite value and non-finite entries of ``tau_env`` are reported as 0,
+    so observations, rewards and ``info`` stay finite.
 
     ## Info
     ``t`` [s], ``state`` (6,), ``measurement`` (6,), ``reference`` (6,: x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d),
@@ -109,6 +111,10 @@ class USVPathTrackingEnv(gym.Env):
 
     ## Arguments
     ``gymnasium.make("USVPathTracking-v0", scenario="paper-line", render_mode=None, **scenario_fields)``.
+    Numbers may be Python or numpy scalars. Invalid fields raise ``ValueError`` naming the field and
+    its range (:class:`usv_gym.scenarios.Scenario`); a ``sea_state`` other than the default 3 with a
+    disturbance that does not read it (``"paper"``, ``"none"``, an instance) gives a ``UserWarning``.
+    ``reset(seed=...)`` takes None or an integer >= 0.
 
     ## Version history
     * v0: initial release.

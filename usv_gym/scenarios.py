@@ -85,7 +85,18 @@ _OPTIONAL = ("initial_state", "actuator_rate", "sensor_noise")
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything that defines an episode. Units: SI (m, s, rad, N, N·m)."""
+    """Everything that defines an episode. Units: SI (m, s, rad, N, N·m).
+
+    Validated on construction: a bad value raises ``ValueError`` naming the field and its range;
+    numbers may be Python or numpy scalars (stored as Python ones), sequences tuples, lists or 1-D
+    arrays. Fields that could overflow into non-finite observations or rewards are bounded: ``dt`` in
+    [1e-9, 1] s, at most 1e12 steps per episode, ``initial_offset`` <= 1e4 vessel lengths,
+    ``initial_speed`` <= 10 × the reference speed, ``sensor_noise`` <= (10 L, 10 L, π, 10 U, 10 U,
+    10 U/L) (beyond which the observation saturates at its clip anyway), reward weights <= 1e6.
+    ``sea_state`` is read only by the ``"sea-state"``, ``"current"``, ``"wind"`` and ``"waves"``
+    disturbances: a value other than the default 3 (or None, random) with any other disturbance gives
+    a ``UserWarning`` naming both fields, since it would have no effect.
+    """
 
     name: str = "custom"
     vessel: str | VesselParams = "paper"

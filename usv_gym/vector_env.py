@@ -34,9 +34,14 @@ class USVPathTrackingVectorEnv(VectorEnv):
       resets it, ignores its action and returns its first observation with reward 0 and
       ``terminated = truncated = False``. ``"SameStep"``: a sub-env that ends is reset in the same
       step; its last observation and info are in ``info["final_obs"]`` / ``info["final_info"]``
-      (with masks ``_final_obs``/``_final_info``). ``"Disabled"``: call ``reset(options={"reset_mask": m})``.
+      (with masks ``_final_obs``/``_final_info``). ``"Disabled"``: call ``reset(options={"reset_mask": m})``
+      with m a bool array of N (a sub-env that is not reset keeps being stepped past its end). In every
+      mode sub-env i's sequence of observations, rewards and flags equals a single env reset with
+      ``seed=s + i`` once and then ``reset()`` (no seed) after each end, stepping the same actions.
     * Info: every key of the single env's info as an array with a leading N axis, each with its
-      ``_key`` mask; ``termination_reason`` (object array, "" where not terminated).
+      ``_key`` mask; ``termination_reason`` (object array, "" where not terminated) on steps where a
+      sub-env terminated, read before any autoreset (in ``"SameStep"`` mode also in ``final_info``).
+    * Actions must have shape exactly (N, 2); ``reset`` options ``initial_state`` (6,) or (N, 6).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}

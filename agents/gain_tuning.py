@@ -610,7 +610,7 @@ class USVGainTuningVectorEnv(USVPathTrackingVectorEnv):
             raise ValueError(
                 f"autoreset_mode must be one of {[m.value for m in gym.vector.AutoresetMode]}, got {autoreset_mode!r}"
             ) from None
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, (bool, np.bool_)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.core = GainTuningCore(int(num_envs), **kwargs)
         self.sim = self.core

@@ -213,6 +213,7 @@ def test_soak_ppo_through_the_adapter_short():
 @pytest.mark.slow
 def test_soak_ppo_through_the_adapter_long():
     counts = _soak(300_000, horizon=20.0)
+    print("episode ends:", dict(counts))  # shown with -s
     lost = sum(v for k, v in counts.items() if k.startswith("lost"))
     assert lost >= 100 and counts["truncated"] >= 10, counts
 
@@ -315,6 +316,13 @@ def test_bad_scenario_values_are_value_errors_naming_the_field(kwargs, field):
         gym.make("USVPathTracking-v0", **kwargs)
     with pytest.raises(ValueError, match=rf"^{field} must be"):
         gym.make_vec("USVPathTracking-v0", num_envs=2, **kwargs)
+
+
+def test_num_envs_must_be_a_positive_integer():
+    for env_id in ("USVPathTracking-v0", "USVGainTuning-v0"):
+        for bad in (0, True, 2.0):
+            with pytest.raises(ValueError, match="num_envs must be"):
+                gym.make_vec(env_id, num_envs=bad, vectorization_mode="vector_entry_point", scenario="random")
 
 
 def test_bad_gain_env_values_are_value_errors():

@@ -38,6 +38,8 @@ from .guidance import (
     P_TRMAX,
     P_TUMAX,
     guidance_row,
+    model_surge_extra,
+    model_yaw_extra,
     pack_guidance,
 )
 from .observers import NDO, O_TR, O_TU, NDOGains, ndo_update_row
@@ -238,6 +240,7 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
         rho1_dot = _project(rho1, p[i, A_GR1] * abs(s1) - p[i, A_SR1] * (rho1 - p[i, A_RHO10]), 0.0, p[i, A_RHO1MAX])
     v1 = aud - lam1 * ue - lam1_dot * Iu - p[i, A_K1] * s1 - rho1 * switch(s1 / p[i, A_PHI1], p[i, A_SW])
     tu = m11 * v1 - m22 * v * r + d11 * u - (dhu if comp else 0.0)
+    tu += model_surge_extra(p, i, u, v, r)  # nonlinear / off-diagonal nominal terms (0 on the paper's vessel)
     # 4b. yaw-rate ISMC (§3.4)
     re = r - ar
     Ir = cs[i, C_IR] if integ else 0.0
@@ -254,6 +257,7 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
         rho2_dot = _project(rho2, p[i, A_GR2] * abs(s2) - p[i, A_SR2] * (rho2 - p[i, A_RHO20]), 0.0, p[i, A_RHO2MAX])
     v2 = ard - lam2 * re - lam2_dot * Ir - p[i, A_K2] * s2 - rho2 * switch(s2 / p[i, A_PHI2], p[i, A_SW])
     tr = m33 * v2 - (m11 - m22) * u * v + d33 * r - (dhr if comp else 0.0)
+    tr += model_yaw_extra(p, i, u, v, r)
     # 5. saturation; a non-finite command (never for finite input) becomes 0
     tu, tr, sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
     out[i, 0], out[i, 1] = tu, tr

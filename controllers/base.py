@@ -220,13 +220,15 @@ class Controller:
     # ------------------------------------------------------------------ gains
     @classmethod
     def default_gains(cls, vessel: VesselParams) -> GainsBase:
-        """Defaults for ``vessel``: the design values on the paper's vessel; elsewhere the paper values scaled
-        dimensionally, with the per-vessel guidance changes of :func:`controllers.guidance.guidance_defaults`."""
-        from .guidance import guidance_defaults
+        """Defaults for ``vessel``: the paper's design values on the paper's vessel; on every other hull the
+        gains :func:`controllers.defaults.design` derives from that hull's own model (the fields this gain
+        class has; the rest keep the class defaults)."""
+        from .defaults import PAPER_VESSEL, design
 
-        if vessel.name == "djp-monohull":
+        if vessel.name == PAPER_VESSEL:
             return cls._gains_cls()
-        return cls._gains_cls.scaled_to(vessel).replace(**guidance_defaults(vessel))
+        names = {f.name for f in dataclasses.fields(cls._gains_cls)}
+        return cls._gains_cls().replace(**{k: v for k, v in design(vessel).items() if k in names})
 
     @property
     def gains(self) -> GainsBase:

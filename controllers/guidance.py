@@ -21,15 +21,36 @@ from usv_gym.vessels import VesselParams
 
 from .base import GainsBase
 
-__all__ = ["GuidanceGains", "guidance_row", "guidance_defaults", "wrap", "pack_guidance", "NPG", "NCSG"]
+__all__ = [
+    "GuidanceGains",
+    "GUIDANCE_MODES",
+    "guidance_row",
+    "guidance_los_row",
+    "steady_sway",
+    "model_surge_extra",
+    "model_yaw_extra",
+    "wrap",
+    "pack_guidance",
+    "NPG",
+    "NCSG",
+]
 
 # ---- packed parameters shared by all controllers ---------------------------------------------------
 P_K, P_C, P_UMIN, P_BETA_ON, P_BETA_MAX, P_RMAX, P_TD, P_AMAX = range(8)
 P_M11, P_M22, P_M33, P_D11, P_D22, P_D33, P_TUMAX, P_TRMAX = range(8, 16)
-NPG = 16
+# LOS manoeuvring guidance (mode 1): lookahead Δ, ALOS rate γ, along-track closing speed and length, speed cap
+P_MODE, P_DELTA, P_GAMMA, P_UA, P_DS, P_UCAP = range(16, 22)
+# the sway row of the nominal model (steady-sideslip feedforward): M11, Y_v, Y_|v|v, Y_|r|v, Y_r, Y_|v|r, Y_|r|r
+P_SW_M11, P_YV, P_YVV, P_YRV, P_YR, P_YVR, P_YRR = range(22, 29)
+# the rest of the nominal model the SMC/AISMC laws cancel (all 0 for the paper's linear diagonal vessel):
+# nonlinear surge and yaw damping, sway→yaw damping, and the m·x_g + M_A23 Coriolis coupling
+P_XUU, P_XUUU, P_NV, P_NVV, P_NRV, P_NVR, P_NRR, P_MXG = range(29, 37)
+P_BFB = 37  # share c of the measured sideslip in the LOS compensation (the rest is the model feedforward)
+NPG = 38
 # ---- controller-state columns shared by all controllers ---------------------------------------------
-CS_PSID, CS_ZETA, CS_INIT = range(3)  # held ψd [rad], dirty-derivative state ζ [rad/s], initialised flag
-NCSG = 3
+CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
+NCSG = 4
+GUIDANCE_MODES = ("cb", "los")
 
 
 @dataclass(frozen=True)
@@ -44,6 +65,16 @@ class GuidanceGains(GainsBase):
     r_max: float = 0.2  # rad/s, clip on the analytic ψ̇d
     T_d: float = 1.0  # s, dirty-derivative time constant for ψ̈d
     a_max: float = 0.03  # rad/s², clip on ψ̈d
+    # --- guidance law: "cb" = the paper's eq. (6) (a constant-bearing law, Breivik & Fossen); "los" = LOS
+    # path following with sideslip compensation and along-track speed assignment (see guidance_los_row).
+    # The "los" numbers below are for the paper's vessel; other hulls get theirs from controllers.defaults.
+    guidance: str = "cb"
+    delta: float = 160.0  # m, LOS lookahead distance Δ (course loop bandwidth U/Δ)
+    gamma_beta: float = 2e-5  # 1/(m·s), ALOS adaptation rate of the sideslip estimate β̂ (0 = off)
+    u_close: float = 3.0  # m/s, along-track closing speed U_a (0 = pure path following at the path speed)
+    delta_s: float = 80.0  # m, along-track error at which the closing speed reaches tanh(1)·U_a
+    u_cap: float = 13.0  # m/s, cap on the commanded speed (below the hull's top speed)
+    beta_fb: float = 1.0  # -, share c of the measured sideslip atan2(v, u) in the LOS compensation (1 = Fossen's)
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -53,24 +84,28 @@ class GuidanceGains(GainsBase):
         "r_max": (0.0, math.inf, True, False),
         "T_d": (0.0, math.inf, True, False),
         "a_max": (0.0, math.inf, True, False),
+        "delta": (0.0, math.inf, True, False),
+        "gamma_beta": (0.0, math.inf, False, False),
+        "u_close": (0.0, math.inf, False, False),
+        "delta_s": (0.0, math.inf, True, False),
+        "u_cap": (0.0, math.inf, True, False),
+        "beta_fb": (0.0, 1.0, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
-    _DIMS: ClassVar = {"k": (1, -1), "C": (2, 0), "U_min": (1, -1), "r_max": (0, -1), "T_d": (0, 1), "a_max": (0, -2)}
-
-
-# CyberShip II (L = 1.255 m, U = 0.3 m/s): the paper's guidance scaled by L/L_p and (L/L_p)/(U/U_p) keeps
-# k = 0.03 m/s, but two changes were needed (verified on paper-line/paper-sine with vessel="cybership2"):
-# * its sway is almost undamped for small v (Y_v = −0.89 kg/s against m22 = 33.8 kg) and strongly driven by
-#   the yaw rate (v̇ ≈ −(m u + 7.25) r / m22, from Y_r = −7.25), so a heading change first turns the
-#   velocity the *other* way (course gain 1 − (m u + 7.25)/(m22 u) < 0 below ≈ 0.9 m/s). Sideslip
-#   compensation ψd = χd − β then closes a positive loop v → ψd → r → v and limit-cycles: off.
-# * the guidance bandwidth k/√C must be far below that non-minimum-phase sway response: 0.02 rad/s.
-CS2_GUIDANCE = {"beta_comp": False, "C": (0.03 / 0.02) ** 2}
-
-
-def guidance_defaults(vessel: VesselParams) -> dict:
-    """Guidance overrides on top of the dimensionally scaled paper defaults, per vessel preset."""
-    return dict(CS2_GUIDANCE) if vessel.name == "cybership2" else {}
+    _DIMS: ClassVar = {
+        "k": (1, -1),
+        "C": (2, 0),
+        "U_min": (1, -1),
+        "r_max": (0, -1),
+        "T_d": (0, 1),
+        "a_max": (0, -2),
+        "delta": (1, 0),
+        "gamma_beta": (-1, -1),
+        "u_close": (1, -1),
+        "delta_s": (1, 0),
+        "u_cap": (1, -1),
+    }
+    _CHOICES: ClassVar = {"guidance": GUIDANCE_MODES}
 
 
 def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.ndarray:
@@ -81,7 +116,33 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_RMAX], p[P_TD], p[P_AMAX] = g.r_max, g.T_d, g.a_max
     p[P_M11 : P_D33 + 1] = vessel.nominal_diagonal()  # m11, m22, m33 [kg, kg, kg·m²]; d11, d22, d33 [kg/s, ., kg·m²/s]
     p[P_TUMAX], p[P_TRMAX] = vessel.tau_max
+    p[P_MODE] = float(GUIDANCE_MODES.index(g.guidance))
+    p[P_DELTA], p[P_GAMMA], p[P_UA], p[P_DS], p[P_UCAP] = g.delta, g.gamma_beta, g.u_close, g.delta_s, g.u_cap
+    p[P_SW_M11] = vessel.M[0, 0]  # kg, the surge inertia in the sway Coriolis term M11·u·r
+    p[P_YV], p[P_YVV], p[P_YRV] = vessel.Y_v, vessel.Y_vv, vessel.Y_rv
+    p[P_YR], p[P_YVR], p[P_YRR] = vessel.Y_r, vessel.Y_vr, vessel.Y_rr
+    p[P_XUU], p[P_XUUU] = vessel.X_uu, vessel.X_uuu
+    p[P_NV], p[P_NVV], p[P_NRV], p[P_NVR], p[P_NRR] = vessel.N_v, vessel.N_vv, vessel.N_rv, vessel.N_vr, vessel.N_rr
+    p[P_BFB] = g.beta_fb
+    p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def model_surge_extra(p, i, u, v, r):
+    """What the nominal surge model adds to the paper's −m22 v r + d11 u (the surge row of C(ν)ν + D(ν)ν,
+    Fossen 2021 §6.7; damping of Skjetne et al. 2004 eq. 5) [N]: −(m x_g + M_A23) r² − (X_|u|u |u| + X_uuu u²) u.
+    Exactly 0 for the paper's linear diagonal vessel, so its laws are unchanged bit for bit."""
+    return -p[i, P_MXG] * r * r - (p[i, P_XUU] * abs(u) + p[i, P_XUUU] * u * u) * u
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def model_yaw_extra(p, i, u, v, r):
+    """What the nominal yaw model adds to the paper's −(m11 − m22) u v + d33 r [N·m]:
+    (m x_g + M_A23) u r − (N_v + N_|v|v |v| + N_|r|v |r|) v − (N_|v|r |v| + N_|r|r |r|) r. 0 for the paper's vessel."""
+    av, ar = abs(v), abs(r)
+    nv = p[i, P_NV] + p[i, P_NVV] * av + p[i, P_NRV] * ar
+    return p[i, P_MXG] * u * r - nv * v - (p[i, P_NVR] * av + p[i, P_NRR] * ar) * r
 
 
 @njit(cache=True, error_model="numpy")
@@ -99,8 +160,11 @@ def clip(x, lo, hi):
 def guidance_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
     """Virtual law and heading reference for row i; updates the heading state ``cs[i, CS_*]``.
 
-    Returns (xe, ye, W, αu, αv, α̇u, α̇v, ψd, ψ̇d, ψ̈d, Ug).
+    Returns (xe, ye, W, αu, αv, α̇u, α̇v, ψd, ψ̇d, ψ̈d, Ug). With ``guidance="los"`` (p[P_MODE] = 1) the
+    LOS manoeuvring law :func:`guidance_los_row` answers instead.
     """
+    if p[i, P_MODE] == 1.0:
+        return guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd)
     k, C = p[i, P_K], p[i, P_C]
     xe, ye = x - xd, y - yd  # (3)
     W2 = xe * xe + ye * ye + C
@@ -138,3 +202,114 @@ def guidance_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
     cs[i, CS_PSID] = psid
     cs[i, CS_INIT] = 1.0
     return xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug
+
+
+@njit(cache=True, error_model="numpy")
+def steady_sway(p, i, u, r):
+    """Steady sway velocity v [m/s] of the nominal hull in a steady turn at surge u [m/s] and yaw rate r [rad/s].
+
+    The sway row of M ν̇ + C(ν)ν + D(ν)ν = τ with v̇ = ṙ = 0 and no sway force (Fossen 2021, §6.7;
+    damping of Skjetne et al. 2004, eq. 5):
+    M11 u r − (Y_v + Y_|v|v |v| + Y_|r|v |r|) v − (Y_r + Y_|v|r |v| + Y_|r|r |r|) r = 0,
+    increasing in v for a hull with positive sway damping: bisection on |v| ≤ max(|u|, 0.01) (45° of sideslip).
+    """
+    m11 = p[i, P_SW_M11]
+    ar = abs(r)
+    hi = max(abs(u), 0.01)
+    lo = -hi
+    for _ in range(40):
+        v = 0.5 * (lo + hi)
+        av = abs(v)
+        f = (
+            m11 * u * r
+            - (p[i, P_YV] + p[i, P_YVV] * av + p[i, P_YRV] * ar) * v
+            - (p[i, P_YR] + p[i, P_YVR] * av + p[i, P_YRR] * ar) * r
+        )
+        if f > 0.0:
+            hi = v
+        else:
+            lo = v
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True, error_model="numpy")
+def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
+    """LOS manoeuvring guidance (``guidance="los"``) for row i: the same outputs as :func:`guidance_row`.
+
+    Errors in the path-tangential (Serret–Frenet) frame of the reference point p_d(t) (Fossen 2021, §12.4;
+    Breivik & Fossen 2004): course χ_p = atan2(ẏd, ẋd), speed U_p, curvature κ = (ẋd ÿd − ẏd ẍd)/U_p³,
+    (s, e) = R(χ_p)ᵀ(p − p_d): along-track s (> 0 ahead of the reference), cross-track e (> 0 to the left).
+
+    * Geometric task (path following): ψd = χ_p − atan(e/Δ) − β_ff − β̂  (LOS with sideslip compensation,
+      Fossen 2021 eq. 12.104). β_ff = atan2(v_ss, u) is the nominal hull's steady sideslip in the turn the
+      path asks for (r = κ U_p; :func:`steady_sway`): a feedforward from the *reference*, so the measured
+      sway never enters ψd. That matters on hulls whose course answers a heading change the wrong way
+      first (CyberShip II: sway almost undamped and driven by the yaw rate), where ψd = χd − atan(v/u)
+      closes the positive loop v → ψd → r → v. What the model misses (current, mismatch) is left to the
+      adaptive estimate β̂ of ALOS (Fossen, Pettersen & Galeazzi 2015): β̂̇ = γ Δ e / √(Δ² + (e + Δβ̂)²),
+      integrated only within |e| ≤ Δ/4 (no wind-up on the approach).
+    * Dynamic task (speed assignment, Skjetne, Fossen & Kokotović 2004): the commanded speed
+      U_d = U_p − U_a tanh(s/Δ_s), capped at u_cap, closes the along-track error, so the vessel also tracks
+      the time-parameterised reference; U_a = 0 is pure path following at the path speed.
+
+    The surge reference is αu = U_d cos(β_ff + β̂) (the body-frame part of a ground speed U_d at that
+    sideslip), αv = v_ss; ψ̇d is analytic (with ė from the measured velocity, β̇_ff neglected) and ψ̈d the
+    dirty derivative of §3.2. Returns (s, e, W, αu, αv, α̇u, α̇v, ψd, ψ̇d, ψ̈d, U_d) with W = √(s² + e²).
+    """
+    Up = math.sqrt(vxd * vxd + vyd * vyd)
+    init = cs[i, CS_INIT] != 0.0
+    if Up < 1e-9:  # a parked reference: hold the heading, no speed
+        psid = cs[i, CS_PSID] if init else psi
+        cs[i, CS_PSID] = psid
+        cs[i, CS_ZETA] = 0.0
+        cs[i, CS_INIT] = 1.0
+        return x - xd, y - yd, math.hypot(x - xd, y - yd), 0.0, 0.0, 0.0, 0.0, psid, 0.0, 0.0, 0.0
+    cp, sp = vxd / Up, vyd / Up
+    chip = math.atan2(vyd, vxd)
+    kappa = (vxd * ayd - vyd * axd) / (Up * Up * Up)
+    Upd = (vxd * axd + vyd * ayd) / Up  # U̇_p
+    chipd = kappa * Up  # χ̇_p
+    dx, dy = x - xd, y - yd
+    s = cp * dx + sp * dy
+    e = -sp * dx + cp * dy
+    c, sn = math.cos(psi), math.sin(psi)
+    ddx = u * c - v * sn - vxd  # ṗ − ṗd from the measured ν
+    ddy = u * sn + v * c - vyd
+    sdot = cp * ddx + sp * ddy + chipd * e  # d/dt of R(χ_p)ᵀ(p − p_d)
+    edot = -sp * ddx + cp * ddy - chipd * s
+    Delta = p[i, P_DELTA]
+    # dynamic task: speed assignment
+    Ua, Ds = p[i, P_UA], p[i, P_DS]
+    th = math.tanh(s / Ds)
+    Ud = min(max(Up - Ua * th, 0.0), p[i, P_UCAP])
+    Ud_dot = Upd - Ua * (1.0 - th * th) * sdot / Ds
+    if Ud <= 0.0 or Ud >= p[i, P_UCAP]:
+        Ud_dot = 0.0
+    # geometric task: LOS with sideslip feedforward and ALOS
+    bmax = p[i, P_BETA_MAX]
+    bhat = cs[i, CS_BHAT] if init else 0.0
+    bff = 0.0
+    vss = 0.0
+    bhat_dot = 0.0
+    if p[i, P_BETA_ON] != 0.0:
+        uref = max(Ud, 1e-6)
+        vss = steady_sway(p, i, uref, chipd)
+        bff = clip(math.atan2(vss, uref), -bmax, bmax)
+        bhat_dot = p[i, P_GAMMA] * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
+        if (bhat >= bmax and bhat_dot > 0.0) or (bhat <= -bmax and bhat_dot < 0.0) or abs(e) > 0.25 * Delta:
+            bhat_dot = 0.0  # projection onto |β̂| ≤ β_max; no integration while approaching (anti-windup)
+    cfb = p[i, P_BFB]
+    if cfb > 0.0 and p[i, P_BETA_ON] != 0.0:  # measured sideslip, partly: c < τ_v/K_β keeps the sway pole stable
+        bff = (1.0 - cfb) * bff + cfb * clip(math.atan2(v, max(abs(u), 1e-6)), -bmax, bmax)
+    beta = bff + bhat
+    psid = wrap(chip - math.atan(e / Delta) - beta)
+    psid_dot = clip(chipd - Delta * edot / (Delta * Delta + e * e) - bhat_dot, -p[i, P_RMAX], p[i, P_RMAX])
+    zeta = cs[i, CS_ZETA] if init else psid_dot
+    Td = p[i, P_TD]
+    psid_dd = clip((psid_dot - zeta) / Td, -p[i, P_AMAX], p[i, P_AMAX])
+    cs[i, CS_ZETA] = zeta + (1.0 - math.exp(-dt / Td)) * (psid_dot - zeta)
+    cs[i, CS_PSID] = psid
+    cs[i, CS_BHAT] = clip(bhat + dt * bhat_dot, -bmax, bmax)
+    cs[i, CS_INIT] = 1.0
+    cb = math.cos(beta)
+    return s, e, math.sqrt(s * s + e * e), Ud * cb, vss, Ud_dot * cb, 0.0, psid, psid_dot, psid_dd, Ud

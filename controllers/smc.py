@@ -31,6 +31,8 @@ from .guidance import (
     P_TUMAX,
     GuidanceGains,
     guidance_row,
+    model_surge_extra,
+    model_yaw_extra,
     pack_guidance,
     wrap,
 )
@@ -104,7 +106,7 @@ class SMCGains(GuidanceGains):
         "phi1": (1, -1),
         "phi2": (0, -1),
     }
-    _CHOICES: ClassVar = {"switching": SWITCHING}
+    _CHOICES: ClassVar = {**GuidanceGains._CHOICES, "switching": SWITCHING}
 
 
 def pack_smc(g: SMCGains, vessel: VesselParams, n_total: int):
@@ -152,6 +154,8 @@ def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
         - (m11 - m22) * u * v
         + d33 * r
     )
+    tu += model_surge_extra(p, i, u, v, r)  # nonlinear / off-diagonal nominal terms (0 on the paper's vessel)
+    tr += model_yaw_extra(p, i, u, v, r)
     out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
     sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, s1, v - av, s2
     sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
@@ -166,13 +170,6 @@ def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
 
 _smc_row, _smc_kernel, _smc_kernel_parallel = compile_pair(_smc_row)
 
-# CyberShip II (1:70 supply-ship model, L = 1.255 m): the paper defaults scaled by L/L_p and
-# (L/L_p)/(U/U_p), then adjusted where this hull differs (CONTROL_DESIGN notes for the paper hull do not
-# carry over): a lighter, quicker hull with a yaw time constant m33/d33 ≈ 1.5 s instead of 7.9 s.
-# Switching gains from the scaled Assumption-2 bounds: τwu* scaled by τ_max ratio (2/3e5) over m11.
-_CS2_RHO1 = 1e5 * (2.0 / 3.0e5) / 25.8  # m/s²
-_CS2_RHO2 = 1e3 * (1.5 / 2.0e6) / 2.76  # rad/s²
-
 
 class SMC(Controller):
     """Conventional SMC (§4) on the shared guidance. ``SMC(vessel, SMCGains(switching="sign"))`` is SMC-sign."""
@@ -184,13 +181,6 @@ class SMC(Controller):
     _kernel = staticmethod(_smc_kernel)
     _kernel_parallel = staticmethod(_smc_kernel_parallel)
     _gains_cls = SMCGains
-
-    @classmethod
-    def default_gains(cls, vessel: VesselParams) -> SMCGains:
-        g = super().default_gains(vessel)
-        if vessel.name == "cybership2":
-            g = g.replace(rho1=_CS2_RHO1, rho2=_CS2_RHO2)
-        return g
 
     def _pack(self):
         return pack_smc(self._gains, self.vessel, NP_SMC)

@@ -298,6 +298,73 @@ CYBERSHIP2 = VesselParams(
 VESSELS: dict[str, VesselParams] = {"djp-monohull": DJP_MONOHULL, "paper": DJP_MONOHULL, "cybership2": CYBERSHIP2}
 
 
+# ---- Otter USV (Maritime Robotics), 3-DOF reduction of T. I. Fossen's model in PythonVehicleSimulator
+# (vehicles/otter.py, MIT) and Fossen (2021), Handbook, §§3, 6, 12. Derivation and sources: docs/otter.md.
+def _otter() -> VesselParams:
+    g, rho = 9.81, 1025.0  # m/s², kg/m³ (otter.py)
+    L, B = 2.0, 1.08  # m, length and beam (otter.py; Maritime Robotics data sheet)
+    m_hull, m_pay = 55.0, 25.0  # kg, hull and payload (otter.py)
+    xg_hull, xp = 0.2, 0.05  # m, longitudinal CG of the hull and of the payload (otter.py)
+    m = m_hull + m_pay  # 80 kg
+    xg = (m_hull * xg_hull + m_pay * xp) / m  # m, CG with payload (y_g = 0)
+    # I_z as otter.py defines it: m_hull R66² (R66 = L/4) + m_hull x_g² + m_pay x_p², then moved to the CO (+ m x_g²)
+    iz = m_hull * (0.25 * L) ** 2 + m_hull * xg**2 + m_pay * xp**2
+    m33_rb = iz + m * xg**2
+    # added mass, "best practice" fractions of otter.py: X_u̇ = −0.1 m_hull, Y_v̇ = −1.5 m_hull, N_ṙ = −1.7 I_z
+    x_udot, y_vdot, n_rdot = -0.1 * m_hull, -1.5 * m_hull, -1.7 * iz
+    # linear damping: X_u from 2 × 24.4 kgf bollard thrust at U_max = 6 kn; sway and yaw time constants 1 s
+    u_max = 6.0 * 0.5144  # m/s
+    x_u = -24.4 * g / u_max
+    y_v = -(m - y_vdot) / 1.0
+    n_r = -(m33_rb - n_rdot) / 1.0
+    # cross-flow drag of one pontoon (otter.py: strip theory over the length, pontoon beam 0.25 m, Hoerner C_D):
+    # Y = −c ∫ |v + x r|(v + x r) dx, N = −c ∫ x |v + x r|(v + x r) dx over x ∈ [−L/2, L/2], c = ½ ρ T C_D,
+    # reduced to the coefficients that are exact in the pure-sway, pure-yaw and small-cross-term limits
+    b_pont, cb_pont = 0.25, 0.4  # m, -, pontoon beam and block coefficient (otter.py)
+    draft = (m / rho) / (2.0 * cb_pont * b_pont * L)  # m
+    # Hoerner's 2-D cross-flow coefficient at B/2T (otter.py's table, points around B/2T ≈ 0.64)
+    bt = b_pont / (2.0 * draft)
+    cd = float(np.interp(bt, [0.4933, 0.5585, 0.6464, 0.8336], [1.2108, 1.0836, 0.9986, 0.8796]))
+    c = 0.5 * 1026.0 * draft * cd  # kg/m² (otter.py uses ρ = 1026 here)
+    # propellers: ±0.395 m from the centre line; per propeller thrust in [−13.6/2, 24.4/2] kgf (otter.py bollard data)
+    arm, t_fwd, t_rev = 0.395, 0.5 * 24.4 * g, 0.5 * 13.6 * g
+    # the largest symmetric box |τu| ≤ a, |τr| ≤ b inside the twin-propeller set {T1 + T2, arm (T2 − T1)}: the
+    # reverse corners bind, a + b/arm ≤ 2 t_rev; a = 100 N (top speed 1.29 m/s) leaves b = 13.2 N·m
+    tau_u_max = 100.0
+    tau_r_max = arm * (2.0 * t_rev - tau_u_max)
+    assert tau_u_max + tau_r_max / arm <= 2.0 * t_rev + 1e-9 and 0.5 * (tau_u_max + tau_r_max / arm) <= t_fwd
+    return VesselParams(
+        name="otter",
+        m11_rb=m,
+        m22_rb=m,
+        m33_rb=m33_rb,
+        m23_rb=m * xg,
+        X_udot=x_udot,
+        Y_vdot=y_vdot,
+        N_rdot=n_rdot,
+        X_u=x_u,
+        Y_v=y_v,
+        Y_vv=-c * L,
+        Y_rv=-c * L**2 / 2.0,
+        N_r=n_r,
+        N_vr=-c * L**3 / 6.0,
+        N_rr=10.0 * n_r - c * L**4 / 32.0,  # otter.py's nonlinear yaw damping 10 N_r |r| r, plus cross-flow
+        tau_max=(tau_u_max, tau_r_max),
+        length=L,
+        beam=B,
+        draft=draft,
+        area_frontal=0.3,  # m² (assumed: beam × 0.28 m of hull and sensor mast above water)
+        area_lateral=0.6,  # m² (assumed: length × 0.3 m)
+        u_design=1.0,  # m/s (≈ 2 kn survey speed; 0.78 of the top speed inside the τ box)
+        scale=1.0,  # a real 2 m vessel: sea states at full scale
+        description="Otter USV (Maritime Robotics), 3-DOF reduction of Fossen's otter.py (PythonVehicleSimulator)",
+    )
+
+
+OTTER = _otter()
+VESSELS["otter"] = OTTER
+
+
 def get_vessel(vessel: str | VesselParams) -> VesselParams:
     """Resolve a preset name (``"djp-monohull"``/``"paper"``, ``"cybership2"``) or pass a VesselParams through."""
     if isinstance(vessel, VesselParams):

@@ -1,0 +1,160 @@
+"""Vessel-specific default gains: the one place where a hull's guidance and inner-loop gains are chosen.
+
+The paper's vessel keeps the paper's design values (the gain dataclasses' own defaults, CONTROL_DESIGN §3.8),
+so the paper reproduction is unchanged. Every other hull, a preset or a user's :class:`VesselParams`,
+gets gains *derived from its own model* by :func:`design`, in this order:
+
+1. **Limits of the hull** (:func:`hull_limits`): top speed U_top = steady speed at τu_max; top yaw rate
+   r_top = steady yaw rate at τr_max (yaw row with v = 0: τr = −(N_r + N_|r|r |r|) r); surge time constant
+   T_u = m11 / (∂X/∂u at U_design); yaw time constant T_r = m33 / (−N_r).
+2. **Course zero** z of the heading→course response at U (linear sway model, pure yaw moment): a yaw rate
+   drives the sway as m22 v̇ = −d22 v − (M11 U − Y_r) r, so χ = ψ + v/U answers
+   χ/ψ = (1 + (τ_v − K_β)s)/(1 + τ_v s) with τ_v = m22/d22 and K_β = (M11 U − Y_r)/(d22 U). If
+   K_β > τ_v the zero z = d22 U / (M11 U − Y_r − m22 U) is in the right half plane (the course first turns the
+   wrong way: CyberShip II); otherwise z = ∞.
+3. **Inner loops** (model-based SMC/AISMC: exact first-order error dynamics): yaw-rate gain k2 = 2/T_r,
+   capped so that m33·k2·r_top ≤ τr_max; surge gain k1 = 2/T_u, capped likewise with m11·k1·0.5U ≤ τu_max.
+   Heading gain kψ = k2/4 (time-scale separation), heading-correction saturation r_sat = r_top/2.
+4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(kψ/3, z/2), lookahead
+   Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it);
+   ALOS rate γ = 1/(20 t_χ Δ) (β̂ an order slower than the course loop, t_χ = Δ/U); along-track closing speed
+   U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
+   (the along-track loop at the course bandwidth);
+   speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
+5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = kψ).
+6. **AISMC-NDO additions**: observer bandwidths L_u = min(10 k1, 0.25/dt), L_r = min(3 k2, 0.25/dt);
+   boundary layers φ1 = 0.02 U, φ2 = 0.02 r_top; nominal switching gains 1 % of the actuator authority per
+   unit inertia (ρ1⁰ = 0.01 τu_max/m11, ρ2⁰ = 0.01 τr_max/m33) and caps 10× that; integral and adaptation
+   rates in units of the loop bandwidths (λ⁰ = k/5, λ_max = k, γ chosen to reach λ_max in ≈ 10/k at the
+   error clips e_u = 0.2U, e_r = 0.2 r_top).
+
+Notes per preset are in docs/controllers.md (numbers printed by ``python -m controllers.defaults``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from usv_gym.vessels import VesselParams, get_vessel
+
+__all__ = ["HullLimits", "hull_limits", "design", "PAPER_VESSEL"]
+
+PAPER_VESSEL = "djp-monohull"
+_DT = 0.05  # s, the control period the observer bandwidth cap assumes (the scenarios' default dt)
+
+
+@dataclass(frozen=True)
+class HullLimits:
+    """What a hull can do (SI): the numbers every derived gain comes from."""
+
+    U: float  # m/s, design (cruise) speed
+    U_top: float  # m/s, steady speed at τu_max
+    r_top: float  # rad/s, steady yaw rate at τr_max (v = 0)
+    T_u: float  # s, surge time constant at U
+    T_r: float  # s, yaw time constant m33/(−N_r)
+    z_course: float  # rad/s, course zero (inf if minimum phase)
+
+
+def hull_limits(vessel: VesselParams | str) -> HullLimits:
+    """The limits of :func:`design` step 1–2 for ``vessel``."""
+    v = get_vessel(vessel)
+    m11, m22, m33, d11, d22, d33 = v.nominal_diagonal()
+    U = v.u_design
+    U_top = v.steady_speed(v.tau_max[0])
+    # yaw row with v = 0: τr = −(N_r + N_rr |r|) r  →  N_rr r² + N_r r + τr = 0 (both ≤ 0)
+    a, b = -v.N_rr, -v.N_r
+    tr = v.tau_max[1]
+    r_top = tr / b if a == 0.0 else (-b + math.sqrt(b * b + 4.0 * a * tr)) / (2.0 * a)
+    dXdu = -v.X_u - 2.0 * v.X_uu * U - 3.0 * v.X_uuu * U * U
+    T_u = m11 / dXdu
+    T_r = m33 / d33
+    M11 = float(v.M[0, 0])
+    den = M11 * U - v.Y_r - m22 * U
+    z = d22 * U / den if den > 0.0 and d22 > 0.0 else math.inf
+    return HullLimits(U=U, U_top=U_top, r_top=r_top, T_u=T_u, T_r=T_r, z_course=z)
+
+
+def design(vessel: VesselParams | str) -> dict[str, float | str]:
+    """Every gain :func:`controllers.base.Controller.default_gains` may set, derived from ``vessel``'s model
+    (steps 3–6 of the module docstring). Each gain class keeps the names it has."""
+    v = get_vessel(vessel)
+    lim = hull_limits(v)
+    m11, _, m33, _, _, _ = v.nominal_diagonal()
+    tu_max, tr_max = v.tau_max
+    U, L = lim.U, v.length
+    k2 = min(2.0 / lim.T_r, 2.0 * tr_max / (m33 * lim.r_top))
+    k1 = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
+    k_psi = k2 / 4.0
+    w_chi = min(k_psi / 3.0, 0.5 * lim.z_course)
+    delta = max(U / w_chi, 2.0 * L)
+    t_chi = delta / U  # s, course time constant
+    u_close = min(0.5 * (lim.U_top - U), 0.5 * U)
+    # measured-sideslip share: ψd = χd − c·β_meas closes v → ψd → r → v with loop gain c·K_β/τ_v; c < τ_v/K_β
+    # keeps the sway pole in the left half plane (K_β/τ_v = (M11 U − Y_r)/(m22 U), step 2)
+    M11 = float(v.M[0, 0])
+    kb_tv = (M11 * U - v.Y_r) / (v.nominal_diagonal()[1] * U)
+    beta_fb = 1.0 if kb_tv <= 0.0 else min(1.0, 0.9 / kb_tv)
+    g = {
+        # guidance
+        "guidance": "los",
+        "beta_comp": True,
+        "beta_max": 0.5,
+        "beta_fb": beta_fb,
+        "delta": delta,
+        "gamma_beta": 1.0 / (20.0 * t_chi * delta),  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 20 t_χ
+        "u_close": u_close,
+        "delta_s": max(u_close / w_chi, 0.5 * L),  # along-track loop at the course bandwidth
+        "u_cap": 0.9 * lim.U_top,
+        "U_min": 0.05 * U,
+        "r_max": 0.8 * lim.r_top,
+        "T_d": max(1.0, 0.5 * lim.T_r),
+        "a_max": tr_max / (2.0 * m33),
+        # shared heading loop and SMC inner loops
+        "k_psi": k_psi,
+        "r_sat": 0.5 * lim.r_top,
+        "k1": k1,
+        "k2": k2,
+        "phi1": 0.02 * U,
+        "phi2": 0.02 * lim.r_top,
+        # PID
+        "omega_u": 0.5 * k1,
+        "omega_psi": k_psi,
+    }
+    rho1 = 0.01 * tu_max / m11
+    rho2 = 0.01 * tr_max / m33
+    e_u, e_r = 0.2 * U, 0.2 * lim.r_top
+    lmax = 0.25 / _DT
+    g_aismc = {
+        "rho1": rho1,
+        "rho2": rho2,
+        "rho1_max": 10.0 * rho1,
+        "rho2_max": 10.0 * rho2,
+        "gamma_rho1": 0.2 * k1,
+        "gamma_rho2": 0.2 * k2,
+        "sigma_rho1": 0.04 * k1,
+        "sigma_rho2": 0.04 * k2,
+        "lam1": k1 / 5.0,
+        "lam1_max": k1,
+        "gamma_lam1": k1 * k1 / (10.0 * e_u * e_u),
+        "e_u": e_u,
+        "lam2": k2 / 5.0,
+        "lam2_max": k2,
+        "gamma_lam2": k2 * k2 / (10.0 * e_r * e_r),
+        "e_r": e_r,
+        "sigma_lam": 0.2 * min(k1, k2),
+        "L_u": min(10.0 * k1, lmax),
+        "L_r": min(3.0 * k2, lmax),
+        "L_v": min(3.0 * k2, lmax),
+    }
+    g.update(g_aismc)
+    return g
+
+
+if __name__ == "__main__":  # pragma: no cover - a printout for docs/controllers.md
+    from usv_gym.vessels import VESSELS
+
+    for name in sorted(set(VESSELS) - {"paper"}):
+        print(name, hull_limits(name))
+        for k, val in design(name).items():
+            print(f"    {k} = {val:.4g}" if isinstance(val, float) else f"    {k} = {val}")

@@ -1,0 +1,287 @@
+"""Coverage matrix: every vessel × path preset × controller × {calm, rough} from random starts.
+
+Each cell runs the scenario ``paper-line`` with its path replaced, ``initial_state=None`` (a random start
+0.5–3 L off the path, heading error ≤ 45°), a horizon of :data:`HORIZON` reference seconds (scaled to the
+vessel like every scenario number) and the steady window over its second half. "Rough" is sea state 3,
+or 2 for full-scale small craft listed in :data:`ROUGH_SEA_STATE` (the Otter). Criteria (issue 14):
+
+* converged: the position error stays below L/32 from some time on (``t_conv`` finite);
+* SMC and AISMC-NDO: steady-window RMSE ≤ 0.05 L calm, ≤ 0.15 L rough; PID: converged.
+
+All cells of one (vessel, path, condition) run as one batch of the native vector env (every controller
+sees the same seeds, hence the same paths, starts and sea). Public API::
+
+    rows = run_matrix(vessels, paths, controllers, conditions, seeds)   # list of dicts, one per episode
+    cells = aggregate(rows)                                              # one dict per cell (worst seed)
+    write_matrix(rows, out_dir)                                          # CSV + markdown + heat-map PNG
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+from .io import atomic_save, atomic_write_text
+from .metrics import convergence_time, rmse, steady_mask
+from .paths import PATH_NAMES
+from .vector_env import USVPathTrackingVectorEnv
+from .vessels import get_vessel
+
+__all__ = [
+    "VESSELS",
+    "PATHS",
+    "CONTROLLERS",
+    "CONDITIONS",
+    "HORIZON",
+    "ROUGH_SEA_STATE",
+    "RMSE_LIMIT",
+    "cell_scenario",
+    "run_group",
+    "run_matrix",
+    "aggregate",
+    "passes",
+    "write_matrix",
+]
+
+VESSELS = ("djp-monohull", "cybership2", "otter")
+PATHS = PATH_NAMES
+CONTROLLERS = ("pid", "smc", "aismc-ndo")
+CONDITIONS = ("calm", "rough")
+HORIZON = 300.0  # s for the paper's vessel (the "random" scenario's horizon), scaled to each hull
+ROUGH_SEA_STATE = {"otter": 2}  # full-scale 2 m craft; every other vessel: sea state 3
+RMSE_LIMIT = {"calm": 0.05, "rough": 0.15}  # × L, steady-window RMSE for SMC and AISMC-NDO
+CONVERGENCE_FRACTION = 1.0 / 32.0  # × L
+
+
+def rough_sea_state(vessel: str) -> int:
+    return ROUGH_SEA_STATE.get(get_vessel(vessel).name, 3)
+
+
+def cell_scenario(vessel: str, path: str, condition: str) -> dict:
+    """Scenario keywords of one cell (for ``gymnasium.make("USVPathTracking-v0", **kw)`` or the vector env)."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    rough = condition == "rough"
+    return dict(
+        scenario="paper-line",
+        vessel=vessel,
+        path=path,
+        disturbance="sea-state" if rough else "none",
+        sea_state=rough_sea_state(vessel) if rough else 0,
+        initial_state=None,
+        horizon=HORIZON,
+        steady_from=0.5 * HORIZON,
+    )
+
+
+def run_group(vessel: str, path: str, condition: str, controllers: Sequence[str], seeds: Sequence[int]) -> list[dict]:
+    """Every controller × seed of one (vessel, path, condition), as one vector-env batch. One dict per episode."""
+    import controllers as ctrl_mod  # the library's controllers package (not a dependency of usv_gym's core)
+
+    seeds = [int(s) for s in seeds]
+    nc, ns = len(controllers), len(seeds)
+    if nc == 0 or ns == 0:
+        raise ValueError("controllers and seeds must not be empty")
+    env = USVPathTrackingVectorEnv(nc * ns, autoreset_mode="Disabled", **cell_scenario(vessel, path, condition))
+    ves = env.vessel
+    L = ves.length
+    tau_max = np.asarray(ves.tau_max, dtype=float)
+    ctrls = [ctrl_mod.make(c, ves) for c in controllers]
+    for c in ctrls:
+        c.reset(ns)
+    _, info = env.reset(seed=[s for _ in controllers for s in seeds])
+    n_steps = env.sim.n_steps
+    dt = env.dt
+    e = np.empty((n_steps + 1, nc * ns))
+    e[0] = info["position_error"]
+    lost = np.zeros(nc * ns, dtype=bool)
+    action = np.empty((nc * ns, 2))
+    for k in range(n_steps):
+        meas, ref = info["measurement"], info["reference"]
+        for j, c in enumerate(ctrls):
+            rows = slice(j * ns, (j + 1) * ns)
+            action[rows] = c(meas[rows], ref[rows], dt) / tau_max
+        _, _, term, _, info = env.step(action)
+        for j, c in enumerate(ctrls):
+            if hasattr(c, "applied"):
+                c.applied(info["tau"][j * ns : (j + 1) * ns])
+        lost |= term
+        e[k + 1] = np.where(lost, np.inf, info["position_error"])
+    t = np.arange(n_steps + 1) * dt
+    m = steady_mask(t, env.scenario.steady_from_s)
+    out = []
+    for j, name in enumerate(controllers):
+        for q, seed in enumerate(seeds):
+            col = e[:, j * ns + q]
+            tc = convergence_time(t, col, CONVERGENCE_FRACTION * L)
+            out.append(
+                {
+                    "vessel": ves.name,
+                    "path": path,
+                    "controller": name,
+                    "condition": condition,
+                    "sea_state": rough_sea_state(vessel) if condition == "rough" else 0,
+                    "seed": seed,
+                    "e0_L": float(col[0] / L),
+                    "rmse_ss_L": float(rmse(col[m]) / L) if np.all(np.isfinite(col[m])) else math.inf,
+                    "t_conv": float(tc),
+                    "converged": bool(math.isfinite(tc)),
+                    "lost": bool(lost[j * ns + q]),
+                }
+            )
+    env.close()
+    return out
+
+
+def run_matrix(
+    vessels: Iterable[str] = VESSELS,
+    paths: Iterable[str] = PATHS,
+    controllers: Sequence[str] = CONTROLLERS,
+    conditions: Iterable[str] = CONDITIONS,
+    seeds: Sequence[int] = (0,),
+    progress=None,
+) -> list[dict]:
+    """All cells (see :func:`run_group`); ``progress(msg)`` is called after each group if given."""
+    rows = []
+    for v in vessels:
+        for p in paths:
+            for cond in conditions:
+                t0 = time.perf_counter()
+                rows += run_group(v, p, cond, controllers, seeds)
+                if progress is not None:
+                    progress(f"{get_vessel(v).name} {p} {cond}: {time.perf_counter() - t0:.1f} s")
+    return rows
+
+
+def passes(row: dict) -> bool:
+    """The issue-14 criterion for one episode (or aggregated cell)."""
+    if not row["converged"] or row.get("lost", False):
+        return False
+    if row["controller"] == "pid":
+        return True
+    return row["rmse_ss_L"] <= RMSE_LIMIT[row["condition"]]
+
+
+def aggregate(rows: Iterable[dict]) -> list[dict]:
+    """One dict per cell over its seeds: worst (max) steady RMSE / L, all-seeds convergence, pass count."""
+    cells: dict[tuple, list[dict]] = {}
+    for r in rows:
+        cells.setdefault((r["vessel"], r["path"], r["controller"], r["condition"]), []).append(r)
+    out = []
+    for (v, p, c, cond), rs in cells.items():
+        worst = max(r["rmse_ss_L"] for r in rs)
+        cell = {
+            "vessel": v,
+            "path": p,
+            "controller": c,
+            "condition": cond,
+            "seeds": len(rs),
+            "rmse_ss_L_max": worst,
+            "rmse_ss_L_mean": float(np.mean([r["rmse_ss_L"] for r in rs])),
+            "converged": all(r["converged"] for r in rs),
+            "lost": any(r["lost"] for r in rs),
+            "passed": sum(passes(r) for r in rs),
+        }
+        out.append(cell)
+    return out
+
+
+def _csv(rows: list[dict]) -> str:
+    keys = list(rows[0])
+    lines = [",".join(keys)]
+    for r in rows:
+        lines.append(",".join(f"{r[k]:.6g}" if isinstance(r[k], float) else str(r[k]) for k in keys))
+    return "\n".join(lines) + "\n"
+
+
+def _markdown(cells: list[dict]) -> str:
+    ctrls = list(dict.fromkeys(c["controller"] for c in cells))
+    conds = list(dict.fromkeys(c["condition"] for c in cells))
+    head = "| vessel | path | " + " | ".join(f"{c} {d}" for d in conds for c in ctrls) + " |"
+    lines = [
+        "Steady-window RMSE / L (worst seed); `✗` = not converged below L/32 on every seed, "
+        "`!` = over the RMSE limit (0.05 L calm, 0.15 L rough; SMC and AISMC-NDO only).",
+        "",
+        head,
+        "|" + "---|" * (2 + len(ctrls) * len(conds)),
+    ]
+    index = {(c["vessel"], c["path"], c["controller"], c["condition"]): c for c in cells}
+    for v, p in dict.fromkeys((c["vessel"], c["path"]) for c in cells):
+        vals = []
+        for d in conds:
+            for c in ctrls:
+                cell = index.get((v, p, c, d))
+                if cell is None:
+                    vals.append("")
+                    continue
+                x = cell["rmse_ss_L_max"]
+                mark = "" if cell["converged"] else " ✗"
+                if cell["converged"] and c != "pid" and x > RMSE_LIMIT[d]:
+                    mark = " !"
+                vals.append(("lost" if math.isinf(x) else f"{x:.3f}") + mark)
+        lines.append(f"| {v} | {p} | " + " | ".join(vals) + " |")
+    n_pass = sum(c["passed"] == c["seeds"] for c in cells)
+    lines += ["", f"{n_pass} of {len(cells)} cells meet the criteria on every seed."]
+    return "\n".join(lines) + "\n"
+
+
+def _heatmap(cells: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ctrls = list(dict.fromkeys(c["controller"] for c in cells))
+    conds = list(dict.fromkeys(c["condition"] for c in cells))
+    rows_vp = list(dict.fromkeys((c["vessel"], c["path"]) for c in cells))
+    cols = [(c, d) for d in conds for c in ctrls]
+    index = {(c["vessel"], c["path"], c["controller"], c["condition"]): c for c in cells}
+    z = np.full((len(rows_vp), len(cols)), np.nan)
+    for a, (v, p) in enumerate(rows_vp):
+        for b, (c, d) in enumerate(cols):
+            cell = index.get((v, p, c, d))
+            if cell is not None:
+                z[a, b] = min(cell["rmse_ss_L_max"], 10.0)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(cols), 0.8 + 0.32 * len(rows_vp)))
+    im = ax.imshow(np.log10(np.clip(z, 1e-3, None)), cmap="viridis", vmin=-3, vmax=1, aspect="auto")
+    for a, (v, p) in enumerate(rows_vp):
+        for b, (c, d) in enumerate(cols):
+            cell = index.get((v, p, c, d))
+            if cell is None:
+                continue
+            txt = f"{cell['rmse_ss_L_max']:.3f}" if math.isfinite(cell["rmse_ss_L_max"]) else "lost"
+            if not cell["converged"]:
+                txt += "\n✗"
+            ax.text(b, a, txt, ha="center", va="center", fontsize=6, color="w" if z[a, b] < 0.05 else "k")
+    ax.set_xticks(range(len(cols)), [f"{c}\n{d}" for c, d in cols], fontsize=7)
+    ax.set_yticks(range(len(rows_vp)), [f"{v} / {p}" for v, p in rows_vp], fontsize=7)
+    ax.set_title("steady-window RMSE / L (worst seed); ✗ = not converged below L/32", fontsize=8)
+    fig.colorbar(im, ax=ax, label="log10(RMSE / L)")
+    fig.tight_layout()
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=130, format="png"))
+    plt.close(fig)
+
+
+def write_matrix(rows: list[dict], out_dir: str | os.PathLike, figure: bool = True) -> dict[str, str]:
+    """Write ``episodes.csv`` (one row per episode), ``matrix.csv`` (one per cell), ``matrix.md`` and
+    ``matrix.png`` (heat map) into ``out_dir``; returns their paths."""
+    if not rows:
+        raise ValueError("rows must not be empty")
+    os.makedirs(out_dir, exist_ok=True)
+    cells = aggregate(rows)
+    paths = {
+        "episodes": os.path.join(out_dir, "episodes.csv"),
+        "matrix": os.path.join(out_dir, "matrix.csv"),
+        "markdown": os.path.join(out_dir, "matrix.md"),
+    }
+    atomic_write_text(paths["episodes"], _csv(rows))
+    atomic_write_text(paths["matrix"], _csv(cells))
+    atomic_write_text(paths["markdown"], _markdown(cells))
+    if figure:
+        paths["figure"] = os.path.join(out_dir, "matrix.png")
+        _heatmap(cells, paths["figure"])
+    return paths

@@ -344,7 +344,27 @@ def build_parser() -> argparse.ArgumentParser:
         "from dask-jobqueue or dask-mpi); without it a LocalCluster is started",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes on stderr")
+    # --- coverage matrix (usv_gym.coverage): a separate run with its own output directory
+    p.add_argument(
+        "--matrix",
+        action="store_true",
+        help="run the coverage matrix instead (vessels x path presets x pid/smc/aismc-ndo x {calm, rough}, "
+        "random starts; usv_gym.coverage) over --seeds (default here 0-2) and write episodes.csv, matrix.csv, "
+        "matrix.md and matrix.png into --out (default results/matrix)",
+    )
     return p
+
+
+def _run_matrix(args) -> int:
+    """``--matrix``: the coverage matrix of :mod:`usv_gym.coverage` (the logic lives there)."""
+    from usv_gym import coverage
+
+    seeds = list(args.seeds) if list(args.seeds) != [0] else [0, 1, 2]  # --seeds default 0 means: 0-2 here
+    note = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    rows = coverage.run_matrix(seeds=seeds, progress=note)
+    paths = coverage.write_matrix(rows, args.out or "results/matrix", figure=not args.no_figures)
+    print(open(paths["markdown"], encoding="utf-8").read())
+    return 0
 
 
 # ---------------------------------------------------------------------------------------------- running
@@ -1343,6 +1363,8 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     t_start = time.perf_counter()
     args = build_parser().parse_args(argv)
+    if args.matrix:
+        return _run_matrix(args)
     rl = register_rl_smc(args.model)
     tuned_error = None
     try:

@@ -23,6 +23,9 @@ __all__ = [
     "steady_mask",
     "summarize",
     "METRIC_NAMES",
+    "cross_track_rmse",
+    "along_track_speed_error",
+    "path_following_summary",
 ]
 
 METRIC_NAMES = (
@@ -135,3 +138,39 @@ def summarize(trajectory, steady_from: float | None = None, threshold: float = 1
         "effort_u": float(eff[0]),
         "effort_r": float(eff[1]),
     }
+
+
+# ---- path-following metrics (guidance="los"): the geometric and the dynamic task separately ---------------
+def cross_track_rmse(xte, mask=None) -> float:
+    """RMS [m] of the signed cross-track distance to the geometric path (the path-following error),
+    optionally over the samples ``mask`` (e.g. :func:`steady_mask`)."""
+    x = _vec(xte, "xte")
+    return rms(x if mask is None else x[np.asarray(mask, dtype=bool)])
+
+
+def along_track_speed_error(state, reference) -> np.ndarray:
+    """Along-track speed error [m/s] per sample: the vessel's ground velocity projected on the path tangent
+    at the reference point, minus the path speed, U·cos(χ − χ_p) − U_p (the speed-assignment error).
+
+    ``state`` (K, 6) = (x, y, ψ, u, v, r), ``reference`` (K, 6) = (x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d)."""
+    st = np.asarray(state, dtype=np.float64)
+    rf = np.asarray(reference, dtype=np.float64)
+    if st.ndim != 2 or st.shape[1] != 6 or rf.shape != st.shape:
+        raise ValueError(f"state and reference must both have shape (K, 6), got {st.shape} and {rf.shape}")
+    c, s = np.cos(st[:, 2]), np.sin(st[:, 2])
+    xdot = st[:, 3] * c - st[:, 4] * s  # η̇ = R(ψ) ν
+    ydot = st[:, 3] * s + st[:, 4] * c
+    up = np.hypot(rf[:, 2], rf[:, 3])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        along = np.where(up > 0.0, (xdot * rf[:, 2] + ydot * rf[:, 3]) / up, np.hypot(xdot, ydot))
+    return along - up
+
+
+def path_following_summary(trajectory, steady_from: float | None = None) -> dict[str, float]:
+    """Path-following metrics of a :class:`usv_gym.Trajectory` over its steady window: ``xte_rmse_ss`` [m]
+    (cross-track RMS) and ``speed_err_rms_ss`` [m/s] (RMS of :func:`along_track_speed_error`)."""
+    tr = trajectory
+    t = _vec(tr.t, "t")
+    m = steady_mask(t, float(getattr(tr, "steady_from", 0.0) if steady_from is None else steady_from))
+    du = along_track_speed_error(tr.state, tr.reference)
+    return {"xte_rmse_ss": cross_track_rmse(tr.cross_track_error, m), "speed_err_rms_ss": rms(du[m])}

@@ -1,0 +1,120 @@
+"""The coverage matrix (issue 14): criteria per cell, from random starts, one seed per cell in the default run.
+
+Expected results are the issue's criteria (converged below L/32; steady RMSE ≤ 0.05 L calm, ≤ 0.15 L
+rough for SMC/AISMC-NDO), not numbers taken from this code. Cells that do not meet them yet are listed
+in :data:`NOT_MET` with the reason (docs/controllers.md has the numbers); every other cell must pass.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from usv_gym import coverage
+from usv_gym.metrics import along_track_speed_error, cross_track_rmse
+
+# (vessel, path, controller or "*", condition or "*") whose criteria are not met (see docs/controllers.md)
+NOT_MET = {
+    # CyberShip II: heading→course response in the right half plane (z ≈ 0.055 rad/s at 0.3 m/s) and a sway
+    # time constant of ~40 s bound the course bandwidth; only the steady circle meets the calm criterion.
+    ("cybership2", "paper-line", "*", "*"),
+    ("cybership2", "paper-sine", "*", "*"),
+    ("cybership2", "waypoints", "*", "*"),
+    ("cybership2", "random", "*", "*"),
+    ("cybership2", "circle", "pid", "*"),
+    ("cybership2", "circle", "*", "rough"),
+    # Otter in sea state 2: first-order wave yaw moments (std ≈ 28 N·m) exceed the 13.2 N·m yaw authority
+    ("otter", "*", "*", "rough"),
+    # Otter on the paper sine scaled to 0.1–0.33 U: converges to ≈ 0.04 L, not below L/32
+    ("otter", "paper-sine", "*", "*"),
+    # PID (no model, surge PI at ω_u = k1/2) is too slow on the curved Otter paths
+    ("otter", "waypoints", "pid", "*"),
+    ("otter", "random", "pid", "*"),
+}
+
+
+def _not_met(v, p, c, d) -> bool:
+    return any(nv == v and np_ in ("*", p) and nc in ("*", c) and nd in ("*", d) for nv, np_, nc, nd in NOT_MET)
+
+
+@pytest.fixture(scope="module")
+def matrix():
+    return coverage.run_matrix(seeds=(0,))
+
+
+def test_every_cell_ran_from_a_random_start(matrix):
+    assert len(matrix) == len(coverage.VESSELS) * len(coverage.PATHS) * 3 * 2
+    e0 = np.array([r["e0_L"] for r in matrix])
+    assert np.all(e0 >= 0.5 - 1e-9) and np.all(e0 <= 3.0 + 1e-9)  # 0.5–3 L off the path start
+
+
+@pytest.mark.parametrize("vessel", coverage.VESSELS)
+def test_criteria_met_outside_the_documented_gaps(matrix, vessel):
+    failed = [
+        (r["path"], r["controller"], r["condition"], round(r["rmse_ss_L"], 4), r["converged"])
+        for r in matrix
+        if r["vessel"] == vessel
+        and not _not_met(vessel, r["path"], r["controller"], r["condition"])
+        and not coverage.passes(r)
+    ]
+    assert not failed
+
+
+def test_paper_vessel_meets_every_cell(matrix):
+    rows = [r for r in matrix if r["vessel"] == "djp-monohull"]
+    assert len(rows) == 30 and all(coverage.passes(r) for r in rows)
+
+
+def test_same_seed_same_start_for_every_controller(matrix):
+    by_cell = {}
+    for r in matrix:
+        by_cell.setdefault((r["vessel"], r["path"], r["condition"]), set()).add(round(r["e0_L"], 12))
+    assert all(len(s) == 1 for s in by_cell.values())
+
+
+def test_write_matrix_outputs(matrix, tmp_path):
+    paths = coverage.write_matrix(matrix, tmp_path)
+    cells = list(csv.DictReader(open(paths["matrix"])))
+    assert len(cells) == 90
+    md = open(paths["markdown"]).read()
+    assert "✗" in md  # non-converged cells are marked
+    with open(paths["figure"], "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_condition_rejected():
+    with pytest.raises(ValueError, match="condition"):
+        coverage.cell_scenario("otter", "circle", "stormy")
+
+
+def test_passes_rule():
+    base = {"controller": "smc", "condition": "calm", "converged": True, "lost": False, "rmse_ss_L": 0.049}
+    assert coverage.passes(base)
+    assert not coverage.passes({**base, "rmse_ss_L": 0.051})
+    assert coverage.passes({**base, "condition": "rough", "rmse_ss_L": 0.14})
+    assert coverage.passes({**base, "controller": "pid", "rmse_ss_L": 0.5})
+    assert not coverage.passes({**base, "converged": False})
+
+
+def test_along_track_speed_error_closed_form():
+    # heading 30° off a path along x at 1 m/s, surge 2 m/s, no sway: along-track speed 2 cos 30° − 1
+    st = np.array([[0.0, 0.0, math.radians(30.0), 2.0, 0.0, 0.0]])
+    ref = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+    assert along_track_speed_error(st, ref)[0] == pytest.approx(2.0 * math.cos(math.radians(30.0)) - 1.0)
+    assert cross_track_rmse([3.0, -4.0]) == pytest.approx(math.sqrt(12.5))
+    with pytest.raises(ValueError, match="shape"):
+        along_track_speed_error(st[:, :5], ref)
+
+
+@pytest.mark.slow
+def test_criteria_over_three_seeds():
+    rows = coverage.run_matrix(seeds=(0, 1, 2))
+    failed = [
+        r
+        for r in rows
+        if not _not_met(r["vessel"], r["path"], r["controller"], r["condition"]) and not coverage.passes(r)
+    ]
+    assert not failed

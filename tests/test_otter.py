@@ -1,0 +1,87 @@
+"""The Otter USV preset against numbers computed here from the published data (Maritime Robotics' Otter:
+L = 2.0 m, B = 1.08 m, top speed about 6 kn; Fossen's otter.py: 55 kg hull + 25 kg payload, bollard pull
+24.4 kgf forward / 13.6 kgf astern for the two propellers at ±0.395 m), not from the preset's own code."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import controllers
+import usv_gym
+from usv_gym import rollout
+
+G = 9.81
+OTTER = usv_gym.get_vessel("otter")
+
+
+def test_main_data():
+    assert OTTER.length == 2.0 and OTTER.beam == 1.08
+    assert OTTER.m11_rb == OTTER.m22_rb == 55.0 + 25.0  # hull + payload, rigid body
+    assert OTTER.scale == 1.0  # full scale: no Froude scaling of the sea states
+    # draft from displacement: ∇ = m/ρ over two pontoons of beam 0.25 m, C_b = 0.4
+    assert OTTER.draft == pytest.approx((80.0 / 1025.0) / (2 * 0.4 * 0.25 * 2.0), rel=1e-12)
+
+
+def test_inertia_by_hand():
+    xg = (55.0 * 0.2 + 25.0 * 0.05) / 80.0  # 0.153 m
+    iz = 55.0 * 0.5**2 + 55.0 * xg**2 + 25.0 * 0.05**2  # kg·m² (R66 = L/4)
+    M = OTTER.M
+    assert M[0, 0] == pytest.approx(80.0 + 5.5)  # X_u̇ = −0.1·55
+    assert M[1, 1] == pytest.approx(80.0 + 82.5)  # Y_v̇ = −1.5·55
+    assert M[1, 2] == pytest.approx(80.0 * xg) and M[2, 1] == pytest.approx(80.0 * xg)
+    assert M[2, 2] == pytest.approx(iz + 80.0 * xg**2 + 1.7 * iz)  # N_ṙ = −1.7 I_z
+    # Fossen's heading autopilot in otter.py quotes "m = 41.4" for the yaw inertia with added mass
+    assert M[2, 2] == pytest.approx(41.4, rel=0.04)
+
+
+def test_time_constants_and_top_speed():
+    m11, m22, m33, d11, d22, d33 = OTTER.nominal_diagonal()
+    assert m22 / d22 == pytest.approx(1.0) and m33 / d33 == pytest.approx(1.0)  # T_sway = T_yaw = 1 s
+    full = 2 * 0.5 * 24.4 * G  # N, both propellers at full forward bollard thrust
+    assert OTTER.steady_speed(full) / 0.5144 == pytest.approx(6.0, rel=1e-3)  # knots
+
+
+def test_tau_box_inside_the_twin_propeller_set():
+    tu, tr = OTTER.tau_max
+    arm, fwd, rev = 0.395, 0.5 * 24.4 * G, 0.5 * 13.6 * G
+    for su in (-1, 1):
+        for sr in (-1, 1):
+            # τu = T1 + T2, τr = arm (T2 − T1)  ⇒  T1 = (τu − τr/arm)/2, T2 = (τu + τr/arm)/2
+            t1 = 0.5 * (su * tu - sr * tr / arm)
+            t2 = 0.5 * (su * tu + sr * tr / arm)
+            assert -rev - 1e-9 <= t1 <= fwd + 1e-9 and -rev - 1e-9 <= t2 <= fwd + 1e-9
+    # and the box uses the astern limit fully (not a needlessly small box)
+    assert tu + tr / arm == pytest.approx(2 * rev)
+
+
+def test_cross_flow_coefficients():
+    T = OTTER.draft
+    bt = 0.25 / (2 * T)
+    cd = 1.0836 + (bt - 0.5585) / (0.6464 - 0.5585) * (0.9986 - 1.0836)  # Hoerner's curve, linear in the table
+    c = 0.5 * 1026 * T * cd
+    assert OTTER.Y_vv == pytest.approx(-c * 2.0)  # pure sway: Y = −c L |v| v
+    # pure yaw: N = −c ∫ x·|x r|·x r dx = −c L⁴/32 |r| r, plus otter.py's 10·N_r |r| r
+    assert OTTER.N_rr == pytest.approx(10 * OTTER.N_r - c * 2.0**4 / 32)
+
+
+def test_name_works_everywhere():
+    assert usv_gym.get_vessel("otter") is OTTER
+    env = gym.make("USVPathTracking-v0", scenario="paper-line", vessel="otter", horizon=20.0)
+    for name in ("pid", "smc", "aismc-ndo"):
+        tr = rollout(env, controllers.make(name, "otter"), seed=0)
+        assert np.all(np.isfinite(tr.state)) and np.all(np.abs(tr.tau) <= np.asarray(OTTER.tau_max) * (1 + 1e-12))
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=2, vessel="otter", scenario="random")
+    venv.reset(seed=0)
+    venv.close()
+
+
+def test_full_scale_sea_state():
+    """A real 2 m craft: the sea-state table applies unscaled (scale = 1), unlike CyberShip II (1:70)."""
+    from usv_gym.disturbances import SEA_STATE_TABLE
+
+    assert math.isclose(OTTER.scale, 1.0)
+    assert SEA_STATE_TABLE[2]["hs"] == pytest.approx(0.3)

@@ -134,14 +134,56 @@ def test_aismc_ndo_tracks_cybership2_line():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation: on the scaled paper sine (0.03–0.1 m/s) CyberShip II's "
-    "yaw-driven sway reverses the course response to heading; the shared guidance does not track it",
+    reason="known limitation: on the scaled paper sine (0.03–0.1 m/s) CyberShip II's heading→course response "
+    "has a right-half-plane zero near 0.004 rad/s (docs/controllers.md); no guidance bandwidth tracks it",
 )
 def test_aismc_ndo_tracks_cybership2_sine():
     v = usv_gym.get_vessel("cybership2")
     env = gym.make("USVPathTracking-v0", scenario="paper-sine", vessel="cybership2")
     m = summarize(rollout(env, controllers.make("aismc-ndo", v)))
     assert m["rmse_ss"] < 0.1 * v.length
+
+
+def test_cybership2_circle_from_random_start():
+    """The steady circle (10 L at 0.6 U) from a random start: the LOS defaults converge below L/32 and keep the
+    steady RMSE under 0.05 L (issue 14). The old shared guidance left ≈ 8 L on this circle."""
+    v = usv_gym.get_vessel("cybership2")
+    env = gym.make(
+        "USVPathTracking-v0",
+        scenario="paper-line",
+        path="circle",
+        vessel="cybership2",
+        disturbance="none",
+        initial_state=None,
+        horizon=300.0,
+        steady_from=150.0,
+    )
+    for name in ("smc", "aismc-ndo"):
+        tr = rollout(env, controllers.make(name, v), seed=3)
+        m = summarize(tr, threshold=v.length / 32)
+        assert math.isfinite(m["t_conv"]) and m["rmse_ss"] < 0.05 * v.length, (name, m["rmse_ss"] / v.length)
+
+
+def test_steady_sway_solves_the_sway_row():
+    """β_ff's steady sway satisfies the vessel's own sway equation M11 u r + (D(ν)ν)_y = 0 (VesselParams.D)."""
+    from controllers.guidance import steady_sway
+
+    for vessel in ("cybership2", "otter"):
+        ves = usv_gym.get_vessel(vessel)
+        c = controllers.make("smc", ves)
+        for u, r in ((0.3, 0.05), (0.2, -0.1), (1.0, 0.03)):
+            vv = steady_sway(c.p, 0, u, r)
+            resid = ves.M[0, 0] * u * r + (ves.D((u, vv, r)) @ np.array([u, vv, r]))[1]
+            assert abs(resid) < 1e-9 * ves.M[1, 1]
+
+
+def test_los_guidance_selectable_per_controller_on_paper_vessel():
+    """guidance="los" on the paper's vessel (its default is the paper's law): tracks the paper line."""
+    env = gym.make("USVPathTracking-v0", scenario="paper-line", disturbance="none")
+    tr = rollout(env, controllers.make("smc", "paper", guidance="los"))
+    assert summarize(tr)["rmse_ss"] < 0.05 * 32.0
+    with pytest.raises(ValueError, match="guidance"):
+        controllers.make("smc", "paper", guidance="pure-pursuit")
 
 
 # ---------------------------------------------------------------------------------------------- limits, batching

@@ -228,7 +228,8 @@ class Controller:
         if vessel.name == PAPER_VESSEL:
             return cls._gains_cls()
         names = {f.name for f in dataclasses.fields(cls._gains_cls)}
-        return cls._gains_cls().replace(**{k: v for k, v in design(vessel).items() if k in names})
+        kind = "pid" if "omega_psi" in names else "model"
+        return cls._gains_cls().replace(**{k: v for k, v in design(vessel, kind).items() if k in names})
 
     @property
     def gains(self) -> GainsBase:

@@ -15,13 +15,15 @@ gets gains *derived from its own model* by :func:`design`, in this order:
 3. **Inner loops** (model-based SMC/AISMC: exact first-order error dynamics): yaw-rate gain k2 = 2/T_r,
    capped so that m33·k2·r_top ≤ τr_max; surge gain k1 = 2/T_u, capped likewise with m11·k1·0.5U ≤ τu_max.
    Heading gain kψ = k2/4 (time-scale separation), heading-correction saturation r_sat = r_top/2.
-4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(kψ/3, z/2), lookahead
+4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(kψ/3, 0.7z), lookahead
    Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it);
-   ALOS rate γ = 1/(20 t_χ Δ) (β̂ an order slower than the course loop, t_χ = Δ/U); along-track closing speed
+   ALOS rate γ = 1/(5 t_χ Δ) (β̂ slower than the course loop, t_χ = Δ/U); measured-sideslip share
+   c = 0.66 τ_v/K_β if K_β > τ_v, else 1 (step 2: c K_β/τ_v < 1 keeps the sway pole stable); along-track closing speed
    U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
    (the along-track loop at the course bandwidth);
    speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
-5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = kψ).
+5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2kψ: its heading loop is the whole
+   inner loop), and half the measured-sideslip share c on a non-minimum-phase hull.
 6. **AISMC-NDO additions**: observer bandwidths L_u = min(10 k1, 0.25/dt), L_r = min(3 k2, 0.25/dt);
    boundary layers φ1 = 0.02 U, φ2 = 0.02 r_top; nominal switching gains 1 % of the actuator authority per
    unit inertia (ρ1⁰ = 0.01 τu_max/m11, ρ2⁰ = 0.01 τr_max/m33) and caps 10× that; integral and adaptation
@@ -75,9 +77,13 @@ def hull_limits(vessel: VesselParams | str) -> HullLimits:
     return HullLimits(U=U, U_top=U_top, r_top=r_top, T_u=T_u, T_r=T_r, z_course=z)
 
 
-def design(vessel: VesselParams | str) -> dict[str, float | str]:
+def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float | str]:
     """Every gain :func:`controllers.base.Controller.default_gains` may set, derived from ``vessel``'s model
-    (steps 3–6 of the module docstring). Each gain class keeps the names it has."""
+    (steps 3–6 of the module docstring). Each gain class keeps the names it has. ``kind="pid"``: the PID
+    variant (no model in the inner loop, so its heading loop is the slow one: ω_ψ = 2kψ, half the measured
+    sideslip share c)."""
+    if kind not in ("model", "pid"):
+        raise ValueError(f"kind must be 'model' or 'pid', got {kind!r}")
     v = get_vessel(vessel)
     lim = hull_limits(v)
     m11, _, m33, _, _, _ = v.nominal_diagonal()
@@ -86,7 +92,7 @@ def design(vessel: VesselParams | str) -> dict[str, float | str]:
     k2 = min(2.0 / lim.T_r, 2.0 * tr_max / (m33 * lim.r_top))
     k1 = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
     k_psi = k2 / 4.0
-    w_chi = min(k_psi / 3.0, 0.5 * lim.z_course)
+    w_chi = min(k_psi / 3.0, 0.7 * lim.z_course)
     delta = max(U / w_chi, 2.0 * L)
     t_chi = delta / U  # s, course time constant
     u_close = min(0.5 * (lim.U_top - U), 0.5 * U)
@@ -94,7 +100,10 @@ def design(vessel: VesselParams | str) -> dict[str, float | str]:
     # keeps the sway pole in the left half plane (K_β/τ_v = (M11 U − Y_r)/(m22 U), step 2)
     M11 = float(v.M[0, 0])
     kb_tv = (M11 * U - v.Y_r) / (v.nominal_diagonal()[1] * U)
-    beta_fb = 1.0 if kb_tv <= 0.0 else min(1.0, 0.9 / kb_tv)
+    nmp = kb_tv > 1.0  # the full measured-sideslip loop would be unstable (CyberShip II)
+    beta_fb = 0.66 / kb_tv if nmp else 1.0
+    if kind == "pid" and nmp:  # the PID heading loop is slower: half the measured share
+        beta_fb *= 0.5
     g = {
         # guidance
         "guidance": "los",
@@ -102,7 +111,7 @@ def design(vessel: VesselParams | str) -> dict[str, float | str]:
         "beta_max": 0.5,
         "beta_fb": beta_fb,
         "delta": delta,
-        "gamma_beta": 1.0 / (20.0 * t_chi * delta),  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 20 t_χ
+        "gamma_beta": 1.0 / (5.0 * t_chi * delta),  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 5 t_χ
         "u_close": u_close,
         "delta_s": max(u_close / w_chi, 0.5 * L),  # along-track loop at the course bandwidth
         "u_cap": 0.9 * lim.U_top,
@@ -119,7 +128,7 @@ def design(vessel: VesselParams | str) -> dict[str, float | str]:
         "phi2": 0.02 * lim.r_top,
         # PID
         "omega_u": 0.5 * k1,
-        "omega_psi": k_psi,
+        "omega_psi": 2.0 * k_psi if kind == "pid" else k_psi,
     }
     rho1 = 0.01 * tu_max / m11
     rho2 = 0.01 * tr_max / m33

@@ -128,7 +128,7 @@ def test_aismc_ndo_tracks_cybership2_line():
     e0 = a.position_error[0]
     assert ma["rmse_ss"] < 0.1 * v.length  # within a tenth of the hull length in the steady window
     assert ma["rmse_ss"] < 0.1 * e0
-    assert ma["rmse_ss"] * 3.0 < mp["rmse_ss"]
+    assert ma["rmse_ss"] < mp["rmse_ss"]  # the model-based law beats PID (PID's own defaults improved in issue 14)
     assert np.all(np.abs(a.tau) <= np.asarray(v.tau_max) * (1 + 1e-12))
 
 

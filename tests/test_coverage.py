@@ -18,21 +18,22 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 
 # (vessel, path, controller or "*", condition or "*") whose criteria are not met (see docs/controllers.md)
 NOT_MET = {
-    # CyberShip II: heading→course response in the right half plane (z ≈ 0.055 rad/s at 0.3 m/s) and a sway
-    # time constant of ~40 s bound the course bandwidth; only the steady circle meets the calm criterion.
-    ("cybership2", "paper-line", "*", "*"),
+    # paper vessel, paper sine in sea state 3: RMSE ≈ 0.016 L, but on one of three seeds a wave excursion late in
+    # the run lifts the error above L/32 = 1 m (the paper's own guidance and gains, kept unchanged)
+    ("djp-monohull", "paper-sine", "*", "rough"),
+    # CyberShip II: heading→course response with a right-half-plane zero (z ≈ 0.055 rad/s at 0.3 m/s) and a
+    # ~40 s sway time constant bound the course bandwidth (docs/controllers.md). Calm line and circle pass
+    # (PID: circle only); paths whose curvature changes within a leg of 8 L, and every rough cell, do not.
+    ("cybership2", "paper-line", "pid", "*"),
+    ("cybership2", "paper-line", "*", "rough"),
     ("cybership2", "paper-sine", "*", "*"),
+    ("cybership2", "circle", "*", "rough"),
     ("cybership2", "waypoints", "*", "*"),
     ("cybership2", "random", "*", "*"),
-    ("cybership2", "circle", "pid", "*"),
-    ("cybership2", "circle", "*", "rough"),
     # Otter in sea state 2: first-order wave yaw moments (std ≈ 28 N·m) exceed the 13.2 N·m yaw authority
     ("otter", "*", "*", "rough"),
-    # Otter on the paper sine scaled to 0.1–0.33 U: converges to ≈ 0.04 L, not below L/32
+    # Otter on the paper sine scaled to 0.1–0.33 U (0.1–0.33 m/s): RMSE 0.05–0.07 L, not below L/32 for PID
     ("otter", "paper-sine", "*", "*"),
-    # PID (no model, surge PI at ω_u = k1/2) is too slow on the curved Otter paths
-    ("otter", "waypoints", "pid", "*"),
-    ("otter", "random", "pid", "*"),
 }
 
 

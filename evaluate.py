@@ -35,6 +35,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -54,7 +55,7 @@ from usv_gym.cli import OneLineArgumentParser, UsageError, one_line  # noqa: E40
 from usv_gym.io import atomic_write_bytes as atomic_write  # noqa: E402
 from usv_gym.io import atomic_write_json  # noqa: E402
 from usv_gym.metrics import METRIC_NAMES, summarize  # noqa: E402
-from usv_gym.parallel import BACKENDS, BackendError, run_tasks  # noqa: E402
+from usv_gym.parallel import BACKENDS, CONNECT_TIMEOUT, BackendError, run_tasks  # noqa: E402
 from usv_gym.rollout import Trajectory  # noqa: E402
 from usv_gym.scenarios import SCENARIOS, make_scenario  # noqa: E402
 from usv_gym.vessels import get_vessel  # noqa: E402
@@ -95,7 +96,11 @@ LABELS = {
 COMPARISON_CONTROLLERS = ("pid", "smc", "aismc-ndo", "aismc-ndo-tuned", "rl-smc")
 # Automatic chunk size: about this many (row × step) per chunk, a few seconds of simulation on one core.
 CHUNK_ROW_STEPS = 1_000_000
-EPISODES_FORMAT = 1  # version of the <out>/episodes/<scenario>/<chunk>.json files
+EPISODES_FORMAT = 2  # version of the <out>/episodes/<scenario>/<chunk>.json files
+# one per-episode record (a chunk row, a metrics.csv row), in column order
+RECORD_KEYS = ("scenario", "controller", "seed", "vessel", "sea_state", "lost", *METRIC_NAMES, "error")
+CHUNK_KEYS = frozenset({"format", "fingerprint", "scenario", "controllers", "seeds", "rows"})
+LOCK_NAME = ".evaluate.lock"  # in --out, held (flock) by the running evaluation, holds its PID
 # policy files behind registered controllers, part of the resume fingerprint (name → files)
 _POLICY_FILES: dict[str, list[Path]] = {}
 
@@ -166,6 +171,104 @@ def register_tuned(path: Path | None = None) -> bool:
     if error is not None:
         raise error
     return True
+
+
+class OutputLock:
+    """Exclusive use of one --out directory: the file ``<out>/.evaluate.lock`` holds the PID of the evaluation
+    writing there, under an advisory ``fcntl.flock``. The kernel drops the lock when its process dies (even by
+    SIGKILL), so a lock file left behind is stale and simply taken over; a live one makes a second evaluation
+    into the same --out refuse. Without fcntl (Windows) the file is created with O_CREAT|O_EXCL and a lock
+    whose PID no longer runs is taken over."""
+
+    def __init__(self, out: Path):
+        self.out, self.path, self.fd, self.stale_pid = Path(out), Path(out) / LOCK_NAME, None, None
+
+    def _busy(self, pid) -> UsageError:
+        return UsageError(
+            f"--out {self.out} is in use by another evaluation (PID {pid if pid else 'unknown'}, lock file "
+            f"{self.path}); wait for it to finish or choose another --out"
+        )
+
+    def _unwritable(self, exc: OSError) -> UsageError:
+        return UsageError(f"--out {self.out} is not writable: {exc.strerror or exc}")
+
+    @staticmethod
+    def _pid_in(fd) -> int | None:
+        try:
+            text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+            return int(text) if text.isdigit() else None
+        except OSError:
+            return None
+
+    def acquire(self) -> OutputLock:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self._acquire_exclusive()
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise self._unwritable(exc) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                pid = self._pid_in(fd)
+                os.close(fd)
+                raise self._busy(pid) from None
+            try:  # the holder before us may have unlinked the file we opened: lock the one at the path
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        old = self._pid_in(fd)
+        self.stale_pid = old if old != os.getpid() else None
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as exc:
+            os.close(fd)
+            raise self._unwritable(exc) from None
+        self.fd = fd
+        return self
+
+    def _acquire_exclusive(self) -> OutputLock:  # pragma: no cover - exercised on Windows only
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                text = self.path.read_text(errors="replace").strip()
+                pid = int(text) if text.isdigit() else None
+                try:
+                    if pid is None:
+                        raise ProcessLookupError
+                    os.kill(pid, 0)
+                except OSError:  # no such process (or no PID in the file): stale
+                    self.stale_pid = pid
+                    self.path.unlink(missing_ok=True)
+                    continue
+                raise self._busy(pid) from None
+            except OSError as exc:
+                raise self._unwritable(exc) from None
+            os.write(fd, f"{os.getpid()}\n".encode())
+            self.fd = fd
+            return self
+        raise self._busy(None)
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)  # while still holding it: the next one locks a fresh file
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
+_HELD_LOCKS: list[OutputLock] = []
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -264,7 +367,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out",
         default=None,
-        help="output directory (default: results/paper for the paper scenarios, else results/<scenarios>)",
+        help="output directory (default: results/paper for the paper scenarios, else results/<scenarios>). "
+        f"One evaluation at a time: a running one holds {LOCK_NAME} there (with its PID) and a second one into "
+        "the same directory exits with status 2 naming that PID; a lock left by a killed run is taken over. "
+        "An --out that cannot be written exits with status 2",
     )
     p.add_argument(
         "--set",
@@ -318,7 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue an interrupted run into the same --out: reuse every finished chunk in <out>/episodes/ "
         "produced with the same settings (scenario fields, controllers, threshold, policy files) and run only "
         "the missing ones; the outputs equal those of an uninterrupted run (give the same --chunk-size, if any). "
-        "Without it every chunk is rerun",
+        "A file in a chunk's place that is not a valid chunk (not JSON, wrong keys or types, non-finite metrics "
+        "where the episode was not lost, other settings, a directory) is named in a warning on stderr and "
+        "recomputed. Without it every chunk is rerun",
     )
     p.add_argument(
         "--backend",
@@ -341,9 +449,22 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDRESS",
         help="with --backend dask: an existing scheduler ('tcp://host:8786') or a scheduler file (*.json, e.g. "
-        "from dask-jobqueue or dask-mpi); without it a LocalCluster is started",
+        "from dask-jobqueue or dask-mpi); without it a LocalCluster is started. A missing or unreadable file "
+        "fails at once; a scheduler that does not answer, or has no worker, within --scheduler-timeout fails "
+        "then (status 2, one line)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes on stderr")
+    p.add_argument(
+        "--scheduler-timeout",
+        type=_positive(float),
+        default=CONNECT_TIMEOUT,
+        metavar="SECONDS",
+        help="with --scheduler: seconds to wait for the Dask scheduler to answer and to have at least one worker",
+    )
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bar and no notes on stderr (warnings, e.g. a rejected chunk file, are still printed)",
+    )
     return p
 
 
@@ -361,6 +482,7 @@ class Run:
     tau: np.ndarray  # (K, N, 2)
     end: np.ndarray  # (N,) number of valid steps (termination)
     terminated: np.ndarray  # (N,)
+    sea_state: np.ndarray  # (N,) the sea state each row drew at reset
     state: np.ndarray  # (K+1, C, 6) first seed of each controller
     ref: np.ndarray  # (K+1, C, 6)
     tau_env: np.ndarray  # (K, C, 3)
@@ -382,6 +504,7 @@ class Run:
             tau=self.tau[:, j],
             end=self.end[j],
             terminated=self.terminated[j],
+            sea_state=self.sea_state[j],
         )
 
     def trajectory(self, ci: int, si: int) -> Trajectory:
@@ -419,6 +542,7 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None) ->
         c.reset(ns)
     tau_max = np.asarray(vessel.tau_max, dtype=float)
     _, info = env.reset(seed=[s for _ in names for s in seeds])
+    sea_state = np.asarray(info["sea_state"], dtype=np.int64).copy()
     t = np.arange(K + 1) * dt
     epos, xte = np.empty((K + 1, n)), np.empty((K + 1, n))
     tau = np.empty((K, n, 2))
@@ -470,6 +594,7 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None) ->
         tau=tau,
         end=end,
         terminated=terminated,
+        sea_state=sea_state,
         state=state,
         ref=ref,
         tau_env=tau_env,
@@ -541,25 +666,51 @@ def _guidance_lower_bound(e0: float, e1: float, k: float, C: float) -> float:
 # ---------------------------------------------------------------------------------------------- chunks
 @dataclass
 class ScenarioResult:
-    """Every controller × seed episode of one scenario: metric rows (order: controllers, then seeds),
-    whether each episode terminated (same order), and the first seed's full histories for the figures."""
+    """Every controller × seed episode of one scenario: records (:data:`RECORD_KEYS`; order: controllers, then
+    seeds), whether each episode was lost (same order), and the first seed's full histories for the figures
+    (None if no controller ran the first chunk whole)."""
 
     scenario: object
     names: list[str]
     seeds: list[int]
     rows: list[dict]
-    terminated: np.ndarray  # (len(names) * len(seeds),) bool, row ci * len(seeds) + si
+    terminated: np.ndarray  # (len(names) * len(seeds),) bool: lost, row ci * len(seeds) + si
     first: Run | None = None
 
 
+def _uses_sea_state(sc) -> bool:
+    """Whether the scenario's disturbance depends on the sea state ("paper" and "none" do not)."""
+    d = sc.disturbance
+    names = d.split("+") if isinstance(d, str) else d
+    return not (isinstance(names, (list, tuple)) and set(names) <= {"paper", "none"})
+
+
+def _row(sc, controller: str, seed: int, sea_state, lost: bool, metrics: dict, error: str = "") -> dict:
+    """One per-episode record, keys in :data:`RECORD_KEYS` order (the metrics.csv columns)."""
+    ss = int(sea_state) if sea_state is not None and _uses_sea_state(sc) else None
+    return {
+        "scenario": sc.name,
+        "controller": controller,
+        "seed": int(seed),
+        "vessel": sc.vessel_params.name,
+        "sea_state": ss,
+        "lost": bool(lost),
+        **{k: float(metrics[k]) for k in METRIC_NAMES},
+        "error": error,
+    }
+
+
 def metrics_rows(runs: list[Run], threshold_for) -> list[dict]:
+    """Per-episode records of finished runs: metrics (NaN steady window for episodes lost before it),
+    vessel, sea state and whether the episode was lost (terminated before the horizon)."""
     rows = []
     for run in runs:
         thr = threshold_for(run.scenario)
         for ci, nm in enumerate(run.names):
             for si, seed in enumerate(run.seeds):
+                j = run.row(ci, si)
                 m = summarize(run.trajectory(ci, si), threshold=thr)
-                rows.append({"scenario": run.scenario.name, "controller": nm, "seed": seed, **m})
+                rows.append(_row(run.scenario, nm, seed, run.sea_state[j], run.terminated[j], m))
     return rows
 
 
@@ -598,9 +749,55 @@ def fingerprint(scenario, names: list[str], threshold: float) -> str:
 
 
 def chunk_records(run: Run, thr: float) -> list:
-    """Per-episode records of one finished chunk (metric row + ``terminated``), in controller, then seed order."""
-    rows = metrics_rows([run], lambda sc: thr)
-    return [{**r, "terminated": bool(run.terminated[j])} for j, r in enumerate(rows)]
+    """Per-episode records of one finished chunk (:data:`RECORD_KEYS`), in controller, then seed order."""
+    return metrics_rows([run], lambda sc: thr)
+
+
+def _failed_row(sc, controller: str, seed: int, exc: BaseException) -> dict:
+    """The record of an episode whose controller (or the env, on its output) raised: lost, every metric NaN."""
+    return _row(sc, controller, seed, None, True, dict.fromkeys(METRIC_NAMES, math.nan), _error_text(exc))
+
+
+def _error_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {one_line(exc)}"[:500]
+
+
+def simulate_chunk(sc, names: list[str], seeds: list[int], thr: float, want_first: bool, progress=None):
+    """Records of one chunk and (if ``want_first``) the first seed's histories.
+
+    A controller that raises (a deterministic fault, e.g. a NaN action) does not end the campaign and is
+    not retried as a whole: the chunk is re-run one controller at a time, and a failing controller one seed
+    at a time, so only the episodes that fail are recorded as failed (``lost``, NaN metrics, ``error``).
+    Configuration errors (:class:`UsageError`) still stop the run. Analytic controllers' rows are bitwise
+    the same whatever the batch (RL-SMC's to ~1e-7), so the good rows are those of an undisturbed run."""
+    try:
+        run = run_scenario(sc, names, seeds, progress)
+        return chunk_records(run, thr), (run.first_seed() if want_first else None)
+    except UsageError:
+        raise
+    except Exception:
+        pass
+    records, whole = [], []
+    for nm in names:
+        try:
+            records += chunk_records(run_scenario(sc, [nm], seeds), thr)
+            whole.append(nm)
+            continue
+        except UsageError:
+            raise
+        except Exception:
+            pass
+        for seed in seeds:
+            try:
+                records += chunk_records(run_scenario(sc, [nm], [seed]), thr)
+            except UsageError:
+                raise
+            except Exception as exc:
+                records.append(_failed_row(sc, nm, seed, exc))
+    first = None
+    if want_first and whole:  # the figures show the controllers that ran the whole chunk
+        first = run_scenario(sc, whole, seeds).first_seed()
+    return records, first
 
 
 def run_chunk(task: dict, progress=None) -> tuple[list, Run | None]:
@@ -618,44 +815,123 @@ def run_chunk(task: dict, progress=None) -> tuple[list, Run | None]:
         register_rl_smc(task["model"])
     if "aismc-ndo-tuned" in names and "aismc-ndo-tuned" not in controllers.CONTROLLERS:
         register_tuned()
-    run = run_scenario(task["scenario"], names, task["seeds"], progress)
-    return chunk_records(run, task["threshold"]), (run.first_seed() if task["want_first"] else None)
+    return simulate_chunk(task["scenario"], names, task["seeds"], task["threshold"], task["want_first"], progress)
 
 
 def write_chunk(path: Path, fp: str, scenario: str, names: list[str], seeds: list[int], records: list) -> list:
-    """Write one finished chunk's records at full precision (JSON floats round-trip exactly), atomically."""
-    atomic_write_json(
-        path,
-        {
-            "format": EPISODES_FORMAT,
-            "fingerprint": fp,
-            "scenario": scenario,
-            "controllers": names,
-            "seeds": seeds,
-            "rows": records,
-        },
-    )
+    """Write one finished chunk's records at full precision (JSON floats round-trip exactly), atomically.
+    Whatever is not a regular file in its place (a directory) is moved aside to ``<name>.invalid``."""
+    try:
+        if path.is_dir() or (path.exists() and not path.is_file()):
+            aside = path.with_name(path.name + ".invalid")
+            k = 0
+            while aside.exists() or aside.is_symlink():
+                k += 1
+                aside = path.with_name(f"{path.name}.invalid{k}")
+            path.rename(aside)
+        atomic_write_json(
+            path,
+            {
+                "format": EPISODES_FORMAT,
+                "fingerprint": fp,
+                "scenario": scenario,
+                "controllers": names,
+                "seeds": seeds,
+                "rows": records,
+            },
+        )
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
     return records
 
 
-def load_chunk(path: Path, fp: str, names: list[str], seeds: list[int]) -> list | None:
-    """The records of a finished chunk, or None if the file is missing, unreadable or for other settings."""
+class InvalidChunk(ValueError):
+    """A file in a chunk's place that is not a valid chunk for these settings (the reason is the message)."""
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def check_chunk(data, fp: str, names: list[str], seeds: list[int], scenario: str | None, vessel: str | None) -> list:
+    """The records of a parsed chunk file if it is exactly what this run would write, else :class:`InvalidChunk`.
+
+    Schema: the keys :data:`CHUNK_KEYS`; format, fingerprint, controllers and seeds equal to this run's; one
+    row per controller × seed in order, each with exactly the keys :data:`RECORD_KEYS`, of their types (no
+    booleans for numbers). An episode that was not lost has finite metrics (t_conv may be +inf: it never
+    converged); NaN (and infinities) appear only in lost episodes (steady window empty, non-finite state,
+    a failing controller, which also sets ``error``)."""
+    if not isinstance(data, dict) or set(data) != CHUNK_KEYS:
+        got = sorted(data) if isinstance(data, dict) else type(data).__name__
+        raise InvalidChunk(f"keys {got}, expected {sorted(CHUNK_KEYS)}")
+    if not _is_int(data["format"]) or data["format"] != EPISODES_FORMAT:
+        raise InvalidChunk(f"format {data['format']!r}, expected {EPISODES_FORMAT}")
+    if data["fingerprint"] != fp:
+        raise InvalidChunk("made with other settings (fingerprint differs)")
+    if scenario is not None and data["scenario"] != scenario:
+        raise InvalidChunk(f"scenario {data['scenario']!r}, expected {scenario!r}")
+    if data["controllers"] != names or not isinstance(data["seeds"], list) or not all(map(_is_int, data["seeds"])):
+        raise InvalidChunk("controllers or seeds differ")
+    if data["seeds"] != seeds:
+        raise InvalidChunk("controllers or seeds differ")
+    records = data["rows"]
+    expected = [(nm, s) for nm in names for s in seeds]
+    if not isinstance(records, list) or len(records) != len(expected):
+        raise InvalidChunk(f"rows is not a list of {len(expected)} episodes")
+    for r, (nm, seed) in zip(records, expected):
+        if not isinstance(r, dict) or set(r) != set(RECORD_KEYS):
+            extra = sorted(set(r) - set(RECORD_KEYS)) if isinstance(r, dict) else type(r).__name__
+            raise InvalidChunk(f"an episode record has the wrong keys (unexpected: {extra})")
+        where = f"episode ({nm}, seed {seed})"
+        if r["controller"] != nm or not _is_int(r["seed"]) or r["seed"] != seed:
+            raise InvalidChunk(f"rows out of order at {where}")
+        if (scenario is not None and r["scenario"] != scenario) or (vessel is not None and r["vessel"] != vessel):
+            raise InvalidChunk(f"{where}: scenario or vessel differ")
+        if not (r["sea_state"] is None or (_is_int(r["sea_state"]) and 0 <= r["sea_state"] <= 6)):
+            raise InvalidChunk(f"{where}: sea_state {r['sea_state']!r} is not an integer 0..6 or null")
+        if not isinstance(r["lost"], bool) or not isinstance(r["error"], str) or (r["error"] and not r["lost"]):
+            raise InvalidChunk(f"{where}: lost must be a boolean and error a string (set only if lost)")
+        for k in METRIC_NAMES:
+            v = r[k]
+            if not _is_number(v):
+                raise InvalidChunk(f"{where}: {k} = {v!r} is not a number")
+            if not r["lost"] and not (math.isfinite(v) or (k == "t_conv" and v == math.inf)):
+                raise InvalidChunk(f"{where}: {k} = {v!r} is not finite in an episode that was not lost")
+    return records
+
+
+def read_chunk(
+    path: Path, fp: str, names: list[str], seeds: list[int], scenario: str | None = None, vessel: str | None = None
+) -> tuple[list | None, str | None]:
+    """(records, None) for a valid chunk; (None, None) if there is none; (None, reason) for anything else in
+    its place (unreadable, a directory, too big, not JSON, nested too deep, not this run's schema)."""
+    if not (path.exists() or path.is_symlink()):
+        return None, None
     try:
-        data = json.loads(path.read_text())
-        if data["format"] != EPISODES_FORMAT or data["fingerprint"] != fp:
-            return None
-        if data["controllers"] != names or data["seeds"] != seeds:
-            return None
-        records = data["rows"]
-        expected = [(nm, s) for nm in names for s in seeds]
-        if [(r["controller"], r["seed"]) for r in records] != expected:
-            return None
-        for r in records:
-            if not isinstance(r["terminated"], bool) or not all(isinstance(r[k], (int, float)) for k in METRIC_NAMES):
-                return None
-        return records
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+        if not path.is_file():
+            return None, "not a regular file"
+        limit = 65536 + 4096 * len(names) * len(seeds)  # a row is well under 1 KiB
+        with open(path, "rb") as f:
+            raw = f.read(limit + 1)
+        if len(raw) > limit:
+            return None, f"larger than {limit} bytes"
+        return check_chunk(json.loads(raw), fp, names, seeds, scenario, vessel), None
+    except InvalidChunk as exc:
+        return None, str(exc)
+    except OSError as exc:
+        return None, f"unreadable ({exc.strerror or exc})"
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        return None, f"not valid JSON ({type(exc).__name__})"
+
+
+def load_chunk(path: Path, fp: str, names: list[str], seeds: list[int], **expect) -> list | None:
+    """The records of a valid finished chunk, or None if the file is missing or not a valid chunk (see
+    :func:`read_chunk`)."""
+    return read_chunk(path, fp, names, seeds, **expect)[0]
 
 
 @dataclass
@@ -670,6 +946,7 @@ class ScenarioPlan:
     chunks: list[list[int]]
     paths: list[Path]
     done: list[list | None]
+    invalid: list[tuple[Path, str]] = field(default_factory=list)  # files in a chunk's place that were rejected
 
     def steps(self, want_first: bool) -> int:
         """Control steps this plan will simulate (for the progress bar)."""
@@ -681,8 +958,13 @@ def plan_scenario(sc, names, seeds, chunk_size, thr, ep_dir: Path, resume: bool)
     fp = fingerprint(sc, names, thr)
     chunks = split_chunks(seeds, chunk_size)
     paths = [chunk_path(ep_dir, k, c) for k, c in enumerate(chunks)]
-    done = [load_chunk(pth, fp, names, c) if resume else None for pth, c in zip(paths, chunks)]
-    return ScenarioPlan(sc, list(names), list(seeds), thr, fp, chunks, paths, done)
+    done, invalid = [], []
+    for pth, c in zip(paths, chunks):
+        rec, why = read_chunk(pth, fp, names, c, sc.name, sc.vessel_params.name) if resume else (None, None)
+        done.append(rec)
+        if why is not None:
+            invalid.append((pth, why))
+    return ScenarioPlan(sc, list(names), list(seeds), thr, fp, chunks, paths, done, invalid)
 
 
 def evaluate_scenario(
@@ -693,6 +975,7 @@ def evaluate_scenario(
     workers: int | None = None,
     scheduler: str | None = None,
     model: str | None = None,
+    timeout: float = CONNECT_TIMEOUT,
 ) -> ScenarioResult:
     """Run the missing chunks of ``plan`` on ``backend`` (writing each as it arrives) and gather every episode."""
     sc, names, seeds, thr, fp = plan.scenario, plan.names, plan.seeds, plan.threshold, plan.fingerprint
@@ -733,16 +1016,15 @@ def evaluate_scenario(
 
         fn = this.run_chunk
     try:
-        run_tasks(fn, tasks, backend, workers, scheduler, on_result=arrived)
+        run_tasks(fn, tasks, backend, workers, scheduler, on_result=arrived, timeout=timeout)
     except BackendError as exc:
         raise UsageError(str(exc)) from None
     if want_first and first is None:
         # resumed with the first chunk done: re-run that chunk (the same batch, so bitwise the same histories,
         # RL-SMC included) for the first seed's figures; its rows were already loaded
-        first = run_scenario(sc, names, plan.chunks[0], progress).first_seed()
-    ordered = [records[(nm, s)] for nm in names for s in seeds]
-    rows = [{k: v for k, v in r.items() if k != "terminated"} for r in ordered]
-    terminated = np.array([r["terminated"] for r in ordered], dtype=bool)
+        first = simulate_chunk(sc, names, plan.chunks[0], thr, True, progress)[1]
+    rows = [records[(nm, s)] for nm in names for s in seeds]
+    terminated = np.array([r["lost"] for r in rows], dtype=bool)
     scenario = first.scenario if first is not None else sc
     return ScenarioResult(scenario, list(names), list(seeds), rows, terminated, first)
 
@@ -751,12 +1033,23 @@ def evaluate_scenario(
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
+    """metrics.csv: one row per episode, the columns :data:`RECORD_KEYS` (``lost`` True/False, ``sea_state``
+    empty when the disturbance does not use one, metrics to 6 significant digits, ``nan`` for an empty
+    steady window, ``inf`` for never converged, ``error`` empty unless the controller raised)."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=["scenario", "controller", "seed", *METRIC_NAMES], lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=list(RECORD_KEYS), lineterminator="\n")
     w.writeheader()
     for r in rows:
         w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    atomic_write(path, buf.getvalue())
+    _write(path, buf.getvalue())
+
+
+def _write(path: Path, data) -> None:
+    """An output file, atomically; a failure (read-only or full disk) is one line, exit 2."""
+    try:
+        atomic_write(path, data)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 def _fmt(x: float, nd: int = 3) -> str:
@@ -770,10 +1063,16 @@ def _mean_rows(rows: list[dict], scenario: str, controller: str) -> dict | None:
     if not sel:
         return None
     out = {}
-    for k in METRIC_NAMES:
+    for k in METRIC_NAMES:  # NaN (no steady window, failed controller) excluded; ∞ (never converged) kept
         vals = np.array([r[k] for r in sel], dtype=float)
-        out[k] = float(np.mean(vals)) if np.all(np.isfinite(vals)) else (math.inf if k == "t_conv" else float("nan"))
+        vals = vals[~np.isnan(vals)]
+        if not vals.size:
+            out[k] = math.nan
+        else:
+            out[k] = float(np.mean(vals)) if np.all(np.isfinite(vals)) else (math.inf if k == "t_conv" else math.nan)
     out["n"] = len(sel)
+    out["lost"] = sum(bool(r["lost"]) for r in sel)
+    out["no_steady"] = sum(math.isnan(r["rmse_ss"]) for r in sel)
     return out
 
 
@@ -831,9 +1130,9 @@ def write_report(
                 f"{_fmt(m['iae_ss'])} | {_fmt(m['xte_ss'])} | {_fmt(m['t_conv'])} | {_fmt(m['chattering_u'])} | "
                 f"{_fmt(m['chattering_r'])} | {_fmt(m['effort_u'] / 1e3)} | {_fmt(m['effort_r'] / 1e3)} |"
             )
-        term = [nm for ci, nm in enumerate(run.names) if run.terminated[ci * len(run.seeds)]]
-        if term:
-            L.append(f"\nTerminated (lost): {', '.join(term)}; their metrics cover the run up to termination.")
+        lost = _lost_text(rows, sc, run.names)
+        if lost:
+            L.append(lost)
         L.append("")
     if paper:
         L.append(_verdict(rows, runs))
@@ -847,7 +1146,32 @@ def write_report(
         for f in figures:
             L.append(f"- [{f}]({f})")
         L.append("")
-    atomic_write(path, "\n".join(L) + "\n")
+    _write(path, "\n".join(L) + "\n")
+
+
+def _lost_text(rows: list[dict], sc: str, names: list[str]) -> str:
+    """'lost: k of n' per controller that lost episodes, and how many are left out of the steady-window means."""
+    parts, nan_total, failed = [], 0, 0
+    for nm in names:
+        m = _mean_rows(rows, sc, nm)
+        if m is not None and m["lost"]:
+            parts.append(f"{LABELS.get(nm, nm)} lost: {m['lost']} of {m['n']}")
+            nan_total += m["no_steady"]
+        failed += sum(1 for r in rows if r["scenario"] == sc and r["controller"] == nm and r["error"])
+    if not parts:
+        return ""
+    text = (
+        f"\nLost episodes (terminated before the horizon): {'; '.join(parts)}. Their metrics cover the run up to "
+        "termination; "
+    )
+    text += (
+        f"{nan_total} lost before the steady window have NaN steady-window metrics, excluded from the means above."
+        if nan_total
+        else "none was lost before the steady window."
+    )
+    if failed:
+        text += f" {failed} episode(s) failed with a controller error (metrics NaN; see the error column)."
+    return text
 
 
 def _verdict(rows: list[dict], runs: list[ScenarioResult]) -> str:
@@ -950,17 +1274,21 @@ def _study_text(st: dict) -> str:
 def summary_rows(rows: list[dict]) -> list[dict]:
     """Mean, standard deviation and 95 % confidence interval (Student t) of every metric per scenario × controller.
 
-    Non-finite values (t_conv = ∞ when an episode never converges) are excluded from the statistics and
-    counted in ``n_finite``."""
+    ``n`` episodes, ``n_lost`` of them lost (terminated before the horizon). Only finite values enter the
+    statistics (``n_finite`` of them): NaN (``n_nan``: an empty steady window, a failed controller) and ∞
+    (t_conv when an episode never converges: ``n - n_finite - n_nan``) are excluded explicitly; the median
+    is over the non-NaN values."""
     from scipy import stats
 
     out = []
     keys = list(dict.fromkeys((r["scenario"], r["controller"]) for r in rows))
     for sc, nm in keys:
         sel = [r for r in rows if r["scenario"] == sc and r["controller"] == nm]
+        n_lost = sum(bool(r["lost"]) for r in sel)
         for k in METRIC_NAMES:
             v = np.array([r[k] for r in sel], dtype=float)
             f = v[np.isfinite(v)]
+            known = v[~np.isnan(v)]
             n = len(f)
             mean = float(f.mean()) if n else float("nan")
             sd = float(f.std(ddof=1)) if n > 1 else float("nan")
@@ -971,12 +1299,14 @@ def summary_rows(rows: list[dict]) -> list[dict]:
                     "controller": nm,
                     "metric": k,
                     "n": len(v),
+                    "n_lost": n_lost,
                     "n_finite": n,
+                    "n_nan": int(np.isnan(v).sum()),
                     "mean": mean,
                     "std": sd,
                     "ci95_low": mean - half,
                     "ci95_high": mean + half,
-                    "median": float(np.median(v)) if len(v) else float("nan"),
+                    "median": float(np.median(known)) if len(known) else float("nan"),
                 }
             )
     return out
@@ -984,12 +1314,13 @@ def summary_rows(rows: list[dict]) -> list[dict]:
 
 def write_summary_csv(path: Path, summary: list[dict]) -> None:
     buf = io.StringIO()
-    cols = ["scenario", "controller", "metric", "n", "n_finite", "mean", "std", "ci95_low", "ci95_high", "median"]
+    cols = ["scenario", "controller", "metric", "n", "n_lost", "n_finite", "n_nan", "mean", "std", "ci95_low"]
+    cols += ["ci95_high", "median"]
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
     for r in summary:
         w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    atomic_write(path, buf.getvalue())
+    _write(path, buf.getvalue())
 
 
 def _paired(rows, sc, a, b, metric):
@@ -1048,12 +1379,20 @@ def comparison_text(rows: list[dict], summary: list[dict], runs: list[ScenarioRe
             for k in shown:
                 r = next(x for x in summary if x["scenario"] == sc and x["controller"] == nm and x["metric"] == k)
                 cell = f"{_fmt(r['mean'])} [{_fmt(r['ci95_low'])}, {_fmt(r['ci95_high'])}]"
-                if r["n_finite"] < r["n"]:
-                    cell += f" ({r['n'] - r['n_finite']} never)"
+                never = r["n"] - r["n_finite"] - r["n_nan"]
+                if never:
+                    cell += f" ({never} never)"
+                if r["n_nan"]:
+                    cell += f" ({r['n_nan']} NaN excluded)"
                 cells.append(cell)
             lost = int(run.terminated[ci * len(run.seeds) : (ci + 1) * len(run.seeds)].sum())
-            L.append(f"| {LABELS.get(nm, nm)} | " + " | ".join(cells) + f" | {lost} |")
+            L.append(f"| {LABELS.get(nm, nm)} | " + " | ".join(cells) + f" | {lost} of {len(run.seeds)} |")
         L.append("")
+        L.append(
+            "Means and CIs are over the finite values only: an episode lost before the steady window has NaN "
+            "steady-window metrics, a failed controller NaN everywhere (counted as 'NaN excluded'); "
+            "'never' counts t_conv = ∞.\n"
+        )
         if {"rl-smc", "aismc-ndo"} <= set(run.names):
             L.append(
                 "#### RL-SMC against its targets (paired over the same episodes; ratio of means, 95 % bootstrap CI)\n"
@@ -1152,13 +1491,13 @@ def make_figures(
     import matplotlib.pyplot as plt
 
     written = []
-    runs = [res.first for res in results]
+    runs = [res.first for res in results if res.first is not None]  # None: every controller failed
 
     def save(fig, name):
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=90)
         plt.close(fig)
-        atomic_write(out / name, buf.getvalue())
+        _write(out / name, buf.getvalue())
         written.append(name)
 
     for run in runs:
@@ -1326,7 +1665,7 @@ def make_figures(
         axs[1].grid(alpha=0.3)
         save(fig, "fixed_time_study.png")
     if rows is not None and any(len(res.seeds) > 1 for res in results):
-        comparison_figures(rows, [res for res in results if len(res.seeds) > 1], out, save)
+        comparison_figures(rows, [res for res in results if len(res.seeds) > 1 and res.first is not None], out, save)
     return written
 
 
@@ -1338,6 +1677,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"evaluate.py: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    finally:
+        while _HELD_LOCKS:
+            _HELD_LOCKS.pop().release()
 
 
 def _main(argv: list[str] | None) -> int:
@@ -1387,6 +1729,13 @@ def _main(argv: list[str] | None) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot create the directory: {exc.strerror or exc}") from None
+    lock = OutputLock(out).acquire()  # one evaluation per --out; also proves that --out is writable
+    _HELD_LOCKS.append(lock)
+    if lock.stale_pid and not args.quiet:
+        print(
+            f"evaluate.py: note: took over {lock.path}, left by PID {lock.stale_pid} (no longer running)",
+            file=sys.stderr,
+        )
 
     def threshold_for(sc) -> float:
         if args.threshold is not None:
@@ -1406,6 +1755,8 @@ def _main(argv: list[str] | None) -> int:
         plan = plan_scenario(sc, names, args.seeds, chunk, threshold_for(sc), out / "episodes" / sc.name, args.resume)
         if args.resume:
             note(f"{sc.name}: {sum(d is not None for d in plan.done)} of {len(plan.chunks)} chunk(s) already done")
+        for pth, why in plan.invalid:  # a warning, printed even with --quiet
+            print(f"evaluate.py: warning: {pth}: not a valid chunk ({why}); recomputing it", file=sys.stderr)
         plans.append(plan)
     total = sum(plan.steps(want_first) for plan in plans)
     if do_study:
@@ -1422,7 +1773,9 @@ def _main(argv: list[str] | None) -> int:
     if args.scheduler is not None and backend != "dask":
         raise UsageError("--scheduler needs --backend dask")
     results = [
-        evaluate_scenario(plan, want_first, progress, backend, args.workers, args.scheduler, args.model)
+        evaluate_scenario(
+            plan, want_first, progress, backend, args.workers, args.scheduler, args.model, args.scheduler_timeout
+        )
         for plan in plans
     ]
     study = None

@@ -18,6 +18,9 @@ COLUMNS = [
     "scenario",
     "controller",
     "seed",
+    "vessel",
+    "sea_state",
+    "lost",
     "rmse",
     "iae",
     "rmse_ss",
@@ -28,7 +31,9 @@ COLUMNS = [
     "chattering_r",
     "effort_u",
     "effort_r",
+    "error",
 ]
+METRICS = COLUMNS[6:-1]
 
 
 def _read(path):
@@ -344,7 +349,7 @@ def test_documented_seeds_give_the_same_summary_on_every_run(tmp_path):
     assert res.returncode == 0, res.stderr
     assert evaluate.main([*SMALL, ctrls, "--no-figures", "--out", str(tmp_path / "b"), "--quiet"]) == 0  # this one
     a, b = ((tmp_path / d / "summary.csv").read_bytes() for d in "ab")
-    assert a == b and len(a.splitlines()) == 1 + len(ctrls.split(",")) * len(COLUMNS[3:])
+    assert a == b and len(a.splitlines()) == 1 + len(ctrls.split(",")) * len(METRICS)
     assert (tmp_path / "a" / "metrics.csv").read_bytes() == (tmp_path / "b" / "metrics.csv").read_bytes()
 
 
@@ -370,10 +375,10 @@ def test_results_do_not_depend_on_the_chunking(tmp_path):
     assert a.keys() == b.keys() and len(a) == 4 * len(ctrls.split(","))
     for key in a:
         if key[0] != "rl-smc":
-            assert a[key] == b[key], key  # bitwise (full precision), terminated flag included
+            assert a[key] == b[key], key  # bitwise (full precision), lost flag included
         else:  # the policy's float32 products depend on torch's batch size: equal to ~1e-7 relative
-            assert a[key]["terminated"] == b[key]["terminated"]
-            for m in COLUMNS[3:]:
+            assert a[key]["lost"] == b[key]["lost"]
+            for m in METRICS:
                 assert b[key][m] == pytest.approx(a[key][m], rel=1e-5, abs=1e-9), (key, m)
 
 

@@ -82,4 +82,29 @@ def test_summarize_keys_and_windows():
     # a coarser threshold converges earlier
     assert M.summarize(tr, threshold=20.0)["t_conv"] == 0.0
     with pytest.raises(ValueError, match="steady_from"):
-        M.summarize(tr, steady_from=500.0)
+        M.steady_mask(t, 500.0)  # the bare mask still refuses an empty window
+
+
+def test_episode_lost_before_the_steady_window_gives_nan_steady_metrics():
+    """A lost episode is a result (issue 11 item 2): no exception, NaN steady metrics, the rest over what exists."""
+    dt = 0.05
+    t = np.arange(0, 201) * dt  # ended (lost) at 10 s, before steady_from = 100 s
+    e = 2.0 + t  # diverging
+    xte = 0.5 * e
+    tau = np.column_stack([np.where(np.arange(200) % 2, 3e5, -3e5), np.full(200, 1e6)])
+    tr = SimpleNamespace(
+        t=t, position_error=e, cross_track_error=xte, tau=tau, tau_max=(3e5, 2e6), dt=dt, steady_from=100.0
+    )
+    m = M.summarize(tr)
+    assert set(m) == set(M.METRIC_NAMES)
+    for k in M.STEADY_METRICS:
+        assert math.isnan(m[k]), k
+    others = [k for k in M.METRIC_NAMES if k not in M.STEADY_METRICS]
+    assert all(not math.isnan(m[k]) for k in others)
+    assert m["rmse"] == pytest.approx(math.sqrt(np.mean(e**2)))
+    assert m["iae"] == pytest.approx(np.sum(e[:-1]) * dt)
+    assert math.isinf(m["t_conv"])
+    assert m["chattering_u"] == pytest.approx(199 * 2.0 / 10.0)  # 199 full-range reversals of 2 τmax over 10 s
+    # lost after steady_from: the steady window is what exists of it, divergence included
+    m2 = M.summarize(tr, steady_from=5.0)
+    assert m2["rmse_ss"] == pytest.approx(math.sqrt(np.mean(e[t >= 5.0 - 1e-9] ** 2)))

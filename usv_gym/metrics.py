@@ -5,6 +5,13 @@ Conventions: ``t`` (K+1,) sample instants [s]; ``e`` (K+1,) position error e_p =
 RMSE = sqrt(mean e²); IAE = Σ e·dt; convergence time t_c = min{t : e(τ) < threshold ∀ τ ∈ [t, T]}
 (∞ if never); chattering index CI = (1/T) Σ |τ_{k+1} − τ_k| / τ_max per channel [1/s] (depends on dt:
 compare at one control period); control effort = mean |τ| per channel [N, N·m].
+
+Lost episodes (terminated before the horizon) are results, not errors: every metric covers the samples that
+exist. When the episode ended before ``steady_from`` the steady window is empty and the steady-window
+metrics (:data:`STEADY_METRICS`: ``rmse_ss``, ``iae_ss``, ``xte_ss``) are NaN — not computed over the
+transient, which would report a diverging run as a "steady" error. An episode lost after ``steady_from``
+has its steady metrics over [steady_from, end], which includes the divergence. Callers that average
+metrics must exclude NaN explicitly and say how many they excluded (``evaluate.py`` does).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ __all__ = [
     "steady_mask",
     "summarize",
     "METRIC_NAMES",
+    "STEADY_METRICS",
 ]
 
 METRIC_NAMES = (
@@ -37,6 +45,8 @@ METRIC_NAMES = (
     "effort_u",
     "effort_r",
 )
+# NaN when the steady window is empty (an episode lost before steady_from)
+STEADY_METRICS = ("rmse_ss", "iae_ss", "xte_ss")
 
 
 def _vec(x, name: str) -> np.ndarray:
@@ -64,11 +74,11 @@ def iae(e, dt: float) -> float:
     return float(np.sum(np.abs(_vec(e, "e"))) * dt)
 
 
-def steady_mask(t, steady_from: float) -> np.ndarray:
-    """Samples of the steady window t ≥ steady_from."""
+def steady_mask(t, steady_from: float, allow_empty: bool = False) -> np.ndarray:
+    """Samples of the steady window t ≥ steady_from; an empty window raises unless ``allow_empty``."""
     t = _vec(t, "t")
     m = t >= steady_from - 1e-9
-    if not m.any():
+    if not m.any() and not allow_empty:
         raise ValueError(f"steady_from = {steady_from} s is after the last sample t = {t[-1]} s")
     return m
 
@@ -114,21 +124,24 @@ def summarize(trajectory, steady_from: float | None = None, threshold: float = 1
 
     ``steady_from`` [s] defaults to the trajectory's own ``steady_from``; ``threshold`` [m] is the
     convergence threshold (1 m for the paper's vessel; scale it with the hull for other vessels).
+    A trajectory that ends before ``steady_from`` (a lost episode) gets NaN for :data:`STEADY_METRICS`
+    and every other metric over the samples it has (see the module docstring).
     """
     tr = trajectory
     t, e, xte = _vec(tr.t, "t"), _vec(tr.position_error, "position_error"), _vec(tr.cross_track_error, "xte")
     dt = float(tr.dt)
     ts = float(getattr(tr, "steady_from", 0.0) if steady_from is None else steady_from)
-    m = steady_mask(t, ts)
+    m = steady_mask(t, ts, allow_empty=True)
+    nan = math.nan
     duration = float(t[-1] - t[0])
     ci = chattering_index(tr.tau, tr.tau_max, duration)
     eff = control_effort(tr.tau)
     return {
         "rmse": rmse(e),
         "iae": iae(e[:-1], dt) if e.size > 1 else 0.0,
-        "rmse_ss": rmse(e[m]),
-        "iae_ss": iae(e[m][:-1], dt) if m.sum() > 1 else 0.0,
-        "xte_ss": rms(xte[m]),
+        "rmse_ss": rmse(e[m]) if m.any() else nan,
+        "iae_ss": (iae(e[m][:-1], dt) if m.sum() > 1 else 0.0) if m.any() else nan,
+        "xte_ss": rms(xte[m]) if m.any() else nan,
         "t_conv": convergence_time(t, e, threshold),
         "chattering_u": float(ci[0]),
         "chattering_r": float(ci[1]),

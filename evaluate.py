@@ -21,8 +21,17 @@ to ~1e-7 relative across chunk sizes (torch's float32 matrix products depend on 
 figures need full histories of the first seed only: kept from the first chunk, or, when resuming with the
 first chunk done, that chunk is re-run (same batch, same histories).
 
-Bad input (unknown controller or scenario, bad --set/--seeds, missing or corrupt --model or tuned gains)
-exits with status 2 and one line ``evaluate.py: error: ...``.
+Lost episodes are results: an episode that terminates before the horizon (lost_distance, non-finite
+state) is a row with ``lost`` True, its metrics over the run up to termination and NaN steady-window
+metrics if it ended before ``steady_from`` (:mod:`usv_gym.metrics`); means and CIs exclude NaN and say how
+many they excluded. A controller that raises (e.g. a NaN action) fails only its own episodes (``lost``,
+NaN metrics, the exception in ``error``); the campaign goes on and nothing is retried. ``metrics.csv`` also
+records each episode's vessel and sea state, so any reader can stratify.
+
+Bad input (unknown controller or scenario, bad --set/--seeds, missing or corrupt --model or tuned gains,
+an --out that cannot be written or is in use by another evaluation, an unreachable Dask scheduler) exits
+with status 2 and one line ``evaluate.py: error: ...``. A chunk file that is not valid is named in a warning
+and recomputed.
 """
 
 from __future__ import annotations
@@ -1155,19 +1164,20 @@ def _lost_text(rows: list[dict], sc: str, names: list[str]) -> str:
     for nm in names:
         m = _mean_rows(rows, sc, nm)
         if m is not None and m["lost"]:
-            parts.append(f"{LABELS.get(nm, nm)} lost: {m['lost']} of {m['n']}")
+            parts.append(f"{LABELS.get(nm, nm)} {m['lost']} of {m['n']}")
             nan_total += m["no_steady"]
         failed += sum(1 for r in rows if r["scenario"] == sc and r["controller"] == nm and r["error"])
     if not parts:
         return ""
     text = (
-        f"\nLost episodes (terminated before the horizon): {'; '.join(parts)}. Their metrics cover the run up to "
+        f"\nLost (terminated before the horizon): {', '.join(parts)} episodes. Their metrics cover the run up to "
         "termination; "
     )
     text += (
-        f"{nan_total} lost before the steady window have NaN steady-window metrics, excluded from the means above."
+        f"the {nan_total} episode(s) that ended before the steady window have NaN steady-window metrics, left out "
+        "of the means above."
         if nan_total
-        else "none was lost before the steady window."
+        else "none ended before the steady window."
     )
     if failed:
         text += f" {failed} episode(s) failed with a controller error (metrics NaN; see the error column)."

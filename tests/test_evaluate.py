@@ -59,6 +59,10 @@ def test_help_explains_every_flag():
         "--resume",
         "--model",
         "--threshold",
+        "--backend",
+        "--workers",
+        "--scheduler",
+        "--scheduler-timeout",
     ):
         assert flag in out
 

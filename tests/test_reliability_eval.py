@@ -183,7 +183,16 @@ def _faulty_chunk(task):
     return evaluate.run_chunk(task)
 
 
-@pytest.mark.parametrize("backend", ["serial", "processes"])
+def _backends():
+    try:
+        import distributed  # noqa: F401
+
+        return ["serial", "processes", "dask"]
+    except ImportError:
+        return ["serial", "processes"]
+
+
+@pytest.mark.parametrize("backend", _backends())
 def test_a_controller_fault_is_not_retried_by_the_backends(tmp_path, backend):
     above, bad_seed = _fault_threshold()
     sc = make_scenario("random", **FAULT_SC)
@@ -250,6 +259,8 @@ def _corrupt(path: Path, how: str) -> None:
         path.write_text(path.read_text()[:100])
     elif how == "not UTF-8":
         path.write_bytes(b"\xff\xfe{}")
+    elif how == "oversized":  # valid JSON, but far larger than any chunk of this size: not read into memory
+        path.write_text(path.read_text() + " " * 200_000)
     else:
         data = json.loads(path.read_text())
         MALFORMED[how](data)
@@ -264,7 +275,9 @@ def reference_chunks(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("how", [*MALFORMED, "directory", "deeply nested JSON", "truncated JSON", "not UTF-8"])
+@pytest.mark.parametrize(
+    "how", [*MALFORMED, "directory", "deeply nested JSON", "truncated JSON", "not UTF-8", "oversized"]
+)
 def test_a_malformed_chunk_is_named_and_recomputed(tmp_path, capsys, reference_chunks, how):
     import shutil
 

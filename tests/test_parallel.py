@@ -183,3 +183,32 @@ def test_a_lost_worker_has_its_tasks_rescheduled(tmp_path, backend):
     tasks = [(i, str(marker) if i == 1 else None) for i in range(4)]
     assert run_tasks(_die_once, tasks, backend, workers=2) == [100, 101, 102, 103]
     assert marker.exists()
+
+
+def test_dask_scheduler_problems_fail_within_the_timeout(tmp_path):
+    """Issue 11 item 11: distributed waits forever for a missing scheduler file; we fail at once, and a file
+    pointing at nothing fails after ``timeout`` seconds, both as BackendError."""
+    import json
+    import socket
+    import time
+
+    pytest.importorskip("distributed")
+    t0 = time.monotonic()
+    with pytest.raises(BackendError, match="does not exist"):
+        run_tasks(abs, [1], "dask", scheduler=str(tmp_path / "missing.json"), timeout=1)
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    with pytest.raises(BackendError, match="has no 'address'"):
+        run_tasks(abs, [1], "dask", scheduler=str(bad), timeout=1)
+    assert time.monotonic() - t0 < 5
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    dead = tmp_path / "dead.json"
+    dead.write_text(json.dumps({"address": f"tcp://127.0.0.1:{port}"}))
+    t0 = time.monotonic()
+    with pytest.raises(BackendError, match="within 1 s"):
+        run_tasks(abs, [1], "dask", scheduler=str(dead), timeout=1)
+    assert time.monotonic() - t0 < 10
+    with pytest.raises(BackendError, match="timeout must be"):
+        run_tasks(abs, [1], "serial", timeout=0)

@@ -350,7 +350,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="evaluate.py",
         description="Closed-loop evaluation of the usv-gym controllers. With no arguments: the paper reproduction "
         "(paper-line and paper-sine × every controller) into results/paper/. Per-episode results are written "
-        "chunk by chunk to <out>/episodes/ (see --chunk-size, --resume). Bad input exits with status 2 and a "
+        "chunk by chunk to <out>/episodes/ (see --chunk-size, --resume). metrics.csv has one row per episode: "
+        "scenario, controller, seed, vessel, sea_state (empty when the disturbance ignores it), lost (terminated "
+        "before the horizon; steady-window metrics are nan if it ended before steady_from), the metrics, and "
+        "error (a controller's exception: that episode only fails, the run goes on). summary.csv counts lost "
+        "episodes (n_lost) and the NaN left out of each mean (n_nan). Bad input exits with status 2 and a "
         "one-line message.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -538,6 +542,11 @@ class Run:
         )
 
 
+class EpisodeFault(RuntimeError):
+    """An exception raised while stepping a batch of episodes (by a controller, or by the env refusing its
+    output); set up and reset errors are not wrapped. :func:`simulate_chunk` isolates the failing episodes."""
+
+
 def run_scenario(scenario, names: list[str], seeds: list[int], progress=None) -> Run:
     """One native vector env with a row per (controller, seed); every controller batched over its seeds."""
     ns, nc = len(seeds), len(names)
@@ -566,31 +575,37 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None) ->
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)
     action = np.zeros((n, 2))
-    for k in range(K):
-        meas, rf = info["measurement"], info["reference"]
-        for ci, c in enumerate(ctrls):
-            sl = slice(ci * ns, (ci + 1) * ns)
-            action[sl] = c(meas[sl], rf[sl], dt) / tau_max
-            if fast[ci]:
-                sig[ci][k] = c.sig[0]
-            else:
-                for key, val in c.signals.items():
-                    sig[ci].setdefault(key, np.full(K, np.nan))[k] = np.asarray(val).reshape(-1)[0]
-        _, _, term, _, info = env.step(action)
-        applied = info["tau"]
-        for ci, c in enumerate(ctrls):
-            if hasattr(c, "applied"):
-                c.applied(applied[ci * ns : (ci + 1) * ns])
-        tau[k] = applied
-        tau_env[k] = info["tau_env"][first]
-        epos[k + 1], xte[k + 1] = info["position_error"], info["cross_track_error"]
-        state[k + 1], ref[k + 1] = info["state"][first], info["reference"][first]
-        new = term & ~terminated
-        if new.any():
-            end[new] = k + 1
-            terminated |= term
-        if progress is not None and (k % 200 == 199 or k == K - 1):
-            progress.update(200 if k % 200 == 199 else (k % 200) + 1)
+    try:  # a fault while stepping (a controller raising, the env refusing a NaN action) fails these episodes
+        for k in range(K):
+            meas, rf = info["measurement"], info["reference"]
+            for ci, c in enumerate(ctrls):
+                sl = slice(ci * ns, (ci + 1) * ns)
+                action[sl] = c(meas[sl], rf[sl], dt) / tau_max
+                if fast[ci]:
+                    sig[ci][k] = c.sig[0]
+                else:
+                    for key, val in c.signals.items():
+                        sig[ci].setdefault(key, np.full(K, np.nan))[k] = np.asarray(val).reshape(-1)[0]
+            _, _, term, _, info = env.step(action)
+            applied = info["tau"]
+            for ci, c in enumerate(ctrls):
+                if hasattr(c, "applied"):
+                    c.applied(applied[ci * ns : (ci + 1) * ns])
+            tau[k] = applied
+            tau_env[k] = info["tau_env"][first]
+            epos[k + 1], xte[k + 1] = info["position_error"], info["cross_track_error"]
+            state[k + 1], ref[k + 1] = info["state"][first], info["reference"][first]
+            new = term & ~terminated
+            if new.any():
+                end[new] = k + 1
+                terminated |= term
+            if progress is not None and (k % 200 == 199 or k == K - 1):
+                progress.update(200 if k % 200 == 199 else (k % 200) + 1)
+    except UsageError:
+        raise
+    except Exception as exc:
+        env.close()
+        raise EpisodeFault(f"{type(exc).__name__} at t = {k * dt:g} s: {one_line(exc)}") from exc
     env.close()
     signals = [{nm: sg[:, j] for j, nm in enumerate(c.SIGNALS)} if f else sg for c, sg, f in zip(ctrls, sig, fast)]
     return Run(
@@ -768,7 +783,7 @@ def _failed_row(sc, controller: str, seed: int, exc: BaseException) -> dict:
 
 
 def _error_text(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {one_line(exc)}"[:500]
+    return one_line(exc)[:500]
 
 
 def simulate_chunk(sc, names: list[str], seeds: list[int], thr: float, want_first: bool, progress=None):
@@ -777,14 +792,13 @@ def simulate_chunk(sc, names: list[str], seeds: list[int], thr: float, want_firs
     A controller that raises (a deterministic fault, e.g. a NaN action) does not end the campaign and is
     not retried as a whole: the chunk is re-run one controller at a time, and a failing controller one seed
     at a time, so only the episodes that fail are recorded as failed (``lost``, NaN metrics, ``error``).
-    Configuration errors (:class:`UsageError`) still stop the run. Analytic controllers' rows are bitwise
-    the same whatever the batch (RL-SMC's to ~1e-7), so the good rows are those of an undisturbed run."""
+    Only faults while stepping (:class:`EpisodeFault`) are isolated; set-up errors still stop the run.
+    Analytic controllers' rows are bitwise the same whatever the batch (RL-SMC's to ~1e-7), so the good
+    rows are those of an undisturbed run."""
     try:
         run = run_scenario(sc, names, seeds, progress)
         return chunk_records(run, thr), (run.first_seed() if want_first else None)
-    except UsageError:
-        raise
-    except Exception:
+    except EpisodeFault:
         pass
     records, whole = [], []
     for nm in names:
@@ -792,16 +806,12 @@ def simulate_chunk(sc, names: list[str], seeds: list[int], thr: float, want_firs
             records += chunk_records(run_scenario(sc, [nm], seeds), thr)
             whole.append(nm)
             continue
-        except UsageError:
-            raise
-        except Exception:
+        except EpisodeFault:
             pass
         for seed in seeds:
             try:
                 records += chunk_records(run_scenario(sc, [nm], [seed]), thr)
-            except UsageError:
-                raise
-            except Exception as exc:
+            except EpisodeFault as exc:
                 records.append(_failed_row(sc, nm, seed, exc))
     first = None
     if want_first and whole:  # the figures show the controllers that ran the whole chunk

@@ -7,9 +7,8 @@ times each, and compared by their medians, so a burst of load from another proce
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
-import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -17,14 +16,19 @@ import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
+from . import record
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-ALL = ("B1", "B2", "B3", "B4", "B5", "B6", "B7", "S")
+ALL = ("B1", "B2", "B3", "B3b", "B4", "B5", "B6", "B7", "B8", "S", "B8T")
+DEFAULT = tuple(b for b in ALL if b != "B8T")  # B8T (the test suite cold and warm) takes minutes: opt-in
+# Issue 16's targets (ratios to the reference measured in the same run; seconds of wall time).
+TARGET = {"B1": 1.5, "B2": 0.5, "B3": 1.0, "B3b": 0.5, "B4": 0.5, "B5": 1.05, "B6": 10.0, "B7": 10.0}
+B8_TARGET = {"single_cold_s": 8.0, "vector_after_single_s": 15.0, "evaluate_cold_s": 30.0}
 SCALING_N = (1, 16, 256, 4096)
 
 
@@ -168,7 +172,13 @@ def bench_b1(cfg: Config) -> Result:
     )
     cfg.cache["pendulum"] = r
     return _ratio_result(
-        "B1", "single env, paper-sine + paper disturbance", s, "steps/s", "Pendulum-v1 (gymnasium.make)", r, 0.5
+        "B1",
+        "single env, paper-sine + paper disturbance",
+        s,
+        "steps/s",
+        "Pendulum-v1 (gymnasium.make)",
+        r,
+        TARGET["B1"],
     )
 
 
@@ -202,7 +212,9 @@ def bench_b2(cfg: Config) -> Result:
     steps = cfg.steps(30_000)
     s = [run(steps) for _ in range(cfg.repeat)]
     r = _pendulum(cfg)
-    res = _ratio_result("B2", "closed loop AISMC-NDO + env.step, 1 vessel", s, "steps/s", "Pendulum-v1 from B1", r, 0.3)
+    res = _ratio_result(
+        "B2", "closed loop AISMC-NDO + env.step, 1 vessel", s, "steps/s", "Pendulum-v1 from B1", r, TARGET["B2"]
+    )
     res.note = "loop: ctrl(info['measurement'], info['reference'], dt) -> env.step(tau / tau_max) -> ctrl.applied"
     return res
 
@@ -215,15 +227,27 @@ def _cartpole_vec(cfg: Config, n: int, steps: int) -> tuple:
     return lambda: _vector_rate(venv, actions, steps)
 
 
-def bench_b3(cfg: Config) -> Result:
-    n = 256
+def _bench_vector(cfg: Config, bid: str, n: int, steps: int) -> Result:
     venv, actions = _make_vector("USVPathTracking-v0", n, scenario="paper-sine")
-    steps = cfg.steps(3_000)
     s, r = _alternate(lambda: _vector_rate(venv, actions, steps), _cartpole_vec(cfg, n, steps), cfg.repeat)
-    cfg.cache["cartpole256"] = r
+    venv.close()
     return _ratio_result(
-        "B3", "native vector env, N = 256, paper-sine", s, "env-steps/s", "CartPole-v1 vector env, N = 256", r, 0.5
+        bid,
+        f"native vector env, N = {n}, paper-sine",
+        s,
+        "env-steps/s",
+        f"CartPole-v1 vector env, N = {n}",
+        r,
+        TARGET[bid],
     )
+
+
+def bench_b3(cfg: Config) -> Result:
+    return _bench_vector(cfg, "B3", 256, cfg.steps(3_000))
+
+
+def bench_b3b(cfg: Config) -> Result:
+    return _bench_vector(cfg, "B3b", 4096, cfg.steps(300))
 
 
 def bench_b4(cfg: Config) -> Result:
@@ -249,7 +273,7 @@ def bench_b4(cfg: Config) -> Result:
         "controller-steps/s",
         "CartPole-v1 vector env, N = 256 (as B3)",
         r,
-        0.25,
+        TARGET["B4"],
     )
     # The default "random" scenario draws sea states 0-5 (waves, wind, current): most of a control step is
     # that physics. The same env on the calm-water paper-sine scenario shows the cost of the machinery.
@@ -277,6 +301,8 @@ def bench_b5(cfg: Config) -> Result:
     pend = make_vec_env("Pendulum-v1", n_envs=4, seed=0)  # DummyVecEnv
     n_steps = 64 if cfg.quick else 256
     iters = 2 if cfg.quick else 3
+    repeat = 1 if cfg.quick else max(3, cfg.slow_repeat)  # the target is on the median of 3
+    free = _ZeroCostVecEnv.like(usv)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
 
@@ -291,14 +317,73 @@ def bench_b5(cfg: Config) -> Result:
 
     try:
         fps(usv)  # warm-up (numba cache, torch)
-        s, r = _alternate(lambda: fps(usv), lambda: fps(pend), cfg.slow_repeat)
+        s, r = _alternate(lambda: fps(usv), lambda: fps(pend), repeat)
+        # SB3's own bound: the same PPO on an env of the same spaces that costs nothing.
+        b = [fps(free) for _ in range(repeat)]
     finally:
         torch.set_num_threads(threads)
     res = _ratio_result(
-        "B5", "PPO fps, USVGainTuning-v0, 8 envs (SB3 adapter)", s, "fps", "PPO fps, Pendulum-v1, 4 DummyVecEnv", r, 1.0
+        "B5",
+        f"PPO fps, USVGainTuning-v0, 8 envs (SB3 adapter), median of {repeat}",
+        s,
+        "fps",
+        "PPO fps, Pendulum-v1, 4 DummyVecEnv",
+        r,
+        TARGET["B5"],
     )
-    res.note = f"one torch thread; n_steps={n_steps}, batch 64, 10 epochs, {iters} rollouts"
+    bound = _median(b) / res.reference_value
+    res.extra = {"zero_cost_env_fps": _median(b), "zero_cost_env_samples": b, "bound_ratio": bound}
+    res.note = (
+        f"one torch thread; n_steps={n_steps}, batch 64, 10 epochs, {iters} rollouts; SB3's bound (a zero-cost "
+        f"VecEnv of the same spaces, 8 envs): {_median(b):,.0f} fps, so the env can at best reach {bound:.2f}x"
+    )
     return res
+
+
+class _ZeroCostVecEnv:
+    """An SB3 VecEnv of given spaces whose step costs nothing (constant arrays): PPO's own ceiling."""
+
+    @staticmethod
+    def like(venv, episode: int = 64):
+        from stable_baselines3.common.vec_env import VecEnv
+
+        class ZeroCost(VecEnv):
+            def __init__(self):
+                super().__init__(venv.num_envs, venv.observation_space, venv.action_space)
+                self._obs = np.zeros((self.num_envs, *self.observation_space.shape), self.observation_space.dtype)
+                self._rew = np.zeros(self.num_envs, np.float32)
+                self._k = 0
+
+            def reset(self):
+                self._k = 0
+                return self._obs.copy()
+
+            def step_async(self, actions):
+                pass
+
+            def step_wait(self):
+                self._k += 1
+                end = self._k % episode == 0  # episodes end now and then, as in the real env
+                dones = np.full(self.num_envs, end)
+                infos = [{"terminal_observation": self._obs[0]} if end else {} for _ in range(self.num_envs)]
+                return self._obs.copy(), self._rew.copy(), dones, infos
+
+            def close(self):
+                pass
+
+            def get_attr(self, attr_name, indices=None):
+                return [None] * self.num_envs
+
+            def set_attr(self, attr_name, value, indices=None):
+                pass
+
+            def env_method(self, method_name, *args, indices=None, **kwargs):
+                return [None] * self.num_envs
+
+            def env_is_wrapped(self, wrapper_class, indices=None):
+                return [False] * self.num_envs
+
+        return ZeroCost()
 
 
 def bench_b6(cfg: Config) -> Result:
@@ -340,10 +425,10 @@ def bench_b6(cfg: Config) -> Result:
         _median(walls),
         "s",
         samples=walls,
-        target="< 60 s" if horizon is None else "n/a (--quick: shortened episodes)",
+        target=f"< {TARGET['B6']:g} s" if horizon is None else "n/a (--quick: shortened episodes)",
         extra={"vessel_steps_per_s": _median([o[1] for o in out]), "episode_seconds": seconds},
     )
-    res.passed = res.value < 60.0 if horizon is None else None
+    res.passed = res.value < TARGET["B6"] if horizon is None else None
     res.note = (
         f"{res.extra['vessel_steps_per_s']:,.0f} vessel-steps/s in the stepping loop (construction+reset in wall)"
     )
@@ -369,7 +454,7 @@ def bench_b7(cfg: Config) -> Result:
             n_png = len(list(Path(out).rglob("*.png")))
         walls.append(wall)
     res = Result("B7", "evaluate.py, no arguments, end to end", _median(walls), "s", samples=walls)
-    res.target, res.passed = "< 20 s", res.value < 20.0
+    res.target, res.passed = f"< {TARGET['B7']:g} s", res.value < TARGET["B7"]
     res.note = f"fresh interpreter, numba cache warm; {n_png} figures written (to a scratch --out)"
     return res
 
@@ -434,14 +519,78 @@ def _ratio_result(bid, name, s, unit, ref_name, r, target) -> Result:
     )
 
 
-BENCHMARKS: dict[str, Callable[[Config], Result]] = {
+def bench_b8(cfg: Config) -> list[Result]:
+    from . import coldstart
+
+    if not (ROOT / ".git").exists():
+        raise NotAvailable("not a git checkout: B8 clones the repository")
+    try:
+        m = coldstart.measure(ROOT, n=256, evaluate=True)
+    except coldstart.ColdStartError as exc:
+        raise NotAvailable(str(exc)) from None
+    where = f"fresh clone of {m['commit'][:7]}" + (
+        " (HEAD; the caller's uncommitted edits are not in it)" if m["source_dirty"] else ""
+    )
+    extra = {k: m[k] for k in ("commit", "source_dirty", "num_envs")}
+    rows = [
+        ("B8-single", "cold start: import + gym.make + reset + step, empty numba cache", "single_cold_s", ""),
+        (
+            "B8-vector",
+            "cold start: make_vec(num_envs=256) + reset + step, fresh process after B8-single",
+            "vector_after_single_s",
+            f"from an empty cache (nothing compiled before): {m['vector_cold_s']:.1f} s; "
+            f"a warm single-env start after both: {m['single_warm_s']:.1f} s",
+        ),
+        ("B8-evaluate", "cold start: first python evaluate.py --out TMP, empty numba cache", "evaluate_cold_s", ""),
+    ]
+    out = []
+    for bid, name, key, note in rows:
+        if key not in m:
+            out.append(Result(bid, name, note=f"not available ({m.get('evaluate_note', 'not measured')})"))
+            continue
+        limit = B8_TARGET[key]
+        r = Result(bid, name, m[key], "s", target=f"<= {limit:g} s", passed=m[key] <= limit, samples=[m[key]])
+        r.extra = dict(extra)
+        if key == "evaluate_cold_s":
+            r.extra["evaluate_warm_s"] = m.get("evaluate_warm_s")
+            note = f"the same run warm right after: {m.get('evaluate_warm_s', float('nan')):.1f} s"
+        if key == "vector_after_single_s":
+            r.extra["vector_cold_s"], r.extra["single_warm_s"] = m["vector_cold_s"], m["single_warm_s"]
+        r.note = f"{where}; {note}".rstrip("; ")
+        out.append(r)
+    return out
+
+
+def bench_b8t(cfg: Config) -> Result:
+    from . import coldstart
+
+    if not (ROOT / ".git").exists():
+        raise NotAvailable("not a git checkout: B8T clones the repository")
+    try:
+        m = coldstart.measure_tests(ROOT)
+    except coldstart.ColdStartError as exc:
+        raise NotAvailable(str(exc)) from None
+    r = Result("B8T", "default test run in a fresh clone, cold then warm", m["cold_s"], "s", samples=[m["cold_s"]])
+    r.extra = m
+    r.target = "stated"
+    r.note = (
+        f"`{m['command']}`: cold {m['cold_s']:.0f} s, warm {m['warm_s']:.0f} s, "
+        f"compile share {100 * m['compile_share']:.0f} % (passed: {m['passed']})"
+    )
+    return r
+
+
+BENCHMARKS: dict[str, Callable[[Config], Result | list[Result]]] = {
     "B1": bench_b1,
     "B2": bench_b2,
     "B3": bench_b3,
+    "B3b": bench_b3b,
     "B4": bench_b4,
     "B5": bench_b5,
     "B6": bench_b6,
     "B7": bench_b7,
+    "B8": bench_b8,
+    "B8T": bench_b8t,
 }
 
 
@@ -449,40 +598,8 @@ BENCHMARKS: dict[str, Callable[[Config], Result]] = {
 
 
 def machine_info() -> dict:
-    import gymnasium
-    import numba
-
-    info = {
-        "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-        "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "numba_threads": numba.get_num_threads(),
-        "gymnasium": gymnasium.__version__,
-    }
-    for mod in ("stable_baselines3", "torch"):
-        with contextlib.suppress(ImportError):
-            info[mod] = __import__(mod).__version__
-    with contextlib.suppress(Exception):
-        info["git_commit"] = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout
-        info["git_dirty"] = bool(dirty.strip())
-    return info
-
-
-def _cpu_model() -> str:
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
+    """The machine record of :mod:`benchmarks.record` (CPU model and vendor, cores, versions, commit, load)."""
+    return record.machine_info()
 
 
 def _fmt(x: float | None, unit: str = "") -> str:
@@ -521,70 +638,145 @@ def table(results: list[Result]) -> str:
     return "\n".join(lines)
 
 
-def write_json(path: Path, payload: dict) -> None:
-    """Write atomically (a temporary file beside ``path``, then a rename)."""
-    from usv_gym.io import atomic_write_json
-
-    atomic_write_json(path, payload)
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m benchmarks",
         description="Speed of usv-gym against Gymnasium's own envs, as ratios measured in the same run "
-        "(B1-B7 of the performance issue, and a scaling curve S).",
+        "(B1-B8 of the performance issues, and a scaling curve S). Without --record nothing under benchmarks/ "
+        "is written: the run goes to --out (default runs/benchmarks/<UTC timestamp>/, untracked).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--only", default=",".join(ALL), help=f"comma-separated subset of {','.join(ALL)}")
+    p.add_argument(
+        "--only",
+        default=",".join(DEFAULT),
+        help=f"comma-separated subset of {','.join(ALL)} (B8T, the test suite cold and warm, takes minutes "
+        "and runs only when named)",
+    )
     p.add_argument("--quick", action="store_true", help="10x shorter runs and 30 s episodes in B6 (smoke test)")
     p.add_argument("--repeat", type=int, default=5, help="timed repeats of B1-B4 and S (medians are reported)")
-    p.add_argument("--slow-repeat", type=int, default=1, help="timed repeats of B5-B7 (each takes seconds)")
-    p.add_argument("--out", type=Path, default=HERE / "results.json", help="results file (JSON, written atomically)")
-    p.add_argument("--plot", type=Path, default=HERE / "scaling.png", help="scaling curve figure (PNG)")
+    p.add_argument(
+        "--slow-repeat", type=int, default=1, help="timed repeats of B6-B7 (each takes seconds); B5 runs max(3, this)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="directory for this run's results.json and scaling.png (created; default "
+        "runs/benchmarks/<UTC timestamp>/, which git ignores)",
+    )
+    p.add_argument(
+        "--record",
+        action="store_true",
+        help="also record the run as this machine's numbers: merge it into benchmarks/results/<cpu-slug>.json "
+        "and copy that to benchmarks/results.json (plus benchmarks/scaling.png when S ran). Refused with "
+        "--quick or a --repeat below the default, whose numbers are not comparable",
+    )
+    p.add_argument(
+        "--table",
+        action="store_true",
+        help="print the markdown table of every machine recorded in benchmarks/results/ (and results.json) and exit",
+    )
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="print where a step's time goes, per part (floor, plant, each disturbance, path search, "
+        "observation, Python), at --profile-sizes, write profile.json into --out, and exit",
+    )
+    p.add_argument("--profile-sizes", default="1,256,4096", help="batch sizes N of --profile")
     return p
+
+
+def _fail(msg: str) -> int:
+    print(f"python -m benchmarks: error: {msg}", file=sys.stderr)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    only = [s.strip().upper() for s in args.only.split(",") if s.strip()]
-    bad = [s for s in only if s not in ALL]
-    if bad or args.repeat < 1 or args.slow_repeat < 1:
-        build_parser().error(f"--only takes {','.join(ALL)}; --repeat/--slow-repeat >= 1 (got {args.only!r})")
+    if args.table:
+        print(record.render_tables())
+        return 0
+    if args.repeat < 1 or args.slow_repeat < 1:
+        return _fail(f"--repeat and --slow-repeat must be >= 1, got {args.repeat} and {args.slow_repeat}")
+    out_dir = args.out if args.out is not None else record.default_out_dir()
+    if args.profile:
+        return _run_profile(args, out_dir)
+    wanted = {s.strip().upper() for s in args.only.split(",") if s.strip()}
+    by_upper = {b.upper(): b for b in ALL}
+    bad = sorted(wanted - set(by_upper))
+    if bad or not wanted:
+        return _fail(f"--only takes a comma-separated subset of {','.join(ALL)}, got {args.only!r}")
+    only = [by_upper[b] for b in wanted]
+    if args.record and (args.quick or args.repeat < 5):
+        return _fail("--record refuses --quick and --repeat below 5: such numbers are not the machine's record")
     cfg = Config(repeat=args.repeat, slow_repeat=args.slow_repeat, quick=args.quick)
     machine = machine_info()
     print(f"{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, numba {machine['numba']}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png = out_dir / "scaling.png"
     results: list[Result] = []
-    for bid in ALL:
-        if bid not in only:
-            continue
-        t0 = time.perf_counter()
-        load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-        try:
-            res = scaling(cfg, args.plot) if bid == "S" else BENCHMARKS[bid](cfg)
-        except NotAvailable as exc:
-            res = Result(bid, _NAMES[bid], note=f"not available ({exc})")
-        took = time.perf_counter() - t0
-        res.extra["benchmark_seconds"] = round(took, 2)
-        if load0 is not None:  # 1-minute load averages before and after: > ~0.5 means another process ran
-            res.extra["load_average_1min"] = [round(load0, 2), round(os.getloadavg()[0], 2)]
-        results.append(res)
-        shown = "not available" if res.value is None and bid != "S" else "done"
-        print(f"  {bid} {shown} in {took:.1f} s: {res.note if res.value is None or bid == 'S' else _summary(res)}")
-    print()
-    print(table(results))
-    for r in results:
-        if r.note and not (r.value is None and r.id != "S"):
-            print(f"  {r.id}: {r.note}")
     payload = {
         "machine": machine,
         "command": "python -m benchmarks " + " ".join(argv if argv is not None else sys.argv[1:]),
         "repeat": args.repeat,
         "slow_repeat": args.slow_repeat,
         "quick": args.quick,
-        "results": {r.id: asdict(r) for r in results},
+        "results": {},
     }
-    write_json(args.out, payload)
-    print(f"\nwrote {args.out}" + (f" and {args.plot}" if "S" in only else ""))
+    for bid in ALL:
+        if bid not in only:
+            continue
+        t0 = time.perf_counter()
+        load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        try:
+            got = scaling(cfg, png) if bid == "S" else BENCHMARKS[bid](cfg)
+        except NotAvailable as exc:
+            got = Result(bid, _NAMES[bid], note=f"not available ({exc})")
+        took = time.perf_counter() - t0
+        for res in got if isinstance(got, list) else [got]:
+            res.extra["benchmark_seconds"] = round(took, 2)
+            if load0 is not None:  # 1-minute load averages before and after: > ~0.5 means another process ran
+                res.extra["load_average_1min"] = [round(load0, 2), round(os.getloadavg()[0], 2)]
+            results.append(res)
+            payload["results"][res.id] = asdict(res)
+            shown = "not available" if res.value is None and res.id != "S" else "done"
+            summary = res.note if res.value is None or res.id == "S" else _summary(res)
+            print(f"  {res.id} {shown} in {took:.1f} s: {summary}")
+        machine["load_average_at_end"] = record.load_average()
+        record.write_run(out_dir, payload)  # after every benchmark: an interrupted run keeps what it measured
+    print()
+    print(table(results))
+    for r in results:
+        if r.note and not (r.value is None and r.id != "S"):
+            print(f"  {r.id}: {r.note}")
+    print(f"\nwrote {out_dir / 'results.json'}" + (f" and {png}" if "S" in only else ""))
+    if args.record:
+        path = record.record(payload)
+        if "S" in only and png.exists():
+            shutil.copyfile(png, record.RECORD_PNG)
+        print(f"recorded in {path} and {record.RECORD_JSON}" + (f" and {record.RECORD_PNG}" if "S" in only else ""))
+    return 0
+
+
+def _run_profile(args, out_dir: Path) -> int:
+    from . import profile
+
+    try:
+        sizes = [int(s) for s in args.profile_sizes.split(",") if s.strip()]
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1:
+        return _fail(f"--profile-sizes takes comma-separated integers >= 1, got {args.profile_sizes!r}")
+    machine = machine_info()
+    print(f"{machine['cpu']}, {machine['cores']} cores; profiling N = {sizes}")
+    prof = profile.profile(sizes, repeat=3 if args.quick else max(3, args.repeat), budget=0.03 if args.quick else 0.15)
+    machine["load_average_at_end"] = record.load_average()
+    text = profile.markdown(prof, machine)
+    print()
+    print(text)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record._write_json(out_dir / "profile.json", {"machine": machine, "profile": prof, "markdown": text})
+    print(f"\nwrote {out_dir / 'profile.json'}")
     return 0
 
 
@@ -599,9 +791,12 @@ _NAMES = {
     "B1": "single env, paper-sine + paper disturbance",
     "B2": "closed loop AISMC-NDO + env.step, 1 vessel",
     "B3": "native vector env, N = 256, paper-sine",
+    "B3b": "native vector env, N = 4096, paper-sine",
     "B4": "USVGainTuning-v0 vector env, N = 256 (batched AISMC-NDO)",
     "B5": "PPO fps, USVGainTuning-v0, 8 envs (SB3 adapter)",
     "B6": "Monte Carlo AISMC-NDO, 1000 episodes x 300 s, sea state 4",
     "B7": "evaluate.py, no arguments, end to end",
+    "B8": "cold start in a fresh clone",
+    "B8T": "default test run in a fresh clone, cold then warm",
     "S": "scaling: vector env env-steps/s vs N",
 }

@@ -1,0 +1,173 @@
+"""B8, cold start: what a new user waits for in a fresh clone with no compiled numba cache.
+
+The clone is ``git clone`` of the caller's repository checked out at its ``HEAD`` commit (uncommitted
+edits are not in it; the result says whether the caller's tree was dirty), in a temporary directory
+that is removed afterwards. The caller's checkout is only read (``git rev-parse``, ``git clone`` from
+it). Every measurement is a fresh subprocess of the same Python (same venv) with ``cwd`` and
+``PYTHONPATH`` set to the clone and ``NUMBA_CACHE_DIR`` pointing to a temporary directory (numba's
+first cache location when it is set, so a cache elsewhere, e.g. the caller's ``__pycache__``, is never
+read). Times are wall times of the whole subprocess, interpreter start and imports included.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+# The first single-env step and the first vector-env step, as a user writes them.
+SINGLE_SNIPPET = """
+import gymnasium as gym, usv_gym
+env = gym.make("USVPathTracking-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+"""
+VECTOR_SNIPPET = """
+import gymnasium as gym, usv_gym
+venv = gym.make_vec("USVPathTracking-v0", num_envs={n})
+venv.reset(seed=0)
+venv.step(venv.action_space.sample())
+print(type(venv).__name__)
+"""
+
+
+class ColdStartError(RuntimeError):
+    """A cold-start subprocess failed; the message has its command and the last line of its output."""
+
+
+@dataclass
+class Clone:
+    """A fresh clone of ``source`` at ``commit`` in a temporary directory (a context manager that removes it)."""
+
+    source: Path
+    commit: str = ""
+    source_dirty: bool = False
+    path: Path = field(init=False)
+    _tmp: tempfile.TemporaryDirectory = field(init=False, repr=False)
+
+    def __enter__(self) -> Clone:
+        src = Path(self.source).resolve()
+        git = ["git", "-C", str(src)]
+        self.commit = self.commit or _run([*git, "rev-parse", "HEAD"]).strip()
+        status = _run([*git, "status", "--porcelain", "--untracked-files=no"])
+        self.source_dirty = bool(status.strip())
+        self._tmp = tempfile.TemporaryDirectory(prefix="usv-gym-coldstart-")
+        self.path = Path(self._tmp.name) / "repo"
+        # --no-hardlinks: the clone shares no file with the caller's object store; --no-checkout then a
+        # detached checkout of the caller's HEAD (a worktree's HEAD is not the source repository's HEAD).
+        _run(["git", "clone", "--quiet", "--no-hardlinks", "--no-checkout", str(src), str(self.path)])
+        _run(["git", "-C", str(self.path), "checkout", "--quiet", "--detach", self.commit])
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._tmp.cleanup()
+
+    def cache_dir(self, name: str) -> Path:
+        """An empty directory for ``NUMBA_CACHE_DIR`` (one per name; reusing a name reuses its cache)."""
+        d = Path(self._tmp.name) / f"numba-cache-{name}"
+        d.mkdir(exist_ok=True)
+        return d
+
+    def env(self, cache: Path) -> dict:
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+        env.update(PYTHONPATH=str(self.path), NUMBA_CACHE_DIR=str(cache), MPLBACKEND="Agg")
+        return env
+
+    def timed(self, args: list[str], cache: Path, timeout: float = 3600.0) -> tuple[float, str]:
+        """Run ``args`` in the clone with ``cache`` as numba's cache; returns (wall seconds, stdout)."""
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run(
+                args, cwd=self.path, env=self.env(cache), capture_output=True, text=True, timeout=timeout, check=False
+            )
+        except subprocess.TimeoutExpired:
+            raise ColdStartError(f"{' '.join(args[:3])}... timed out after {timeout:.0f} s") from None
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            tail = ((proc.stderr or "") + (proc.stdout or "")).strip().splitlines()[-1:] or ["?"]
+            raise ColdStartError(f"{' '.join(args[:3])}... exited with {proc.returncode}: {tail[0]}")
+        return wall, proc.stdout
+
+    def python(self, code: str, cache: Path) -> float:
+        return self.timed([sys.executable, "-c", code], cache)[0]
+
+
+def _run(args: list[str]) -> str:
+    proc = subprocess.run(args, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise ColdStartError(f"{' '.join(args)} failed: {proc.stderr.strip()}")
+    return proc.stdout
+
+
+def measure(source: Path, n: int = 256, evaluate: bool = True) -> dict:
+    """The B8 times [s] in one fresh clone: first single-env step (cold), first vector step right after it
+    (same cache), first vector step from cold (own empty cache), first ``evaluate.py`` (own empty cache)."""
+    with Clone(source) as c:
+        out: dict = {"commit": c.commit, "source_dirty": c.source_dirty, "num_envs": n}
+        shared = c.cache_dir("shared")
+        out["single_cold_s"] = c.python(SINGLE_SNIPPET, shared)
+        out["vector_after_single_s"] = c.python(VECTOR_SNIPPET.format(n=n), shared)
+        out["single_warm_s"] = c.python(SINGLE_SNIPPET, shared)  # what is left once compiled: imports
+        out["vector_cold_s"] = c.python(VECTOR_SNIPPET.format(n=n), c.cache_dir("vector"))
+        if evaluate:
+            if not (c.path / "evaluate.py").exists():
+                out["evaluate_note"] = "evaluate.py does not exist at this commit"
+            else:
+                with tempfile.TemporaryDirectory() as res:
+                    cache = c.cache_dir("evaluate")
+                    out["evaluate_cold_s"] = c.timed([sys.executable, "evaluate.py", "--out", res], cache)[0]
+                with tempfile.TemporaryDirectory() as res:
+                    out["evaluate_warm_s"] = c.timed([sys.executable, "evaluate.py", "--out", res], cache)[0]
+        return out
+
+
+_PYTEST_TAIL = re.compile(r"(\d+) passed")
+
+
+def measure_tests(source: Path, pytest_args: tuple[str, ...] = ("-q", "-p", "no:cacheprovider")) -> dict:
+    """The default test run in a fresh clone, cold (empty numba cache) then warm (the cache it left):
+    the compile share is (cold − warm) / cold."""
+    with Clone(source) as c:
+        cache = c.cache_dir("tests")
+        args = [sys.executable, "-m", "pytest", *pytest_args]
+        cold, out_cold = c.timed(args, cache)
+        warm, out_warm = c.timed(args, cache)
+        passed = [_PYTEST_TAIL.search(o) for o in (out_cold, out_warm)]
+        return {
+            "commit": c.commit,
+            "source_dirty": c.source_dirty,
+            "cold_s": cold,
+            "warm_s": warm,
+            "compile_share": (cold - warm) / cold if cold > 0 else None,
+            "passed": [int(m.group(1)) if m else None for m in passed],
+            "command": "python -m pytest " + " ".join(pytest_args),
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.coldstart [--tests]``: print the B8 measurements as JSON."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.coldstart", description=__doc__.split("\n")[0])
+    p.add_argument("--tests", action="store_true", help="also the default test run, cold and warm (minutes)")
+    p.add_argument("--no-evaluate", action="store_true", help="skip the evaluate.py runs")
+    args = p.parse_args(argv)
+    root = Path(__file__).resolve().parents[1]
+    out = {"B8": measure(root, evaluate=not args.no_evaluate)}
+    if args.tests:
+        out["B8T"] = measure_tests(root)
+    json.dump(out, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    with contextlib.suppress(BrokenPipeError):
+        sys.exit(main())

@@ -4,9 +4,17 @@ The clone is ``git clone`` of the caller's repository checked out at its ``HEAD`
 edits are not in it; the result says whether the caller's tree was dirty), in a temporary directory
 that is removed afterwards. The caller's checkout is only read (``git rev-parse``, ``git clone`` from
 it). Every measurement is a fresh subprocess of the same Python (same venv) with ``cwd`` and
-``PYTHONPATH`` set to the clone and ``NUMBA_CACHE_DIR`` pointing to a temporary directory (numba's
-first cache location when it is set, so a cache elsewhere, e.g. the caller's ``__pycache__``, is never
-read). Times are wall times of the whole subprocess, interpreter start and imports included.
+``PYTHONPATH`` set to the clone and ``NUMBA_CACHE_DIR`` (and ``PYTHONDONTWRITEBYTECODE``) removed from
+its environment, so numba caches
+in the clone's own ``__pycache__`` directories, as for a user of a fresh clone; a cache elsewhere (the
+caller's tree) is never read. "Cold" means the clone has no ``__pycache__`` at all (a fresh clone, or
+:meth:`Clone.reset_caches`). Times are wall times of the whole subprocess, interpreter start and
+imports included.
+
+Why not an empty ``NUMBA_CACHE_DIR``: numba then caches there, but the project's cache guard
+(``usv_gym._cache``) stamps that location only once it exists, so the second process finds an
+unstamped cache, deletes it and compiles everything again (measured: 31.5 s, 30.5 s, then 1.2 s for
+three single-env starts in a row). The in-tree cache is what a user of a clone gets.
 """
 
 from __future__ import annotations
@@ -15,6 +23,7 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -69,23 +78,29 @@ class Clone:
     def __exit__(self, *exc) -> None:
         self._tmp.cleanup()
 
-    def cache_dir(self, name: str) -> Path:
-        """An empty directory for ``NUMBA_CACHE_DIR`` (one per name; reusing a name reuses its cache)."""
-        d = Path(self._tmp.name) / f"numba-cache-{name}"
-        d.mkdir(exist_ok=True)
-        return d
+    def caches(self) -> list[Path]:
+        """The clone's ``__pycache__`` directories (bytecode and numba's kernel cache)."""
+        return sorted(p for p in self.path.rglob("__pycache__") if ".git" not in p.relative_to(self.path).parts)
 
-    def env(self, cache: Path) -> dict:
-        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
-        env.update(PYTHONPATH=str(self.path), NUMBA_CACHE_DIR=str(cache), MPLBACKEND="Agg")
+    def reset_caches(self) -> None:
+        """Make the clone cold again: remove every ``__pycache__`` in it (as a fresh clone has none)."""
+        for p in self.caches():
+            shutil.rmtree(p)
+
+    def env(self) -> dict:
+        # As a user's shell: no cache redirection, and bytecode written (this machine's sessions set
+        # PYTHONDONTWRITEBYTECODE, which would add the source compile to every "warm" start).
+        drop = ("PYTHONPATH", "NUMBA_CACHE_DIR", "PYTHONDONTWRITEBYTECODE")
+        env = {k: v for k, v in os.environ.items() if k not in drop}
+        env.update(PYTHONPATH=str(self.path), MPLBACKEND="Agg")
         return env
 
-    def timed(self, args: list[str], cache: Path, timeout: float = 3600.0) -> tuple[float, str]:
-        """Run ``args`` in the clone with ``cache`` as numba's cache; returns (wall seconds, stdout)."""
+    def timed(self, args: list[str], timeout: float = 3600.0) -> tuple[float, str]:
+        """Run ``args`` in the clone; returns (wall seconds, stdout)."""
         t0 = time.perf_counter()
         try:
             proc = subprocess.run(
-                args, cwd=self.path, env=self.env(cache), capture_output=True, text=True, timeout=timeout, check=False
+                args, cwd=self.path, env=self.env(), capture_output=True, text=True, timeout=timeout, check=False
             )
         except subprocess.TimeoutExpired:
             raise ColdStartError(f"{' '.join(args[:3])}... timed out after {timeout:.0f} s") from None
@@ -95,8 +110,8 @@ class Clone:
             raise ColdStartError(f"{' '.join(args[:3])}... exited with {proc.returncode}: {tail[0]}")
         return wall, proc.stdout
 
-    def python(self, code: str, cache: Path) -> float:
-        return self.timed([sys.executable, "-c", code], cache)[0]
+    def python(self, code: str) -> float:
+        return self.timed([sys.executable, "-c", code])[0]
 
 
 def _run(args: list[str]) -> str:
@@ -108,23 +123,23 @@ def _run(args: list[str]) -> str:
 
 def measure(source: Path, n: int = 256, evaluate: bool = True) -> dict:
     """The B8 times [s] in one fresh clone: first single-env step (cold), first vector step right after it
-    (same cache), first vector step from cold (own empty cache), first ``evaluate.py`` (own empty cache)."""
+    (the cache it left), a warm single-env start, then from cold again the first vector step and the first
+    ``evaluate.py`` (and that run warm)."""
     with Clone(source) as c:
         out: dict = {"commit": c.commit, "source_dirty": c.source_dirty, "num_envs": n}
-        shared = c.cache_dir("shared")
-        out["single_cold_s"] = c.python(SINGLE_SNIPPET, shared)
-        out["vector_after_single_s"] = c.python(VECTOR_SNIPPET.format(n=n), shared)
-        out["single_warm_s"] = c.python(SINGLE_SNIPPET, shared)  # what is left once compiled: imports
-        out["vector_cold_s"] = c.python(VECTOR_SNIPPET.format(n=n), c.cache_dir("vector"))
+        out["single_cold_s"] = c.python(SINGLE_SNIPPET)
+        out["vector_after_single_s"] = c.python(VECTOR_SNIPPET.format(n=n))
+        out["single_warm_s"] = c.python(SINGLE_SNIPPET)  # what is left once compiled: imports, cache loads
+        c.reset_caches()
+        out["vector_cold_s"] = c.python(VECTOR_SNIPPET.format(n=n))
         if evaluate:
             if not (c.path / "evaluate.py").exists():
                 out["evaluate_note"] = "evaluate.py does not exist at this commit"
             else:
-                with tempfile.TemporaryDirectory() as res:
-                    cache = c.cache_dir("evaluate")
-                    out["evaluate_cold_s"] = c.timed([sys.executable, "evaluate.py", "--out", res], cache)[0]
-                with tempfile.TemporaryDirectory() as res:
-                    out["evaluate_warm_s"] = c.timed([sys.executable, "evaluate.py", "--out", res], cache)[0]
+                c.reset_caches()
+                for key in ("evaluate_cold_s", "evaluate_warm_s"):
+                    with tempfile.TemporaryDirectory() as res:
+                        out[key] = c.timed([sys.executable, "evaluate.py", "--out", res])[0]
         return out
 
 
@@ -135,10 +150,9 @@ def measure_tests(source: Path, pytest_args: tuple[str, ...] = ("-q", "-p", "no:
     """The default test run in a fresh clone, cold (empty numba cache) then warm (the cache it left):
     the compile share is (cold − warm) / cold."""
     with Clone(source) as c:
-        cache = c.cache_dir("tests")
         args = [sys.executable, "-m", "pytest", *pytest_args]
-        cold, out_cold = c.timed(args, cache)
-        warm, out_warm = c.timed(args, cache)
+        cold, out_cold = c.timed(args)
+        warm, out_warm = c.timed(args)
         passed = [_PYTEST_TAIL.search(o) for o in (out_cold, out_warm)]
         return {
             "commit": c.commit,

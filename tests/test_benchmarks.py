@@ -196,7 +196,7 @@ def tiny_repo(tmp_path):
     return src
 
 
-def test_clone_is_the_callers_head_in_a_temp_dir_and_leaves_the_caller_alone(tiny_repo, tmp_path):
+def test_clone_is_the_callers_head_in_a_temp_dir_and_leaves_the_caller_alone(tiny_repo, tmp_path, monkeypatch):
     (tiny_repo / "mod.py").write_text("VALUE = 2  # uncommitted\n")
     status_before = subprocess.run(["git", "status", "--porcelain"], cwd=tiny_repo, capture_output=True, text=True)
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tiny_repo, capture_output=True, text=True).stdout.strip()
@@ -204,16 +204,20 @@ def test_clone_is_the_callers_head_in_a_temp_dir_and_leaves_the_caller_alone(tin
         where = c.path
         assert c.commit == head and c.source_dirty is True
         assert (c.path / "mod.py").read_text() == "VALUE = 1\n"  # HEAD, not the caller's edit
-        assert not (c.path / "__pycache__").exists()
-        cache = c.cache_dir("a")
-        assert cache.is_dir() and not any(cache.iterdir()) and tiny_repo not in cache.parents
-        # A subprocess sees the clone first on its path and numba's cache in the empty directory.
-        code = "import os, mod; print(mod.__file__); print(os.environ['NUMBA_CACHE_DIR']); print(os.getcwd())"
-        wall, out = c.timed([sys.executable, "-c", code], cache)
-        f, numba_dir, cwd = out.split()
-        assert Path(f).parent == c.path and Path(numba_dir) == cache and Path(cwd) == c.path and wall > 0
+        assert c.caches() == []  # cold: no bytecode, no kernel cache
+        # A subprocess sees the clone first on its path, runs in it, and has no NUMBA_CACHE_DIR even if
+        # the caller set one (numba then caches in the clone's own __pycache__).
+        monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "callers-cache"))
+        monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+        code = "import os, mod; print(mod.__file__); print(os.getcwd()); print('NUMBA_CACHE_DIR' in os.environ)"
+        wall, out = c.timed([sys.executable, "-c", code])
+        f, cwd, has_cache_dir = out.split()
+        assert Path(f).parent == c.path and Path(cwd) == c.path and has_cache_dir == "False" and wall > 0
+        assert c.caches() == [c.path / "__pycache__"]  # the import left bytecode in the clone
+        c.reset_caches()
+        assert c.caches() == [] and (c.path / "mod.py").exists()
         with pytest.raises(coldstart.ColdStartError, match="exited with 3"):
-            c.timed([sys.executable, "-c", "import sys; sys.exit(3)"], cache)
+            c.timed([sys.executable, "-c", "import sys; sys.exit(3)"])
     assert not where.exists()  # removed afterwards
     status_after = subprocess.run(["git", "status", "--porcelain"], cwd=tiny_repo, capture_output=True, text=True)
     assert status_after.stdout == status_before.stdout

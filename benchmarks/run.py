@@ -1,4 +1,4 @@
-"""The benchmarks B1–B7 and the scaling curve, the table, ``results.json`` and ``scaling.png``.
+"""The benchmarks B1–B8, the scaling curve S, the table, and where their outputs go (see :mod:`.record`).
 
 Each benchmark returns a :class:`Result`. Subject and reference are timed alternately, ``repeat``
 times each, and compared by their medians, so a burst of load from another process hits both.

@@ -317,9 +317,13 @@ def bench_b5(cfg: Config) -> Result:
 
     try:
         fps(usv)  # warm-up (numba cache, torch)
-        s, r = _alternate(lambda: fps(usv), lambda: fps(pend), repeat)
-        # SB3's own bound: the same PPO on an env of the same spaces that costs nothing.
-        b = [fps(free) for _ in range(repeat)]
+        # Subject, reference and SB3's own bound (the same PPO on an env of the same spaces that costs
+        # nothing) in turn, so a burst of load from another process hits all three.
+        s, r, b = [], [], []
+        for _ in range(repeat):
+            s.append(fps(usv))
+            r.append(fps(pend))
+            b.append(fps(free))
     finally:
         torch.set_num_threads(threads)
     res = _ratio_result(

@@ -237,3 +237,25 @@ def test_clone_of_a_worktree_is_the_worktrees_head_not_the_main_branch(tiny_repo
 def test_clone_of_a_non_repository_is_a_clear_error(tmp_path):
     with pytest.raises(coldstart.ColdStartError, match="rev-parse"), coldstart.Clone(tmp_path):
         pass
+
+
+def test_zero_cost_env_has_the_spaces_of_the_env_it_stands_for_and_ends_episodes():
+    pytest.importorskip("stable_baselines3")
+    from types import SimpleNamespace
+
+    from gymnasium import spaces
+
+    obs = spaces.Box(-1.0, 1.0, (7,), np.float32)
+    act = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    free = bench._ZeroCostVecEnv.like(SimpleNamespace(num_envs=4, observation_space=obs, action_space=act), episode=5)
+    assert free.num_envs == 4 and free.observation_space == obs and free.action_space == act
+    o = free.reset()
+    assert o.shape == (4, 7) and o.dtype == np.float32
+    ends = []
+    for _ in range(10):
+        free.step_async(np.zeros((4, 3), np.float32))
+        o, rew, dones, infos = free.step_wait()
+        assert o.shape == (4, 7) and rew.shape == (4,) and len(infos) == 4
+        ends.append(bool(dones.all()))
+        assert dones.all() == ("terminal_observation" in infos[0])
+    assert ends == [False] * 4 + [True] + [False] * 4 + [True]

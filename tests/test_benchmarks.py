@@ -259,3 +259,34 @@ def test_zero_cost_env_has_the_spaces_of_the_env_it_stands_for_and_ends_episodes
         ends.append(bool(dones.all()))
         assert dones.all() == ("terminal_observation" in infos[0])
     assert ends == [False] * 4 + [True] + [False] * 4 + [True]
+
+
+def test_test_run_cold_and_warm_parses_the_pass_count(tiny_repo):
+    (tiny_repo / "test_one.py").write_text("import mod\n\n\ndef test_value():\n    assert mod.VALUE == 1\n")
+    _git(tiny_repo, "add", "test_one.py")
+    _git(tiny_repo, "commit", "-q", "-m", "test")
+    m = coldstart.measure_tests(tiny_repo)
+    assert m["passed"] == [1, 1]
+    assert m["cold_s"] > 0 and m["warm_s"] > 0
+    assert m["compile_share"] == pytest.approx((m["cold_s"] - m["warm_s"]) / m["cold_s"])
+
+
+def test_b8_rows_compare_each_time_with_its_target(monkeypatch):
+    fake = {
+        "commit": "f" * 40,
+        "source_dirty": True,
+        "num_envs": 256,
+        "single_cold_s": 7.9,  # under 8 s
+        "vector_after_single_s": 15.1,  # over 15 s
+        "single_warm_s": 1.0,
+        "vector_cold_s": 20.0,
+        "evaluate_cold_s": 31.0,  # over 30 s
+        "evaluate_warm_s": 9.0,
+    }
+    monkeypatch.setattr(coldstart, "measure", lambda root, n=256, evaluate=True: dict(fake))
+    rows = {r.id: r for r in bench.bench_b8(bench.Config())}
+    assert [rows[k].passed for k in ("B8-single", "B8-vector", "B8-evaluate")] == [True, False, False]
+    assert rows["B8-single"].value == 7.9 and rows["B8-single"].target == "<= 8 s"
+    assert rows["B8-vector"].extra["vector_cold_s"] == 20.0 and "20.0 s" in rows["B8-vector"].note
+    assert rows["B8-evaluate"].extra["evaluate_warm_s"] == 9.0
+    assert all("uncommitted" in r.note for r in rows.values())  # the dirty caller is said

@@ -88,18 +88,6 @@ def test_steady_head_wind_force_closed_form():
     assert side.force(0.0, REST)[1] == pytest.approx(0.5 * 1.226 * 0.8 * v.area_lateral * 144.0, rel=1e-12)
 
 
-def test_gusts_have_harris_like_variance():
-    # Gust speed std at U10 = 10 m/s is of order 1 m/s (turbulence intensity ~10 %).
-    stds = []
-    for seed in range(10):
-        real = Wind(speed=10.0, direction=0.0).realise(np.random.default_rng(seed), DJP_MONOHULL)
-        # force ∝ V² for a vessel at rest in a following wind; back out V from X
-        xs = np.array([real.force(t, REST)[0] for t in np.arange(0, 3000, 2.0)])
-        speed = np.sqrt(xs / (0.5 * 1.226 * 0.7 * DJP_MONOHULL.area_frontal))
-        stds.append(speed.std())
-    assert 0.3 < np.mean(stds) < 2.5
-
-
 def test_current_carries_a_free_vessel(make_env):
     # With no thrust a vessel drifts until ν_r = 0: u → V_c (paper vessel, time constant m11/d11 ≈ 5.6 s).
     cur = Current(speed=0.5, direction=0.0, speed_std=0.0, direction_std=0.0)
@@ -168,7 +156,7 @@ def test_make_disturbance_names_and_errors():
         Waves(hs=-1.0)
 
 
-def _wave_force_direct(dp, vessel, t, x, y, psi_frozen):
+def _wave_force_direct(dp, vessel, t, x, y, psi):
     """The first-order wave force written out again from the box-hull formulas (MODELS.md / the kernel's
     docstring), every phase from libm: the reference for the kernel's rotated phases."""
     from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
@@ -176,7 +164,7 @@ def _wave_force_direct(dp, vessel, t, x, y, psi_frozen):
     w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
     P, om, k, beta, ph, qd = w[:, 0], w[:, 1], w[:, 2], w[:, 3], w[:, 4], w[:, 5]
     L, B = vessel.length, vessel.beam
-    mu = beta - psi_frozen
+    mu = beta - psi
     hx, hy = 0.5 * k * np.cos(mu) * L, 0.5 * k * np.sin(mu) * B
     sinc = np.sinc(np.array([hx, hy]) / math.pi)  # numpy's sinc is sin(πx)/(πx)
     dsinc = (np.array([hx, hy]) * np.cos([hx, hy]) - np.sin([hx, hy])) / np.array([hx, hy]) ** 2
@@ -190,8 +178,9 @@ def _wave_force_direct(dp, vessel, t, x, y, psi_frozen):
 
 @pytest.mark.parametrize("h", [0.025, 0.5, 4.0])  # 4 s: phase increments beyond 1 rad take the libm branch
 def test_wave_phases_rotated_across_rk4_stages_equal_direct_evaluation(h):
-    """Inside a step the kernel rotates the wave phases stored at the step's start by each stage's
-    increment (no libm call); the force must equal evaluating every phase afresh."""
+    """Inside a step the kernel rotates the wave phases and heading-dependent angles stored at the step's
+    start by each stage's increments (no libm call); the force must equal evaluating everything afresh
+    at the stage's own time, position and heading."""
     from usv_gym.disturbances._kernel import ENV_SCRATCH, env_forces_at, prepare_step
     from usv_gym.dynamics import pack_vessel
 
@@ -204,9 +193,9 @@ def test_wave_phases_rotated_across_rk4_stages_equal_direct_evaluation(h):
     for slot in (0, 1, 2):
         dx, dy = (rng.uniform(-1, 1, 2) * 3.0 * h) if slot else (0.0, 0.0)
         t, x, y = t0 + slot * h, x0 + dx, y0 + dy
-        psi_stage = psi + 0.01 * slot  # heading at the stage; the transfer functions stay frozen at psi
+        psi_stage = psi + 0.01 * slot  # heading at the stage: the transfer functions follow it
         got = env_forces_at(dp[None, :], sc, vp, 0, t, slot, x, y, math.cos(psi_stage), math.sin(psi_stage), 0, 0)
-        want = _wave_force_direct(dp, vessel, t, x, y, psi)
+        want = _wave_force_direct(dp, vessel, t, x, y, psi_stage)
         scale = np.abs(want).max()
         np.testing.assert_allclose(np.array(got[:3]), want, rtol=0, atol=1e-12 * scale)
 

@@ -14,7 +14,8 @@ from .conftest import run_actions
 
 
 def _independent_rhs(vessel, X, tau, nu_c=(0.0, 0.0)):
-    """MODELS.md written out again, independently of the kernel: M ν̇ = τ − C_RB(ν)ν − C_A(ν_r)ν_r − D(ν_r)ν_r."""
+    """Fossen (2021) §10.3 written out with M_RB and M_A kept apart, independently of the kernel's lumped form:
+    M ν̇ = τ − C_RB(ν)ν − C_A(ν_r)ν_r − D(ν_r)ν_r + M_A ν̇_c, ν̇_c = (r v_c, −r u_c, 0)."""
     x, y, psi, u, v, r = X
     nu = np.array([u, v, r])
     nur = nu - np.array([nu_c[0], nu_c[1], 0.0])
@@ -30,7 +31,8 @@ def _independent_rhs(vessel, X, tau, nu_c=(0.0, 0.0)):
             [-vessel.Y_vdot * vr - 0.5 * (vessel.N_vdot + vessel.Y_rdot) * r, vessel.X_udot * ur, 0],
         ]
     )
-    f = np.array([tau[0], 0.0, tau[1]]) - crb @ nu - ca @ nur - vessel.D(nur) @ nur
+    nudot_c = np.array([r * nu_c[1], -r * nu_c[0], 0.0])
+    f = np.array([tau[0], 0.0, tau[1]]) - crb @ nu - ca @ nur - vessel.D(nur) @ nur + vessel.M_A @ nudot_c
     nudot = np.linalg.solve(vessel.M, f)
     return np.array([u * math.cos(psi) - v * math.sin(psi), u * math.sin(psi) + v * math.cos(psi), r, *nudot])
 
@@ -49,17 +51,19 @@ def test_derivative_matches_models_md(vessel):
         )
 
 
-def test_current_enters_through_relative_velocity():
-    # A constant current along +x; the kernel's derivative must equal the model evaluated at ν_r.
-    dist = Current(speed=0.4, direction=0.3, speed_std=0.0, direction_std=0.0)
-    dp = dist.sample(np.random.default_rng(0), CYBERSHIP2)
-    X = np.array([0.0, 0.0, 0.5, 0.3, 0.05, 0.1])
-    nu_c = (0.4 * math.cos(0.3 - 0.5), 0.4 * math.sin(0.3 - 0.5))
+@pytest.mark.parametrize("vessel", [DJP_MONOHULL, CYBERSHIP2], ids=lambda v: v.name)
+def test_current_enters_as_fossen_10_3_including_added_mass_of_the_turning_current(vessel):
+    # A constant current across the heading on a turning vessel (r ≠ 0), so that M_A ν̇_c ≠ 0 and C_RB(ν) ≠ C_RB(ν_r).
+    V = 0.4 * vessel.u_design
+    dist = Current(speed=V, direction=0.3 + math.pi / 2, speed_std=0.0, direction_std=0.0)
+    dp = dist.sample(np.random.default_rng(0), vessel)
+    U, L = vessel.u_design, vessel.length
+    X = np.array([0.0, 0.0, 0.5, 0.8 * U, 0.1 * U, 0.3 * U / L])
+    beta = 0.3 + math.pi / 2
+    nu_c = (V * math.cos(beta - 0.5), V * math.sin(beta - 0.5))
+    tau = (0.5 * vessel.tau_max[0], 0.1 * vessel.tau_max[1])
     np.testing.assert_allclose(
-        state_derivative(CYBERSHIP2, X, (1.0, 0.2), 0.0, dp),
-        _independent_rhs(CYBERSHIP2, X, (1.0, 0.2), nu_c),
-        rtol=1e-10,
-        atol=1e-12,
+        state_derivative(vessel, X, tau, 0.0, dp), _independent_rhs(vessel, X, tau, nu_c), rtol=1e-10, atol=1e-12
     )
 
 

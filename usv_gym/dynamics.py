@@ -3,11 +3,20 @@
 State X = (η, ν) = (x [m], y [m], ψ [rad], u [m/s], v [m/s], r [rad/s]); input τ = (τu [N], 0, τr [N·m])
 (no sway actuator). Fossen (2021), *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2nd ed.:
 
-    η̇ = R(ψ) ν                                                        (§2.2, 3-DOF)
-    M ν̇ + C_RB(ν) ν + C_A(ν_r) ν_r + D(ν_r) ν_r = τ + τ_wind + τ_wave     (§6.7 with §8, §10)
-    ν_r = ν − ν_c,  ν_c = (V_c cos(β_c − ψ), V_c sin(β_c − ψ), 0)          (irrotational current)
+    η̇ = R(ψ) ν                                                                    (eq. 2.40, 3-DOF)
+    M_RB ν̇ + C_RB(ν) ν + M_A ν̇_r + C_A(ν_r) ν_r + D(ν_r) ν_r = τ + τ_wind + τ_wave   (§10.3, eq. 10.x)
+    ν_r = ν − ν_c,  ν_c = R(ψ)ᵀ V_c = (u_c, v_c, 0),  ν̇_c = (r v_c, −r u_c, 0)       (irrotational current)
 
-With no current and diagonal M this is the paper's eq. (2) exactly.
+For a physical rigid body (m11_rb = m22_rb = m, m23_rb = m x_g) the rigid-body part is Galilean
+invariant, M_RB ν̇_c + C_RB(ν)ν − C_RB(ν_r)ν_r = 0 (Fossen 2021, Property 10.1), so the equation is
+exactly
+
+    M ν̇_r + C(ν_r) ν_r + D(ν_r) ν_r = τ + τ_wind + τ_wave,   ν̇ = ν̇_r + ν̇_c,   M = M_RB + M_A, C = C_RB + C_A,
+
+which is what the kernel integrates. It needs only the lumped M (how it splits into M_RB and M_A does
+not enter), and in a constant current the motion relative to the water is the calm-water motion. In
+calm water (ν_c = 0) with diagonal M it is the paper's eq. (2) exactly. The slowly varying current's
+own acceleration R(ψ)ᵀ V̇_c is neglected (Fossen 2021, §10.3: V̇_c ≈ 0); see docs/physics.md.
 
 Everything here is a numba kernel over a batch axis, so the single env (a batch of one), the vector
 env, the controllers' evaluation loops and the tests all run the same compiled code. The per-vessel
@@ -37,8 +46,9 @@ __all__ = [
 
 # ---- packed vessel-parameter layout (float64 vector of length NVP) -------------------------------
 VP_MINV = 0  # 9 entries: M⁻¹ row-major
-VP_M11RB, VP_M22RB, VP_M23RB = 9, 10, 11  # rigid-body inertia entries used by C_RB(ν)
-VP_MA11, VP_MA22, VP_MA23 = 12, 13, 14  # added mass −X_u̇, −Y_v̇, −½(Y_ṙ + N_v̇) used by C_A(ν_r)
+# lumped M = M_RB + M_A entries: M11, M22 and the symmetrised M23 = m x_g − ½(Y_ṙ + N_v̇) used by C(ν_r)
+# (Fossen 2021, eq. 6.55 for C_A), and M32 = m x_g − N_v̇ (row 3 of M) used for M ν̇_c in the reported force
+VP_M11, VP_M22, VP_M23, VP_M32 = 9, 10, 11, 12  # kg, kg, kg·m, kg·m (slots 13, 14 unused)
 VP_DAMP = 15  # 15 entries: X_u, X_uu, X_uuu, Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr, N_v, N_vv, N_rv, N_r, N_vr, N_rr
 VP_TAUMAX_U, VP_TAUMAX_R = 30, 31  # N, N·m
 VP_LENGTH, VP_BEAM, VP_DRAFT, VP_AFW, VP_ALW = 32, 33, 34, 35, 36  # m, m, m, m², m²
@@ -67,10 +77,9 @@ def pack_vessel(vessel: VesselParams) -> np.ndarray:
     """Pack a VesselParams into the float64 vector the kernels read."""
     p = np.zeros(NVP)
     p[VP_MINV : VP_MINV + 9] = np.linalg.inv(vessel.M).ravel()
-    p[VP_M11RB], p[VP_M22RB], p[VP_M23RB] = vessel.m11_rb, vessel.m22_rb, vessel.m23_rb
-    p[VP_MA11] = -vessel.X_udot
-    p[VP_MA22] = -vessel.Y_vdot
-    p[VP_MA23] = -0.5 * (vessel.Y_rdot + vessel.N_vdot)  # symmetrised, as C_A needs (MODELS.md)
+    M = vessel.M
+    p[VP_M11], p[VP_M22], p[VP_M32] = M[0, 0], M[1, 1], M[2, 1]
+    p[VP_M23] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # symmetrised, as C_A needs
     p[VP_DAMP : VP_DAMP + 15] = [getattr(vessel, f) for f in _DAMP_FIELDS]
     p[VP_TAUMAX_U], p[VP_TAUMAX_R] = vessel.tau_max
     p[VP_LENGTH], p[VP_BEAM], p[VP_DRAFT] = vessel.length, vessel.beam, vessel.draft
@@ -96,10 +105,12 @@ def _damping_force(vp, i, u, v, r):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _added_mass_coriolis(vp, i, u, v, r):
-    """C_A(ν)ν for the 3-DOF added-mass matrix (Fossen 2021, eq. 6.55 reduced to surge–sway–yaw)."""
-    a = vp[i, VP_MA22] * v + vp[i, VP_MA23] * r
-    b = vp[i, VP_MA11] * u
+def _coriolis_force(vp, i, u, v, r):
+    """C(ν)ν [N, N, N·m] for the lumped M: C_RB (Fossen 2021, eq. 6.43, 3-DOF) plus C_A (eq. 6.55 reduced
+    to surge–sway–yaw, symmetrised M_A). With diagonal M it is the paper's eq. (2):
+    C(ν)ν = (−m22 v r, m11 u r, (m22 − m11) u v)."""
+    a = vp[i, VP_M22] * v + vp[i, VP_M23] * r
+    b = vp[i, VP_M11] * u
     return -a * r, b * r, a * u - b * v
 
 
@@ -122,26 +133,28 @@ def derivatives_at(vp, dp, scratch, i, t, slot, x, y, psi, u, v, r, tau_u, tau_r
     :func:`~usv_gym.disturbances._kernel.prepare_step` (``slot`` 0, 1, 2 = t0, t0 + h, t0 + 2h)."""
     c, s = math.cos(psi), math.sin(psi)
     fx_env, fy_env, fn_env, uc, vc = env_forces_at(dp, scratch, vp, i, t, slot, x, y, c, s, u, v)
-    ur, vr_ = u - uc, v - vc
-    # C_RB(ν)ν with M_RB = [[m11,0,0],[0,m22,m23],[0,m23,m33]] (Fossen 2021, §6.7, 3-DOF)
-    a = vp[i, VP_M22RB] * v + vp[i, VP_M23RB] * r
-    b = vp[i, VP_M11RB] * u
-    ca_x, ca_y, ca_n = _added_mass_coriolis(vp, i, ur, vr_, r)
+    ur, vr_ = u - uc, v - vc  # ν_r (r_r = r: the current is irrotational)
+    # M ν̇_r = τ + τ_env − C(ν_r)ν_r − D(ν_r)ν_r (module docstring; Fossen 2021, §10.3)
+    c_x, c_y, c_n = _coriolis_force(vp, i, ur, vr_, r)
     d_x, d_y, d_n = _damping_force(vp, i, ur, vr_, r)
-    f1 = tau_u + a * r - ca_x - d_x + fx_env
-    f2 = -b * r - ca_y - d_y + fy_env
-    f3 = tau_r - (a * u - b * v) - ca_n - d_n + fn_env
-    if uc != 0.0 or vc != 0.0:
-        # Report the current as a force: [C_A(ν)ν + D(ν)ν] − [C_A(ν_r)ν_r + D(ν_r)ν_r].
-        ca0_x, ca0_y, ca0_n = _added_mass_coriolis(vp, i, u, v, r)
-        d0_x, d0_y, d0_n = _damping_force(vp, i, u, v, r)
-        fx_env += ca0_x + d0_x - ca_x - d_x
-        fy_env += ca0_y + d0_y - ca_y - d_y
-        fn_env += ca0_n + d0_n - ca_n - d_n
+    f1 = tau_u - c_x - d_x + fx_env
+    f2 = -c_y - d_y + fy_env
+    f3 = tau_r - c_n - d_n + fn_env
     m = VP_MINV
     du = vp[i, m + 0] * f1 + vp[i, m + 1] * f2 + vp[i, m + 2] * f3
     dv = vp[i, m + 3] * f1 + vp[i, m + 4] * f2 + vp[i, m + 5] * f3
     dr = vp[i, m + 6] * f1 + vp[i, m + 7] * f2 + vp[i, m + 8] * f3
+    if uc != 0.0 or vc != 0.0:
+        # ν̇ = ν̇_r + ν̇_c with ν̇_c = (r v_c, −r u_c, 0) for a current fixed in the earth frame.
+        du += r * vc
+        dv -= r * uc
+        # Report the current as the force a model in ground velocity would need:
+        # τ_cur = M ν̇_c + [C(ν)ν + D(ν)ν] − [C(ν_r)ν_r + D(ν_r)ν_r].
+        c0_x, c0_y, c0_n = _coriolis_force(vp, i, u, v, r)
+        d0_x, d0_y, d0_n = _damping_force(vp, i, u, v, r)
+        fx_env += vp[i, VP_M11] * r * vc + c0_x + d0_x - c_x - d_x
+        fy_env += -vp[i, VP_M22] * r * uc + c0_y + d0_y - c_y - d_y
+        fn_env += -vp[i, VP_M32] * r * uc + c0_n + d0_n - c_n - d_n
     # η̇ = R(ψ)ν (paper eq. 2; Fossen 2021, eq. 2.40)
     return u * c - v * s, u * s + v * c, r, du, dv, dr, fx_env, fy_env, fn_env
 

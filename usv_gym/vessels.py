@@ -10,11 +10,13 @@ Presets (:func:`get_vessel`):
 
 ``"djp-monohull"`` (alias ``"paper"``)
     The "monohull ship" of K. D. Do, Z.-P. Jiang and J. Pan (Automatica 40(6), 2004), which the
-    paper mislabels as CyberShip II (CONTROL_DESIGN.md E9). Diagonal M and linear D. The source
-    gives only the total mass matrix; it is entered as M_RB with M_A = 0, so that C(ν) is the
-    paper's eq. (2) exactly and a current acts through the damping D(ν_r)ν_r. Main dimensions are
-    not in the source: L = 32 m, B = 8 m, T = 0.8 m and the windage areas are assumed (they only
-    matter for the wind and wave models).
+    paper mislabels as CyberShip II. Diagonal M and linear D. The source gives only the lumped
+    M = diag(m11, m22, m33); it is split into a physical rigid body M_RB = diag(m, m, I_z) with
+    m = m11, I_z = m33 (surge and yaw added mass neglected) and the sway added mass
+    −Y_v̇ = m22 − m11. The motion depends only on the lumped M (docs/physics.md), so C(ν) in calm water
+    is the paper's eq. (2) exactly, and the split makes a current act through ν_r everywhere
+    (Fossen 2021, Property 10.1). Main dimensions are not in the source: L = 32 m, B = 8 m,
+    T = 0.8 m and the windage areas are assumed (they only matter for the wind and wave models).
 ``"cybership2"``
     NTNU's 1:70 model of a supply ship (Skjetne, Smogeli, Fossen, MIC 25(1), 2004): full M with
     x_g, added mass, nonlinear damping. ``scale = 1/70``, so sea states are Froude-scaled to model
@@ -56,8 +58,10 @@ class VesselParams:
 
     M = M_RB + M_A with M_RB = [[m11_rb, 0, 0], [0, m22_rb, m23_rb], [0, m23_rb, m33_rb]] and
     M_A = −[[X_udot, 0, 0], [0, Y_vdot, Y_rdot], [0, N_vdot, N_rdot]] (Fossen 2021, §6.3–6.4).
-    For a physical rigid body m11_rb = m22_rb = m and m23_rb = m·x_g; the lumped paper vessel
-    has m11_rb ≠ m22_rb.
+    The rigid body must be physical: m11_rb = m22_rb = m (and m23_rb = m·x_g), which makes the
+    rigid-body part Galilean invariant (Fossen 2021, Property 10.1) so that a current acts through
+    ν_r = ν − ν_c alone. A model identified only as a lumped M is entered with the surplus of
+    m22 over m11 as sway added mass (see the paper vessel).
     """
 
     name: str
@@ -118,6 +122,11 @@ class VesselParams:
         ):
             _check_positive(f"VesselParams.{f}", getattr(self, f))
         _check_finite("VesselParams.m23_rb", self.m23_rb)
+        if self.m11_rb != self.m22_rb:
+            raise ValueError(
+                f"VesselParams.m22_rb must equal m11_rb (a rigid body has one mass m; put the rest of a "
+                f"lumped sway mass into Y_vdot), got m11_rb={self.m11_rb!r}, m22_rb={self.m22_rb!r}"
+            )
         for f in ("X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r"):
             _check_nonpositive(f"VesselParams.{f}", getattr(self, f))
         for f in (
@@ -235,12 +244,15 @@ class VesselParams:
         return dataclasses.replace(self, name=name or f"{self.name}*", **changes)
 
 
-# K. D. Do, Z.-P. Jiang, J. Pan (2004), "real data of a monohull ship"; limits from CONTROL_DESIGN.md §3.1.
+# K. D. Do, Z.-P. Jiang, J. Pan (2004), "real data of a monohull ship": m11 = 1.2e5 kg, m22 = 1.779e5 kg,
+# m33 = 6.36e7 kg·m², d11 = 2.15e4 kg/s, d22 = 1.47e5 kg/s, d33 = 8.02e6 kg·m²/s (lumped M). Split (module
+# docstring): m = m11, I_z = m33, −Y_v̇ = m22 − m11 = 5.79e4 kg (0.48 m); only the sums enter the motion.
 DJP_MONOHULL = VesselParams(
     name="djp-monohull",
-    m11_rb=1.2e5,  # kg
-    m22_rb=1.779e5,  # kg
-    m33_rb=6.36e7,  # kg·m²
+    m11_rb=1.2e5,  # kg, m
+    m22_rb=1.2e5,  # kg, m
+    m33_rb=6.36e7,  # kg·m², I_z
+    Y_vdot=-5.79e4,  # kg, m22 − m11
     X_u=-2.15e4,  # kg/s   (d11)
     Y_v=-1.47e5,  # kg/s   (d22)
     N_r=-8.02e6,  # kg·m²/s (d33)

@@ -50,6 +50,9 @@ __all__ = [
     "jonswap",
     "harris",
     "SEA_STATE_TABLE",
+    "wind_at_height",
+    "pm_peak_period",
+    "dnv_gamma",
     "DISTURBANCE_NAMES",
 ]
 
@@ -348,29 +351,84 @@ class Waves(Disturbance):
         dp[DP_WAVE_ON] = 1.0 if self.hs > 0.0 else 0.0
 
 
-# WMO sea-state code (mid-range H_s), with wind and peak period of a fully developed
-# Pierson–Moskowitz sea: U = √(g H_s / 0.21), T_p = 2π U / (0.877 g) (DNV-RP-C205 §3.5.5), and a
-# current that grows with the sea state (a convention of this package, not an oceanographic law).
-_SEA_HS = (0.0, 0.05, 0.3, 0.875, 1.875, 3.25, 5.0)  # m, full scale
-_SEA_CURRENT = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5)  # m/s, full scale
-
-
-def _pm(hs: float) -> tuple[float, float]:
-    u = math.sqrt(G * hs / 0.21)
-    return u, (2.0 * math.pi * u / (0.877 * G) if hs > 0 else 1.0)
-
-
-SEA_STATE_TABLE: dict[int, dict[str, float]] = {
-    lvl: {"hs": hs, "tp": _pm(hs)[1], "wind": _pm(hs)[0], "current": cur}
-    for lvl, (hs, cur) in enumerate(zip(_SEA_HS, _SEA_CURRENT))
+# ---- sea states -------------------------------------------------------------------------------------
+# One table: "Open ocean annual sea state occurrences for the North Atlantic", S. L. Bales (1983),
+# "Designing ships to the natural environment", Naval Engineers Journal 95(2); the NATO standard
+# environment (Bales, Lee & Voelker 1981, DTNSRDC/SPD-0919-01; STANAG 4194). Per sea state: H_s range and
+# mean [m]; sustained wind speed range and mean [kn] at 19.5 m above the surface; modal (peak) period T_p,
+# 5–95 % range and most probable value [s]. Row "0–1" is used for sea state 1.
+KNOT = 1852.0 / 3600.0  # m/s
+_BALES_NORTH_ATLANTIC = {
+    1: ((0.0, 0.1), 0.05, (0.0, 6.0), 3.0, None, None),
+    2: ((0.1, 0.5), 0.3, (7.0, 10.0), 8.5, (3.3, 12.8), 7.5),
+    3: ((0.5, 1.25), 0.88, (11.0, 16.0), 13.5, (5.0, 14.8), 7.5),
+    4: ((1.25, 2.5), 1.88, (17.0, 21.0), 19.0, (6.1, 15.2), 8.8),
+    5: ((2.5, 4.0), 3.25, (22.0, 27.0), 24.5, (8.3, 15.5), 9.7),
+    6: ((4.0, 6.0), 5.0, (28.0, 47.0), 37.5, (9.8, 16.2), 12.4),
 }
+# Mean current per sea state [m/s, full scale]: this project's own assumption (currents are not driven by
+# the local sea state; these only make harder sea states harder), not part of the table.
+_SEA_CURRENT = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+
+
+def wind_at_height(speed: float, height: float, ref_height: float = 19.5) -> float:
+    """Wind speed [m/s] at ``height`` [m] from the speed at ``ref_height`` [m] by the 1/7 power law
+    V2 = V1 (h2/h1)^(1/7), the conversion the table's source prescribes."""
+    return speed * (height / ref_height) ** (1.0 / 7.0)
+
+
+def pm_peak_period(u195: float) -> float:
+    """Peak period [s] of a fully developed Pierson–Moskowitz sea for wind U_19.5 [m/s]:
+    ω_p = 0.877 g / U_19.5 (Pierson & Moskowitz 1964)."""
+    return 2.0 * math.pi * u195 / (0.877 * G)
+
+
+def dnv_gamma(hs: float, tp: float) -> float:
+    """JONSWAP peak-enhancement γ recommended for given H_s [m] and T_p [s] (DNV-RP-C205, §3.5.5.5):
+    5 for T_p/√H_s ≤ 3.6, exp(5.75 − 1.15 T_p/√H_s) up to 5, and 1 (Pierson–Moskowitz) beyond."""
+    ratio = tp / math.sqrt(hs)
+    if ratio <= 3.6:
+        return 5.0
+    if ratio < 5.0:
+        return math.exp(5.75 - 1.15 * ratio)
+    return 1.0
+
+
+def _sea_state_row(level: int) -> dict:
+    if level == 0:
+        return {"hs": 0.0, "tp": 1.0, "gamma": 1.0, "wind": 0.0, "wind_19_5": 0.0, "current": 0.0,
+                "hs_range": (0.0, 0.0), "tp_range": (1.0, 1.0), "wind_range": (0.0, 0.0)}  # fmt: skip
+    hs_range, hs, wind_range, wind_kn, tp_range, tp = _BALES_NORTH_ATLANTIC[level]
+    u195 = wind_kn * KNOT
+    if tp is None:  # the table gives no period for sea state 0–1: a fully developed sea for its wind
+        tp = pm_peak_period(u195)
+        tp_range = (tp, tp)
+    return {
+        "hs": hs,
+        "tp": tp,
+        "gamma": dnv_gamma(hs, tp),
+        "wind": wind_at_height(u195, 10.0),  # m/s at 10 m, the height the wind model is defined at
+        "wind_19_5": u195,
+        "current": _SEA_CURRENT[level],
+        "hs_range": hs_range,
+        "tp_range": tp_range,
+        "wind_range": tuple(wind_at_height(w * KNOT, 10.0) for w in wind_range),
+    }
+
+
+#: Full-scale sea states 0–6: H_s [m], most probable T_p [s], JONSWAP γ (DNV rule, = 1: Pierson–Moskowitz),
+#: mean wind at 10 m [m/s] (and at 19.5 m), the project's current [m/s], and the table's ranges.
+SEA_STATE_TABLE: dict[int, dict] = {lvl: _sea_state_row(lvl) for lvl in range(7)}
 
 
 @dataclass(frozen=True)
 class SeaState(Disturbance):
-    """A consistent combination of waves, wind and current for WMO sea state ``level`` (0–6).
+    """A consistent combination of waves, wind and current for sea state ``level`` (0–6).
 
-    Values in :data:`SEA_STATE_TABLE` are full scale; for a model of scale λ (``vessel.scale``) they
+    Waves: JONSWAP with the table's mean H_s, most probable T_p and DNV's γ for that pair (γ = 1 for
+    every row: the open-ocean most probable periods are long, so the spectrum is Pierson–Moskowitz);
+    wind: the table's mean wind converted from 19.5 m to 10 m. Values in :data:`SEA_STATE_TABLE` are
+    full scale; for a model of scale λ (``vessel.scale``) they
     are Froude-scaled: H_s·λ, T_p·√λ, wind and current speeds ·√λ. Wind and waves share a mean
     direction (drawn from the generator); the current's direction is drawn independently.
     """
@@ -393,7 +451,7 @@ class SeaState(Disturbance):
         lam = vessel.scale
         sq = math.sqrt(lam)
         return (
-            Waves(hs=row["hs"] * lam, tp=row["tp"] * sq, direction=direction),
+            Waves(hs=row["hs"] * lam, tp=row["tp"] * sq, direction=direction, gamma=row["gamma"]),
             Wind(speed=row["wind"] * sq, direction=direction),
             Current(speed=row["current"] * sq, speed_std=0.2 * row["current"] * sq, time_constant=300.0 * sq),
         )

@@ -28,13 +28,14 @@ WAVE_FIELDS = 8
 NW = 16
 DP_WAVE = DP_WIND + 6 + 3 * NG
 NDP = DP_WAVE + WAVE_FIELDS * NW
-# per-step scratch, filled by :func:`prepare_step` at the start of each step: NW × (A_X, A_Y, A_N) frozen
-# hull transfer functions, the mean drift (X, Y, N), NW × (sin θ_j, cos θ_j) of the wave phases at the
-# step's start, that start (t [s], x [m], y [m]), and the time-only parts at the three RK4 stage times
-# (slots 0, 1, 2 = t, t + h, t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]).
-SC_DRIFT = 3 * NW
-SC_PHASE = SC_DRIFT + 3
-SC_T0 = SC_PHASE + 2 * NW
+# per-step scratch, filled by :func:`prepare_step` at the start of each step: per wave component j
+# (SC_WAVE + 8 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the step's heading ψ_k,
+# their (sin, cos), and (sin θ_j, cos θ_j) of the wave phase at the step's start; then that start
+# (t [s], x [m], y [m]), and the time-only parts at the three RK4 stage times (slots 0, 1, 2 = t, t + h,
+# t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]).
+SC_WAVE = 0
+SC_WAVE_FIELDS = 8
+SC_T0 = SC_WAVE + SC_WAVE_FIELDS * NW
 SC_SERIES = SC_T0 + 3
 NSERIES = 7
 ENV_SCRATCH = SC_SERIES + 3 * NSERIES
@@ -90,58 +91,39 @@ def _sinc_dsinc(z, sz, cz):
 def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     """Start of a step of row i at (t [s], x [m], y [m], ψ [rad]): everything the stages reuse, into ``scratch``.
 
-    The wave quantities (:func:`_freeze_waves`) and the time-only parts at t, t + h, t + 2h
+    The wave quantities (:func:`_start_waves`) and the time-only parts at t, t + h, t + 2h
     (:func:`_series3`; RK4 uses h = dt/2; h = 0 for a single evaluation)."""
     if dp[i, DP_WAVE_ON] != 0.0:
-        _freeze_waves(dp, scratch, vp, i, t, x, y, psi)
+        _start_waves(dp, scratch, vp, i, t, x, y, psi)
     _series3(dp, scratch, i, t, h)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _freeze_waves(dp, scratch, vp, i, t, x, y, psi):
-    """The wave quantities held (hull transfer functions) or reused (phases) over one step.
-
-    Froude–Krylov force transfer functions of a box hull (L × B × T) for each wave component. For an
-    incident component η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, and μ = β − ψ, integrating the
-    linear dynamic pressure ρ g a e^{kz} over the hull's vertical faces gives (Faltinsen 1990, *Sea
-    Loads on Ships and Offshore Structures*, §3, Froude–Krylov part only):
-
-        X = −2 P B sin(k_x L/2) sinc(k_y B/2) sin θ
-        Y = −2 P L sin(k_y B/2) sinc(k_x L/2) sin θ
-        N =  P [B² sin(k_x L/2) sinc′(k_y B/2) − L² sin(k_y B/2) sinc′(k_x L/2)] cos θ
-
-    with P = ρ g a (1 − e^{−kT})/k, k_x = k cos μ, k_y = k sin μ. The heading-dependent factors are
-    frozen at ψ_k for one step (ψ changes by |r|·dt ≲ 0.6° per step). The phases θ follow the RK4
-    stage times and positions exactly: their sines and cosines at the step's start are stored here, and
-    :func:`env_forces_at` rotates them by each stage's small increment. The mean drift force of a
-    wall-sided hull is ½ρ g a² R(k) per metre of projected length, pushing along the wave direction.
-    """
+def _start_waves(dp, scratch, vp, i, t, x, y, psi):
+    """The wave quantities at the start of a step (heading ψ_k, time t, position (x, y)), which each RK4
+    stage then rotates to its own heading, time and position in :func:`env_forces_at` (so that the
+    step stays fourth-order) without calling libm again."""
     L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
     cp, sp = math.cos(psi), math.sin(psi)
-    xd = 0.0
-    yd = 0.0
     for j in range(NW):
         o = DP_WAVE + WAVE_FIELDS * j
-        P, k, qd, kcb, ksb = dp[i, o], dp[i, o + 2], dp[i, o + 5], dp[i, o + 6], dp[i, o + 7]
-        kx = kcb * cp + ksb * sp  # k cos μ, μ = β − ψ
-        ky = ksb * cp - kcb * sp  # k sin μ
-        hx, hy = 0.5 * kx * L, 0.5 * ky * B
-        shx, chx = math.sin(hx), math.cos(hx)
-        shy, chy = math.sin(hy), math.cos(hy)
-        sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
-        sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
-        scratch[i, 3 * j] = -2.0 * P * B * shx * sinc_y
-        scratch[i, 3 * j + 1] = -2.0 * P * L * shy * sinc_x
-        scratch[i, 3 * j + 2] = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)
-        xd += qd * B * kx * abs(kx) / (k * k)  # q B cos μ |cos μ|
-        yd += qd * L * ky * abs(ky) / (k * k)
+        kcb, ksb = dp[i, o + 6], dp[i, o + 7]
+        hx = 0.5 * L * (kcb * cp + ksb * sp)  # ½ k cos μ L, μ = β − ψ
+        hy = 0.5 * B * (ksb * cp - kcb * sp)  # ½ k sin μ B
         th = dp[i, o + 1] * t - (kcb * x + ksb * y) + dp[i, o + 4]
-        scratch[i, SC_PHASE + 2 * j] = math.sin(th)
-        scratch[i, SC_PHASE + 2 * j + 1] = math.cos(th)
-    scratch[i, SC_DRIFT] = xd
-    scratch[i, SC_DRIFT + 1] = yd
-    scratch[i, SC_DRIFT + 2] = 0.0
+        q = SC_WAVE + SC_WAVE_FIELDS * j
+        scratch[i, q], scratch[i, q + 1] = hx, hy
+        scratch[i, q + 2], scratch[i, q + 3] = math.sin(hx), math.cos(hx)
+        scratch[i, q + 4], scratch[i, q + 5] = math.sin(hy), math.cos(hy)
+        scratch[i, q + 6], scratch[i, q + 7] = math.sin(th), math.cos(th)
     scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotate(s0, c0, z):
+    """(sin(θ0 + z), cos(θ0 + z)) from s0 = sin θ0, c0 = cos θ0 and a small increment z."""
+    sd, cd = sincos_near(z)
+    return s0 * cd + c0 * sd, c0 * cd - s0 * sd
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -231,19 +213,45 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
         fy += -half_rho * dp[i, o + 3] * vp[i, _VP_ALW] * vrel * vrw
         fn += -2.0 * half_rho * dp[i, o + 4] * vp[i, _VP_ALW] * vp[i, _VP_LENGTH] * urw * vrw
     if dp[i, DP_WAVE_ON] != 0.0:
-        # θ_j = θ_j(step start) + ω_j (t − t0) − k_j·(p − p0): rotate the stored phase by the increment.
+        # Froude–Krylov force of each wave component on a box hull (L × B × T). For an incident component
+        # η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, μ = β − ψ, integrating the linear dynamic pressure
+        # ρ g a e^{kz} cos θ over the hull's vertical faces gives (Faltinsen 1990, *Sea Loads on Ships and
+        # Offshore Structures*, §3, Froude–Krylov part only; no diffraction, no radiation):
+        #   X = −2 P B sin(h_x) sinc(h_y) sin θ,   Y = −2 P L sin(h_y) sinc(h_x) sin θ,
+        #   N =  P [B² sin(h_x) sinc′(h_y) − L² sin(h_y) sinc′(h_x)] cos θ,
+        # P = ρ g a (1 − e^{−kT})/k, h_x = ½ k L cos μ, h_y = ½ k B sin μ. Mean drift of a wall-sided hull
+        # (Maruo; Faltinsen 1990, §5): q = ½ ρ g a² R², R² = 1 − e^{−2kT}, on each face's projected length,
+        # X̄ = Σ q B cos μ |cos μ|, Ȳ = Σ q L sin μ |sin μ| (pushing along the wave direction).
+        # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
+        # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
+        L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
         tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
+        xd = 0.0
+        yd = 0.0
         for j in range(NW):
             o = DP_WAVE + WAVE_FIELDS * j
-            sd, cd = sincos_near(dp[i, o + 1] * tt - (dp[i, o + 6] * dx + dp[i, o + 7] * dy))
-            s0, c0 = scratch[i, SC_PHASE + 2 * j], scratch[i, SC_PHASE + 2 * j + 1]
-            sth, cth = s0 * cd + c0 * sd, c0 * cd - s0 * sd
-            fx += scratch[i, 3 * j] * sth
-            fy += scratch[i, 3 * j + 1] * sth
-            fn += scratch[i, 3 * j + 2] * cth
-        fx += scratch[i, SC_DRIFT]
-        fy += scratch[i, SC_DRIFT + 1]
-        fn += scratch[i, SC_DRIFT + 2]
+            q = SC_WAVE + SC_WAVE_FIELDS * j
+            P, k, qd, kcb, ksb = dp[i, o], dp[i, o + 2], dp[i, o + 5], dp[i, o + 6], dp[i, o + 7]
+            kx = kcb * cpsi + ksb * spsi  # k cos μ
+            ky = ksb * cpsi - kcb * spsi  # k sin μ
+            hx, hy = 0.5 * L * kx, 0.5 * B * ky
+            if slot == 0:
+                shx, chx = scratch[i, q + 2], scratch[i, q + 3]
+                shy, chy = scratch[i, q + 4], scratch[i, q + 5]
+                sth, cth = scratch[i, q + 6], scratch[i, q + 7]
+            else:
+                shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], hx - scratch[i, q])
+                shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], hy - scratch[i, q + 1])
+                sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], dp[i, o + 1] * tt - (kcb * dx + ksb * dy))
+            sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
+            sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
+            fx += -2.0 * P * B * shx * sinc_y * sth
+            fy += -2.0 * P * L * shy * sinc_x * sth
+            fn += P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x) * cth
+            xd += qd * kx * abs(kx) / (k * k)  # q cos μ |cos μ|
+            yd += qd * ky * abs(ky) / (k * k)
+        fx += B * xd
+        fy += L * yd
     return fx, fy, fn, uc, vc
 
 

@@ -207,3 +207,12 @@ def test_sincos_near_matches_libm():
     got = np.array([sincos_near(float(v)) for v in z])
     np.testing.assert_allclose(got[:, 0], np.sin(z), rtol=0, atol=4e-16)
     np.testing.assert_allclose(got[:, 1], np.cos(z), rtol=0, atol=4e-16)
+
+
+def test_sincos_small_matches_libm():
+    from usv_gym.disturbances._kernel import sincos_small
+
+    z = np.concatenate([np.linspace(-0.125, 0.125, 2001), [1e-300, 0.1250001, -0.7, 3.0]])
+    got = np.array([sincos_small(float(v)) for v in z])
+    np.testing.assert_allclose(got[:, 0], np.sin(z), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(got[:, 1], np.cos(z), rtol=0, atol=4e-16)

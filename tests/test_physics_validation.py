@@ -191,32 +191,6 @@ def test_vessel_drifting_with_the_water_keeps_its_heading(vessel):
     np.testing.assert_allclose(traj[-1, :2], [5.0 + V * math.cos(beta) * t, -3.0 + V * math.sin(beta) * t], atol=1e-9)
 
 
-# ---- RK4 stays fourth-order with waves on -----------------------------------------------------------
-
-
-def _order_errors(vessel, dt, T, seed=3):
-    """Position error after T [s] at dt, dt/2 against dt/8, sea state 5 (waves, wind, current), turning."""
-    dp = SeaState(5).sample(np.random.default_rng(seed), vessel)
-    U, L = vessel.u_design, vessel.length
-    X0 = [0.0, 0.0, 0.3, U, 0.0, 0.5 * U / L]
-    tau = (0.5 * vessel.tau_max[0], 0.3 * vessel.tau_max[1])
-    n = int(round(T / dt))
-    ref = _simulate(vessel, X0, tau, dt / 8, 8 * n, dp)[-1]
-    errs = [np.hypot(*(_simulate(vessel, X0, tau, dt / f, f * n, dp)[-1, :2] - ref[:2])) for f in (1, 2)]
-    return errs, ref
-
-
-@pytest.mark.parametrize(
-    ("vessel", "dt", "T"), [(DJP_MONOHULL, 0.2, 60.0), (CYBERSHIP2, 0.04, 20.0)], ids=["paper", "cs2"]
-)
-def test_rk4_is_fourth_order_with_waves(vessel, dt, T):
-    """Halving dt divides the error by ≥ 2^3.5 in sea state 5 while turning (classical RK4 is 4th order)."""
-    (e1, e2), ref = _order_errors(vessel, dt, T)
-    assert abs(ref[2] - 0.3) > 1.0  # the heading changes by more than a radian over the run
-    assert e2 > 1e-9 * vessel.length  # above round-off, so the ratio measures truncation error
-    assert math.log2(e1 / e2) >= 3.5, (e1, e2)
-
-
 # ---- waves ------------------------------------------------------------------------------------------
 
 
@@ -351,35 +325,6 @@ def test_harris_integral_closed_form():
     assert num == pytest.approx(closed, rel=1e-8)
 
 
-def test_gust_variance_equals_the_harris_integral():
-    """Gust variance of the realisations (mean over 400 seeds) equals ∫ S(f) df of the Harris spectrum over
-    the modelled band 0.001–0.2 Hz to 2 % (σ ≈ 1.22 m/s at U10 = 10 m/s), and the kernel's wind speed
-    carries exactly those amplitudes; at model scale λ the variance is λ times the full-scale one (Froude)."""
-    u10 = 10.0
-    band = integrate.quad(_harris, 0.001, 0.2, args=(u10,), limit=200)[0]
-    var = []
-    for seed in range(400):
-        dp = Wind(speed=u10, direction=0.0).sample(np.random.default_rng(seed), DJP_MONOHULL)
-        amp = dp[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3]
-        var.append(0.5 * np.sum(amp**2))
-    assert np.mean(var) == pytest.approx(band, rel=0.02)
-    assert math.sqrt(band) == pytest.approx(1.22, abs=0.01)
-    # the kernel's wind speed: back it out of the following-wind force on a vessel at rest
-    dp = Wind(speed=u10, direction=0.0).sample(np.random.default_rng(0), DJP_MONOHULL)
-    amp = dp[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3]
-    vp, scratch = pack_vessel(DJP_MONOHULL)[None, :], np.zeros((1, ENV_SCRATCH))
-    ts = np.arange(0.0, 30000.0, 1.0)
-    X = np.array([env_forces(dp[None, :], scratch, vp, 0, t, 0, 0, 0, 0, 0)[0] for t in ts])
-    speed = np.sqrt(X / (0.5 * RHO_A * 0.7 * DJP_MONOHULL.area_frontal))
-    assert speed.mean() == pytest.approx(u10, rel=0.01)
-    assert speed.var() == pytest.approx(0.5 * np.sum(amp**2), rel=0.05)
-    lam = CYBERSHIP2.scale
-    dm = Wind(speed=u10 * math.sqrt(lam), direction=0.0).sample(np.random.default_rng(0), CYBERSHIP2)
-    np.testing.assert_allclose(dm[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3], amp * math.sqrt(lam), rtol=1e-12)
-    np.testing.assert_allclose(dm[DP_WIND + 7 : DP_WIND + 7 + 3 * NG : 3],
-                               dp[DP_WIND + 7 : DP_WIND + 7 + 3 * NG : 3] / math.sqrt(lam), rtol=1e-12)  # fmt: skip
-
-
 def test_wind_coefficients_follow_fossen_blendermann_form():
     """Fossen (2021), §10.1 (fitted to Blendermann's 1994 wind-tunnel data for merchant ships):
     C_X = −c_x cos γ, C_Y = c_y sin γ, C_N = c_n sin 2γ, γ = −atan2(v_rw, u_rw), with c_x ∈ [0.50, 0.90],
@@ -437,3 +382,74 @@ def test_sea_state_1_is_a_fully_developed_sea_for_its_wind():
     row = SEA_STATE_TABLE[1]
     assert row["tp"] == pytest.approx(2 * math.pi * u / (0.877 * G), rel=1e-4)
     assert 0.21 * u**2 / G == pytest.approx(row["hs"], rel=0.05)
+
+
+def test_dnv_gamma_rule():
+    """DNV-RP-C205 §3.5.5.5: γ = 5 for T_p/√H_s ≤ 3.6, exp(5.75 − 1.15 T_p/√H_s) for 3.6 < T_p/√H_s < 5, else 1;
+    the rule is continuous at 5 (exactly) and at 3.6 (to 0.1 %)."""
+    from usv_gym.disturbances import dnv_gamma
+
+    assert dnv_gamma(4.0, 3.0 * 2.0) == 5.0  # ratio 3.0
+    assert dnv_gamma(4.0, 4.0 * 2.0) == pytest.approx(math.exp(5.75 - 1.15 * 4.0), rel=1e-12)  # 3.158
+    assert dnv_gamma(1.0, 4.5) == pytest.approx(math.exp(5.75 - 1.15 * 4.5), rel=1e-12)
+    assert dnv_gamma(2.25, 7.5) == 1.0  # ratio 5
+    assert dnv_gamma(1.0, 4.999999) == pytest.approx(1.0, abs=1e-5)
+    assert dnv_gamma(1.0, 3.6000001) == pytest.approx(5.0, rel=1e-3)
+
+
+# ---- slower checks last (the mutation runner stops at the first failure) ---------------------------
+
+
+def test_gust_variance_equals_the_harris_integral():
+    """Gust variance of the realisations (mean over 400 seeds) equals ∫ S(f) df of the Harris spectrum over
+    the modelled band 0.001–0.2 Hz to 2 % (σ ≈ 1.22 m/s at U10 = 10 m/s), and the kernel's wind speed
+    carries exactly those amplitudes; at model scale λ the variance is λ times the full-scale one (Froude)."""
+    u10 = 10.0
+    band = integrate.quad(_harris, 0.001, 0.2, args=(u10,), limit=200)[0]
+    var = []
+    for seed in range(400):
+        dp = Wind(speed=u10, direction=0.0).sample(np.random.default_rng(seed), DJP_MONOHULL)
+        amp = dp[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3]
+        var.append(0.5 * np.sum(amp**2))
+    assert np.mean(var) == pytest.approx(band, rel=0.02)
+    assert math.sqrt(band) == pytest.approx(1.22, abs=0.01)
+    # the kernel's wind speed: back it out of the following-wind force on a vessel at rest
+    dp = Wind(speed=u10, direction=0.0).sample(np.random.default_rng(0), DJP_MONOHULL)
+    amp = dp[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3]
+    vp, scratch = pack_vessel(DJP_MONOHULL)[None, :], np.zeros((1, ENV_SCRATCH))
+    ts = np.arange(0.0, 30000.0, 1.0)
+    X = np.array([env_forces(dp[None, :], scratch, vp, 0, t, 0, 0, 0, 0, 0)[0] for t in ts])
+    speed = np.sqrt(X / (0.5 * RHO_A * 0.7 * DJP_MONOHULL.area_frontal))
+    assert speed.mean() == pytest.approx(u10, rel=0.01)
+    assert speed.var() == pytest.approx(0.5 * np.sum(amp**2), rel=0.05)
+    lam = CYBERSHIP2.scale
+    dm = Wind(speed=u10 * math.sqrt(lam), direction=0.0).sample(np.random.default_rng(0), CYBERSHIP2)
+    np.testing.assert_allclose(dm[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3], amp * math.sqrt(lam), rtol=1e-12)
+    np.testing.assert_allclose(dm[DP_WIND + 7 : DP_WIND + 7 + 3 * NG : 3],
+                               dp[DP_WIND + 7 : DP_WIND + 7 + 3 * NG : 3] / math.sqrt(lam), rtol=1e-12)  # fmt: skip
+
+
+# ---- RK4 stays fourth-order with waves on -----------------------------------------------------------
+
+
+def _order_errors(vessel, dt, T, seed=3):
+    """Position error after T [s] at dt, dt/2 against dt/8, sea state 5 (waves, wind, current), turning."""
+    dp = SeaState(5).sample(np.random.default_rng(seed), vessel)
+    U, L = vessel.u_design, vessel.length
+    X0 = [0.0, 0.0, 0.3, U, 0.0, 0.5 * U / L]
+    tau = (0.5 * vessel.tau_max[0], 0.3 * vessel.tau_max[1])
+    n = int(round(T / dt))
+    ref = _simulate(vessel, X0, tau, dt / 8, 8 * n, dp)[-1]
+    errs = [np.hypot(*(_simulate(vessel, X0, tau, dt / f, f * n, dp)[-1, :2] - ref[:2])) for f in (1, 2)]
+    return errs, ref
+
+
+@pytest.mark.parametrize(
+    ("vessel", "dt", "T"), [(DJP_MONOHULL, 0.2, 60.0), (CYBERSHIP2, 0.04, 20.0)], ids=["paper", "cs2"]
+)
+def test_rk4_is_fourth_order_with_waves(vessel, dt, T):
+    """Halving dt divides the error by ≥ 2^3.5 in sea state 5 while turning (classical RK4 is 4th order)."""
+    (e1, e2), ref = _order_errors(vessel, dt, T)
+    assert abs(ref[2] - 0.3) > 1.0  # the heading changes by more than a radian over the run
+    assert e2 > 1e-9 * vessel.length  # above round-off, so the ratio measures truncation error
+    assert math.log2(e1 / e2) >= 3.5, (e1, e2)

@@ -120,9 +120,27 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rotate(s0, c0, z):
-    """(sin(θ0 + z), cos(θ0 + z)) from s0 = sin θ0, c0 = cos θ0 and a small increment z."""
-    sd, cd = sincos_near(z)
+def sincos_small(z):
+    """(sin z, cos z) for the tiny heading increments of the wave angles within a step: for |z| ≤ 1/8
+    the series to z⁹ / z¹⁰ has truncation error below 3e-18; larger arguments use :func:`sincos_near`."""
+    if not abs(z) <= 0.125:
+        return sincos_near(z)
+    w = z * z
+    s = _S4
+    s = _S3 + w * s
+    s = _S2 + w * s
+    s = _S1 + w * s
+    c = _C5
+    c = _C4 + w * c
+    c = _C3 + w * c
+    c = _C2 + w * c
+    c = _C1 + w * c
+    return z + z * w * s, 1.0 + w * c
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotate(s0, c0, sd, cd):
+    """(sin(θ0 + z), cos(θ0 + z)) from s0 = sin θ0, c0 = cos θ0 and sd = sin z, cd = cos z."""
     return s0 * cd + c0 * sd, c0 * cd - s0 * sd
 
 
@@ -240,9 +258,12 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
                 shy, chy = scratch[i, q + 4], scratch[i, q + 5]
                 sth, cth = scratch[i, q + 6], scratch[i, q + 7]
             else:
-                shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], hx - scratch[i, q])
-                shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], hy - scratch[i, q + 1])
-                sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], dp[i, o + 1] * tt - (kcb * dx + ksb * dy))
+                sd, cd = sincos_small(hx - scratch[i, q])
+                shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
+                sd, cd = sincos_small(hy - scratch[i, q + 1])
+                shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
+                sd, cd = sincos_near(dp[i, o + 1] * tt - (kcb * dx + ksb * dy))
+                sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
             sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
             sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
             fx += -2.0 * P * B * shx * sinc_y * sth

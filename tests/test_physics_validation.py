@@ -129,6 +129,37 @@ def test_paper_vessel_split_into_rigid_body_and_added_mass_does_not_matter(m):
         np.testing.assert_allclose(state_derivative(DJP_MONOHULL, X, tau, 0.0, dp)[3:], want, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("vessel", VESSELS, ids=lambda v: v.name)
+def test_reported_environmental_force_is_what_a_ground_velocity_model_needs(vessel):
+    """τ_env (the force an ideal observer of M ν̇ + C(ν)ν + D(ν)ν = τ + τ_env estimates) in a current, with
+    M, C, D from the published models ([SSF04] for CyberShip II, [DJP04] eq. (2) for the paper vessel)
+    and ν̇ from the kernel: τ_env = M ν̇ + C(ν)ν + D(ν)ν − τ."""
+    from usv_gym.dynamics import derivatives
+
+    rng = np.random.default_rng(15)
+    vp, scratch = pack_vessel(vessel)[None, :], np.zeros((1, ENV_SCRATCH))
+    for _ in range(50):
+        V, beta = rng.uniform(0.1, 0.4) * vessel.u_design, rng.uniform(-math.pi, math.pi)
+        dp = Current(speed=V, direction=beta, speed_std=0.0, direction_std=0.0).sample(rng, vessel)
+        X = _random_state(rng, vessel)
+        tau = rng.uniform(-1, 1, 2) * vessel.tau_max
+        out = derivatives(vp, dp[None, :], scratch, 0, 0.0, *X, *tau)
+        nudot, tau_env = np.array(out[3:6]), np.array(out[6:9])
+        tau3 = np.array([tau[0], 0.0, tau[1]])
+        if vessel is CYBERSHIP2:
+            p = CS2
+            M = np.array([[p["m"] - p["Xud"], 0, 0], [0, p["m"] - p["Yvd"], p["m"] * p["xg"] - p["Yrd"]],
+                          [0, p["m"] * p["xg"] - p["Nvd"], p["Iz"] - p["Nrd"]]])  # fmt: skip
+            calm = _cs2_published_nudot(X[3:], tau3)  # M⁻¹(τ − C(ν)ν − D(ν)ν)
+            want = M @ (nudot - calm)
+        else:
+            p, (u, v, r) = DJP, X[3:]
+            c_d = np.array([-p["m22"] * v * r + p["d11"] * u, p["m11"] * u * r + p["d22"] * v,
+                            (p["m22"] - p["m11"]) * u * v + p["d33"] * r])  # fmt: skip
+            want = np.diag([p["m11"], p["m22"], p["m33"]]) @ nudot + c_d - tau3
+        np.testing.assert_allclose(tau_env, want, rtol=1e-8, atol=1e-9 * np.abs(tau3).max())
+
+
 def test_rigid_body_must_be_physical():
     with pytest.raises(ValueError, match="m22_rb must equal m11_rb"):
         DJP_MONOHULL.replace(m22_rb=1.779e5)
@@ -276,6 +307,25 @@ def test_froude_krylov_force_equals_pressure_integration(vessel):
         scale = RHO_W * G * a * vessel.length * vessel.draft
         np.testing.assert_allclose(got[:2], want[:2], rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-9 * scale * vessel.length)
+
+
+@pytest.mark.parametrize("vessel", VESSELS, ids=lambda v: v.name)
+def test_froude_krylov_near_head_and_beam_seas(vessel):
+    """As above where one of the hull's half wavenumber products ½ k L cos μ, ½ k B sin μ is tiny (the
+    kernel's series branch of sin z / z): waves from 0°, 180°, 90° and just off them."""
+    sc = math.sqrt(vessel.scale)
+    vp, scratch = pack_vessel(vessel)[None, :], np.zeros((1, ENV_SCRATCH))
+    a, omega, psi = 0.5 * vessel.scale, 1.1 / sc, 0.3
+    k = omega**2 / G
+    off_head = math.asin(2 * 5e-4 / (k * vessel.beam))  # ½ k B sin μ = 5e-4
+    off_beam = math.acos(2 * 5e-4 / (k * vessel.length))  # ½ k L cos μ = 5e-4
+    for mu in (0.0, math.pi, math.pi / 2, off_head, -off_head, off_beam, math.pi - off_beam):
+        dp = _single_component(vessel, a, omega, psi + mu, 0.7)
+        got = np.array(env_forces(dp[None, :], scratch, vp, 0, 2.0 * sc, 1.0, -2.0, psi, 0.0, 0.0)[:3])
+        want = _froude_krylov_by_quadrature(vessel, a, omega, psi + mu, 0.7, 2.0 * sc, 1.0, -2.0, psi)
+        scale = RHO_W * G * a * vessel.length * vessel.draft
+        np.testing.assert_allclose(got[:2], want[:2], rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-10 * scale * vessel.length)
 
 
 @pytest.mark.parametrize("mu", [0.0, 0.6, math.pi / 2, 2.4, -1.0])

@@ -29,12 +29,12 @@ NW = 16
 DP_WAVE = DP_WIND + 6 + 3 * NG
 NDP = DP_WAVE + WAVE_FIELDS * NW
 # per-step scratch, filled by :func:`prepare_step` at the start of each step: per wave component j
-# (SC_WAVE + 8 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the step's heading ψ_k,
-# their (sin, cos), and (sin θ_j, cos θ_j) of the wave phase at the step's start; then that start
+# (SC_WAVE + 9 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the step's heading ψ_k,
+# their (sin, cos), (sin θ_j, cos θ_j) of the wave phase at the step's start and q_drift/k²; then that start
 # (t [s], x [m], y [m]), and the time-only parts at the three RK4 stage times (slots 0, 1, 2 = t, t + h,
 # t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]).
 SC_WAVE = 0
-SC_WAVE_FIELDS = 8
+SC_WAVE_FIELDS = 9
 SC_T0 = SC_WAVE + SC_WAVE_FIELDS * NW
 SC_SERIES = SC_T0 + 3
 NSERIES = 7
@@ -81,10 +81,12 @@ def sincos_near(z):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _sinc_dsinc(z, sz, cz):
-    """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0)."""
+    """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0); one division."""
     if abs(z) < 1e-3:
         return 1.0 - z * z / 6.0, -z / 3.0 + z * z * z / 30.0
-    return sz / z, (z * cz - sz) / (z * z)
+    inv = 1.0 / z
+    sinc = sz * inv
+    return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -116,6 +118,8 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi):
         scratch[i, q + 2], scratch[i, q + 3] = math.sin(hx), math.cos(hx)
         scratch[i, q + 4], scratch[i, q + 5] = math.sin(hy), math.cos(hy)
         scratch[i, q + 6], scratch[i, q + 7] = math.sin(th), math.cos(th)
+        k = dp[i, o + 2]
+        scratch[i, q + 8] = dp[i, o + 5] / (k * k)  # q_drift / k², so that q cos μ|cos μ| = (q/k²) k_x |k_x|
     scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
 
 
@@ -249,7 +253,7 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
         for j in range(NW):
             o = DP_WAVE + WAVE_FIELDS * j
             q = SC_WAVE + SC_WAVE_FIELDS * j
-            P, k, qd, kcb, ksb = dp[i, o], dp[i, o + 2], dp[i, o + 5], dp[i, o + 6], dp[i, o + 7]
+            P, qk, kcb, ksb = dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
             kx = kcb * cpsi + ksb * spsi  # k cos μ
             ky = ksb * cpsi - kcb * spsi  # k sin μ
             hx, hy = 0.5 * L * kx, 0.5 * B * ky
@@ -269,8 +273,8 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
             fx += -2.0 * P * B * shx * sinc_y * sth
             fy += -2.0 * P * L * shy * sinc_x * sth
             fn += P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x) * cth
-            xd += qd * kx * abs(kx) / (k * k)  # q cos μ |cos μ|
-            yd += qd * ky * abs(ky) / (k * k)
+            xd += qk * kx * abs(kx)  # q cos μ |cos μ|
+            yd += qk * ky * abs(ky)
         fx += B * xd
         fy += L * yd
     return fx, fy, fn, uc, vc

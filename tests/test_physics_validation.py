@@ -11,7 +11,7 @@ import pytest
 from scipy import integrate, special
 
 from usv_gym.disturbances import SEA_STATE_TABLE, Current, SeaState, Waves, Wind, jonswap
-from usv_gym.disturbances._kernel import DP_WAVE, DP_WIND, ENV_SCRATCH, NG, NW, WAVE_FIELDS, env_forces
+from usv_gym.disturbances._kernel import DP_CUR, DP_WAVE, DP_WIND, ENV_SCRATCH, NC, NG, NW, WAVE_FIELDS, env_forces
 from usv_gym.dynamics import pack_vessel, rk4_batch, state_derivative
 from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
 
@@ -425,6 +425,42 @@ def test_sea_state_table_is_bales_1983(level):
     assert (w.hs, w.tp, w.gamma) == (hs, tp, 1.0)
 
 
+# Bales (1983) ranges: H_s [m] and sustained wind at 19.5 m [kn], sea states 1 (row "0–1") to 6.
+BALES_RANGES = {1: ((0.0, 0.1), (0, 6)), 2: ((0.1, 0.5), (7, 10)), 3: ((0.5, 1.25), (11, 16)),
+                4: ((1.25, 2.5), (17, 21)), 5: ((2.5, 4.0), (22, 27)), 6: ((4.0, 6.0), (28, 47))}  # fmt: skip
+
+
+@pytest.mark.parametrize("level", sorted(BALES_RANGES))
+def test_sea_state_ranges_are_bales_1983(level):
+    hs_range, wind_kn = BALES_RANGES[level]
+    row = SEA_STATE_TABLE[level]
+    assert tuple(row["hs_range"]) == hs_range and hs_range[0] <= row["hs"] <= hs_range[1]
+    np.testing.assert_allclose(row["wind_range"], np.array(wind_kn) * 0.514444 * (10 / 19.5) ** (1 / 7), rtol=1e-5)
+    assert row["wind_19_5"] == pytest.approx(0.5 * sum(wind_kn) * 0.514444, rel=0.2)  # mean inside the range
+
+
+def test_sea_state_table_matches_docs_physics_md():
+    """The sea-state table in docs/physics.md (the stated project assumptions: the current per sea state)
+    is what the code uses, at full scale and Froude-scaled for CyberShip II."""
+    import pathlib
+
+    text = (pathlib.Path(__file__).resolve().parent.parent / "docs" / "physics.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.split("|")[1].strip().isdigit()]
+    assert len(rows) == 7
+    for ln in rows:
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        lvl = int(cells[0])
+        row = SEA_STATE_TABLE[lvl]
+        assert float(cells[1].split()[0]) == row["hs"]
+        assert float(cells[-1].split()[0]) == row["current"]
+        if lvl:
+            assert float(cells[4]) == pytest.approx(row["wind"], abs=0.006)
+            assert float(cells[2].split()[0]) == pytest.approx(row["tp"], abs=0.006)
+            cur = SeaState(lvl).parts(CYBERSHIP2, 0.0)[2]
+            assert cur.speed == pytest.approx(row["current"] * math.sqrt(CYBERSHIP2.scale), rel=1e-12)
+            assert cur.time_constant == pytest.approx(300.0 * math.sqrt(CYBERSHIP2.scale), rel=1e-12)
+
+
 def test_sea_state_1_is_a_fully_developed_sea_for_its_wind():
     """The table gives no period for sea state 0–1: Pierson–Moskowitz, ω_p = 0.877 g/U_19.5 with 3 kn, whose
     H_s = 0.21 U_19.5²/g (Pierson & Moskowitz 1964) matches the table's 0.05 m."""
@@ -445,6 +481,55 @@ def test_dnv_gamma_rule():
     assert dnv_gamma(2.25, 7.5) == 1.0  # ratio 5
     assert dnv_gamma(1.0, 4.999999) == pytest.approx(1.0, abs=1e-5)
     assert dnv_gamma(1.0, 3.6000001) == pytest.approx(5.0, rel=1e-3)
+
+
+def test_wave_mean_period_follows_dnv():
+    """Spectral mean period T1 = 2π m0/m1 of the realised waves (mean over 200 realisations) against
+    DNV-RP-C205 §3.5.5: T1/T_p = 0.7303 + 0.04936 γ − 0.006556 γ² + 0.000361 γ³ (full spectrum; the
+    realisation spans 0.6–3 ω_p, which lengthens T1 by a few per cent), for γ = 1 and 3.3, and the
+    band-limited value from `wavespectra` to 1 %."""
+    wsf = pytest.importorskip("wavespectra.construct.frequency")
+    for gamma in (1.0, 3.3):
+        tp, hs = 9.7, 3.25
+        t1 = []
+        for seed in range(200):
+            dp = Waves(hs=hs, tp=tp, gamma=gamma).sample(np.random.default_rng(seed), DJP_MONOHULL)
+            w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
+            a = w[:, 0] * w[:, 2] / (RHO_W * G * (1 - np.exp(-w[:, 2] * DJP_MONOHULL.draft)))
+            t1.append(2 * math.pi * np.sum(a**2) / np.sum(a**2 * w[:, 1]))
+        dnv = tp * (0.7303 + 0.04936 * gamma - 0.006556 * gamma**2 + 0.000361 * gamma**3)
+        assert 1.0 < np.mean(t1) / dnv < 1.05
+        f = np.linspace(0.6 / tp, 3.0 / tp, 4000)
+        e = np.asarray(wsf.jonswap(freq=f, fp=1 / tp, gamma=gamma, hs=hs))
+        band = integrate.trapezoid(e, f) / integrate.trapezoid(e * f, f)
+        assert np.mean(t1) == pytest.approx(band, rel=0.01)
+
+
+def test_current_is_a_first_order_gauss_markov_process():
+    """Fossen (2021) §10.3: V̇_c = −μ V_c + w, whose autocorrelation is σ² e^{−μ|τ|} (μ = 1/T). The
+    realisations (mean over 400) have variance σ² exactly and autocorrelation at lag T equal to the
+    Lorentzian spectrum's over the modelled band 0.05–20 μ (≈ e^{−1}); the kernel's current is the mean
+    plus that sum."""
+    T, sigma = 300.0, 0.05
+    mu = 1 / T
+    S = lambda w: mu / (mu**2 + w**2)  # noqa: E731
+    band = integrate.quad(lambda w: S(w) * math.cos(w * T), 0.05 * mu, 20 * mu, limit=400)[0]
+    expected = band / integrate.quad(S, 0.05 * mu, 20 * mu)[0]
+    assert abs(expected - math.exp(-1)) < 0.02
+    rho = []
+    for seed in range(400):
+        dp = Current(speed=0.3, direction=0.0, speed_std=sigma).sample(np.random.default_rng(seed), DJP_MONOHULL)
+        amp, om = (dp[DP_CUR + 4 + i : DP_CUR + 4 + 3 * NC : 3] for i in (0, 1))
+        assert 0.5 * np.sum(amp**2) == pytest.approx(sigma**2, rel=1e-12)
+        rho.append(np.sum(amp**2 * np.cos(om * T)) / np.sum(amp**2))
+    assert np.mean(rho) == pytest.approx(expected, abs=0.03)  # 4 components: ±0.02 discretisation bias
+    real = Current(speed=0.3, direction=0.4, speed_std=sigma, direction_std=0.0).realise(
+        np.random.default_rng(1), DJP_MONOHULL
+    )
+    amp, om, ph = (real.params[DP_CUR + 4 + i : DP_CUR + 4 + 3 * NC : 3] for i in (0, 1, 2))
+    for t in np.linspace(0, 3000, 25):
+        want = 0.3 + np.sum(amp * np.sin(om * t + ph))
+        np.testing.assert_allclose(real.current(t, [0, 0, 0.4, 0, 0, 0]), [want, 0.0], atol=1e-12)
 
 
 # ---- slower checks last (the mutation runner stops at the first failure) ---------------------------

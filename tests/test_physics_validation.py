@@ -30,11 +30,11 @@ CS2 = dict(
 DJP = dict(m11=1.2e5, m22=1.779e5, m33=6.36e7, d11=2.15e4, d22=1.47e5, d33=8.02e6)
 
 
-def _cs2_published_nudot(nu, tau3, nu_c=(0.0, 0.0)):
+def _cs2_published_nudot(nu, tau3, nu_c=(0.0, 0.0), params=None):
     """ν̇ of CyberShip II from Skjetne et al. (2004), eqs. (1)–(5), with an irrotational current per
     Fossen (2021), §10.3: M_RB ν̇ + C_RB(ν)ν + M_A ν̇_r + C_A(ν_r)ν_r + D(ν_r)ν_r = τ, ν̇_r = ν̇ − ν̇_c,
     ν̇_c = (r v_c, −r u_c, 0). Solved as (M_RB + M_A) ν̇ = τ − C_RB(ν)ν − C_A(ν_r)ν_r − D(ν_r)ν_r + M_A ν̇_c."""
-    p = CS2
+    p = CS2 if params is None else params
     u, v, r = nu
     ur, vr = u - nu_c[0], v - nu_c[1]
     m, xg = p["m"], p["xg"]
@@ -523,13 +523,83 @@ def test_current_is_a_first_order_gauss_markov_process():
         assert 0.5 * np.sum(amp**2) == pytest.approx(sigma**2, rel=1e-12)
         rho.append(np.sum(amp**2 * np.cos(om * T)) / np.sum(amp**2))
     assert np.mean(rho) == pytest.approx(expected, abs=0.03)  # 4 components: ±0.02 discretisation bias
-    real = Current(speed=0.3, direction=0.4, speed_std=sigma, direction_std=0.0).realise(
+    real = Current(speed=0.3, direction=0.4, speed_std=sigma, direction_std=0.1).realise(
         np.random.default_rng(1), DJP_MONOHULL
     )
-    amp, om, ph = (real.params[DP_CUR + 4 + i : DP_CUR + 4 + 3 * NC : 3] for i in (0, 1, 2))
+    p = real.params
+    amp, om, ph = (p[DP_CUR + 4 + i : DP_CUR + 4 + 3 * NC : 3] for i in (0, 1, 2))
+    bamp, bom, bph = (p[DP_CUR + 4 + 3 * NC + i : DP_CUR + 4 + 6 * NC : 3] for i in (0, 1, 2))
+    assert 0.5 * np.sum(bamp**2) == pytest.approx(0.1**2, rel=1e-12)
     for t in np.linspace(0, 3000, 25):
-        want = 0.3 + np.sum(amp * np.sin(om * t + ph))
-        np.testing.assert_allclose(real.current(t, [0, 0, 0.4, 0, 0, 0]), [want, 0.0], atol=1e-12)
+        V = 0.3 + np.sum(amp * np.sin(om * t + ph))
+        beta = 0.4 + np.sum(bamp * np.sin(bom * t + bph))  # direction the water flows toward
+        psi = 0.4
+        np.testing.assert_allclose(
+            real.current(t, [0, 0, psi, 0, 0, 0]), [V * math.cos(beta - psi), V * math.sin(beta - psi)], atol=1e-12
+        )
+
+
+def test_random_phases_are_uniform():
+    """Random-phase realisations (stationary Gaussian processes) need phases uniform on [0, 2π): pooled over
+    seeds, the waves', gusts' and current's phases pass a Kolmogorov–Smirnov test against U(0, 2π)."""
+    from scipy import stats
+
+    pools = {"waves": [], "wind": [], "current": []}
+    for seed in range(300):
+        dp = SeaState(4).sample(np.random.default_rng(seed), DJP_MONOHULL)
+        pools["waves"].append(dp[DP_WAVE + 4 : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS])
+        pools["wind"].append(dp[DP_WIND + 8 : DP_WIND + 6 + 3 * NG : 3])
+        pools["current"].append(dp[DP_CUR + 6 : DP_CUR + 4 + 6 * NC : 3])
+    for name, pool in pools.items():
+        x = np.concatenate(pool)
+        assert np.all((x >= 0) & (x < 2 * math.pi)), name
+        assert stats.kstest(x, stats.uniform(0, 2 * math.pi).cdf).pvalue > 1e-3, name
+
+
+def test_composite_realises_each_part_as_alone():
+    """Disturbances combine by superposition: a Composite of current, wind and the paper sinusoid gives the
+    current, and the force, of its parts realised alone (their parameter blocks are disjoint)."""
+    from usv_gym.disturbances import Composite, PaperSinusoid
+
+    cur = Current(speed=0.3, direction=0.7, speed_std=0.05, direction_std=0.1)
+    wind = Wind(speed=9.0, direction=-2.0, gusts=False)
+    sin = PaperSinusoid()
+    comp = Composite((cur, wind, sin)).realise(np.random.default_rng(3), DJP_MONOHULL)
+    c_alone = cur.realise(np.random.default_rng(3), DJP_MONOHULL)
+    w_alone, s_alone = wind.realise(None, DJP_MONOHULL), sin.realise(None, DJP_MONOHULL)
+    for t in np.linspace(0, 2000, 9):
+        X = [1.0, 2.0, 0.3, 4.0, -0.5, 0.01]
+        np.testing.assert_allclose(comp.current(t, X), c_alone.current(t, X), rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(comp.force(t, X), w_alone.force(t, X) + s_alone.force(t, X), rtol=1e-12)
+
+
+def test_step_mean_environmental_force_is_simpsons_rule():
+    """rk4_step reports the RK4-weighted mean force over the step; for a force that depends on time only (the
+    paper's sinusoid τ_w(t), Section 4) that is Simpson's rule (f(t) + 4 f(t + h/2) + f(t + h))/6."""
+    from usv_gym.disturbances import PaperSinusoid
+    from usv_gym.dynamics import rk4_step
+
+    dp = PaperSinusoid().sample(None, DJP_MONOHULL)
+
+    def tau_w(t):
+        return np.array([1e4 * (math.sin(0.2 * t) + math.cos(0.5 * t)), 1e2 * (math.sin(0.1 * t) + math.cos(0.4 * t)),
+                         1e3 * (math.sin(0.5 * t) + math.cos(0.3 * t))])  # fmt: skip
+
+    for t, h in ((3.0, 0.5), (41.2, 0.1)):
+        _, mean = rk4_step(DJP_MONOHULL, [0, 0, 0.2, 5.0, 0.1, 0.01], (1e5, 1e5), t, h, dp)
+        np.testing.assert_allclose(mean, (tau_w(t) + 4 * tau_w(t + h / 2) + tau_w(t + h)) / 6, rtol=1e-12)
+
+
+def test_asymmetric_added_mass_enters_symmetrised():
+    """Fossen (2021) eq. 6.55: C_A is built from the symmetric part of M_A, ½(Y_ṙ + N_v̇); checked on
+    CyberShip II with Y_ṙ ≠ N_v̇ (hypothetical values) against the independent model above."""
+    vessel = CYBERSHIP2.replace(Y_rdot=-0.6, N_vdot=-0.2)
+    rng = np.random.default_rng(16)
+    for _ in range(100):
+        X = _random_state(rng, vessel)
+        tau = rng.uniform(-1, 1, 2) * vessel.tau_max
+        want = _cs2_published_nudot(X[3:], np.array([tau[0], 0.0, tau[1]]), params={**CS2, "Yrd": -0.6, "Nvd": -0.2})
+        np.testing.assert_allclose(state_derivative(vessel, X, tau)[3:], want, rtol=1e-10, atol=1e-13)
 
 
 # ---- slower checks last (the mutation runner stops at the first failure) ---------------------------
@@ -537,16 +607,17 @@ def test_current_is_a_first_order_gauss_markov_process():
 
 def test_gust_variance_equals_the_harris_integral():
     """Gust variance of the realisations (mean over 400 seeds) equals ∫ S(f) df of the Harris spectrum over
-    the modelled band 0.001–0.2 Hz to 2 % (σ ≈ 1.22 m/s at U10 = 10 m/s), and the kernel's wind speed
+    the modelled band 0.001–0.2 Hz to 0.35 % (σ ≈ 1.22 m/s at U10 = 10 m/s), and the kernel's wind speed
     carries exactly those amplitudes; at model scale λ the variance is λ times the full-scale one (Froude)."""
     u10 = 10.0
     band = integrate.quad(_harris, 0.001, 0.2, args=(u10,), limit=200)[0]
     var = []
-    for seed in range(400):
+    for seed in range(4000):
         dp = Wind(speed=u10, direction=0.0).sample(np.random.default_rng(seed), DJP_MONOHULL)
         amp = dp[DP_WIND + 6 : DP_WIND + 6 + 3 * NG : 3]
         var.append(0.5 * np.sum(amp**2))
-    assert np.mean(var) == pytest.approx(band, rel=0.02)
+    # standard error of the mean 0.09 %: a band edge moved by 10 % changes the variance by 0.6–0.7 %
+    assert np.mean(var) == pytest.approx(band, rel=0.0035)
     assert math.sqrt(band) == pytest.approx(1.22, abs=0.01)
     # the kernel's wind speed: back it out of the following-wind force on a vessel at rest
     dp = Wind(speed=u10, direction=0.0).sample(np.random.default_rng(0), DJP_MONOHULL)

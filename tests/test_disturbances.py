@@ -216,3 +216,17 @@ def test_sincos_small_matches_libm():
     got = np.array([sincos_small(float(v)) for v in z])
     np.testing.assert_allclose(got[:, 0], np.sin(z), rtol=0, atol=4e-16)
     np.testing.assert_allclose(got[:, 1], np.cos(z), rtol=0, atol=4e-16)
+
+
+def test_sinc_pair_matches_its_taylor_series_near_zero():
+    """sin z / z and its derivative on both sides of the kernel's series switch (|z| = 1e-3), against the
+    Maclaurin series Σ (−1)^k z^{2k}/(2k+1)! and Σ (−1)^k 2k z^{2k−1}/(2k+1)! summed to 8 terms here."""
+    from usv_gym.disturbances._kernel import _sinc_dsinc
+
+    for z in (-2e-3, -9.9e-4, -3e-4, 1e-7, 5e-4, 9.9e-4, 1.01e-3, 0.3):
+        ks = range(8)
+        sinc = sum((-1) ** k * z ** (2 * k) / math.factorial(2 * k + 1) for k in ks)
+        dsinc = sum((-1) ** k * 2 * k * z ** (2 * k - 1) / math.factorial(2 * k + 1) for k in ks if k)
+        got = _sinc_dsinc(z, math.sin(z), math.cos(z))
+        assert got[0] == pytest.approx(sinc, rel=1e-13)
+        assert got[1] == pytest.approx(dsinc, rel=1e-9)  # (z cos z − sin z)/z² loses digits to cancellation

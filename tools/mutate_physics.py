@@ -164,7 +164,7 @@ def apply(src: str, m: Mutant) -> str:
 
 def _scratch_copy() -> Path:
     d = Path(tempfile.mkdtemp(prefix="usv_mutants_"))
-    for name in ("usv_gym", "tests", "controllers", "agents"):
+    for name in ("usv_gym", "tests", "controllers", "agents", "docs"):
         if (ROOT / name).exists():
             shutil.copytree(ROOT / name, d / name, ignore=shutil.ignore_patterns("__pycache__", "pretrained"))
     shutil.copy(ROOT / "pyproject.toml", d / "pyproject.toml")

@@ -18,9 +18,10 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 
 # (vessel, path, controller or "*", condition or "*") whose criteria are not met (see docs/controllers.md)
 NOT_MET = {
-    # paper vessel, paper sine in sea state 3: RMSE ≈ 0.016 L, but on one of three seeds a wave excursion late in
-    # the run lifts the error above L/32 = 1 m (the paper's own guidance and gains, kept unchanged)
-    ("djp-monohull", "paper-sine", "*", "rough"),
+    # paper vessel, PID in sea state 3 (sine: seed 1; circle: seed 2): a late wave excursion lifts the error
+    # above L/32 = 1 m (RMSE ≤ 0.035 L); SMC and AISMC-NDO meet every paper-vessel cell on the new physics
+    ("djp-monohull", "paper-sine", "pid", "rough"),
+    ("djp-monohull", "circle", "pid", "rough"),
     # CyberShip II: heading→course response with a right-half-plane zero (z ≈ 0.055 rad/s at 0.3 m/s) and a
     # ~40 s sway time constant bound the course bandwidth (docs/controllers.md). Calm line and circle pass
     # (PID: circle only); paths whose curvature changes within a leg of 8 L, and every rough cell, do not.
@@ -30,11 +31,11 @@ NOT_MET = {
     ("cybership2", "circle", "*", "rough"),
     ("cybership2", "waypoints", "*", "*"),
     ("cybership2", "random", "*", "*"),
-    # Otter in sea state 2: first-order wave yaw moments (std ≈ 28 N·m) exceed the 13.2 N·m yaw authority
+    # Otter in sea state 2: first-order wave surge/sway motion keeps the error above L/32 = 6 cm (docs/otter.md)
     ("otter", "*", "*", "rough"),
-    # Otter on the paper sine scaled to 0.1–0.33 U (0.1–0.33 m/s): RMSE 0.05–0.07 L, not below L/32 for PID
-    ("otter", "paper-sine", "*", "*"),
 }
+# entries that pass on seed 0 (the default run's seed) and fail only on seeds 1–2 (checked in the slow test)
+FAIL_ON_LATER_SEEDS = {("djp-monohull", "paper-sine", "pid", "rough"), ("djp-monohull", "circle", "pid", "rough")}
 
 
 def _not_met(v, p, c, d) -> bool:
@@ -64,9 +65,32 @@ def test_criteria_met_outside_the_documented_gaps(matrix, vessel):
     assert not failed
 
 
-def test_paper_vessel_meets_every_cell(matrix):
+def test_paper_vessel_meets_every_cell_on_seed_0(matrix):
     rows = [r for r in matrix if r["vessel"] == "djp-monohull"]
     assert len(rows) == 30 and all(coverage.passes(r) for r in rows)
+
+
+def _dishonest_entries(rows, entries):
+    """NOT_MET entries none of whose matching episodes fails (they must leave the list)."""
+    bad = []
+    for nv, np_, nc, nd in entries:
+        match = [
+            r
+            for r in rows
+            if r["vessel"] == nv
+            and np_ in ("*", r["path"])
+            and nc in ("*", r["controller"])
+            and nd in ("*", r["condition"])
+        ]
+        if not match or all(coverage.passes(r) for r in match):
+            bad.append((nv, np_, nc, nd))
+    return bad
+
+
+def test_every_documented_gap_really_fails(matrix):
+    # the list stays honest: an entry whose cells all pass on seed 0 must be removed (or, if it fails only on
+    # later seeds, be listed in FAIL_ON_LATER_SEEDS, which the slow three-seed test checks)
+    assert not _dishonest_entries(matrix, NOT_MET - FAIL_ON_LATER_SEEDS)
 
 
 def test_same_seed_same_start_for_every_controller(matrix):
@@ -119,3 +143,4 @@ def test_criteria_over_three_seeds():
         if not _not_met(r["vessel"], r["path"], r["controller"], r["condition"]) and not coverage.passes(r)
     ]
     assert not failed
+    assert not _dishonest_entries(rows, NOT_MET)

@@ -58,6 +58,16 @@ def test_tau_box_inside_the_twin_propeller_set():
     assert tu + tr / arm == pytest.approx(2 * rev)
 
 
+def test_tau_box_design_point_from_the_cruise_speed():
+    # the surge limit is sized by the paths' cruise speed: top speed inside the box ≥ 1.5 u_design (room to
+    # close an along-track error against the added resistance in waves), and the cruise speed itself needs at
+    # most 2/3 of the surge limit
+    tu, tr = OTTER.tau_max
+    assert OTTER.steady_speed(tu) >= 1.5 * OTTER.u_design
+    assert -OTTER.X_u * OTTER.u_design <= 2.0 / 3.0 * tu
+    assert tr == pytest.approx(0.395 * (13.6 * G - tu))
+
+
 def test_cross_flow_coefficients():
     T = OTTER.draft
     bt = 0.25 / (2 * T)

@@ -65,17 +65,18 @@ def cell_scenario(vessel: str, path: str, condition: str) -> dict:
     """Scenario keywords of one cell (for ``gymnasium.make("USVPathTracking-v0", **kw)`` or the vector env)."""
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
-    rough = condition == "rough"
-    return dict(
+    kw = dict(
         scenario="paper-line",
         vessel=vessel,
         path=path,
-        disturbance="sea-state" if rough else "none",
-        sea_state=rough_sea_state(vessel) if rough else 0,
+        disturbance="none",
         initial_state=None,
         horizon=HORIZON,
         steady_from=0.5 * HORIZON,
     )
+    if condition == "rough":  # calm passes no sea state (the env warns that disturbance="none" ignores one)
+        kw.update(disturbance="sea-state", sea_state=rough_sea_state(vessel))
+    return kw
 
 
 def run_group(vessel: str, path: str, condition: str, controllers: Sequence[str], seeds: Sequence[int]) -> list[dict]:

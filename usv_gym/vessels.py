@@ -341,7 +341,10 @@ def _otter() -> VesselParams:
     # propellers: ±0.395 m from the centre line; per propeller thrust in [−13.6/2, 24.4/2] kgf (otter.py bollard data)
     arm, t_fwd, t_rev = 0.395, 0.5 * 24.4 * g, 0.5 * 13.6 * g
     # the largest symmetric box |τu| ≤ a, |τr| ≤ b inside the twin-propeller set {T1 + T2, arm (T2 − T1)}: the
-    # reverse corners bind, a + b/arm ≤ 2 t_rev; a = 100 N (top speed 1.29 m/s) leaves b = 13.2 N·m
+    # reverse corners bind, a + b/arm ≤ 2 t_rev, so b = arm (2 t_rev − a). Design point from the speed need: the
+    # paths cruise at u_design = 0.8 m/s (−X_u u = 62 N); a = 100 N gives a top speed of 1.29 m/s (1.6 u_design:
+    # room for the along-track closing speed and the added resistance in waves) and leaves b = 13.2 N·m of yaw,
+    # 10× the std of the sea-state-2 wave yaw moment (docs/otter.md compares a = 80 and 90 N)
     tau_u_max = 100.0
     tau_r_max = arm * (2.0 * t_rev - tau_u_max)
     assert tau_u_max + tau_r_max / arm <= 2.0 * t_rev + 1e-9 and 0.5 * (tau_u_max + tau_r_max / arm) <= t_fwd
@@ -367,7 +370,7 @@ def _otter() -> VesselParams:
         draft=draft,
         area_frontal=0.3,  # m² (assumed: beam × 0.28 m of hull and sensor mast above water)
         area_lateral=0.6,  # m² (assumed: length × 0.3 m)
-        u_design=1.0,  # m/s (≈ 2 kn survey speed; 0.78 of the top speed inside the τ box)
+        u_design=0.8,  # m/s (≈ 1.6 kn survey speed; 0.62 of the top speed inside the τ box)
         scale=1.0,  # a real 2 m vessel: sea states at full scale
         description="Otter USV (Maritime Robotics), 3-DOF reduction of Fossen's otter.py (PythonVehicleSimulator)",
     )

@@ -70,27 +70,24 @@ def test_paper_vessel_meets_every_cell_on_seed_0(matrix):
     assert len(rows) == 30 and all(coverage.passes(r) for r in rows)
 
 
-def _dishonest_entries(rows, entries):
-    """NOT_MET entries none of whose matching episodes fails (they must leave the list)."""
-    bad = []
-    for nv, np_, nc, nd in entries:
-        match = [
-            r
-            for r in rows
-            if r["vessel"] == nv
-            and np_ in ("*", r["path"])
-            and nc in ("*", r["controller"])
-            and nd in ("*", r["condition"])
-        ]
-        if not match or all(coverage.passes(r) for r in match):
-            bad.append((nv, np_, nc, nd))
-    return bad
+def _listed_cells_that_pass(rows, skip=frozenset()):
+    """Cells covered by a NOT_MET entry (wildcards expanded; cells matched by ``skip`` left out) whose every
+    episode in ``rows`` passes: such a cell is no gap and its entry must be narrowed or removed."""
+    cells = {}
+    for r in rows:
+        key = (r["vessel"], r["path"], r["controller"], r["condition"])
+        if _not_met(*key) and not any(
+            sv == key[0] and sp in ("*", key[1]) and sc in ("*", key[2]) and sd in ("*", key[3])
+            for sv, sp, sc, sd in skip
+        ):
+            cells.setdefault(key, []).append(coverage.passes(r))
+    return sorted(k for k, ok in cells.items() if all(ok))
 
 
 def test_every_documented_gap_really_fails(matrix):
-    # the list stays honest: an entry whose cells all pass on seed 0 must be removed (or, if it fails only on
-    # later seeds, be listed in FAIL_ON_LATER_SEEDS, which the slow three-seed test checks)
-    assert not _dishonest_entries(matrix, NOT_MET - FAIL_ON_LATER_SEEDS)
+    # the list stays honest: every cell an entry covers must fail on seed 0 (cells that fail only on later
+    # seeds are listed in FAIL_ON_LATER_SEEDS, which the slow three-seed test checks)
+    assert not _listed_cells_that_pass(matrix, skip=FAIL_ON_LATER_SEEDS)
 
 
 def test_same_seed_same_start_for_every_controller(matrix):
@@ -143,4 +140,4 @@ def test_criteria_over_three_seeds():
         if not _not_met(r["vessel"], r["path"], r["controller"], r["condition"]) and not coverage.passes(r)
     ]
     assert not failed
-    assert not _dishonest_entries(rows, NOT_MET)
+    assert not _listed_cells_that_pass(rows)

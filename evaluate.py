@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Evaluate controllers on usv-gym scenarios; with no arguments, reproduce the paper (CONTROL_DESIGN §5–6).
+"""Evaluate controllers on usv-gym scenarios; with no arguments, reproduce the paper (docs/control_design.md §5–6).
 
     python evaluate.py                                   # both paper scenarios × all controllers → results/paper/
     python evaluate.py --scenarios robustness --seeds 0-99 --controllers smc,aismc-ndo --out results/robust
@@ -71,7 +71,7 @@ from usv_gym.vessels import get_vessel  # noqa: E402
 
 PAPER_SCENARIOS = ("paper-line", "paper-sine")
 PRETRAINED = ROOT / "agents" / "pretrained"
-# The paper's Table 2 (CONTROL_DESIGN §1.8): RMSE [m], IAE [m·s], t_c [s], chattering, effort ("N·m").
+# The paper's Table 2 (docs/control_design.md §1.8): RMSE [m], IAE [m·s], t_c [s], chattering, effort ("N·m").
 PAPER_TABLE2 = {
     "pid": (1.02, 31.4, 52, "High", 380),
     "smc": (0.61, 22.8, 37, "Medium", 295),
@@ -1133,7 +1133,7 @@ def write_report(
         else "# Controller comparison\n"
     )
     L.append(
-        f"Produced by `{command}` in {elapsed:.1f} s. Metrics as defined in CONTROL_DESIGN.md §5, at the "
+        f"Produced by `{command}` in {elapsed:.1f} s. Metrics as defined in docs/control_design.md §5, at the "
         "control period of each scenario; RMSE and IAE on the position error to the time-parameterised "
         "reference point; the steady window is t ≥ steady_from (100 s for the paper scenarios); t_c is the "
         "first time after which the error stays below the threshold (1 m for the paper's vessel). "
@@ -1143,7 +1143,8 @@ def write_report(
     if paper:
         L.append("## The paper's Table 2 beside ours\n")
         L.append(
-            "The paper does not say which scenario or time window Table 2 uses (CONTROL_DESIGN E14); a full-run "
+            "The paper does not say which scenario or time window Table 2 uses (docs/control_design.md E14); "
+            "a full-run "
             "RMSE of 0.33 m is impossible from an initial error of 44.7 m or 25 m with a closing speed of "
             "k = 1 m/s, so the comparable numbers are our steady-window columns.\n"
         )
@@ -1260,7 +1261,7 @@ def _verdict(rows: list[dict], runs: list[ScenarioResult]) -> str:
         )
     out.append(
         "- **Why the design differs from the paper**: the printed equations cannot be implemented as they stand "
-        '(CONTROL_DESIGN §2: E1 yaw law on the sway channel, E2 missing Coriolis term, E5 the "NDO" is not an '
+        '(docs/control_design.md §2: E1 yaw law on the sway channel, E2 missing Coriolis term, E5 the "NDO" is not an '
         "observer, E6/E7 ill-posed adaptation, E8 missing and unscaled gains). We implement the corrected design "
         "of §3 with the paper's guidance (k = 1, C = 5) shared by every controller.\n"
     )
@@ -1302,7 +1303,7 @@ def _study_text(st: dict) -> str:
             "perfect velocity tracking; a vessel starting ahead of the moving reference, as here, can beat it. "
             "This is what the guidance ė = −k e/√(e² + C) predicts: linear closing far from the path and "
             "exponential decay near it. **The paper's fixed-time claim (convergence in a time independent of "
-            "the initial conditions) is not supported** (CONTROL_DESIGN E4); the honest statement is practical "
+            "the initial conditions) is not supported** (docs/control_design.md E4); the honest statement is practical "
             "(UUB) stability with a convergence time set by k and the actuator limits.\n"
         )
     if (~fin).any():

@@ -6,7 +6,7 @@ runs with a batched analytic controller (AISMC-NDO by default) at the control pe
 
     θ = θ0 · exp(c · a),   c = ln 2 by default (a factor 0.5–2 around the controller's defaults),
 
-over a documented gain set (CONTROL_DESIGN §3.9), with a rate limit on log θ between decisions and
+over a documented gain set (docs/control_design.md §3.9), with a rate limit on log θ between decisions and
 the stability constraints of §3.9 enforced after scaling:
 
 * guidance bandwidth k/√C ≤ ``bandwidth_ratio_max`` × its default (1.34 × 0.447 = 0.6 rad/s on the
@@ -82,7 +82,7 @@ def _gain_sets() -> dict[str, dict[str, int]]:
     from controllers import smc as s
 
     return {
-        # CONTROL_DESIGN §3.9: {k, C, kψ, k2, k1, φ1, φ2, L_u, L_r, γρ1}
+        # docs/control_design.md §3.9: {k, C, kψ, k2, k1, φ1, φ2, L_u, L_r, γρ1}
         "aismc-ndo": {
             "k": g.P_K,
             "C": g.P_C,

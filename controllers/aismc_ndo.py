@@ -1,5 +1,5 @@
 """AISMC-NDO: adaptive integral sliding-mode control with a nonlinear disturbance observer,
-CONTROL_DESIGN §3 (the corrected, implementable form of the paper's eqs. 13–21 and 40–47).
+docs/control_design.md §3 (the corrected, implementable form of the paper's eqs. 13–21 and 40–47).
 
 Per control step (§3.0): NDO update with (ν_{k−1}, τ_{k−1} applied, ν_k) → guidance (§3.2) → surge law
 (§3.3) and yaw law (§3.4) → saturation → integrators and adaptive gains advanced only on channels that

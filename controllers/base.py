@@ -111,7 +111,7 @@ def guard_row(p, cs, ob, sig, i):
 
 @runtime_checkable
 class ControllerProtocol(Protocol):
-    """What :func:`usv_gym.rollout`, ``evaluate.py`` and the RL wrapper rely on (ARCHITECTURE.md)."""
+    """What :func:`usv_gym.rollout`, ``evaluate.py`` and the RL wrapper rely on (docs/architecture.md)."""
 
     gains: Any
 

@@ -1,6 +1,6 @@
 """Vessel-specific default gains: the one place where a hull's guidance and inner-loop gains are chosen.
 
-The paper's vessel keeps the paper's design values (the gain dataclasses' own defaults, CONTROL_DESIGN §3.8),
+The paper's vessel keeps the paper's design values (the gain dataclasses' own defaults, docs/control_design.md §3.8),
 so the paper reproduction is unchanged. Every other hull, a preset or a user's :class:`VesselParams`,
 gets gains *derived from its own model* by :func:`design`, in this order:
 

@@ -1,4 +1,4 @@
-"""Shared guidance: the paper's virtual law (eqs. 6, 11) and the heading reference (CONTROL_DESIGN §3.2).
+"""Shared guidance: the paper's virtual law (eqs. 6, 11) and the heading reference (docs/control_design.md §3.2).
 
 Every controller calls :func:`guidance_row` (one njit device function), so PID, SMC, AISMC-NDO and
 the paper's literal law differ only in their inner loops.

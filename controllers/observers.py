@@ -1,4 +1,4 @@
-"""Nonlinear disturbance observer (Chen-type), CONTROL_DESIGN §3.5; replaces the paper's eqs. 42–47.
+"""Nonlinear disturbance observer (Chen-type), docs/control_design.md §3.5; replaces the paper's eqs. 42–47.
 
 Per channel, with the nominal diagonal model m ν̇ = f(ν) + τ + d:
 

@@ -1,4 +1,4 @@
-"""The paper's control laws (18)–(21) as printed, to demonstrate error E1 (CONTROL_DESIGN §1.5, §2).
+"""The paper's control laws (18)–(21) as printed, to demonstrate error E1 (docs/control_design.md §1.5, §2).
 
     s1 = ue + λ1 ∫ue,  s2 = ve + λ2 ∫ve                                       (16)
     λ̇1 = γλ ue² − σλ λ1,  λ̇2 = γλ ve² − σλ λ2                                 (17)

@@ -1,4 +1,4 @@
-"""PID baseline (CONTROL_DESIGN §4): no model terms; gains from pole placement on the nominal linear models.
+"""PID baseline (docs/control_design.md §4): no model terms; gains from pole placement on the nominal linear models.
 
     surge PI(D) on ue:  τu = −Kp_u ue − Ki_u ∫ue − Kd_u u̇e
         m11 s² + (d11 + Kp_u) s + Ki_u = m11 (s + ωu)²  ⇒  Kp_u = 2ωu m11 − d11,  Ki_u = ωu² m11

@@ -1,4 +1,4 @@
-"""Conventional sliding-mode baseline (CONTROL_DESIGN §4): model-based equivalent control, first-order
+"""Conventional sliding-mode baseline (docs/control_design.md §4): model-based equivalent control, first-order
 surfaces, fixed switching gains from the paper's Assumption-2 bounds, no integral, no adaptation, no NDO.
 
     s1 = ue ;  τu = m11(α̇u − k1 s1 − ρ1 sw(s1/φ1)) − m22 v r + d11 u

@@ -1,6 +1,6 @@
 """Controllers: closed-loop behaviour on the paper scenarios, limits, batching, the protocol and validation.
 
-Expected behaviour comes from CONTROL_DESIGN.md (§3.5 observer bound, §4 baselines, E1) and from
+Expected behaviour comes from docs/control_design.md (§3.5 observer bound, §4 baselines, E1) and from
 physics, not from this code's own output.
 """
 
@@ -356,7 +356,7 @@ def test_unknown_gain_rejected():
 
 def test_pid_pole_placement_matches_design_note():
     si = controllers.PIDGains().si(usv_gym.get_vessel("paper"))
-    # CONTROL_DESIGN §4 lists these SI gains for ωu = 0.5, ωψ = 0.3 rad/s on the paper's vessel
+    # docs/control_design.md §4 lists these SI gains for ωu = 0.5, ωψ = 0.3 rad/s on the paper's vessel
     assert si["Kp_u"] == pytest.approx(9.85e4, rel=1e-3)
     assert si["Ki_u"] == pytest.approx(3.0e4, rel=1e-3)
     assert si["Kd_psi"] == pytest.approx(4.92e7, rel=2e-3)

@@ -157,7 +157,7 @@ def test_make_disturbance_names_and_errors():
 
 
 def _wave_force_direct(dp, vessel, t, x, y, psi):
-    """The first-order wave force written out again from the box-hull formulas (MODELS.md / the kernel's
+    """The first-order wave force written out again from the box-hull formulas (docs/models.md / the kernel's
     docstring), every phase from libm: the reference for the kernel's rotated phases."""
     from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
 

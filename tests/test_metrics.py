@@ -1,4 +1,4 @@
-"""usv_gym.metrics: each metric against a closed-form value (CONTROL_DESIGN §5)."""
+"""usv_gym.metrics: each metric against a closed-form value (docs/control_design.md §5)."""
 
 from __future__ import annotations
 

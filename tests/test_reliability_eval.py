@@ -26,7 +26,7 @@ from usv_gym.parallel import run_tasks
 from usv_gym.scenarios import make_scenario
 
 ROOT = Path(evaluate.__file__).resolve().parent
-STEADY_METRICS = ("rmse_ss", "iae_ss", "xte_ss")  # the steady-window metrics (CONTROL_DESIGN §5)
+STEADY_METRICS = ("rmse_ss", "iae_ss", "xte_ss")  # the steady-window metrics (docs/control_design.md §5)
 LOCK_NAME = ".evaluate.lock"  # the documented lock file in --out
 # the random scenario with a lost distance small enough that some episodes end at once, before steady_from
 LOSSY = ["--scenarios", "random", "--seeds", "0-3", "--set", "horizon=40", "--set", "steady_from=20"]

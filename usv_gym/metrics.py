@@ -1,4 +1,4 @@
-"""Tracking metrics (CONTROL_DESIGN §5): pure functions of logged signals at a fixed control period.
+"""Tracking metrics (docs/control_design.md §5): pure functions of logged signals at a fixed control period.
 
 Conventions: ``t`` (K+1,) sample instants [s]; ``e`` (K+1,) position error e_p = ‖p − p_d‖ [m];
 ``tau`` (K, 2) applied (τu [N], τr [N·m]) over [t_k, t_k+1]. The steady window is t ≥ ``steady_from``.

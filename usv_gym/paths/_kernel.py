@@ -95,7 +95,7 @@ def nearest(pp, i, px, py, s, iters):
 
     Warm-started from ``s``; each step is limited so it cannot jump to a distant branch. Returns
     (s*, signed distance [m]); the distance is positive when the point is to the left of the path's
-    direction of travel (so e_ct = −sin θ x + cos θ y on the line of direction θ, CONTROL_DESIGN §5).
+    direction of travel (so e_ct = −sin θ x + cos θ y on the line of direction θ, docs/control_design.md §5).
     """
     for _ in range(iters):
         xd, yd, dx, dy, ddx, ddy = path_eval(pp, i, s)

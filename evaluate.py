@@ -1133,7 +1133,7 @@ def write_report(
         else "# Controller comparison\n"
     )
     L.append(
-        f"Produced by `{command}` in {elapsed:.1f} s. Metrics as defined in docs/control_design.md §5, at the "
+        f"Produced by `{command}`. Metrics as defined in docs/control_design.md §5, at the "
         "control period of each scenario; RMSE and IAE on the position error to the time-parameterised "
         "reference point; the steady window is t ≥ steady_from (100 s for the paper scenarios); t_c is the "
         "first time after which the error stays below the threshold (1 m for the paper's vessel). "

@@ -659,3 +659,32 @@ def test_rk4_is_fourth_order_with_waves(vessel, dt, T):
     assert abs(ref[2] - 0.3) > 1.0  # the heading changes by more than a radian over the run
     assert e2 > 1e-9 * vessel.length  # above round-off, so the ratio measures truncation error
     assert math.log2(e1 / e2) >= 3.5, (e1, e2)
+
+
+def _within_bin_positions(om, edges):
+    """Each component's position in its own bin, in [0, 1); fails if a component is not in its own bin."""
+    pos = (om - edges[:-1]) / np.diff(edges)
+    assert np.all((pos >= 0.0) & (pos < 1.0)), "a component lies outside its own frequency bin"
+    return pos
+
+
+def test_component_frequencies_are_jittered_uniformly_within_their_bins():
+    """Sum-of-sinusoids realisations draw one frequency uniformly inside each bin of the modelled band
+    (docs/physics.md §5: 16 wave components over [0.6, 3] ω_p; §3: current components log-spaced over
+    [0.05, 20] μ). Uniform jitter is what makes the realisation non-periodic without biasing the spectrum;
+    a jitter into the next bin, or confined to part of the bin, changes the realised spectrum. Pooled over
+    seeds, the within-bin positions pass a Kolmogorov–Smirnov test against U(0, 1)."""
+    from scipy import stats
+
+    tp, T = 6.0, 300.0
+    wp, mu = 2 * math.pi / tp, 1 / T
+    wave_edges = np.linspace(0.6 * wp, 3.0 * wp, NW + 1)
+    cur_edges = np.geomspace(0.05 * mu, 20.0 * mu, NC + 1)
+    wave_pos, cur_pos = [], []
+    for seed in range(300):
+        dp = Waves(hs=1.0, tp=tp).sample(np.random.default_rng(seed), DJP_MONOHULL)
+        wave_pos.append(_within_bin_positions(dp[DP_WAVE + 1 : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS], wave_edges))
+        dp = Current(speed=0.3, direction=0.0, speed_std=0.05).sample(np.random.default_rng(seed), DJP_MONOHULL)
+        cur_pos.append(_within_bin_positions(dp[DP_CUR + 5 : DP_CUR + 4 + 3 * NC : 3], cur_edges))
+    for name, pos in (("waves", wave_pos), ("current", cur_pos)):
+        assert stats.kstest(np.concatenate(pos), stats.uniform(0, 1).cdf).pvalue > 1e-3, name

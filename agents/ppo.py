@@ -75,6 +75,18 @@ def _is_real(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
+def _is_finite(v) -> bool:
+    """A finite real number, tested without converting to float (a YAML integer of 400 digits is finite but
+    ``float`` of it overflows)."""
+    if not _is_real(v):
+        return False
+    return True if isinstance(v, (int, np.integer)) else math.isfinite(v)
+
+
+def _is_integral(v) -> bool:
+    return _is_finite(v) and (isinstance(v, (int, np.integer)) or float(v).is_integer())
+
+
 class _Range:
     """An allowed value: a real or integer number in an interval (optionally None), or a bool."""
 
@@ -94,9 +106,10 @@ class _Range:
         else:
             noun = "an integer" if self.kind == "int" else "a finite number"
             if self.hi == math.inf:
-                text = f"{noun} {'>' if self.lo_open else '>='} {self.lo:g}"
+                text = f"{noun} {'>' if self.lo_open else '>='} {_num(self.lo)}"
             else:
-                text = f"{noun} in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+                lo, hi = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
+                text = f"{noun} in {lo}{_num(self.lo)}, {_num(self.hi)}{hi}"
         return text + (" or null" if self.optional else "")
 
     def check(self, key: str, v):
@@ -105,14 +118,29 @@ class _Range:
         if self.kind == "bool":
             if isinstance(v, (bool, np.bool_)):
                 return bool(v)
-        elif _is_real(v) and math.isfinite(v):
+        elif _is_finite(v):
+            # exact comparisons (Python compares int with float exactly): no float conversion before the bounds
+            v = int(v) if isinstance(v, np.integer) else v
             ok_lo = v > self.lo if self.lo_open else v >= self.lo
             ok_hi = v < self.hi if self.hi_open else v <= self.hi
-            if self.kind == "int" and float(v) != int(v):
+            if self.kind == "int" and not _is_integral(v):
                 ok_lo = False
             if ok_lo and ok_hi:
-                return int(v) if self.kind == "int" else float(v)
-        raise ConfigError(f"{key} must be {self.describe()}, got {v!r}")
+                try:
+                    return int(v) if self.kind == "int" else float(v)
+                except OverflowError:  # an integer beyond float range, for an unbounded float key
+                    pass
+        raise ConfigError(f"{key} must be {self.describe()}, got {_short(v)}")
+
+
+def _num(x) -> str:
+    return str(x) if isinstance(x, int) else f"{x:g}"
+
+
+def _short(v) -> str:
+    """``repr(v)``, shortened to one readable piece (a 400-digit integer is not echoed whole)."""
+    text = repr(v)
+    return text if len(text) <= 60 else f"{text[:25]}...{text[-10:]} ({len(text)} characters)"
 
 
 def _unit(**kw):
@@ -122,9 +150,9 @@ def _unit(**kw):
 # PPO's keyword arguments that a config file may set, with their allowed values (SB3 2.x PPO).
 PPO_HYPERPARAMETERS: dict[str, _Range] = {
     "learning_rate": _Range("float", 0.0, 1.0, lo_open=True),
-    "n_steps": _Range("int", 1),
-    "batch_size": _Range("int", 2),  # SB3: > 1 (advantage normalisation needs two samples)
-    "n_epochs": _Range("int", 1),
+    "n_steps": _Range("int", 1, 10_000_000),  # steps per env per rollout; n_steps × n_envs is bounded too
+    "batch_size": _Range("int", 2, 10_000_000),  # SB3: > 1 (advantage normalisation needs two samples)
+    "n_epochs": _Range("int", 1, 1_000_000),
     "gamma": _unit(),
     "gae_lambda": _unit(),
     "clip_range": _Range("float", 0.0, 1.0, lo_open=True),
@@ -134,9 +162,9 @@ PPO_HYPERPARAMETERS: dict[str, _Range] = {
     "vf_coef": _Range("float", 0.0),
     "max_grad_norm": _Range("float", 0.0, lo_open=True),
     "use_sde": _Range("bool"),
-    "sde_sample_freq": _Range("int", -1),
+    "sde_sample_freq": _Range("int", -1, 10_000_000),
     "target_kl": _Range("float", 0.0, lo_open=True, optional=True),
-    "stats_window_size": _Range("int", 1),
+    "stats_window_size": _Range("int", 1, 1_000_000),
 }
 # PPO keywords train.py sets itself, and where from
 _SET_BY_TRAIN = {
@@ -247,10 +275,8 @@ def _dotted(node: ast.AST) -> str | None:
 
 def _net_arch(v, key):
     def layers(x, k):
-        if not isinstance(x, list) or not all(_is_real(n) and math.isfinite(n) and n == int(n) for n in x):
-            raise ConfigError(f"{k} must be a list of layer sizes (integers in [1, {MAX_LAYER}]), got {x!r}")
-        if not all(1 <= n <= MAX_LAYER for n in x):
-            raise ConfigError(f"{k} must be a list of layer sizes (integers in [1, {MAX_LAYER}]), got {x!r}")
+        if not isinstance(x, list) or not all(_is_integral(n) and 1 <= n <= MAX_LAYER for n in x):
+            raise ConfigError(f"{k} must be a list of layer sizes (integers in [1, {MAX_LAYER}]), got {_short(x)}")
         return [int(n) for n in x]
 
     if isinstance(v, dict):
@@ -278,12 +304,110 @@ def _named(kind):
 
 
 def _kwargs_dict(v, key):
+    """optimizer_kwargs, first pass: a mapping of names to numbers, booleans or lists of numbers (checked
+    against the optimizer's own signature in :func:`_check_optimizer_kwargs`)."""
     if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):
-        raise ConfigError(f"{key} must be a mapping of names to numbers or true/false, got {v!r}")
-    for k, x in v.items():
-        if not (isinstance(x, bool) or (_is_real(x) and math.isfinite(x))):
-            raise ConfigError(f"{key}.{k} must be a finite number or true/false, got {x!r}")
+        raise ConfigError(f"{key} must be a mapping of names to numbers or true/false, got {_short(v)}")
     return dict(v)
+
+
+# optimizer keywords a config may not set: SB3 passes ``params`` and ``lr`` itself (lr is learning_rate), the
+# others select device-specific implementations (a CPU run would fail or change numerics silently)
+_OPTIMIZER_FIXED = {"self", "params", "lr", "foreach", "fused", "capturable", "differentiable"}
+
+
+def optimizer_keywords(canonical: str) -> dict[str, Any]:
+    """Keyword → default of the torch optimizer ``canonical`` (``th.optim.Adam``...) that optimizer_kwargs may set
+    (from its signature, without ``params``, ``lr`` and the implementation switches)."""
+    import inspect
+
+    sig = inspect.signature(_resolve_name(canonical).__init__)
+    return {
+        k: p.default
+        for k, p in sig.parameters.items()
+        if k not in _OPTIMIZER_FIXED
+        and p.default is not inspect.Parameter.empty
+        and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+    }
+
+
+def _check_optimizer_kwargs(d: dict) -> None:
+    """optimizer_kwargs against the optimizer chosen (default Adam, as SB3): known keywords only, each value of
+    the kind its default has (true/false, a finite number >= 0, a list of as many finite numbers), then the
+    optimizer is built once on a dummy parameter so torch's own range checks (betas < 1, nesterov needs
+    momentum...) are a one-line error now rather than a traceback when PPO starts."""
+    kw = d.get("optimizer_kwargs")
+    if not kw:
+        return
+    opt = d.get("optimizer_class")
+    canonical = opt.canonical if isinstance(opt, _Named) else "th.optim.Adam"
+    allowed = optimizer_keywords(canonical)
+    for k, x in kw.items():
+        key = f"policy_kwargs.optimizer_kwargs.{k}"
+        if k == "lr":
+            raise ConfigError(f"{key} cannot be set (SB3 sets the optimizer's lr from learning_rate; set that)")
+        if k not in allowed:
+            raise ConfigError(
+                f"policy_kwargs.optimizer_kwargs: {canonical} takes no keyword {k!r}; allowed: {sorted(allowed)}"
+            )
+        default = allowed[k]
+        if isinstance(default, bool):
+            ok = isinstance(x, (bool, np.bool_))
+            what = "true or false"
+        elif isinstance(default, (tuple, list)):
+            ok = (
+                isinstance(x, (list, tuple))
+                and len(x) == len(default)
+                and all(_is_finite(e) and 0 <= e < 1e6 for e in x)
+            )
+            what = f"a list of {len(default)} finite numbers >= 0"
+        else:
+            ok = _is_finite(x) and 0 <= x <= 1e6
+            what = "a finite number in [0, 1e6]"
+        if not ok:
+            raise ConfigError(f"{key} must be {what}, got {_short(x)}")
+    import torch
+
+    args = {k: (tuple(float(e) for e in x) if isinstance(x, (list, tuple)) else x) for k, x in kw.items()}
+    try:
+        _resolve_name(canonical)([torch.zeros(1, requires_grad=True)], lr=1e-3, **args)
+    except (ValueError, TypeError, RuntimeError) as exc:
+        raise ConfigError(f"policy_kwargs.optimizer_kwargs rejected by {canonical}: {_reason(exc)}") from None
+
+
+# an upper bound on the policy's size (weights of the actor and critic MLPs): beyond it a typo such as
+# net_arch=[65536]*3 (8.6e9 weights, 34 GB) would exhaust memory instead of failing
+MAX_POLICY_PARAMETERS = 10_000_000
+
+
+def policy_parameter_count(policy_kwargs: dict, obs_dim: int = 1, act_dim: int = 1) -> int:
+    """Trainable parameters of SB3's MlpPolicy with these (validated) policy_kwargs: actor and critic MLPs
+    (SB3 2.x: a list ``net_arch`` gives both the same layers, default pi = vf = [64, 64]), the action head,
+    the value head and the log-std vector. With the default dims 1 it is a lower bound."""
+    arch = policy_kwargs.get("net_arch", {"pi": [64, 64], "vf": [64, 64]})
+    pi, vf = (arch.get("pi", []), arch.get("vf", [])) if isinstance(arch, dict) else (arch, arch)
+
+    def mlp(layers, n_in):
+        total = 0
+        for n in layers:
+            total += n_in * n + n
+            n_in = n
+        return total, n_in
+
+    p_pi, last_pi = mlp(pi, obs_dim)
+    p_vf, last_vf = mlp(vf, obs_dim)
+    return int(p_pi + p_vf + last_pi * act_dim + act_dim + last_vf + 1 + act_dim)
+
+
+def check_policy_size(policy_kwargs: dict, obs_dim: int = 1, act_dim: int = 1) -> int:
+    """Refuse a policy above :data:`MAX_POLICY_PARAMETERS` parameters (:class:`ConfigError` naming net_arch)."""
+    n = policy_parameter_count(policy_kwargs, obs_dim, act_dim)
+    if n > MAX_POLICY_PARAMETERS:
+        raise ConfigError(
+            f"policy_kwargs.net_arch gives {n:.3g} parameters (observations {obs_dim}, actions {act_dim}); at most "
+            f"{MAX_POLICY_PARAMETERS:.0e} are allowed"
+        )
+    return n
 
 
 def _range_check(r):
@@ -311,7 +435,10 @@ def _validate_policy_kwargs(d) -> dict:
     unknown = sorted(str(k) for k in set(d) - set(POLICY_KWARGS))
     if unknown:
         raise ConfigError(f"policy_kwargs: unknown key(s) {unknown}; allowed: {sorted(POLICY_KWARGS)}")
-    return {k: POLICY_KWARGS[k](v, f"policy_kwargs.{k}") for k, v in d.items()}
+    out = {k: POLICY_KWARGS[k](v, f"policy_kwargs.{k}") for k, v in d.items()}
+    _check_optimizer_kwargs(out)
+    check_policy_size(out)
+    return out
 
 
 def _canonical_policy_kwargs(value: Any) -> dict:
@@ -415,6 +542,45 @@ def check_gain_env_kwargs(kw: dict, where: str = "env_kwargs") -> None:
             )
 
 
+MAX_ENVS = 4096  # parallel environments (each holds its own state, buffers and generators)
+MAX_ROLLOUT = 10_000_000  # n_steps × n_envs: the rollout buffer holds this many samples (observations, actions...)
+
+
+class FrozenDict(dict):
+    """A read-only ``dict`` (TrainConfig's mappings, so a validated value cannot be changed afterwards): mutation
+    raises ``TypeError``. A ``dict`` subclass, so ``**cfg.ppo``, ``json`` and SB3 take it; nested mappings are
+    frozen too and lists become tuples."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("TrainConfig mappings are read-only (validated once); build a new TrainConfig instead")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse
+
+    def __reduce__(self):
+        return (FrozenDict, (dict(self),))
+
+    def __hash__(self):
+        return hash(tuple(sorted(self.items(), key=lambda kv: kv[0])))
+
+
+def freeze(v):
+    """``v`` with every mapping a :class:`FrozenDict` and every list a tuple (recursively)."""
+    if isinstance(v, dict):
+        return FrozenDict({k: freeze(x) for k, x in v.items()})
+    if isinstance(v, (list, tuple)):
+        return tuple(freeze(x) for x in v)
+    return v
+
+
+def thaw(v):
+    """The plain ``dict``/``list`` copy of a frozen value (for YAML, and for callers that modify what they get)."""
+    if isinstance(v, dict):
+        return {k: thaw(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [thaw(x) for x in v]
+    return v
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """A validated training configuration (RL Zoo entry). Every field is checked at construction; a bad value
@@ -433,12 +599,14 @@ class TrainConfig:
 
     def __post_init__(self):
         put = object.__setattr__
-        put(self, "n_envs", _Range("int", 1).check("n_envs", self.n_envs))
+        put(self, "n_envs", _Range("int", 1, MAX_ENVS).check("n_envs", self.n_envs))
         put(self, "n_timesteps", _Range("int", 1).check("n_timesteps", self.n_timesteps))
         if self.policy not in POLICIES:
             raise ConfigError(f"policy must be one of {list(POLICIES)}, got {self.policy!r}")
         if self.normalize is not None:
             put(self, "normalize", _parse_normalize(self.normalize))
+        if self.normalize is not None:
+            put(self, "normalize", freeze(self.normalize))
         if not isinstance(self.ppo, dict):
             raise ConfigError(f"PPO hyperparameters must be a mapping, got {self.ppo!r}")
         ppo = {}
@@ -450,17 +618,27 @@ class TrainConfig:
                     f"unknown PPO hyperparameter {k!r}; valid: {sorted(set(PPO_HYPERPARAMETERS) | _ZOO_KEYS)}"
                 )
             ppo[k] = PPO_HYPERPARAMETERS[k].check(k, v)
-        put(self, "ppo", ppo)
+        put(self, "ppo", freeze(ppo))
         if ppo.get("n_steps", 2048) * self.n_envs < 2:
             raise ConfigError(f"n_steps × n_envs must be >= 2 (SB3), got {ppo.get('n_steps', 2048)} × {self.n_envs}")
+        if ppo.get("n_steps", 2048) * self.n_envs > MAX_ROLLOUT:
+            raise ConfigError(
+                f"n_steps × n_envs (the rollout buffer's samples) must be <= {MAX_ROLLOUT:.0e}, got "
+                f"{ppo.get('n_steps', 2048)} × {self.n_envs} = {ppo.get('n_steps', 2048) * self.n_envs:.3g}"
+            )
         for key in ("env_kwargs", "eval_env_kwargs"):
             v = getattr(self, key)
             if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):
-                raise ConfigError(f"{key} must be a mapping of keyword names to values, got {v!r}")
-            put(self, key, dict(v))
+                raise ConfigError(f"{key} must be a mapping of keyword names to values, got {_short(v)}")
+            put(self, key, freeze(v))
         check_gain_env_kwargs(self.env_kwargs, "env_kwargs")
         check_gain_env_kwargs({**self.env_kwargs, **self.eval_env_kwargs}, "eval_env_kwargs")
-        put(self, "policy_kwargs", format_policy_kwargs(self.policy_kwargs))
+        pk = _canonical_policy_kwargs(
+            thaw(self.policy_kwargs) if isinstance(self.policy_kwargs, dict) else self.policy_kwargs
+        )
+        if pk.get("squash_output") and not ppo.get("use_sde", False):
+            raise ConfigError("policy_kwargs.squash_output can be true only with use_sde: true (SB3)")
+        put(self, "policy_kwargs", format_policy_kwargs(pk))
 
     @property
     def rollout(self) -> int:
@@ -472,13 +650,13 @@ class TrainConfig:
             "n_envs": self.n_envs,
             "n_timesteps": self.n_timesteps,
             "policy": self.policy,
-            "normalize": repr(self.normalize) if self.normalize is not None else False,
+            "normalize": repr(thaw(self.normalize)) if self.normalize is not None else False,
         }
         if self.policy_kwargs is not None:
             entry["policy_kwargs"] = self.policy_kwargs
-        entry.update(self.ppo)
-        entry["env_kwargs"] = self.env_kwargs
-        entry["eval_env_kwargs"] = self.eval_env_kwargs
+        entry.update(thaw(self.ppo))
+        entry["env_kwargs"] = thaw(self.env_kwargs)
+        entry["eval_env_kwargs"] = thaw(self.eval_env_kwargs)
         return {self.env_id: entry}
 
 
@@ -533,7 +711,10 @@ def check_envs(cfg: TrainConfig) -> None:
 
     import usv_gym  # noqa: F401  (registers the env ids)
 
-    for key, kw in (("env_kwargs", cfg.env_kwargs), ("eval_env_kwargs", {**cfg.env_kwargs, **cfg.eval_env_kwargs})):
+    for key, kw in (
+        ("env_kwargs", thaw(cfg.env_kwargs)),
+        ("eval_env_kwargs", thaw({**cfg.env_kwargs, **cfg.eval_env_kwargs})),
+    ):
         try:
             env = gym.make(cfg.env_id, **kw)
         except gym.error.Error as exc:
@@ -919,12 +1100,12 @@ def _make_envs(cfg: TrainConfig, n_envs: int, seed: int, n_eval_envs: int):
 
     from usv_gym.sb3 import make_sb3_vec_env
 
-    train_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_envs, seed=seed, **cfg.env_kwargs))
-    eval_kwargs = {**cfg.env_kwargs, **cfg.eval_env_kwargs}
+    train_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_envs, seed=seed, **thaw(cfg.env_kwargs)))
+    eval_kwargs = thaw({**cfg.env_kwargs, **cfg.eval_env_kwargs})
     eval_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_eval_envs, seed=seed + EVAL_SEED_OFFSET, **eval_kwargs))
     if cfg.normalize is not None:
         gamma = cfg.ppo.get("gamma", 0.99)
-        norm = {"gamma": gamma, **cfg.normalize}
+        norm = {"gamma": gamma, **thaw(cfg.normalize)}
         train_env = VecNormalize(train_env, **norm)
         eval_env = VecNormalize(
             eval_env, training=False, norm_reward=False, **{k: v for k, v in norm.items() if k not in ("norm_reward",)}
@@ -995,24 +1176,32 @@ def train(
     atomic_write_text(run_dir / "config.yml", yaml.safe_dump(cfg.to_zoo(), sort_keys=False))
 
     n_eval_envs = max(1, min(4, n_eval_episodes))
-    train_env, eval_env = _make_envs(cfg, n_envs, seed, n_eval_envs)
-    if ckpt is not None:
-        if ckpt.get("vecnormalize") is not None and isinstance(train_env, VecNormalize):
-            stats = VecNormalize.load(str(ckpt["vecnormalize"]), train_env.venv)
-            stats.training = True
-            train_env = stats
-        model = PPO.load(str(ckpt["model"]), env=train_env, device="cpu", tensorboard_log=tensorboard)
-    else:
-        model = PPO(
-            cfg.policy,
-            train_env,
-            seed=seed,
-            device="cpu",
-            tensorboard_log=tensorboard,
-            verbose=verbose,
-            policy_kwargs=parse_policy_kwargs(cfg.policy_kwargs),
-            **cfg.ppo,
-        )
+    try:
+        train_env, eval_env = _make_envs(cfg, n_envs, seed, n_eval_envs)
+        obs_shape, act_shape = train_env.observation_space.shape, train_env.action_space.shape
+        check_policy_size(_canonical_policy_kwargs(cfg.policy_kwargs), int(np.prod(obs_shape)), int(np.prod(act_shape)))
+        if ckpt is not None:
+            if ckpt.get("vecnormalize") is not None and isinstance(train_env, VecNormalize):
+                stats = VecNormalize.load(str(ckpt["vecnormalize"]), train_env.venv)
+                stats.training = True
+                train_env = stats
+            model = PPO.load(str(ckpt["model"]), env=train_env, device="cpu", tensorboard_log=tensorboard)
+        else:
+            model = PPO(
+                cfg.policy,
+                train_env,
+                seed=seed,
+                device="cpu",
+                tensorboard_log=tensorboard,
+                verbose=verbose,
+                policy_kwargs=parse_policy_kwargs(cfg.policy_kwargs),
+                **thaw(cfg.ppo),
+            )
+    except MemoryError:
+        raise ConfigError(
+            f"not enough memory to build the envs and PPO (n_envs {n_envs}, n_steps {cfg.ppo.get('n_steps', 2048)}, "
+            f"policy_kwargs {cfg.policy_kwargs}); lower them"
+        ) from None
     Checkpoint, Eval, EpisodeLog = _callbacks()
     checkpoint = Checkpoint(run_dir, max(1, checkpoint_freq // n_envs))
     resume_from = ckpt["timesteps"] if ckpt else None

@@ -237,7 +237,7 @@ def test_config_validation_is_one_frozen_dataclass():
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.n_envs = 3
     assert set(PPO_HYPERPARAMETERS) <= set(inspect.signature(PPO.__init__).parameters)  # names SB3 really takes
-    with pytest.raises(ConfigError, match=r"n_steps must be an integer >= 1, got 0"):
+    with pytest.raises(ConfigError, match=r"n_steps must be an integer in \[1, 10000000\], got 0"):
         TrainConfig("USVGainTuning-v0", ppo={"n_steps": 0})
     assert TrainConfig("USVGainTuning-v0", n_timesteps=2.5e6).n_timesteps == 2_500_000
 
@@ -503,3 +503,104 @@ def test_resume_keeps_monitor_history_removes_stale_temp_files_and_plots_true_st
     x, y = monitor_points(d / "monitor.csv")  # what training_curve.png plots
     np.testing.assert_array_equal(x, steps)
     np.testing.assert_array_equal(y, [float(r["r"]) for r in after])
+
+
+# --------------------------------------------------------------------------------- review: sizes, numbers, freezing
+
+BIG = int("1" + "0" * 400)  # a YAML integer beyond float range
+
+
+@pytest.mark.parametrize(
+    "entry, key",
+    [
+        ({"gamma": BIG}, "gamma"),
+        ({"learning_rate": -BIG}, "learning_rate"),
+        ({"n_steps": BIG}, "n_steps"),
+        ({"policy_kwargs": f"dict(log_std_init={BIG})"}, "policy_kwargs.log_std_init"),
+        ({"policy_kwargs": f"dict(net_arch=[{BIG - 1}])"}, "policy_kwargs.net_arch"),
+        ({"policy_kwargs": f"dict(optimizer_kwargs=dict(eps={BIG}))"}, "policy_kwargs.optimizer_kwargs.eps"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(foo=1))"}, "foo"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(lr=-1.0))"}, "policy_kwargs.optimizer_kwargs.lr"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(betas=[0.9, 1.5]))"}, "policy_kwargs.optimizer_kwargs"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(amsgrad=2))"}, "policy_kwargs.optimizer_kwargs.amsgrad"),
+        (
+            {"policy_kwargs": "dict(optimizer_class=th.optim.SGD, optimizer_kwargs=dict(amsgrad=True))"},
+            "amsgrad",
+        ),
+        ({"policy_kwargs": "dict(squash_output=True)"}, "policy_kwargs.squash_output"),
+        ({"policy_kwargs": "dict(net_arch=[65536, 65536, 65536])"}, "policy_kwargs.net_arch"),
+        ({"policy_kwargs": "dict(net_arch=dict(pi=[64], vf=[4000, 4000]))"}, "policy_kwargs.net_arch"),
+        ({"n_steps": 10_000_000_000}, "n_steps"),
+        ({"n_envs": 1_000_000_000}, "n_envs"),
+        ({"n_envs": 4096, "n_steps": 4096}, "n_steps × n_envs"),
+    ],
+    ids=lambda x: str(x)[:40] if isinstance(x, str) else None,
+)
+def test_bad_number_or_size_is_one_line_exit_2(tmp_path, capsys, entry, key):
+    """Huge integers are compared exactly (no OverflowError); optimizer keywords are those of the optimizer's
+    signature, with torch's own range checks; squash_output needs use_sde; policy, rollout and env counts are
+    bounded (no MemoryError traceback)."""
+    import train
+
+    cfg = tmp_path / "bad.yml"
+    cfg.write_text(_yaml(entry))
+    assert train.main(["--no-progress", "--config", str(cfg), "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("train.py: error: ") and key in lines[0], lines
+    assert len(lines[0]) < 400  # a 400-digit number is not echoed whole
+    assert not (tmp_path / "bad-seed0").exists()
+
+
+def test_policy_kwargs_parser_refuses_huge_layer_and_accepts_optimizer_keywords():
+    import inspect
+
+    import torch
+
+    from agents.ppo import MAX_POLICY_PARAMETERS, ConfigError, parse_policy_kwargs, policy_parameter_count
+
+    with pytest.raises(ConfigError, match="policy_kwargs.net_arch"):
+        parse_policy_kwargs("dict(net_arch=[" + "9" * 400 + "])")
+    ok = parse_policy_kwargs("dict(optimizer_kwargs=dict(eps=1e-5, betas=(0.8, 0.9), amsgrad=True, weight_decay=0))")
+    assert set(ok["optimizer_kwargs"]) <= set(inspect.signature(torch.optim.Adam).parameters)
+    ok = parse_policy_kwargs("dict(optimizer_class=th.optim.SGD, optimizer_kwargs=dict(momentum=0.9, nesterov=True))")
+    assert ok["optimizer_class"] is torch.optim.SGD
+    # the parameter count is torch's own for SB3's MlpPolicy
+    from stable_baselines3 import PPO
+
+    import usv_gym  # noqa: F401
+    from usv_gym.sb3 import make_sb3_vec_env
+
+    env = make_sb3_vec_env("USVGainTuning-v0", n_envs=1, seed=0, horizon=20.0)
+    for arch in ([16], {"pi": [8, 4], "vf": [32]}):
+        model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": arch}, device="cpu", n_steps=64, batch_size=64)
+        want = sum(p.numel() for p in model.policy.parameters())
+        got = policy_parameter_count({"net_arch": arch}, env.observation_space.shape[0], env.action_space.shape[0])
+        assert got == want
+    env.close()
+    assert MAX_POLICY_PARAMETERS <= 1e7
+
+
+def test_train_config_mappings_are_read_only_and_still_usable():
+    import dataclasses
+    import pickle
+
+    from agents.ppo import TrainConfig, load_config
+
+    cfg = load_config()
+    for mutate in (
+        lambda: cfg.ppo.__setitem__("n_steps", 0),
+        lambda: cfg.env_kwargs.__setitem__("horizon", -1),
+        lambda: cfg.normalize.__setitem__("bogus", 1),
+        lambda: cfg.ppo.update(n_steps=0),
+        lambda: cfg.env_kwargs.pop("scenario"),
+        lambda: cfg.eval_env_kwargs.setdefault("horizon", -1),
+    ):
+        with pytest.raises(TypeError):
+            mutate()
+    assert cfg == load_config()
+    tc = TrainConfig("USVGainTuning-v0", env_kwargs={"gain_names": ["k1"]})
+    with pytest.raises((TypeError, AttributeError)):
+        tc.env_kwargs["gain_names"].append("k2")
+    assert yaml.safe_load(yaml.safe_dump(cfg.to_zoo())) == cfg.to_zoo()  # plain YAML
+    assert pickle.loads(pickle.dumps(cfg)) == cfg  # a task argument for the process / Dask backends
+    assert dataclasses.replace(cfg, n_envs=3).ppo == cfg.ppo

@@ -1248,9 +1248,15 @@ def _write_meta(path, meta, model, cfg, seed, command, wall, evaluator, interrup
     import torch
 
     results = np.array(evaluator.results) if evaluator.results else np.zeros((0, 1))
+
+    def finite_or_none(x):
+        return float(x) if x is not None and math.isfinite(x) else None
+
     meta = {
         **meta,
         "env_id": cfg.env_id,
+        # what the policy was trained on: agents.ship and RL-SMC compare these with config.yml / metadata.json
+        **policy_record(cfg.env_kwargs),
         "command": command,
         "seed": seed,
         "timesteps": int(model.num_timesteps),
@@ -1258,8 +1264,8 @@ def _write_meta(path, meta, model, cfg, seed, command, wall, evaluator, interrup
         "n_envs": cfg.n_envs,
         "wall_time_s": round(wall, 1),
         "interrupted": interrupted,
-        "eval_mean_reward_last": float(results[-1].mean()) if len(results) else None,
-        "eval_mean_reward_best": float(results.mean(axis=1).max()) if len(results) else None,
+        "eval_mean_reward_last": finite_or_none(results[-1].mean()) if len(results) else None,
+        "eval_mean_reward_best": finite_or_none(results.mean(axis=1).max()) if len(results) else None,
         "versions": {
             "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__,
@@ -1268,8 +1274,24 @@ def _write_meta(path, meta, model, cfg, seed, command, wall, evaluator, interrup
         },
         "cpu_count": os.cpu_count(),
     }
-    atomic_write_json(path, meta)
+    atomic_write_json(path, meta, allow_nan=False)
     return meta
+
+
+def policy_record(env_kwargs) -> dict:
+    """What a trained gain-tuning policy depends on beyond its network: the env keywords it was trained with,
+    its base controller and the gain names it outputs multipliers for (resolved: ``None`` means all of the
+    base controller's set). Stored in run.json at train time and copied into metadata.json by agents.ship."""
+    from .gain_tuning import _gain_sets
+
+    env = thaw(env_kwargs)
+    base = env.get("base_controller", "aismc-ndo")
+    names = env.get("gain_names")
+    return {
+        "env_kwargs": env,
+        "base_controller": base,
+        "gain_names": list(names) if names is not None else list(_gain_sets()[base]),
+    }
 
 
 def plot_training_curve(run_dir: str | os.PathLike) -> Path:

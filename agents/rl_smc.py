@@ -44,13 +44,38 @@ def _policy_env_kwargs(policy_dir: Path) -> tuple[dict, dict, Path]:
         if not isinstance(env, dict) or not all(isinstance(k, str) for k in env):
             raise ConfigError(f"{meta_path}: env_kwargs must be a mapping, got {env!r}")
         check_gain_env_kwargs(env, f"{meta_path.name} env_kwargs")
+        _check_recorded(meta, env, meta_path)
         return meta, dict(env), meta_path
     if cfg_path.exists():
         from .ppo import load_config
 
         cfg = load_config(cfg_path)  # validates it
+        run_path = policy_dir / "run.json"
+        if run_path.is_file():  # a train.py run: what training recorded must still be config.yml's
+            try:
+                run = json.loads(run_path.read_text(encoding="utf-8"))
+            except (OSError, ValueError, UnicodeDecodeError) as exc:
+                raise ConfigError(f"{run_path} is corrupt: {type(exc).__name__}") from None
+            if isinstance(run, dict):
+                _check_recorded(run, dict(cfg.env_kwargs), run_path, against=cfg_path)
         return {"config": str(cfg_path)}, dict(cfg.env_kwargs), cfg_path
     raise ConfigError(f"no RL-SMC policy in {policy_dir} (expected metadata.json or a train.py config.yml)")
+
+
+def _check_recorded(record: dict, env: dict, where: Path, against: Path | None = None) -> None:
+    """The base controller, gain names and env keywords recorded at train time (run.json, and metadata.json
+    written from it by agents.ship) must be those the policy is now described with. A description without the
+    record (the policy shipped before train.py recorded it) is used as it is: its env_kwargs are then the only
+    description, checked against the model's sizes by :func:`_check_policy_matches`."""
+    from .ppo import policy_record
+
+    now = policy_record(env)
+    for key in ("base_controller", "gain_names", "env_kwargs"):
+        if key in record and where.name == "metadata.json" and key == "env_kwargs":
+            continue  # metadata.json's env_kwargs is itself the record
+        if key in record and record[key] != now[key]:
+            src = f"{against}: {key} is {now[key]!r}" if against else f"{where}: env_kwargs give {key} {now[key]!r}"
+            raise ConfigError(f"{src}, but the policy was trained with {record[key]!r} ({where.name})")
 
 
 def _check_policy_matches(model, env: dict, where: str) -> tuple[str, ...]:

@@ -32,38 +32,37 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     meta_path = run_dir / "run.json"
     if not meta_path.exists():
         raise ConfigError(f"{run_dir} is not a finished train.py run (no run.json)")
-    try:
-        run = json.loads(meta_path.read_text(encoding="utf-8"))
-        run["timesteps"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ConfigError(f"{meta_path} is corrupt: {type(exc).__name__}") from None
+    run = _read_run_json(meta_path)
     cfg = load_config(run_dir / "config.yml")
+    _check_record(run, cfg, meta_path)
     model, stats = ("model.zip", "vecnormalize.pkl") if final else ("best_model.zip", "best_vecnormalize.pkl")
     for f in (model, stats):
-        if not (run_dir / f).exists():
-            raise ConfigError(f"{run_dir / f} is missing")
+        if not (run_dir / f).is_file():
+            raise ConfigError(f"{run_dir / f} is missing or not a file")
     policy, _ = load_policy(run_dir / model, run_dir / stats)  # a truncated or foreign file is refused here
     _check_policy_matches(policy, cfg.env_kwargs, str(run_dir / "config.yml"))
-    try:
-        with np.load(run_dir / "evaluations.npz") as ev:
-            ev_steps, results = np.asarray(ev["timesteps"]), np.asarray(ev["results"], dtype=float)
-        if results.ndim != 2 or not len(results) or len(ev_steps) != len(results):
-            raise ValueError("no evaluations")
-    except (OSError, ValueError, KeyError, EOFError) as exc:
-        raise ConfigError(f"{run_dir / 'evaluations.npz'} is missing or corrupt: {one_line(exc)}") from None
+    ev_steps, results = _read_evaluations(run_dir / "evaluations.npz")
     means = results.mean(axis=1)
     j = int(np.argmax(means)) if not final else len(means) - 1
+    curve = run_dir / "training_curve.png"
+    if curve.exists() and not curve.is_file():
+        raise ConfigError(f"{curve} is not a file")
     try:
         dest.mkdir(parents=True, exist_ok=True)
         atomic_save(dest / "model.zip", lambda p: shutil.copyfile(run_dir / model, p))
         atomic_save(dest / "vecnormalize.pkl", lambda p: shutil.copyfile(run_dir / stats, p))
-        if (run_dir / "training_curve.png").exists():
-            atomic_save(dest / "training_curve.png", lambda p: shutil.copyfile(run_dir / "training_curve.png", p))
+        if curve.is_file():
+            atomic_save(dest / "training_curve.png", lambda p: shutil.copyfile(curve, p))
     except OSError as exc:
+        if exc.filename and Path(exc.filename).parent == run_dir:  # the source failed, not --dest
+            raise ConfigError(f"cannot read {exc.filename}: {exc.strerror or exc}") from None
         raise ConfigError(f"--dest {dest} is not writable: {exc.strerror or exc}") from None
     meta = {
         "env_id": cfg.env_id,
-        "env_kwargs": cfg.env_kwargs,
+        # recorded by train.py when the policy was trained (and checked against config.yml above)
+        "env_kwargs": run["env_kwargs"],
+        "base_controller": run["base_controller"],
+        "gain_names": run["gain_names"],
         "command": run.get("command", ""),
         "timesteps_trained": run["timesteps"],
         "timesteps": int(ev_steps[j]),
@@ -74,14 +73,98 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
         "seed": run.get("seed"),
         "cpu_count": run.get("cpu_count"),
         "versions": run.get("versions"),
-        "seed_split": "training envs: generators seeded seed + i (i < n_envs) and continued; in-training "
-        "evaluation: seed + 1000000 onwards; held-out evaluation (evaluate.py): fresh generators seeded 100000+",
+        "seed_split": SEED_SPLIT,
     }
     try:
-        atomic_write_json(dest / "metadata.json", meta)
+        atomic_write_json(dest / "metadata.json", meta, allow_nan=False)
     except OSError as exc:
         raise ConfigError(f"--dest {dest} is not writable: {exc.strerror or exc}") from None
     return meta
+
+
+SEED_SPLIT = (
+    "training envs: generators seeded seed + i (i < n_envs) and continued (a resumed run restores their state "
+    "from the checkpoint); in-training evaluation: seed + 1000000 onwards; held-out evaluation (evaluate.py): "
+    "fresh generators seeded 100000+"
+)
+
+# run.json fields ship reads, and the types they must have
+_RUN_TYPES = {
+    "timesteps": (int,),
+    "command": (str,),
+    "wall_time_s": (int, float, type(None)),
+    "seed": (int, type(None)),
+    "cpu_count": (int, type(None)),
+    "versions": (dict, type(None)),
+    "env_kwargs": (dict,),
+    "base_controller": (str,),
+    "gain_names": (list,),
+}
+
+
+def _read_run_json(path: Path) -> dict:
+    def no_constants(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    try:
+        run = json.loads(path.read_text(encoding="utf-8"), parse_constant=no_constants)
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path} is corrupt: {one_line(exc)}") from None
+    if not isinstance(run, dict):
+        raise ConfigError(f"{path} is corrupt: not a JSON object")
+    for key in ("timesteps", "env_kwargs", "base_controller", "gain_names"):
+        if key not in run:
+            raise ConfigError(
+                f"{path} has no {key!r} (a run from before train.py recorded what the policy was trained on); "
+                "retrain it to ship it"
+            )
+    for key, types in _RUN_TYPES.items():
+        v = run.get(key)
+        if (key in run or None not in types) and (not isinstance(v, types) or isinstance(v, bool)):
+            raise ConfigError(f"{path}: {key} must be {' or '.join(t.__name__ for t in types)}, got {v!r}")
+    if run["timesteps"] < 0 or not all(isinstance(g, str) for g in run["gain_names"]):
+        raise ConfigError(f"{path}: timesteps must be >= 0 and gain_names a list of names")
+    if isinstance(run.get("wall_time_s"), float) and not np.isfinite(run["wall_time_s"]):
+        raise ConfigError(f"{path}: wall_time_s must be finite")
+    return run
+
+
+def _check_record(run: dict, cfg, where: Path) -> None:
+    """run.json's record of what the policy was trained on must be config.yml's (an edited config.yml would
+    ship the policy with the wrong base controller or gain names)."""
+    from .ppo import policy_record
+
+    now = policy_record(cfg.env_kwargs)
+    for key in ("base_controller", "gain_names", "env_kwargs"):
+        if run[key] != now[key]:
+            raise ConfigError(
+                f"{where.parent / 'config.yml'}: {key} is {now[key]!r} but the policy was trained with "
+                f"{run[key]!r} (run.json); restore config.yml"
+            )
+
+
+def _read_evaluations(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """evaluations.npz: 1-D non-decreasing integer timesteps (>= 0) and a finite 2-D results array, one row per
+    timestep."""
+    try:
+        with np.load(path, allow_pickle=False) as ev:
+            steps, results = np.asarray(ev["timesteps"]), np.asarray(ev["results"])
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise ConfigError(f"{path} is missing or corrupt: {one_line(exc)}") from None
+    bad = None
+    if steps.ndim != 1 or not np.issubdtype(steps.dtype, np.integer):
+        bad = f"timesteps must be a 1-D integer array, got {steps.dtype} of shape {steps.shape}"
+    elif np.any(steps < 0) or np.any(np.diff(steps) < 0):
+        bad = "timesteps must be >= 0 and non-decreasing"
+    elif results.ndim != 2 or not np.issubdtype(results.dtype, np.number) or results.shape[1] < 1:
+        bad = f"results must be a 2-D numeric array, got shape {results.shape}"
+    elif not len(results) or len(steps) != len(results):
+        bad = f"{len(steps)} timesteps for {len(results)} result rows (at least one needed)"
+    elif not np.all(np.isfinite(results)):
+        bad = "results must be finite"
+    if bad:
+        raise ConfigError(f"{path} is corrupt: {bad}")
+    return steps, results.astype(float)
 
 
 def main(argv=None) -> int:

@@ -604,3 +604,108 @@ def test_train_config_mappings_are_read_only_and_still_usable():
     assert yaml.safe_load(yaml.safe_dump(cfg.to_zoo())) == cfg.to_zoo()  # plain YAML
     assert pickle.loads(pickle.dumps(cfg)) == cfg  # a task argument for the process / Dask backends
     assert dataclasses.replace(cfg, n_envs=3).ppo == cfg.ppo
+
+
+# --------------------------------------------------------------------------------- review: ship's records
+
+
+def _run_copy(run, tmp_path) -> Path:
+    d = tmp_path / "runcopy"
+    shutil.copytree(run["dir"], d, ignore=shutil.ignore_patterns("checkpoints"))
+    return d
+
+
+def _ship_error(d: Path, tmp_path, capsys) -> str:
+    from agents import ship
+
+    code = ship.main([str(d), "--dest", str(tmp_path / "dest")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("ship: error: "), lines
+    assert not (tmp_path / "dest" / "metadata.json").exists()
+    return lines[0]
+
+
+def _edit_config(d: Path, **env_kwargs) -> None:
+    data = yaml.safe_load((d / "config.yml").read_text())
+    next(iter(data.values()))["env_kwargs"].update(env_kwargs)
+    (d / "config.yml").write_text(yaml.safe_dump(data))
+
+
+def test_ship_records_what_training_used_and_refuses_an_edited_config(run, tmp_path, capsys):
+    from agents import ship
+    from agents.gain_tuning import _gain_sets
+    from agents.ppo import ConfigError
+    from agents.rl_smc import RLSMC
+
+    rec = json.loads((run["dir"] / "run.json").read_text())
+    assert rec["base_controller"] == "aismc-ndo" and rec["env_kwargs"] == TINY["env_kwargs"]
+    assert rec["gain_names"] == list(_gain_sets()["aismc-ndo"])
+    d = _run_copy(run, tmp_path)
+    assert ship.main([str(d), "--dest", str(tmp_path / "ok")]) == 0
+    meta = json.loads((tmp_path / "ok" / "metadata.json").read_text())
+    assert {k: meta[k] for k in ("env_kwargs", "base_controller", "gain_names")} == {
+        k: rec[k] for k in ("env_kwargs", "base_controller", "gain_names")
+    }
+    RLSMC("paper", tmp_path / "ok")  # loads
+    # same sizes, other meaning: the model alone cannot tell, the record can
+    names = list(reversed(rec["gain_names"]))
+    for edit, key in (({"gain_names": names}, "gain_names"), ({"horizon": 30.0}, "env_kwargs")):
+        e = tmp_path / f"edit-{key}"
+        shutil.copytree(d, e)
+        _edit_config(e, **edit)
+        assert key in _ship_error(e, tmp_path, capsys)
+        with pytest.raises(ConfigError, match=key):
+            RLSMC("paper", e)
+    m = tmp_path / "meta-edit"
+    shutil.copytree(tmp_path / "ok", m)
+    bad = {**meta, "base_controller": "pid"}
+    (m / "metadata.json").write_text(json.dumps(bad))
+    with pytest.raises(ConfigError, match="base_controller"):
+        RLSMC("paper", m)
+
+
+def _npz(d: Path, **arrays) -> None:
+    with np.load(d / "evaluations.npz") as ev:
+        data = {k: ev[k] for k in ev.files}
+    data.update(arrays)
+    (d / "evaluations.npz").unlink()
+    np.savez(d / "evaluations.npz", **data)
+
+
+@pytest.mark.parametrize(
+    "what",
+    ["2-D timesteps", "float timesteps", "decreasing", "nan results", "run.json NaN", "run.json types", "png dir"],
+)
+def test_ship_refuses_malformed_records_with_one_line(run, tmp_path, capsys, what):
+    d = _run_copy(run, tmp_path)
+    with np.load(d / "evaluations.npz") as ev:
+        steps, results = ev["timesteps"], ev["results"]
+    assert len(steps) >= 2
+    if what == "2-D timesteps":
+        _npz(d, timesteps=steps.reshape(-1, 1))
+    elif what == "float timesteps":
+        _npz(d, timesteps=np.full(len(steps), 1e30))
+    elif what == "decreasing":
+        _npz(d, timesteps=steps[::-1].copy())
+    elif what == "nan results":
+        _npz(d, results=np.full_like(results, np.nan))
+    elif what == "run.json NaN":
+        (d / "run.json").write_text((d / "run.json").read_text().replace('"wall_time_s": ', '"wall_time_s": NaN, "x":'))
+    elif what == "run.json types":
+        rec = json.loads((d / "run.json").read_text())
+        (d / "run.json").write_text(json.dumps({**rec, "timesteps": "many"}))
+    else:
+        (d / "training_curve.png").unlink()
+        (d / "training_curve.png").mkdir()
+    msg = _ship_error(d, tmp_path, capsys)
+    assert "--dest" not in msg, msg
+    want = {"png dir": "training_curve.png", "run.json NaN": "run.json", "run.json types": "timesteps"}
+    assert want.get(what, "evaluations.npz") in msg, msg
+
+
+def test_shipped_metadata_is_strict_json(run, tmp_path):
+    from agents import ship
+
+    assert ship.main([str(_run_copy(run, tmp_path)), "--dest", str(tmp_path / "dest")]) == 0
+    for f in (tmp_path / "dest" / "metadata.json", run["dir"] / "run.json"):
+        json.loads(f.read_text(), parse_constant=lambda c, f=f: pytest.fail(f"{f.name} holds {c}"))

@@ -102,8 +102,9 @@ def atomic_write_text(path, text: str) -> None:
         f.write(text)
 
 
-def atomic_write_json(path, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+def atomic_write_json(path, obj: Any, *, allow_nan: bool = True) -> None:
+    """``obj`` as indented JSON; ``allow_nan=False`` refuses NaN/inf (``ValueError``) so the file is strict JSON."""
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=str, allow_nan=allow_nan) + "\n")
 
 
 def atomic_save(path, saver: Callable[[str], None]) -> None:

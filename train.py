@@ -119,7 +119,15 @@ def train_task(task: dict) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from agents.ppo import ConfigError, check_envs, check_resume, check_run_name, load_config, train
+    from agents.ppo import (
+        ConfigError,
+        check_envs,
+        check_resume,
+        check_run_name,
+        check_tensorboard,
+        load_config,
+        train,
+    )
 
     run_dir = None
     try:
@@ -137,21 +145,20 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
         if args.name is not None:
             check_run_name(args.name)
+        check_tensorboard(args.tensorboard)
         if args.resume is not None:
             if args.overwrite:
                 raise ConfigError("--overwrite cannot be combined with --resume")
             run_dir = args.resume
             if not run_dir.is_dir():
                 raise ConfigError(f"--resume: {run_dir} is not a run directory")
+            check_resume(run_dir)  # first: an empty directory has no checkpoint (and no config.yml either)
             config = args.config or run_dir / "config.yml"
         else:
             config = args.config
-            stem = config.stem if config else "ppo_gain_tuning"
-            run_dir = args.out / (args.name or f"{stem}-seed{args.seed}")
+            run_dir = args.out / (args.name or _default_name(config, args.seed, ConfigError))
         cfg = load_config(config, args.env)
         check_envs(cfg)
-        if args.resume is not None:
-            check_resume(run_dir)
         command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
         if args.seeds is not None or args.backend != "serial":
             return _train_seeds(args, config, command.strip(), ConfigError)
@@ -193,6 +200,19 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _default_name(config, seed: int, ConfigError) -> str:
+    """<config stem>-seed<seed>, checked like --name (a config '.x.yml' would otherwise make a hidden directory)."""
+    from agents.ppo import check_run_name
+
+    name = f"{config.stem if config else 'ppo_gain_tuning'}-seed{seed}"
+    try:
+        return check_run_name(name)
+    except ConfigError:
+        raise ConfigError(
+            f"the default run name {name!r} (from the --config file name) is not a safe directory name; pass --name"
+        ) from None
+
+
 def _parse_seed_list(text: str, ConfigError) -> list[int]:
     seeds: list[int] = []
     for part in str(text).split(","):
@@ -217,10 +237,12 @@ def _train_seeds(args, config, command: str, ConfigError) -> int:
     if args.resume is not None:
         raise ConfigError("--seeds cannot be combined with --resume; resume each run directory on its own")
     seeds = _parse_seed_list(args.seeds, ConfigError) if args.seeds is not None else [args.seed]
-    stem = args.name or (config.stem if config else "ppo_gain_tuning")
-    from agents.ppo import prepare_run_dir
+    from agents.ppo import check_run_name, prepare_run_dir
 
-    run_dirs = [args.out / f"{stem}-seed{k}" for k in seeds]
+    if args.name:
+        run_dirs = [args.out / check_run_name(f"{args.name}-seed{k}") for k in seeds]
+    else:
+        run_dirs = [args.out / _default_name(config, k, ConfigError) for k in seeds]
     for d in run_dirs:  # refuse (or, with --overwrite, clear) every run directory before any task starts
         prepare_run_dir(d, overwrite=args.overwrite)
     kw = dict(

@@ -739,6 +739,17 @@ def check_envs(cfg: TrainConfig) -> None:
             env.close()
 
 
+def check_tensorboard(tensorboard) -> None:
+    """--tensorboard needs the ``tensorboard`` package (SB3 imports it only when logging starts, after the run
+    directory was written): refuse now, in one line."""
+    import importlib.util
+
+    if tensorboard is not None and importlib.util.find_spec("tensorboard") is None:
+        raise ConfigError(
+            f"--tensorboard {tensorboard}: the tensorboard package is not installed (pip install tensorboard)"
+        )
+
+
 def check_run_name(name: str) -> str:
     """A run name must be one safe path component (letters, digits, '.', '_', '-', '+', '='; not starting with
     '.' or '-'), so ``--out/<name>`` stays inside ``--out``."""
@@ -1153,6 +1164,7 @@ def train(
     n_envs = int(n_envs or cfg.n_envs)
     if total < 1:
         raise ConfigError(f"total_timesteps must be >= 1, got {total}")
+    check_tensorboard(tensorboard)
     ckpt = latest_checkpoint(run_dir) if resume else None
     if resume and ckpt is None:
         raise ConfigError(f"--resume: no checkpoint found in {run_dir / 'checkpoints'}")

@@ -709,3 +709,31 @@ def test_shipped_metadata_is_strict_json(run, tmp_path):
     assert ship.main([str(_run_copy(run, tmp_path)), "--dest", str(tmp_path / "dest")]) == 0
     for f in (tmp_path / "dest" / "metadata.json", run["dir"] / "run.json"):
         json.loads(f.read_text(), parse_constant=lambda c, f=f: pytest.fail(f"{f.name} holds {c}"))
+
+
+def test_small_cli_errors_are_one_line_and_named(tmp_path, capsys):
+    import importlib.util
+
+    import train
+
+    def err(argv):
+        assert train.main(["--no-progress", *argv]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("train.py: error: "), lines
+        return lines[0]
+
+    cfg = tmp_path / "tiny.yml"
+    cfg.write_text(_yaml())
+    if importlib.util.find_spec("tensorboard") is None:
+        out = tmp_path / "tb-out"
+        msg = err(["--config", str(cfg), "--out", str(out), "--tensorboard", str(tmp_path / "tb")])
+        assert "tensorboard" in msg and not out.exists()  # refused before the run directory is written
+    (tmp_path / "empty").mkdir()
+    msg = err(["--resume", str(tmp_path / "empty")])
+    assert "checkpoint" in msg and "config" not in msg, msg
+    hidden = tmp_path / ".x.yml"
+    hidden.write_text(_yaml())
+    msg = err(["--config", str(hidden), "--out", str(tmp_path / "o")])
+    assert "--name" in msg and not (tmp_path / "o").exists(), msg
+    msg = err(["--config", str(hidden), "--out", str(tmp_path / "o"), "--seeds", "0,1"])
+    assert "--name" in msg and not (tmp_path / "o").exists(), msg

@@ -13,7 +13,7 @@ def _package(tmp_path):
     (src / "dynamics.py").write_text("X = 1\n")
     (src / "core.py").write_text(
         "from numba import njit\n\nfrom .dynamics import X\n\n\n"
-        "def compile_row(row):\n    return njit(cache=True)(row)\n"
+        "def compile_row(row):\n    def kernel(x):\n        return row(x) + X\n\n    return njit(cache=True)(kernel)\n"
     )
     (src / "pid.py").write_text("from .core import compile_row\n\n\ndef pid_row(x):\n    return 2 * x\n")
     (src / "ship.py").write_text('"""Ships a policy."""\n\nN = 3\n')
@@ -83,9 +83,7 @@ def test_cache_guard_covers_every_kernel_package():
         "usv_gym/core.py",
         "usv_gym/dynamics.py",
         "usv_gym/actuators.py",
-        "usv_gym/vessels.py",
         "disturbances/_kernel.py",
-        "disturbances/__init__.py",
         "paths/_kernel.py",
         "controllers/base.py",
         "controllers/guidance.py",
@@ -99,3 +97,57 @@ def test_cache_guard_covers_every_kernel_package():
     # no kernel is built from these: editing them keeps the cache (agents/ship.py used to cost ~19 s)
     assert not names & {"agents/ship.py", "agents/ppo.py", "agents/tune_fixed.py", "usv_gym/metrics.py"}
     assert not names & {"usv_gym/rollout.py", "usv_gym/_cache.py", "usv_gym/io.py"}
+    # the env layers: agents/gain_tuning.py imports them, but no kernel reads a name of theirs
+    assert not names & {"usv_gym/env.py", "usv_gym/vector_env.py", "usv_gym/rendering.py", "agents/rl_smc.py"}
+
+
+def _copy_packages(tmp_path):
+    import shutil
+
+    roots = []
+    for d in _cache.package_dirs():
+        if (d.parent / "__init__.py").is_file():
+            continue  # a subpackage: copied with its package
+        dst = tmp_path / d.parent.name / d.name
+        shutil.copytree(d, dst, ignore=shutil.ignore_patterns("__pycache__", "pretrained", "configs"))
+        roots.append(dst)
+    return sorted({p.parent for r in roots for p in r.rglob("__init__.py")})
+
+
+def test_env_layer_edits_keep_the_cache_and_kernel_constants_drop_it(tmp_path):
+    """Code edits in files no kernel reads keep the digest (no ~1 min recompilation); a constant edit in a
+    module whose name a jitted body reads changes it (numba froze the old value into the kernel)."""
+    dirs = _copy_packages(tmp_path)
+    usv = next(d for d in dirs if d.name == "usv_gym")
+    before = _cache.sources_digest(dirs)
+    for name in ("env.py", "vector_env.py", "rendering.py"):
+        with open(usv / name, "a") as f:
+            f.write("\nZ = 1\n\n\ndef _added():\n    return Z\n")
+        assert _cache.sources_digest(dirs) == before, name
+    # a toy package: a jitted body reads consts.G; the kernel module also imports an env module
+    src = tmp_path / "toy" / "pkg"
+    src.mkdir(parents=True)
+    (src / "__init__.py").write_text("")
+    (src / "consts.py").write_text("G = 9.81\nUNUSED = 1\n")
+    (src / "env.py").write_text("class Env:\n    def step(self):\n        return 0\n")
+    (src / "core.py").write_text(
+        "from numba import njit\n\nfrom . import consts\nfrom .env import Env\n\n\n"
+        "@njit(cache=True)\ndef kernel(x):\n    return x * consts.G\n\n\n"
+        "class Core(Env):\n    def run(self, x):\n        return kernel(x)\n"
+    )
+    digest = _cache.sources_digest([src])
+    assert {f.name for f in _cache.kernel_files([src])} == {"core.py", "consts.py"}
+    (src / "env.py").write_text("class Env:\n    def step(self):\n        return 1\n")
+    assert _cache.sources_digest([src]) == digest
+    (src / "consts.py").write_text("G = 9.80665\nUNUSED = 1\n")
+    assert _cache.sources_digest([src]) != digest
+
+
+def test_numba_codegen_settings_are_part_of_the_digest(tmp_path, monkeypatch):
+    src = _package(tmp_path)
+    monkeypatch.delenv("NUMBA_OPT", raising=False)
+    digest, key = _cache.sources_digest([src]), _cache.bytes_key([src])
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")  # run-time only: no recompilation
+    assert _cache.sources_digest([src]) == digest
+    monkeypatch.setenv("NUMBA_OPT", "0")
+    assert _cache.sources_digest([src]) != digest and _cache.bytes_key([src]) != key

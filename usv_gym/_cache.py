@@ -8,18 +8,22 @@ would leave a stale ``sim_step`` in the cache, silently running the old equation
 kernel is loaded, :func:`check` hashes the kernel sources and, when the digest differs from the one
 stored beside the cache, deletes the packages' cached kernels (recompiled on first use, ~1 min once).
 
-Which files count (:func:`kernel_files`), found from the sources rather than listed by hand:
-
-1. modules that import numba, and modules that import a *kernel factory* from them (a function whose
-   body calls ``njit``/``jit``, such as ``controllers.base.compile_pair``: ``pid.py`` compiles its
-   law through it without importing numba itself);
-2. every project module those import, transitively (a kernel may inline a function or freeze a
-   module-level constant from any of them).
+Which files count (:func:`kernel_files`), found from the sources rather than listed by hand: only what
+can reach a compiled kernel. The roots are what numba compiles: functions decorated with
+``njit``/``jit``/..., the arguments of a call to a compiler or to a *kernel factory* (a function whose body
+calls one, such as ``controllers.base.compile_pair``; ``pid.py`` compiles its law through it without
+importing numba), the factories' bodies, and every top-level function of a module that imports a factory.
+From the roots, every module-level name they read is followed, transitively: compiled functions they call
+and module-level values (numba freezes globals into a kernel as constants), in whatever module defines
+them. Plain Python functions and classes are not followed (they cannot run inside a nopython kernel), so a
+kernel module that also imports the env layers (``agents/gain_tuning.py``) does not make ``env.py``,
+``vector_env.py`` or ``rendering.py`` count. numba's version and the code-generation ``NUMBA_*`` variables
+(:data:`CODEGEN_VARIABLES`) are hashed too.
 
 What is hashed is each file's syntax tree with docstrings removed (:func:`code_digest`), so comments,
-docstrings and formatting do not count. Files outside this set (the CLIs' helpers, ``agents/ppo.py``,
-``usv_gym/metrics.py``, ...) do not count at all. numba's own check still applies on top: it drops the
-kernels *defined* in a file whose size or modification time changed, whatever the edit, but no others.
+docstrings and formatting do not count. Files outside this set (the env layers, the CLIs' helpers,
+``agents/ppo.py``, ``usv_gym/metrics.py``, ...) do not count at all. numba's own check still applies on
+top: it drops the kernels *defined* in a file whose size or modification time changed, whatever the edit, but no others.
 """
 
 from __future__ import annotations
@@ -34,6 +38,19 @@ from .io import atomic_write_text
 
 STAMP = "usv_gym_kernel_sources.sha256"
 KERNEL_PACKAGES = ("usv_gym", "controllers", "agents")  # with their subpackages
+CODEGEN_VARIABLES = (
+    "NUMBA_OPT",
+    "NUMBA_CPU_NAME",
+    "NUMBA_CPU_FEATURES",
+    "NUMBA_BOUNDSCHECK",
+    "NUMBA_DISABLE_JIT",
+    "NUMBA_LOOP_VECTORIZE",
+    "NUMBA_SLP_VECTORIZE",
+    "NUMBA_ENABLE_AVX",
+    "NUMBA_DEBUGINFO",
+    "NUMBA_DISABLE_INTEL_SVML",
+    "NUMBA_FASTMATH",
+)
 JIT_NAMES = frozenset({"njit", "jit", "vectorize", "guvectorize", "cfunc", "stencil"})
 
 
@@ -75,70 +92,208 @@ def _parse(source: bytes) -> ast.Module | None:
         return None
 
 
-def _scan(name: str, f: Path, tree: ast.Module, modules: dict[str, Path]):
-    """One walk over ``tree``: (imports, imports numba?, {top-level function: names it calls}).
+def _package_of(name: str, f: Path) -> str:
+    return name if f.stem == "__init__" else name.rpartition(".")[0]
 
-    ``imports`` lists (project module, imported name or None) for every import that resolves to a
-    project module; ``from pkg import sub`` resolves to the submodule, ``from pkg import value`` to ``pkg``."""
-    package = name if f.stem == "__init__" else name.rpartition(".")[0]
-    imports: list[tuple[str, str | None]] = []
-    numba = False
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            numba |= any(a.name.split(".")[0] == "numba" for a in node.names)
-            imports += [(a.name, None) for a in node.names if a.name in modules]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                parts = package.split(".")
-                base = ".".join(parts[: len(parts) - node.level + 1])
-                mod = f"{base}.{node.module}" if node.module else base
-            else:
-                mod = node.module or ""
-                numba |= mod.split(".")[0] == "numba"
-            for a in node.names:
-                if f"{mod}.{a.name}" in modules:
-                    imports.append((f"{mod}.{a.name}", None))
-                elif mod in modules:
-                    imports.append((mod, a.name))
-    calls = {}
-    for node in tree.body:
-        if isinstance(node, ast.FunctionDef):
-            names = set()
-            for c in ast.walk(node):
-                if isinstance(c, ast.Call):
-                    fn = c.func
-                    names.add(fn.id if isinstance(fn, ast.Name) else fn.attr if isinstance(fn, ast.Attribute) else "")
-            calls[node.name] = names
-    return imports, numba, calls
+
+class _Module:
+    """What the guard needs of one parsed module: its import bindings, its top-level statements by the names
+    they bind, and whether it imports numba."""
+
+    def __init__(self, name: str, f: Path, tree: ast.Module, modules: dict[str, Path]):
+        self.name, self.numba = name, False
+        self.imports: dict[str, tuple[str, str | None]] = {}  # local name → (project module, name or None)
+        self.defs: dict[str, list[ast.AST]] = {}  # top-level name → the statements that bind it
+        self.body: list[ast.AST] = []  # top-level statements (inside if/try blocks too)
+        package = _package_of(name, f)
+        todo = list(tree.body)
+        while todo:
+            node = todo.pop(0)
+            if isinstance(node, (ast.If, ast.Try, ast.With)):
+                todo[:0] = [*node.body, *getattr(node, "orelse", []), *getattr(node, "finalbody", [])]
+                for h in getattr(node, "handlers", []):
+                    todo[:0] = h.body
+                continue
+            self.body.append(node)
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    self.numba |= a.name.split(".")[0] == "numba"
+                    if a.asname and a.name in modules:
+                        self.imports[a.asname] = (a.name, None)
+                    elif a.name.split(".")[0] in modules:
+                        self.imports[a.name.split(".")[0]] = (a.name.split(".")[0], None)
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    parts = package.split(".")
+                    base = ".".join(parts[: len(parts) - node.level + 1])
+                    mod = f"{base}.{node.module}" if node.module else base
+                else:
+                    mod = node.module or ""
+                    self.numba |= mod.split(".")[0] == "numba"
+                for a in node.names:
+                    local = a.asname or a.name
+                    if f"{mod}.{a.name}" in modules:
+                        self.imports[local] = (f"{mod}.{a.name}", None)
+                    elif mod in modules and a.name != "*":
+                        self.imports[local] = (mod, a.name)
+            for t in _bound_names(node):
+                self.defs.setdefault(t, []).append(node)
+
+
+def _bound_names(node: ast.AST) -> list[str]:
+    if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        return [node.name]
+    targets = []
+    if isinstance(node, ast.Assign):
+        targets = node.targets
+    elif isinstance(node, (ast.AnnAssign, ast.AugAssign)):
+        targets = [node.target]
+    return [n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)]
+
+
+def _references(node: ast.AST) -> set[tuple[str, ...]]:
+    """Dotted names read in ``node``: ``x`` → ("x",), ``mod.sub.f`` → ("mod", "sub", "f")."""
+    out = set()
+    for n in ast.walk(node):
+        if isinstance(n, ast.Attribute):
+            parts, x = [], n
+            while isinstance(x, ast.Attribute):
+                parts.append(x.attr)
+                x = x.value
+            if isinstance(x, ast.Name):
+                out.add((x.id, *reversed(parts)))
+        elif isinstance(n, ast.Name):
+            out.add((n.id,))
+    return out
+
+
+def _resolve(mod: _Module, dotted: tuple[str, ...], modules: dict[str, Path]) -> tuple[str, str | None] | None:
+    """The (module, top-level name) a dotted name read in ``mod`` refers to, or None (builtin, local, foreign)."""
+    head = dotted[0]
+    if head in mod.imports:
+        m, name = mod.imports[head]
+        rest = list(dotted[1:])
+        if name is not None:
+            return m, name
+        while rest and f"{m}.{rest[0]}" in modules:  # pkg.sub.f: descend through submodules
+            m = f"{m}.{rest.pop(0)}"
+        return (m, rest[0]) if rest else (m, None)
+    if head in mod.defs:
+        return mod.name, head
+    return None
+
+
+def _jit_names(mod: _Module) -> set[str]:
+    """Names through which ``mod`` reaches numba's compilers (``njit``, ``numba.njit``, ``nb.jit``...)."""
+    return set(JIT_NAMES) if mod.numba else set()
+
+
+def _uses(node: ast.AST, names: set[str], factories: set[tuple[str, str]], mod, modules) -> bool:
+    """Does ``node`` call or decorate with a numba compiler (when ``mod`` imports numba) or a kernel factory?"""
+    for n in ast.walk(node):
+        target = n.func if isinstance(n, ast.Call) else n if isinstance(n, (ast.Name, ast.Attribute)) else None
+        if target is None:
+            continue
+        last = target.id if isinstance(target, ast.Name) else target.attr if isinstance(target, ast.Attribute) else ""
+        if last in names:
+            return True
+        if isinstance(n, ast.Call):
+            refs = _references(target)
+            for r in refs:
+                hit = _resolve(mod, r, modules)
+                if hit in factories:
+                    return True
+    return False
 
 
 def _kernel_modules(modules: dict[str, Path], trees: dict[str, ast.Module]) -> set[str]:
-    """The kernel modules among ``modules`` (see the module docstring); ``trees`` holds the parsed ones."""
-    scans = {m: _scan(m, modules[m], t, modules) for m, t in trees.items()}
+    """The modules whose code can end up in a compiled kernel (see the module docstring)."""
     this = Path(__file__).resolve()  # this guard imports numba only for its cache locators
-    kernel = {m for m, (_, numba, _) in scans.items() if numba and modules[m].resolve() != this}
+    mods = {m: _Module(m, modules[m], t, modules) for m, t in trees.items() if modules[m].resolve() != this}
+    # kernel factories: top-level functions whose body calls a numba compiler or another factory
     factories: set[tuple[str, str]] = set()
     grown = True
-    while grown:  # modules importing a factory define kernels too; a factory may wrap another factory
+    while grown:
         grown = False
-        for m, (imps, _, calls) in scans.items():
-            used = {fn for src, fn in imps if (src, fn) in factories}
-            if used and m not in kernel:
-                kernel.add(m)
-                grown = True
-            if m in kernel:
-                new = {(m, fn) for fn, names in calls.items() if names & (JIT_NAMES | used)} - factories
-                if new:
-                    factories |= new
-                    grown = True
-    todo, seen = sorted(kernel), set(kernel)
-    while todo:  # and everything they import
-        m = todo.pop()
-        for src, _ in scans[m][0] if m in scans else ():
-            if src not in seen:
-                seen.add(src)
-                todo.append(src)
-    return seen | (set(modules) - set(trees))  # an unparsable module counts: its bytes are hashed
+        for m, mod in mods.items():
+            jn = _jit_names(mod)
+            for node in mod.body:
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and (m, node.name) not in factories:
+                    # the body, not the decorators: a function compiled itself is a kernel, not a factory
+                    calls = [c for b in node.body for c in ast.walk(b) if isinstance(c, ast.Call)]
+                    if any(_uses(c, jn, factories, mod, modules) for c in calls):
+                        factories.add((m, node.name))
+                        grown = True
+    # roots: what numba compiles. A function decorated with a compiler (at any depth), the arguments of a call
+    # to a compiler or a factory (and the local functions they name), the factories themselves (their bodies
+    # build the kernels and their closures are frozen in), and, in a module that imports a factory without a
+    # visible call, every top-level function (it may hand any of them over)
+    todo: list[tuple[str, str | None]] = []
+    roots: list[tuple[str, ast.AST]] = []
+    for m, mod in mods.items():
+        jn = _jit_names(mod)
+        tree = trees[m]
+        local_defs: dict[str, list[ast.AST]] = {}
+        for n in ast.walk(tree):
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                local_defs.setdefault(n.name, []).append(n)
+        imports_factory = any(v in factories for v in mod.imports.values())
+        for n in ast.walk(tree):
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if (m, n.name) in factories and n in mod.body:
+                    roots.append((m, n))
+                elif any(_uses(d, jn, factories, mod, modules) for d in n.decorator_list):
+                    roots.append((m, n))
+                elif imports_factory and n in mod.body:
+                    roots.append((m, n))
+            elif isinstance(n, ast.Call) and _uses(
+                ast.Call(func=n.func, args=[], keywords=[]), jn, factories, mod, modules
+            ):
+                for a in [*n.args, *(k.value for k in n.keywords)]:
+                    roots.append((m, a))
+                    if isinstance(a, ast.Name):
+                        roots += [(m, d) for d in local_defs.get(a.id, [])]
+    seen_nodes: set[int] = set()
+    included: set[str] = set()
+
+    def visit(m: str, node: ast.AST) -> None:
+        if id(node) in seen_nodes:
+            return
+        seen_nodes.add(id(node))
+        included.add(m)
+        for r in _references(node):
+            hit = _resolve(mods[m], r, modules)
+            if hit is not None:
+                todo.append(hit)
+
+    root_ids = {id(node) for _, node in roots}
+    for m, node in roots:
+        visit(m, node)
+    done: set[tuple[str, str | None]] = set()
+    while todo:  # every name a kernel reads (functions it calls, constants numba freezes), transitively
+        m, name = todo.pop()
+        if (m, name) in done:
+            continue
+        done.add((m, name))
+        if m not in mods or name is None:
+            if m not in mods:
+                included.add(m)  # unparsable: counted
+            continue
+        mod = mods[m]
+        for node in mod.defs.get(name, []):
+            # a plain Python function or class cannot run inside a kernel (nopython mode): only compiled
+            # functions, factories and module-level values (frozen into kernels as constants) are followed
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and id(node) not in root_ids:
+                continue
+            if isinstance(node, ast.ClassDef):
+                continue
+            visit(m, node)
+        if name in mod.imports and name not in mod.defs:  # a re-export
+            todo.append(mod.imports[name])
+        elif name not in mod.defs and f"{m}.{name}" in modules:
+            todo.append((f"{m}.{name}", None))
+    # a package's __init__ is run before its submodules: count it when one of its submodules is counted
+    return included | (set(modules) - set(trees))  # an unparsable module counts: its bytes are hashed
 
 
 def kernel_files(dirs: list[Path] | None = None) -> list[Path]:
@@ -167,12 +322,28 @@ def code_digest(source: bytes, tree: ast.Module | None = None) -> bytes:
     return hashlib.sha256(ast.dump(tree, include_attributes=False).encode()).digest()
 
 
+def numba_settings() -> bytes:
+    """What else changes compiled code: numba's version and the ``NUMBA_*`` environment variables that change
+    code generation (:data:`CODEGEN_VARIABLES`; not the run-time ones such as ``NUMBA_NUM_THREADS``, which
+    processes of one run set differently)."""
+    import os
+
+    try:
+        from importlib.metadata import version
+
+        nb = version("numba")
+    except Exception:  # numba's metadata missing: the kernels cannot be cached either
+        nb = "?"
+    env = [(k, os.environ.get(k)) for k in CODEGEN_VARIABLES]
+    return repr((nb, env)).encode()
+
+
 def sources_digest(dirs: list[Path]) -> str:
     """sha256 over the names and code (:func:`code_digest`) of the kernel files (:func:`kernel_files`)."""
     modules = _modules(dirs)
     sources = {m: f.read_bytes() for m, f in modules.items()}
     trees = {m: t for m, src in sources.items() if (t := _parse(src)) is not None}
-    h = hashlib.sha256()
+    h = hashlib.sha256(numba_settings() + b"\0")
     for m in sorted(_kernel_modules(modules, trees), key=lambda m: modules[m]):
         f = modules[m]
         h.update(str(f.relative_to(f.parents[1])).encode() + b"\0")
@@ -183,7 +354,7 @@ def sources_digest(dirs: list[Path]) -> str:
 def bytes_key(dirs: list[Path]) -> str:
     """sha256 over the names and raw bytes of every ``.py`` file in ``dirs`` (about a millisecond): while
     it is unchanged no source was touched, and :func:`check` need not parse anything."""
-    h = hashlib.sha256()
+    h = hashlib.sha256(numba_settings() + b"\0")
     for d in sorted(set(dirs)):
         for f in sorted(d.glob("*.py")):
             h.update(str(f.relative_to(d.parent)).encode() + b"\0")

@@ -737,3 +737,20 @@ def test_small_cli_errors_are_one_line_and_named(tmp_path, capsys):
     assert "--name" in msg and not (tmp_path / "o").exists(), msg
     msg = err(["--config", str(hidden), "--out", str(tmp_path / "o"), "--seeds", "0,1"])
     assert "--name" in msg and not (tmp_path / "o").exists(), msg
+
+
+def test_resume_drops_monitor_rows_after_the_checkpoint(tmp_path):
+    """A kill between checkpoints: monitor.csv already holds episodes past the checkpoint resumed from; they came
+    from work the kill discarded and are dropped, the rows up to the checkpoint are kept (as is its header)."""
+    from agents.ppo import _prepare_monitor
+
+    path = tmp_path / "monitor.csv"
+    header = '#{"t_start": 1.0, "format": "usv-gym monitor 1"}'
+    rows = [f"{-float(i):.1f},{10 + i},{0.5 * i:.1f},{s}" for i, s in enumerate([100, 512, 512, 700, 1024, 1500])]
+    path.write_text("\n".join([header, "r,l,t,total_timesteps", *rows, "-3.0,1"]) + "\n")  # last line torn
+    _prepare_monitor(path, resume_from=512)
+    lines = path.read_text().splitlines()
+    assert lines[0] == header and lines[1] == "r,l,t,total_timesteps"
+    assert lines[2:] == rows[:3]  # steps 100, 512, 512 kept; 700, 1024, 1500 and the torn line dropped
+    _prepare_monitor(path, resume_from=None)  # a fresh run starts an empty file
+    assert len(path.read_text().splitlines()) == 2

@@ -152,13 +152,16 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = args.resume
             if not run_dir.is_dir():
                 raise ConfigError(f"--resume: {run_dir} is not a run directory")
-            check_resume(run_dir)  # first: an empty directory has no checkpoint (and no config.yml either)
             config = args.config or run_dir / "config.yml"
+            if not config.exists():  # e.g. an empty directory: say what is missing for a resume
+                check_resume(run_dir)
         else:
             config = args.config
             run_dir = args.out / (args.name or _default_name(config, args.seed, ConfigError))
         cfg = load_config(config, args.env)
         check_envs(cfg)
+        if args.resume is not None:
+            check_resume(run_dir)
         command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
         if args.seeds is not None or args.backend != "serial":
             return _train_seeds(args, config, command.strip(), ConfigError)

@@ -17,7 +17,9 @@ run killed at any point can be resumed from its last checkpoint:
 
 A new run refuses a directory that already holds one (``overwrite=True`` / ``--overwrite`` deletes train.py's
 files first). A resumed run keeps ``monitor.csv`` (one row per training episode, with PPO's step count in
-``total_timesteps``) and ``evaluations.npz`` up to its checkpoint and appends to them, and removes the
+``total_timesteps``) and ``evaluations.npz`` up to its checkpoint and appends to them, continues the training
+envs' generators from the states the checkpoint saved (``env_rngs_<N>_steps.json``; an older checkpoint without
+them reseeds with seed + its step count, never seed + i again), and removes the
 temporary files a killed process left. ``model.zip`` and the ``.pkl`` statistics are pickles (SB3's format):
 loading one runs code it contains, so load only files you trust.
 """
@@ -870,9 +872,19 @@ def _callbacks():
             if venv is not None:
                 stats_path = self.dir / f"vecnormalize_{n}_steps.pkl"
                 atomic_save(stats_path, venv.save)
+            rng_path = None
+            states = env_rng_states(self.training_env)
+            if states is not None:
+                rng_path = self.dir / f"env_rngs_{n}_steps.json"
+                atomic_write_json(rng_path, states, allow_nan=False)
             atomic_write_json(
                 self.dir / "latest.json",
-                {"timesteps": n, "model": model_path.name, "vecnormalize": stats_path.name if stats_path else None},
+                {
+                    "timesteps": n,
+                    "model": model_path.name,
+                    "vecnormalize": stats_path.name if stats_path else None,
+                    "env_rngs": rng_path.name if rng_path else None,
+                },
             )
             # keep the newest ``keep`` checkpoints (by step; never the one latest.json names)
             old = sorted(_checkpoint_steps(self.dir))[: -self.keep]
@@ -881,6 +893,7 @@ def _callbacks():
                     continue
                 (self.dir / f"model_{k}_steps.zip").unlink(missing_ok=True)
                 (self.dir / f"vecnormalize_{k}_steps.pkl").unlink(missing_ok=True)
+                (self.dir / f"env_rngs_{k}_steps.json").unlink(missing_ok=True)
             return model_path
 
     class EpisodeLog(BaseCallback):
@@ -1006,7 +1019,9 @@ def latest_checkpoint(run_dir: str | os.PathLike) -> dict | None:
         return None
     if not (d / model).is_file():
         return None
-    return {**info, "timesteps": n, "model": d / model, "vecnormalize": d / stats if stats else None}
+    rngs = info.get("env_rngs")
+    rngs = d / rngs if isinstance(rngs, str) and Path(rngs).name == rngs and (d / rngs).is_file() else None
+    return {**info, "timesteps": n, "model": d / model, "vecnormalize": d / stats if stats else None, "env_rngs": rngs}
 
 
 def check_resume(run_dir: str | os.PathLike) -> dict:
@@ -1045,6 +1060,50 @@ def _drop_orphan_checkpoints(run_dir: Path, upto: int) -> None:
         if k > upto:
             (d / f"model_{k}_steps.zip").unlink(missing_ok=True)
             (d / f"vecnormalize_{k}_steps.pkl").unlink(missing_ok=True)
+            (d / f"env_rngs_{k}_steps.json").unlink(missing_ok=True)
+
+
+def _native_rngs(venv):
+    """The list of per-env generators of the native vector env inside SB3's wrappers (VecNormalize, VecMonitor,
+    :class:`usv_gym.sb3.SB3VecEnv`), or None."""
+    from usv_gym.sb3 import SB3VecEnv
+
+    for _ in range(10):
+        if isinstance(venv, SB3VecEnv) or not hasattr(venv, "venv"):
+            break
+        venv = venv.venv
+    if not isinstance(venv, SB3VecEnv):
+        return venv, None
+    inner = getattr(venv.venv, "unwrapped", None)
+    rngs = getattr(inner, "_rngs", None)
+    return (venv, rngs) if isinstance(rngs, list) else (venv, None)
+
+
+def env_rng_states(venv) -> list | None:
+    """The bit-generator states of the training envs' generators (JSON-able), or None if unavailable."""
+    _, rngs = _native_rngs(venv)
+    if rngs is None or any(g is None for g in rngs):
+        return None
+    return [g.bit_generator.state for g in rngs]
+
+
+def restore_env_rngs(venv, states) -> bool:
+    """Continue the training envs' generators from ``states`` (:func:`env_rng_states`) instead of reseeding them
+    with seed + i, so a resumed run does not replay the episodes it began with. False if they do not fit."""
+    sb3env, rngs = _native_rngs(venv)
+    if rngs is None or not isinstance(states, list) or len(states) != len(rngs):
+        return False
+    try:
+        gens = []
+        for st in states:
+            bg = getattr(np.random, st["bit_generator"])()
+            bg.state = st
+            gens.append(np.random.Generator(bg))
+    except (AttributeError, KeyError, TypeError, ValueError):
+        return False
+    rngs[:] = gens
+    sb3env._seeds = [None] * len(rngs)  # SB3VecEnv.reset: no seeds → the generators continue
+    return True
 
 
 MONITOR_COLUMNS = ("r", "l", "t", "total_timesteps")
@@ -1198,6 +1257,14 @@ def train(
                 stats.training = True
                 train_env = stats
             model = PPO.load(str(ckpt["model"]), env=train_env, device="cpu", tensorboard_log=tensorboard)
+            restored = False
+            if ckpt.get("env_rngs"):
+                try:
+                    restored = restore_env_rngs(train_env, json.loads(Path(ckpt["env_rngs"]).read_text()))
+                except (OSError, ValueError):
+                    restored = False
+            if not restored:  # an older checkpoint: a seed offset by the steps done, never seed + i again
+                train_env.seed(seed + int(ckpt["timesteps"]))
         else:
             model = PPO(
                 cfg.policy,

@@ -32,8 +32,8 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     meta_path = run_dir / "run.json"
     if not meta_path.exists():
         raise ConfigError(f"{run_dir} is not a finished train.py run (no run.json)")
-    run = _read_run_json(meta_path)
     cfg = load_config(run_dir / "config.yml")
+    run = _read_run_json(meta_path)
     _check_record(run, cfg, meta_path)
     model, stats = ("model.zip", "vecnormalize.pkl") if final else ("best_model.zip", "best_vecnormalize.pkl")
     for f in (model, stats):

@@ -754,3 +754,24 @@ def test_resume_drops_monitor_rows_after_the_checkpoint(tmp_path):
     assert lines[2:] == rows[:3]  # steps 100, 512, 512 kept; 700, 1024, 1500 and the torn line dropped
     _prepare_monitor(path, resume_from=None)  # a fresh run starts an empty file
     assert len(path.read_text().splitlines()) == 2
+
+
+def test_resume_continues_the_training_envs_generators(run):
+    """Checkpoints hold the training envs' generator states; restored, the next episodes are those the
+    uninterrupted envs would draw, not a replay of the first ones (seed + i)."""
+    from agents.ppo import TrainConfig, _make_envs, env_rng_states, latest_checkpoint, restore_env_rngs
+
+    ckpt = latest_checkpoint(run["dir"])
+    assert ckpt["env_rngs"] is not None and len(json.loads(ckpt["env_rngs"].read_text())) == 2
+    cfg = TrainConfig("USVGainTuning-v0", n_envs=2, normalize=None, env_kwargs=TINY["env_kwargs"])
+    a, ea = _make_envs(cfg, 2, 7, 1)
+    first = a.reset()  # seeded 7 + i
+    states = env_rng_states(a)
+    second = a.reset()  # the generators continue: new initial conditions
+    b, eb = _make_envs(cfg, 2, 7, 1)
+    assert restore_env_rngs(b, json.loads(json.dumps(states)))  # through JSON, as in the checkpoint
+    resumed = b.reset()
+    np.testing.assert_array_equal(resumed, second)
+    assert not np.allclose(resumed, first)
+    for env in (a, ea, b, eb):
+        env.close()

@@ -237,7 +237,7 @@ def test_config_validation_is_one_frozen_dataclass():
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.n_envs = 3
     assert set(PPO_HYPERPARAMETERS) <= set(inspect.signature(PPO.__init__).parameters)  # names SB3 really takes
-    with pytest.raises(ConfigError, match=r"n_steps must be an integer >= 1, got 0"):
+    with pytest.raises(ConfigError, match=r"n_steps must be an integer in \[1, 10000000\], got 0"):
         TrainConfig("USVGainTuning-v0", ppo={"n_steps": 0})
     assert TrainConfig("USVGainTuning-v0", n_timesteps=2.5e6).n_timesteps == 2_500_000
 
@@ -503,3 +503,275 @@ def test_resume_keeps_monitor_history_removes_stale_temp_files_and_plots_true_st
     x, y = monitor_points(d / "monitor.csv")  # what training_curve.png plots
     np.testing.assert_array_equal(x, steps)
     np.testing.assert_array_equal(y, [float(r["r"]) for r in after])
+
+
+# --------------------------------------------------------------------------------- review: sizes, numbers, freezing
+
+BIG = int("1" + "0" * 400)  # a YAML integer beyond float range
+
+
+@pytest.mark.parametrize(
+    "entry, key",
+    [
+        ({"gamma": BIG}, "gamma"),
+        ({"learning_rate": -BIG}, "learning_rate"),
+        ({"n_steps": BIG}, "n_steps"),
+        ({"policy_kwargs": f"dict(log_std_init={BIG})"}, "policy_kwargs.log_std_init"),
+        ({"policy_kwargs": f"dict(net_arch=[{BIG - 1}])"}, "policy_kwargs.net_arch"),
+        ({"policy_kwargs": f"dict(optimizer_kwargs=dict(eps={BIG}))"}, "policy_kwargs.optimizer_kwargs.eps"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(foo=1))"}, "foo"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(lr=-1.0))"}, "policy_kwargs.optimizer_kwargs.lr"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(betas=[0.9, 1.5]))"}, "policy_kwargs.optimizer_kwargs"),
+        ({"policy_kwargs": "dict(optimizer_kwargs=dict(amsgrad=2))"}, "policy_kwargs.optimizer_kwargs.amsgrad"),
+        (
+            {"policy_kwargs": "dict(optimizer_class=th.optim.SGD, optimizer_kwargs=dict(amsgrad=True))"},
+            "amsgrad",
+        ),
+        ({"policy_kwargs": "dict(squash_output=True)"}, "policy_kwargs.squash_output"),
+        ({"policy_kwargs": "dict(net_arch=[65536, 65536, 65536])"}, "policy_kwargs.net_arch"),
+        ({"policy_kwargs": "dict(net_arch=dict(pi=[64], vf=[4000, 4000]))"}, "policy_kwargs.net_arch"),
+        ({"n_steps": 10_000_000_000}, "n_steps"),
+        ({"n_envs": 1_000_000_000}, "n_envs"),
+        ({"n_envs": 4096, "n_steps": 4096}, "n_steps × n_envs"),
+    ],
+    ids=lambda x: str(x)[:40] if isinstance(x, str) else None,
+)
+def test_bad_number_or_size_is_one_line_exit_2(tmp_path, capsys, entry, key):
+    """Huge integers are compared exactly (no OverflowError); optimizer keywords are those of the optimizer's
+    signature, with torch's own range checks; squash_output needs use_sde; policy, rollout and env counts are
+    bounded (no MemoryError traceback)."""
+    import train
+
+    cfg = tmp_path / "bad.yml"
+    cfg.write_text(_yaml(entry))
+    assert train.main(["--no-progress", "--config", str(cfg), "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("train.py: error: ") and key in lines[0], lines
+    assert len(lines[0]) < 400  # a 400-digit number is not echoed whole
+    assert not (tmp_path / "bad-seed0").exists()
+
+
+def test_policy_kwargs_parser_refuses_huge_layer_and_accepts_optimizer_keywords():
+    import inspect
+
+    import torch
+
+    from agents.ppo import MAX_POLICY_PARAMETERS, ConfigError, parse_policy_kwargs, policy_parameter_count
+
+    with pytest.raises(ConfigError, match="policy_kwargs.net_arch"):
+        parse_policy_kwargs("dict(net_arch=[" + "9" * 400 + "])")
+    ok = parse_policy_kwargs("dict(optimizer_kwargs=dict(eps=1e-5, betas=(0.8, 0.9), amsgrad=True, weight_decay=0))")
+    assert set(ok["optimizer_kwargs"]) <= set(inspect.signature(torch.optim.Adam).parameters)
+    ok = parse_policy_kwargs("dict(optimizer_class=th.optim.SGD, optimizer_kwargs=dict(momentum=0.9, nesterov=True))")
+    assert ok["optimizer_class"] is torch.optim.SGD
+    # the parameter count is torch's own for SB3's MlpPolicy
+    from stable_baselines3 import PPO
+
+    import usv_gym  # noqa: F401
+    from usv_gym.sb3 import make_sb3_vec_env
+
+    env = make_sb3_vec_env("USVGainTuning-v0", n_envs=1, seed=0, horizon=20.0)
+    for arch in ([16], {"pi": [8, 4], "vf": [32]}):
+        model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": arch}, device="cpu", n_steps=64, batch_size=64)
+        want = sum(p.numel() for p in model.policy.parameters())
+        got = policy_parameter_count({"net_arch": arch}, env.observation_space.shape[0], env.action_space.shape[0])
+        assert got == want
+    env.close()
+    assert MAX_POLICY_PARAMETERS <= 1e7
+
+
+def test_train_config_mappings_are_read_only_and_still_usable():
+    import dataclasses
+    import pickle
+
+    from agents.ppo import TrainConfig, load_config
+
+    cfg = load_config()
+    for mutate in (
+        lambda: cfg.ppo.__setitem__("n_steps", 0),
+        lambda: cfg.env_kwargs.__setitem__("horizon", -1),
+        lambda: cfg.normalize.__setitem__("bogus", 1),
+        lambda: cfg.ppo.update(n_steps=0),
+        lambda: cfg.env_kwargs.pop("scenario"),
+        lambda: cfg.eval_env_kwargs.setdefault("horizon", -1),
+    ):
+        with pytest.raises(TypeError):
+            mutate()
+    assert cfg == load_config()
+    tc = TrainConfig("USVGainTuning-v0", env_kwargs={"gain_names": ["k1"]})
+    with pytest.raises((TypeError, AttributeError)):
+        tc.env_kwargs["gain_names"].append("k2")
+    assert yaml.safe_load(yaml.safe_dump(cfg.to_zoo())) == cfg.to_zoo()  # plain YAML
+    assert pickle.loads(pickle.dumps(cfg)) == cfg  # a task argument for the process / Dask backends
+    assert dataclasses.replace(cfg, n_envs=3).ppo == cfg.ppo
+
+
+# --------------------------------------------------------------------------------- review: ship's records
+
+
+def _run_copy(run, tmp_path) -> Path:
+    d = tmp_path / "runcopy"
+    shutil.copytree(run["dir"], d, ignore=shutil.ignore_patterns("checkpoints"))
+    return d
+
+
+def _ship_error(d: Path, tmp_path, capsys) -> str:
+    from agents import ship
+
+    code = ship.main([str(d), "--dest", str(tmp_path / "dest")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("ship: error: "), lines
+    assert not (tmp_path / "dest" / "metadata.json").exists()
+    return lines[0]
+
+
+def _edit_config(d: Path, **env_kwargs) -> None:
+    data = yaml.safe_load((d / "config.yml").read_text())
+    next(iter(data.values()))["env_kwargs"].update(env_kwargs)
+    (d / "config.yml").write_text(yaml.safe_dump(data))
+
+
+def test_ship_records_what_training_used_and_refuses_an_edited_config(run, tmp_path, capsys):
+    from agents import ship
+    from agents.gain_tuning import _gain_sets
+    from agents.ppo import ConfigError
+    from agents.rl_smc import RLSMC
+
+    rec = json.loads((run["dir"] / "run.json").read_text())
+    assert rec["base_controller"] == "aismc-ndo" and rec["env_kwargs"] == TINY["env_kwargs"]
+    assert rec["gain_names"] == list(_gain_sets()["aismc-ndo"])
+    d = _run_copy(run, tmp_path)
+    assert ship.main([str(d), "--dest", str(tmp_path / "ok")]) == 0
+    meta = json.loads((tmp_path / "ok" / "metadata.json").read_text())
+    assert {k: meta[k] for k in ("env_kwargs", "base_controller", "gain_names")} == {
+        k: rec[k] for k in ("env_kwargs", "base_controller", "gain_names")
+    }
+    RLSMC("paper", tmp_path / "ok")  # loads
+    # same sizes, other meaning: the model alone cannot tell, the record can
+    names = list(reversed(rec["gain_names"]))
+    for edit, key in (({"gain_names": names}, "gain_names"), ({"horizon": 30.0}, "env_kwargs")):
+        e = tmp_path / f"edit-{key}"
+        shutil.copytree(d, e)
+        _edit_config(e, **edit)
+        assert key in _ship_error(e, tmp_path, capsys)
+        with pytest.raises(ConfigError, match=key):
+            RLSMC("paper", e)
+    m = tmp_path / "meta-edit"
+    shutil.copytree(tmp_path / "ok", m)
+    bad = {**meta, "base_controller": "pid"}
+    (m / "metadata.json").write_text(json.dumps(bad))
+    with pytest.raises(ConfigError, match="base_controller"):
+        RLSMC("paper", m)
+
+
+def _npz(d: Path, **arrays) -> None:
+    with np.load(d / "evaluations.npz") as ev:
+        data = {k: ev[k] for k in ev.files}
+    data.update(arrays)
+    (d / "evaluations.npz").unlink()
+    np.savez(d / "evaluations.npz", **data)
+
+
+@pytest.mark.parametrize(
+    "what",
+    ["2-D timesteps", "float timesteps", "decreasing", "nan results", "run.json NaN", "run.json types", "png dir"],
+)
+def test_ship_refuses_malformed_records_with_one_line(run, tmp_path, capsys, what):
+    d = _run_copy(run, tmp_path)
+    with np.load(d / "evaluations.npz") as ev:
+        steps, results = ev["timesteps"], ev["results"]
+    assert len(steps) >= 2
+    if what == "2-D timesteps":
+        _npz(d, timesteps=steps.reshape(-1, 1))
+    elif what == "float timesteps":
+        _npz(d, timesteps=np.full(len(steps), 1e30))
+    elif what == "decreasing":
+        _npz(d, timesteps=steps[::-1].copy())
+    elif what == "nan results":
+        _npz(d, results=np.full_like(results, np.nan))
+    elif what == "run.json NaN":
+        (d / "run.json").write_text((d / "run.json").read_text().replace('"wall_time_s": ', '"wall_time_s": NaN, "x":'))
+    elif what == "run.json types":
+        rec = json.loads((d / "run.json").read_text())
+        (d / "run.json").write_text(json.dumps({**rec, "timesteps": "many"}))
+    else:
+        (d / "training_curve.png").unlink()
+        (d / "training_curve.png").mkdir()
+    msg = _ship_error(d, tmp_path, capsys)
+    assert "--dest" not in msg, msg
+    want = {"png dir": "training_curve.png", "run.json NaN": "run.json", "run.json types": "timesteps"}
+    assert want.get(what, "evaluations.npz") in msg, msg
+
+
+def test_shipped_metadata_is_strict_json(run, tmp_path):
+    from agents import ship
+
+    assert ship.main([str(_run_copy(run, tmp_path)), "--dest", str(tmp_path / "dest")]) == 0
+    for f in (tmp_path / "dest" / "metadata.json", run["dir"] / "run.json"):
+        json.loads(f.read_text(), parse_constant=lambda c, f=f: pytest.fail(f"{f.name} holds {c}"))
+
+
+def test_small_cli_errors_are_one_line_and_named(tmp_path, capsys):
+    import importlib.util
+
+    import train
+
+    def err(argv):
+        assert train.main(["--no-progress", *argv]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("train.py: error: "), lines
+        return lines[0]
+
+    cfg = tmp_path / "tiny.yml"
+    cfg.write_text(_yaml())
+    if importlib.util.find_spec("tensorboard") is None:
+        out = tmp_path / "tb-out"
+        msg = err(["--config", str(cfg), "--out", str(out), "--tensorboard", str(tmp_path / "tb")])
+        assert "tensorboard" in msg and not out.exists()  # refused before the run directory is written
+    (tmp_path / "empty").mkdir()
+    msg = err(["--resume", str(tmp_path / "empty")])
+    assert "checkpoint" in msg and "config" not in msg, msg
+    hidden = tmp_path / ".x.yml"
+    hidden.write_text(_yaml())
+    msg = err(["--config", str(hidden), "--out", str(tmp_path / "o")])
+    assert "--name" in msg and not (tmp_path / "o").exists(), msg
+    msg = err(["--config", str(hidden), "--out", str(tmp_path / "o"), "--seeds", "0,1"])
+    assert "--name" in msg and not (tmp_path / "o").exists(), msg
+
+
+def test_resume_drops_monitor_rows_after_the_checkpoint(tmp_path):
+    """A kill between checkpoints: monitor.csv already holds episodes past the checkpoint resumed from; they came
+    from work the kill discarded and are dropped, the rows up to the checkpoint are kept (as is its header)."""
+    from agents.ppo import _prepare_monitor
+
+    path = tmp_path / "monitor.csv"
+    header = '#{"t_start": 1.0, "format": "usv-gym monitor 1"}'
+    rows = [f"{-float(i):.1f},{10 + i},{0.5 * i:.1f},{s}" for i, s in enumerate([100, 512, 512, 700, 1024, 1500])]
+    path.write_text("\n".join([header, "r,l,t,total_timesteps", *rows, "-3.0,1"]) + "\n")  # last line torn
+    _prepare_monitor(path, resume_from=512)
+    lines = path.read_text().splitlines()
+    assert lines[0] == header and lines[1] == "r,l,t,total_timesteps"
+    assert lines[2:] == rows[:3]  # steps 100, 512, 512 kept; 700, 1024, 1500 and the torn line dropped
+    _prepare_monitor(path, resume_from=None)  # a fresh run starts an empty file
+    assert len(path.read_text().splitlines()) == 2
+
+
+def test_resume_continues_the_training_envs_generators(run):
+    """Checkpoints hold the training envs' generator states; restored, the next episodes are those the
+    uninterrupted envs would draw, not a replay of the first ones (seed + i)."""
+    from agents.ppo import TrainConfig, _make_envs, env_rng_states, latest_checkpoint, restore_env_rngs
+
+    ckpt = latest_checkpoint(run["dir"])
+    assert ckpt["env_rngs"] is not None and len(json.loads(ckpt["env_rngs"].read_text())) == 2
+    cfg = TrainConfig("USVGainTuning-v0", n_envs=2, normalize=None, env_kwargs=TINY["env_kwargs"])
+    a, ea = _make_envs(cfg, 2, 7, 1)
+    first = a.reset()  # seeded 7 + i
+    states = env_rng_states(a)
+    second = a.reset()  # the generators continue: new initial conditions
+    b, eb = _make_envs(cfg, 2, 7, 1)
+    assert restore_env_rngs(b, json.loads(json.dumps(states)))  # through JSON, as in the checkpoint
+    resumed = b.reset()
+    np.testing.assert_array_equal(resumed, second)
+    assert not np.allclose(resumed, first)
+    for env in (a, ea, b, eb):
+        env.close()

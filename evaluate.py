@@ -418,7 +418,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--model",
         default=None,
         help="RL-SMC policy to evaluate as 'rl-smc': a run directory or policy directory (model.zip + metadata.json) "
-        "or a model .zip (default: the shipped agents/pretrained/)",
+        "or a model .zip (default: the shipped agents/pretrained/). model.zip and vecnormalize.pkl are pickles: "
+        "loading them runs any code they contain, so pass only files you trust",
     )
     p.add_argument(
         "--chunk-size",

@@ -151,3 +151,21 @@ def test_numba_codegen_settings_are_part_of_the_digest(tmp_path, monkeypatch):
     assert _cache.sources_digest([src]) == digest
     monkeypatch.setenv("NUMBA_OPT", "0")
     assert _cache.sources_digest([src]) != digest and _cache.bytes_key([src]) != key
+
+
+def test_numba_cache_dir_is_stamped_before_numba_fills_it(tmp_path, monkeypatch):
+    """With NUMBA_CACHE_DIR set numba caches there first. The guard must stamp that location before numba
+    writes to it, or the next process finds fresh kernels without a stamp and deletes them (every kernel
+    then compiles twice from a cold start)."""
+    from numba.core import config
+
+    src = _package(tmp_path)
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "numba-cache"))
+    first = _cache.cache_dirs(src)[0]
+    assert first.is_relative_to(tmp_path / "numba-cache") and not first.exists()
+
+    _cache.check([src])  # first process, before numba compiles anything
+    fresh = [first / "core.sim_step-95.py311.nbi", first / "core.sim_step-95.py311.1.nbc"]
+    for f in fresh:  # numba compiles and caches into NUMBA_CACHE_DIR
+        f.write_bytes(b"kernel")
+    assert _cache.check([src]) == [] and all(f.exists() for f in fresh)  # second process keeps them

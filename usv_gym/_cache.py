@@ -363,15 +363,17 @@ def bytes_key(dirs: list[Path]) -> str:
 
 
 def cache_dirs(src: Path) -> list[Path]:
-    """Where numba may keep the cache of kernels defined in ``src``: the in-tree ``__pycache__`` (first),
-    then the ``NUMBA_CACHE_DIR`` and user-wide locations it uses when the tree is not writable."""
+    """Where numba may keep the cache of kernels defined in ``src``, numba's first choice first: the
+    ``NUMBA_CACHE_DIR`` location when that is set (numba then uses it before the tree), else the in-tree
+    ``__pycache__``; then the others it falls back to when its choice is not writable. The first one is
+    stamped before numba writes to it, so a second process does not mistake its fresh cache for a stale one."""
     out = [src / "__pycache__"]
     with contextlib.suppress(Exception):  # numba's locators are internal API: losing them costs only this guard
         from numba.core import caching, config
 
         sub = caching._CacheLocator.get_suitable_cache_subpath(str(src / "__init__.py"))
         if config.CACHE_DIR:
-            out.append(Path(config.CACHE_DIR) / sub)
+            out.insert(0, Path(config.CACHE_DIR) / sub)
         out.append(Path(caching.AppDirs(appname="numba", appauthor=False).user_cache_dir) / sub)
     return out
 
@@ -404,7 +406,7 @@ def check(dirs: list[Path] | None = None) -> list[Path]:
             if digest is None:
                 digest = sources_digest(dirs)
             try:
-                cache.mkdir(exist_ok=True)
+                cache.mkdir(parents=True, exist_ok=True)
                 if old[:1] != [digest]:
                     for f in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
                         with contextlib.suppress(FileNotFoundError):

@@ -403,14 +403,33 @@ def test_a_second_evaluation_into_the_same_out_refuses_and_a_stale_lock_is_taken
 
 
 # ------------------------------------------------------------------------------------- item 8: unwritable --out
+def _others_can_traverse(path: Path) -> bool:
+    """Whether an unprivileged user can reach ``path`` (every ancestor has o+x)."""
+    return all(p.stat().st_mode & 0o001 for p in [path, *path.parents])
+
+
+def test_out_below_a_file_is_one_line_exit_2(tmp_path, capsys):
+    """An --out that cannot be created (a file stands where a directory must be) is one line, exit 2; this
+    holds for every user, root included."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    out = blocker / "out"
+    rc = evaluate.main([*SMALL, "--out", str(out)])
+    assert rc == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(out) in line and "cannot create the directory" in line
+
+
 def test_unwritable_out_is_one_line_exit_2(capsys):
+    root = os.geteuid() == 0
+    if root and not _others_can_traverse(ROOT):
+        pytest.skip(f"running as root in {ROOT}, which an unprivileged user cannot reach (covered by the test above)")
     base = Path(tempfile.mkdtemp(prefix="usv-ro-"))
     try:
         os.chmod(base, 0o755)
         out = base / "ro"
         out.mkdir()
         os.chmod(out, 0o555)
-        root = os.geteuid() == 0
         if root:  # root ignores permissions: drop to nobody for the call
             os.seteuid(65534)
         try:

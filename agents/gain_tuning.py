@@ -55,7 +55,8 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit, prange
 
-from usv_gym.core import OBS_CLIP, KernelChooser, Simulator, _renamed, sim_row
+from usv_gym._numba import called_row, parallel_kernel, renamed, serial_kernel
+from usv_gym.core import OBS_CLIP, KernelChooser, Simulator, sim_row
 from usv_gym.env import USVPathTrackingEnv
 from usv_gym.scenarios import MAX_WEIGHT, _is_num, make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv, _with_reasons
@@ -311,7 +312,7 @@ _DECISION_KERNELS: dict[type, tuple] = {}
 
 def _called(fn, suffix: str):
     """A separately compiled (called, not inlined) build of an inlinable row function."""
-    return njit(cache=True, error_model="numpy", _nrt=False)(_renamed(fn.py_func, suffix))
+    return called_row(renamed(fn.py_func, suffix))
 
 
 _SIM_ROW_CALLED = _called(sim_row, "_called")
@@ -332,8 +333,8 @@ def decision_kernels(ctrl_cls) -> tuple:
             "_applied_row": ctrl_cls._applied_row or _no_applied,
         }
         name = "_" + ctrl_cls.__name__.lower()
-        serial = njit(cache=True, error_model="numpy", _nrt=False)(_renamed(_decision, name, **bind))
-        parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_decision, name + "_parallel", **bind))
+        serial = serial_kernel(renamed(_decision, name, **bind))
+        parallel = parallel_kernel(renamed(_decision, name + "_parallel", **bind))
         _DECISION_KERNELS[ctrl_cls] = (serial, parallel)
     return _DECISION_KERNELS[ctrl_cls]
 

@@ -31,7 +31,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from numba import njit, prange
 
-from usv_gym.core import KernelChooser, _renamed
+from usv_gym._numba import inline_row, parallel_kernel, renamed, serial_kernel
+from usv_gym.core import KernelChooser
 from usv_gym.vessels import DJP_MONOHULL, VesselParams, get_vessel
 
 __all__ = [
@@ -65,10 +66,10 @@ def compile_pair(row):
     inlined helper's array arguments (see :mod:`usv_gym.core`); each build is compiled under its own
     name so no two share a cache entry.
     """
-    row_jit = njit(cache=True, error_model="numpy", inline="always")(row)
+    row_jit = inline_row(row)
     name = row.__name__.removesuffix("_row")
-    serial = njit(cache=True, error_model="numpy", _nrt=False)(_renamed(_batch, name, _row=row_jit))
-    parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_batch, name + "_parallel", _row=row_jit))
+    serial = serial_kernel(renamed(_batch, name, _row=row_jit))
+    parallel = parallel_kernel(renamed(_batch, name + "_parallel", _row=row_jit))
     return row_jit, serial, parallel
 
 

@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import math
 import time
-import types
 
 import numpy as np
 from numba import njit, prange
 
+from ._numba import parallel_kernel, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
 from .disturbances._kernel import ENV_SCRATCH
@@ -140,23 +140,14 @@ def _sim_step(
         )  # fmt: skip
 
 
-def _renamed(fn, suffix: str, **bind):
-    """The same code under another name (and with the globals in ``bind`` replaced), so that numba
-    compiles and caches each variant separately."""
-    g = {**fn.__globals__, **bind} if bind else fn.__globals__
-    h = types.FunctionType(fn.__code__, g, fn.__name__ + suffix, fn.__defaults__, fn.__closure__)
-    h.__qualname__ = fn.__qualname__ + suffix
-    return h
-
-
 # One source, two compilations: serial for small batches (no thread start-up), threaded for large ones.
 # The serial build is compiled without numba's reference counting (``_nrt=False``; the kernel allocates
 # nothing): with it, every inlined helper brackets its array arguments with atomic incref/decref pairs
 # that the refcount pruner cannot remove across the helpers' branches and loops, which cost ~45 % of a
 # calm-water step. The threaded build does not need this: its outlined loop body sees the arrays
 # without a reference count, so it never had those operations.
-sim_step = njit(cache=True, error_model="numpy", _nrt=False)(_sim_step)
-sim_step_parallel = njit(cache=True, error_model="numpy", parallel=True)(_renamed(_sim_step, "_parallel"))
+sim_step = serial_kernel(_sim_step)
+sim_step_parallel = parallel_kernel(renamed(_sim_step, "_parallel"))
 PARALLEL_MIN_ROWS = 64  # below this the serial build always wins (a threaded call costs a few µs to start)
 
 

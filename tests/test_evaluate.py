@@ -11,7 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import controllers
 import evaluate
+from usv_gym.evaluation import ControllerRegistry
+from usv_gym.evaluation.chunks import fingerprint, load_chunk
+from usv_gym.scenarios import make_scenario
 
 ROOT = Path(evaluate.__file__).resolve().parent
 COLUMNS = [
@@ -154,11 +158,15 @@ def test_bad_names_exit_with_valid_list(tmp_path, capsys):
     assert "horizonn" in capsys.readouterr().err
 
 
-def test_rl_smc_registered_exactly_when_a_policy_is_shipped():
+def test_rl_smc_offered_exactly_when_a_policy_is_shipped_without_touching_the_global_registry():
     pre = ROOT / "agents" / "pretrained"
     shipped = (pre / "model.zip").exists() and (pre / "metadata.json").exists()
-    assert evaluate.register_rl_smc() is shipped
-    assert ("rl-smc" in evaluate.controllers.names()) is shipped
+    before = dict(controllers.CONTROLLERS)
+    registry = ControllerRegistry()
+    assert registry.has_rl_smc is shipped
+    assert ("rl-smc" in registry.names()) is shipped
+    assert ("aismc-ndo-tuned" in registry.names()) is (pre / "tuned_gains.json").exists()
+    assert controllers.CONTROLLERS == before and "rl-smc" not in controllers.names()
 
 
 def test_comparison_mode_writes_summary_with_confidence_intervals(tmp_path):
@@ -216,7 +224,7 @@ class _Wrapped:
 
 
 def test_registered_protocol_controller_is_evaluated(tmp_path, monkeypatch):
-    monkeypatch.setitem(evaluate.controllers.CONTROLLERS, "wrapped", lambda vessel, **kw: _Wrapped(vessel))
+    monkeypatch.setitem(controllers.CONTROLLERS, "wrapped", lambda vessel, **kw: _Wrapped(vessel))
     out = tmp_path / "w"
     evaluate.main(
         [
@@ -308,7 +316,7 @@ def test_cli_bad_flag_and_corrupt_model_exit_2_in_a_real_process(tmp_path):
     ],
 )
 def test_corrupt_tuned_gains_exit_2_only_when_used(tmp_path, monkeypatch, capsys, content, needle):
-    monkeypatch.setattr(evaluate.controllers, "CONTROLLERS", dict(evaluate.controllers.CONTROLLERS))
+    monkeypatch.setattr(controllers, "CONTROLLERS", dict(controllers.CONTROLLERS))
     pre = tmp_path / "pretrained"
     pre.mkdir()
     (pre / "tuned_gains.json").write_text(content)
@@ -325,7 +333,7 @@ def test_corrupt_shipped_policy_exits_2(tmp_path, monkeypatch, capsys):
     pre_real = ROOT / "agents" / "pretrained"
     if not (pre_real / "metadata.json").exists():
         pytest.skip("no shipped policy metadata to build a corrupt copy from")
-    monkeypatch.setattr(evaluate.controllers, "CONTROLLERS", dict(evaluate.controllers.CONTROLLERS))
+    monkeypatch.setattr(controllers, "CONTROLLERS", dict(controllers.CONTROLLERS))
     pre = tmp_path / "pretrained"
     pre.mkdir()
     (pre / "metadata.json").write_text((pre_real / "metadata.json").read_text())
@@ -344,7 +352,7 @@ SMALL += ["--controllers"]
 
 
 def _small_controllers():
-    return "aismc-ndo,rl-smc" if "rl-smc" in evaluate.controllers.names() or evaluate.register_rl_smc() else "aismc-ndo"
+    return "aismc-ndo,rl-smc" if ControllerRegistry().has_rl_smc else "aismc-ndo"
 
 
 def test_documented_seeds_give_the_same_summary_on_every_run(tmp_path):
@@ -412,11 +420,12 @@ def test_resume_skips_finished_chunks_and_matches_an_uninterrupted_run(tmp_path)
         assert (chunked / png).read_bytes() == (full / png).read_bytes(), png
     # a chunk is reused only for the settings it was made with
     names = ctrls.split(",")
-    same = evaluate.fingerprint(evaluate.make_scenario("random", horizon=30, steady_from=15), names, 1.0)
-    other = evaluate.fingerprint(evaluate.make_scenario("random", horizon=31, steady_from=15), names, 1.0)
-    assert evaluate.load_chunk(files[0], same, names, [100000]) is not None
-    assert evaluate.load_chunk(files[0], other, names, [100000]) is None
-    assert evaluate.load_chunk(files[0], same, names[:1], [100000]) is None
+    policies = ControllerRegistry().policy_files(names)
+    same = fingerprint(make_scenario("random", horizon=30, steady_from=15), names, 1.0, policies)
+    other = fingerprint(make_scenario("random", horizon=31, steady_from=15), names, 1.0, policies)
+    assert load_chunk(files[0], same, names, [100000]) is not None
+    assert load_chunk(files[0], other, names, [100000]) is None
+    assert load_chunk(files[0], same, names[:1], [100000]) is None
 
 
 @pytest.mark.slow

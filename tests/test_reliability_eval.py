@@ -20,7 +20,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import controllers
 import evaluate
+from usv_gym.evaluation.campaign import run_chunk
+from usv_gym.evaluation.chunks import fingerprint, read_chunk
 from usv_gym.metrics import METRIC_NAMES
 from usv_gym.parallel import run_tasks
 from usv_gym.scenarios import make_scenario
@@ -152,11 +155,11 @@ def _fault_threshold() -> tuple[float, int]:
 
 
 def _register_faulty(above: float) -> None:
-    evaluate.controllers.register("faulty", lambda vessel, **kw: _FaultyPID(vessel, above), overwrite=True)
+    controllers.register("faulty", lambda vessel, **kw: _FaultyPID(vessel, above), overwrite=True)
 
 
 def test_a_controller_fault_is_recorded_per_episode_and_the_rest_is_unchanged(tmp_path, monkeypatch):
-    monkeypatch.setattr(evaluate.controllers, "CONTROLLERS", dict(evaluate.controllers.CONTROLLERS))
+    monkeypatch.setattr(controllers, "CONTROLLERS", dict(controllers.CONTROLLERS))
     above, bad_seed = _fault_threshold()
     _register_faulty(above)
     seeds = f"{FAULT_SEEDS[0]}-{FAULT_SEEDS[-1]}"
@@ -180,7 +183,7 @@ def _faulty_chunk(task):
     with open(task["calls"], "a") as f:
         f.write(f"{task['seeds'][0]}\n")
     _register_faulty(task["above"])
-    return evaluate.run_chunk(task)
+    return run_chunk(task)
 
 
 def _backends():
@@ -198,7 +201,7 @@ def test_a_controller_fault_is_not_retried_by_the_backends(tmp_path, backend):
     sc = make_scenario("random", **FAULT_SC)
     calls = tmp_path / "calls"
     tasks = [
-        {"scenario": sc, "names": ["pid", "faulty"], "seeds": [s], "threshold": 1.0, "model": None}
+        {"scenario": sc, "names": ["pid", "faulty"], "seeds": [s], "threshold": 1.0}
         | {"want_first": False, "above": above, "calls": str(calls)}
         for s in FAULT_SEEDS
     ]
@@ -317,14 +320,14 @@ def test_a_lost_episode_chunk_with_nan_is_valid(tmp_path):
     data = json.loads(chunk.read_text())
     assert any(math.isnan(r["rmse_ss"]) for r in data["rows"])
     sc = make_scenario("random", horizon=40, steady_from=20, lost_distance=2)
-    fp = evaluate.fingerprint(sc, ["pid"], 1.0)
-    rec, why = evaluate.read_chunk(chunk, fp, ["pid"], [0, 1, 2, 3], "random", sc.vessel_params.name)
+    fp = fingerprint(sc, ["pid"], 1.0)
+    rec, why = read_chunk(chunk, fp, ["pid"], [0, 1, 2, 3], "random", sc.vessel_params.name)
     assert why is None and len(rec) == 4
     # the same NaN in an episode marked not lost is refused
     j = next(i for i, r in enumerate(data["rows"]) if math.isnan(r["rmse_ss"]))
     data["rows"][j]["lost"] = False
     chunk.write_text(json.dumps(data))
-    rec, why = evaluate.read_chunk(chunk, fp, ["pid"], [0, 1, 2, 3], "random", sc.vessel_params.name)
+    rec, why = read_chunk(chunk, fp, ["pid"], [0, 1, 2, 3], "random", sc.vessel_params.name)
     assert rec is None and "not finite in an episode that was not lost" in why
 
 

@@ -246,7 +246,7 @@ def _verdict(rows: Sequence[dict], results, facts: dict) -> str:
         )
         order = rm[0] < rm[1] < rm[2]
         text += f" The paper's full-run ranking AISMC-NDO < SMC < PID {'reproduces' if order else 'does NOT reproduce'}"
-        if spread < 0.25:
+        if spread < 0.1:
             text += (
                 f"; the three full-run RMSEs are within {spread:.0%} of each other: the transient is set by the shared "
                 f"guidance (k = {fmt(k)} m/s, C = {fmt(C)} m²) and the actuator limits rather than by the inner loop, "
@@ -331,14 +331,29 @@ def _study_text(st: dict, speed: float | None) -> str:
         slope = np.polyfit(d[fin & big], tc[fin & big], 1)[0] if (fin & big).sum() >= 2 else float("nan")
         near = fin & (d <= 20 * ls)
         ref = f"the {fmt(speed)} m/s reference" if speed is not None else "the moving reference"
-        spread = (
-            (
-                f" (at {fmt(d[near].min())}–{fmt(d[near].max())} m the heading alone spreads t_c over "
-                f"{fmt(tc[near].min())}–{fmt(tc[near].max())} s: turning round at the yaw-rate limit, then "
-                f"catching up with {ref})"
+        headings = len(set(st["heading_deg"].round().tolist()))
+
+        def varies(sel) -> bool:  # t_c spread over headings at one distance by more than half
+            return any(np.ptp(tc[sel & (d == x)]) > 0.5 * np.min(tc[sel & (d == x)]) for x in set(d[sel].tolist()))
+
+        if headings < 2:
+            spread = ""
+        elif not varies(fin):
+            spread = " and hardly depends on the initial heading"
+        elif near.any() and varies(near):
+            spread = (
+                f" and depends on the initial heading (at {fmt(d[near].min())}–{fmt(d[near].max())} m the heading "
+                f"alone spreads t_c over {fmt(tc[near].min())}–{fmt(tc[near].max())} s: turning round at the "
+                f"yaw-rate limit, then catching up with {ref})"
             )
-            if near.any()
-            else ""
+        else:
+            spread = " and depends on the initial heading"
+        beat = fin & (tc < lb)
+        beaten = (
+            f"; {int(beat.sum())} of {d.size} initial conditions beat it (a vessel starting ahead of the moving "
+            "reference can)"
+            if beat.any()
+            else "; none of these initial conditions beats it"
         )
         far, close = np.median(tc[fin & (d == d[fin].max())]), np.median(tc[fin & (d == d[fin].min())])
         grows = math.isfinite(slope) and slope > 0 and far > 2 * close
@@ -357,9 +372,8 @@ def _study_text(st: dict, speed: float | None) -> str:
             else "Over this grid the data do not contradict a bound independent of the initial distance."
         )
         out.append(
-            f"\n{trend} and depends on the initial heading{spread}. The ideal-guidance column is "
-            f"[F(e0) − F({fmt(thr)})]/k (§5), the time with perfect velocity tracking; a vessel starting ahead of the "
-            "moving reference, as here, can beat it. The guidance ė = −k e/√(e² + C) predicts linear closing far "
+            f"\n{trend}{spread}. The ideal-guidance column is [F(e0) − F({fmt(thr)})]/k (§5), the time with "
+            f"perfect velocity tracking{beaten}. The guidance ė = −k e/√(e² + C) predicts linear closing far "
             f"from the path and exponential decay near it. {claim}\n"
         )
     if (~fin).any():

@@ -1,0 +1,219 @@
+"""usv_gym.evaluation as a library: a campaign from Python, the controller registry, units by magnitude, the
+report written from the numbers and the vessel, and where a run may write (never over committed results)."""
+
+from __future__ import annotations
+
+import csv
+import math
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import controllers
+import evaluate
+from usv_gym.cli import UsageError
+from usv_gym.evaluation import Campaign, ControllerRegistry, outputs, run_campaign
+from usv_gym.evaluation.units import quantity, unit_for
+from usv_gym.metrics import METRIC_NAMES
+from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
+
+ROOT = Path(evaluate.__file__).resolve().parent
+SHORT = {"horizon": 30.0, "steady_from": 15.0}
+
+
+def _read(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ------------------------------------------------------------------------------------------ the library
+def test_a_campaign_runs_from_python_in_a_few_lines(tmp_path):
+    before = dict(controllers.CONTROLLERS)
+    campaign = Campaign(
+        scenarios=("random",), controllers=("pid", "aismc-ndo"), seeds=range(100000, 100003), overrides=SHORT
+    )
+    result = run_campaign(campaign, out=tmp_path / "demo", progress=False, note=None)
+    assert [(r["controller"], r["seed"]) for r in result.rows] == [
+        (c, s) for c in ("pid", "aismc-ndo") for s in (100000, 100001, 100002)
+    ]
+    # the summary is the Student-t summary of exactly these rows, and the files hold the same numbers
+    iae = [r["iae"] for r in result.rows if r["controller"] == "pid"]
+    (row,) = [r for r in result.summary if r["controller"] == "pid" and r["metric"] == "iae"]
+    assert row["mean"] == pytest.approx(sum(iae) / 3, rel=1e-12) and row["n"] == 3
+    on_disk = _read(tmp_path / "demo" / "metrics.csv")
+    assert [float(r["iae"]) for r in on_disk[:3]] == pytest.approx(iae, rel=1e-5)
+    assert {"metrics.csv", "summary.csv", "report.md"} <= {p.name for p in (tmp_path / "demo").iterdir()}
+    assert "random_boxplots.png" in result.files
+    assert controllers.CONTROLLERS == before  # resolving names never registers anything globally
+
+
+def test_campaign_checks_its_input_and_names_the_parameter():
+    with pytest.raises(UsageError, match=r"unknown scenario\(s\) \['moon'\]"):
+        Campaign(scenarios=("moon",))
+    with pytest.raises(UsageError, match="seeds must be"):
+        Campaign(seeds=(-1,))
+    with pytest.raises(UsageError, match="threshold must be"):
+        Campaign(threshold=-1.0)
+    with pytest.raises(UsageError, match=r"unknown controller\(s\) \['lqr'\]"):
+        Campaign(controllers=("lqr",)).controller_names(ControllerRegistry())
+
+
+def test_registry_pickles_and_resolves_the_tuned_gains_from_its_own_file(tmp_path):
+    pre = tmp_path / "pretrained"
+    pre.mkdir()
+    (pre / "tuned_gains.json").write_text('{"gains": {"k": 2.5}, "vessel": "djp-monohull"}')
+    registry = ControllerRegistry(pretrained=pre)
+    assert not registry.has_rl_smc and registry.names()[-1] == "aismc-ndo-tuned"
+    clone = pickle.loads(pickle.dumps(registry))  # what a worker process receives with its task
+    ctrl = clone("aismc-ndo-tuned", DJP_MONOHULL)
+    assert ctrl.gains.k == 2.5 and ctrl.gains.C == controllers.make("aismc-ndo", DJP_MONOHULL).gains.C
+    assert clone.policy_files(["pid", "aismc-ndo-tuned"]) == {"pid": [], "aismc-ndo-tuned": [pre / "tuned_gains.json"]}
+    with pytest.raises(UsageError, match="tuned for 'djp-monohull', not 'cybership2'"):
+        clone("aismc-ndo-tuned", CYBERSHIP2)
+    assert "aismc-ndo-tuned" not in controllers.CONTROLLERS
+
+
+# ------------------------------------------------------------------------------------------ units
+def test_units_follow_the_magnitude():
+    assert quantity(0.00605, "m") == "6.05 mm"
+    assert quantity(0.0175, "m") == "1.75 cm"
+    assert quantity(44.7, "m") == "44.7 m"
+    assert quantity(2.15e5, "N") == "215 kN"
+    assert quantity(1.5, "N·m") == "1.5 N·m"
+    assert quantity(2.0e6, "N·m") == "2 MN·m"
+    assert unit_for([217e3, 48.5e3, math.nan], "N") == ("kN", 1e3)
+    assert unit_for([5.79, 0.00487], "m") == ("m", 1.0)  # one unit per column: its largest value decides
+    assert unit_for([1260.0], "m·s") == ("m·s", 1.0)  # no km·s below 10 km·s
+    assert unit_for([0.3], "1/s") == ("1/s", 1.0)
+
+
+# ------------------------------------------------------------------------------------------ the report
+def test_report_for_another_vessel_has_no_paper_vessel_number(tmp_path):
+    out = tmp_path / "cs2"
+    args = ["--scenarios", "paper-line", "--set", "vessel=cybership2", "--set", "horizon=30", "--set"]
+    args += ["steady_from=15", "--controllers", "pid,smc,aismc-ndo", "--study-distances", "5,50"]
+    args += ["--study-headings", "0", "--no-figures", "--quiet", "--out", str(out)]
+    assert evaluate.main(args) == 0
+    report = (out / "report.md").read_text()
+    title = report.splitlines()[0]
+    assert title == "# Controller comparison: paper-line (cybership2)", title
+    for paper_only in ("Paper reproduction", "Table 2", "2.15", "216 kN", "44.7", "kN", "10 m/s", "k = 1 m/s"):
+        assert paper_only not in report, paper_only
+    thr = 1.0 * CYBERSHIP2.length / DJP_MONOHULL.length  # the threshold scales with the hull: 3.92 cm
+    assert f"threshold ({quantity(thr, 'm')}" in report
+    # the fixed-time study's distances are the vessel's (5 m and 50 m of the paper vessel, scaled)
+    ls = CYBERSHIP2.length / DJP_MONOHULL.length
+    assert f"initial distances [{5 * ls:.3g}, {50 * ls:.3g}] m" in report
+    # the effort column is in N, as its magnitude asks (CyberShip II's thrust is a few newtons)
+    assert "mean abs τu [N]" in report
+    rows = _read(out / "metrics.csv")
+    assert {r["vessel"] for r in rows} == {"cybership2"}
+
+
+def test_paper_report_keeps_table2_and_its_sentences_follow_the_numbers(tmp_path):
+    out = tmp_path / "p"
+    args = ["--scenarios", "paper-line", "--controllers", "pid,smc,aismc-ndo", "--set", "horizon=60", "--set"]
+    args += ["steady_from=40", "--no-study", "--no-figures", "--quiet", "--out", str(out)]
+    assert evaluate.main(args) == 0
+    report = (out / "report.md").read_text()
+    assert report.startswith("# Paper reproduction") and "Table 2" in report
+    rows = {r["controller"]: r for r in _read(out / "metrics.csv")}
+    a, s, p = (float(rows[n]["rmse_ss"]) for n in ("aismc-ndo", "smc", "pid"))
+    ranking = "reproduces" if a < s < p else "does NOT reproduce"
+    q = [quantity(x, "m") for x in (a, s, p)]
+    assert (
+        f"RMSE_ss AISMC-NDO {q[0]}, SMC {q[1]}, PID {q[2]} — the paper's ranking AISMC-NDO < SMC < PID {ranking};"
+        in report
+    )
+    drag = DJP_MONOHULL.surge_damping_force(math.hypot(10.0, 1.0))  # paper line: x_d = 10t, y_d = t
+    assert f"against {quantity(drag, 'N')} of drag" in report
+
+
+# ------------------------------------------------------------------------------------------ outputs
+def test_only_the_plain_run_goes_to_committed_results_by_default(tmp_path):
+    reg = ControllerRegistry()
+    assert outputs.default_out(Campaign(), reg, tmp_path) == tmp_path / "results" / "paper"
+    # spelling out the defaults is still the plain run
+    names = tuple(Campaign().controller_names(reg))
+    explicit = Campaign(scenarios=("paper-line", "paper-sine"), seeds=(0,), controllers=names)
+    assert outputs.default_out(explicit, reg, tmp_path) == tmp_path / "results" / "paper"
+    other = {
+        "vessel": Campaign(overrides={"vessel": "cybership2"}),
+        "seeds": Campaign(scenarios=("random",), seeds=range(100000, 100100)),
+        "seeds 0-9": Campaign(scenarios=("random",), seeds=range(10)),
+        "controllers": Campaign(controllers=("pid",)),
+        "model": Campaign(model="runs/x"),
+        "no study": Campaign(study=False),
+    }
+    dirs = {k: outputs.default_out(c, reg, tmp_path) for k, c in other.items()}
+    for k, d in dirs.items():
+        assert d.parent == tmp_path / "runs" / "evaluate", (k, d)
+    assert len(set(dirs.values())) == len(dirs)  # different runs, different directories
+    assert dirs["vessel"].name == "paper-line+paper-sine__vessel=cybership2"
+    assert dirs["seeds"].name == "random__seeds100000-100099"
+    # on purpose, the committed directory of the scenarios
+    assert outputs.default_out(other["seeds"], reg, tmp_path, update_results=True) == tmp_path / "results" / "random"
+
+
+def _fake_root(tmp_path, monkeypatch):
+    root = tmp_path / "repo"
+    committed = root / "results" / "random"
+    committed.mkdir(parents=True)
+    (committed / "metrics.csv").write_text("committed\n")
+    monkeypatch.setattr(evaluate, "ROOT", root)
+    return root, committed
+
+
+SMALL = ["--scenarios", "random", "--seeds", "0-1", "--controllers", "pid", "--set", "horizon=20", "--set"]
+SMALL += ["steady_from=10", "--no-figures", "--quiet"]
+
+
+def test_a_non_default_run_writes_its_own_directory(tmp_path, monkeypatch):
+    root, committed = _fake_root(tmp_path, monkeypatch)
+    assert evaluate.main(SMALL) == 0
+    (made,) = (root / "runs" / "evaluate").iterdir()
+    assert made.name == "random__horizon=20__steady_from=10__seeds0-1__pid__no-figures"
+    assert len(_read(made / "metrics.csv")) == 2
+    assert (committed / "metrics.csv").read_text() == "committed\n"
+
+
+def test_committed_results_are_written_only_with_update_results(tmp_path, monkeypatch, capsys):
+    root, committed = _fake_root(tmp_path, monkeypatch)
+    assert evaluate.main([*SMALL, "--out", str(committed)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("evaluate.py: error: --out") and "--update-results" in err and "\n" not in err
+    assert (committed / "metrics.csv").read_text() == "committed\n"
+    assert not (root / "runs").exists()
+    assert evaluate.main([*SMALL, "--update-results"]) == 0  # on purpose: into results/random
+    assert len(_read(committed / "metrics.csv")) == 2
+
+
+def test_report_command_leaves_out_what_does_not_change_the_numbers():
+    argv = ["--scenarios", "random", "--out", "/tmp/x", "--quiet", "--backend", "processes", "--workers=2"]
+    argv += ["--update-results", "--seeds", "0-3", "--chunk-size", "2", "--resume"]
+    assert evaluate.reproduce_command(argv) == "python evaluate.py --scenarios random --seeds 0-3"
+    assert evaluate.reproduce_command([]) == "python evaluate.py"
+
+
+@pytest.mark.slow
+def test_plain_run_reproduces_every_committed_paper_file(tmp_path):
+    """``python evaluate.py`` (here into a temporary --out) gives results/paper/ byte for byte."""
+    out = tmp_path / "paper"
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "evaluate.py"), "--out", str(out), "--quiet"], capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    committed = sorted(p for p in (ROOT / "results" / "paper").iterdir() if p.is_file())
+    assert committed
+    for p in committed:
+        assert (out / p.name).read_bytes() == p.read_bytes(), p.name
+
+
+def test_metric_columns_are_the_library_s():
+    from usv_gym.evaluation.records import RECORD_KEYS
+
+    header = (ROOT / "results" / "paper" / "metrics.csv").read_text().splitlines()[0]
+    assert header.split(",") == list(RECORD_KEYS) and RECORD_KEYS[6:-1] == tuple(METRIC_NAMES)

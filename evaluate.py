@@ -5,11 +5,8 @@
     python evaluate.py --scenarios robustness --seeds 0-99 --controllers smc,aismc-ndo   # → runs/evaluate/<slug>/
     python evaluate.py --scenarios random --seeds 100000-100099 --update-results         # → results/random/
 
-A thin command line over :mod:`usv_gym.evaluation` (campaigns, chunks and resume, statistics, tables,
-figures, the report): see that package for what is computed and written. Plain ``python evaluate.py``
-writes ``results/paper/`` (and reproduces it byte for byte); any other run writes ``runs/evaluate/<slug>/``
-(its scenarios and what it changes) or ``--out``, and never into ``results/`` without ``--update-results``.
-Bad input exits with status 2 and one line ``evaluate.py: error: ...``.
+A thin command line over :mod:`usv_gym.evaluation` (what is computed and written is documented there). Any run
+but the plain one writes ``runs/evaluate/<slug>/`` or ``--out``, never ``results/`` without ``--update-results``.
 """
 
 from __future__ import annotations
@@ -129,12 +126,10 @@ _HELP = {
     "per-episode metrics are written atomically to <out>/episodes/<scenario>/<chunk>.json. Analytic controllers' "
     "results do not depend on it; RL-SMC's agree to ~1e-7 relative (torch float32 batching). Default: automatic "
     f"(deterministic), about {cmp.CHUNK_ROW_STEPS:.0e} (row × step) per chunk, a few seconds of work",
-    "resume": "continue an interrupted run into the same --out: reuse every finished chunk in <out>/episodes/ "
-    "produced with the same settings (scenario fields, controllers, threshold, policy files) and run only the "
-    "missing ones; the outputs equal those of an uninterrupted run (give the same --chunk-size, if any). A file in "
-    "a chunk's place that is not a valid chunk (not JSON, wrong keys or types, non-finite metrics where the episode "
-    "was not lost, other settings, a directory) is named in a warning on stderr and recomputed. Without it every "
-    "chunk is rerun",
+    "resume": "continue an interrupted run into the same --out: reuse every chunk in <out>/episodes/ made with the "
+    "same settings (scenario fields, controllers, threshold, policy files; give the same --chunk-size) and run only "
+    "the missing ones, so the outputs equal an uninterrupted run's. A file in a chunk's place that is not a valid "
+    "chunk is named in a warning on stderr and recomputed. Without it every chunk is rerun",
     "backend": "where the chunks run: 'serial' (this process), 'processes' (local worker processes) or 'dask' (a "
     "Dask cluster, see --scheduler; needs pip install 'usv-gym[distributed]'). Results are identical for every "
     "backend and worker count. Default: processes when a scenario has several chunks and more than 16 episodes, "
@@ -157,13 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = OneLineArgumentParser(
         prog="evaluate.py",
         description="Closed-loop evaluation of the usv-gym controllers (library: usv_gym.evaluation). With no "
-        "arguments: the paper reproduction (paper-line and paper-sine × every controller) into results/paper/; any "
-        "other run into runs/evaluate/<slug>/ or --out. Per-episode results are written chunk by chunk to "
-        "<out>/episodes/ (see --chunk-size, --resume). metrics.csv has one row per episode: scenario, controller, "
-        "seed, vessel, sea_state (empty when the disturbance ignores it), lost (terminated before the horizon; "
-        "steady-window metrics are nan if it ended before steady_from), the metrics, and error (a controller's "
-        "exception: that episode only fails, the run goes on). summary.csv counts lost episodes (n_lost) and the NaN "
-        "left out of each mean (n_nan). Bad input exits with status 2 and a one-line message.",
+        "arguments: the paper reproduction (paper-line and paper-sine × every controller) into results/paper/. "
+        "metrics.csv: one row per episode (scenario, controller, seed, vessel, sea_state, lost, the metrics, error); "
+        "summary.csv: mean, std and 95 % CI per scenario × controller × metric, with n_lost and n_nan; report.md "
+        "and figures. Bad input exits with status 2 and a one-line message.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add, h = p.add_argument, _HELP
@@ -218,15 +210,15 @@ def _run_matrix(args) -> int:
     from usv_gym import coverage
 
     seeds = list(args.seeds) if list(args.seeds) != [0] else [0, 1, 2]  # --seeds default 0 means: 0-2 here
-    committed = seeds == [0, 1, 2] or args.update_results
-    name = "matrix" if committed else f"matrix__seeds{outputs.seed_ranges(seeds)}"
-    default = ROOT / (outputs.RESULTS if committed else outputs.RUNS) / name
+    default = outputs.matrix_out(seeds, ROOT, args.update_results)
     out = outputs.check_out(Path(args.out) if args.out else default, ROOT, default, args.update_results)
-    note = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
-    rows = coverage.run_matrix(seeds=seeds, progress=note)
-    paths = coverage.write_matrix(rows, out, figure=not args.no_figures)
-    print(open(paths["markdown"], encoding="utf-8").read())
+    rows = coverage.run_matrix(seeds=seeds, progress=None if args.quiet else _note)
+    print(open(coverage.write_matrix(rows, out, figure=not args.no_figures)["markdown"], encoding="utf-8").read())
     return 0
+
+
+def _note(msg: str) -> None:
+    print(msg, file=sys.stderr)
 
 
 def _main(argv: list[str]) -> int:
@@ -237,36 +229,20 @@ def _main(argv: list[str]) -> int:
         registry = ControllerRegistry(model=args.model, pretrained=PRETRAINED)
     except UsageError as exc:
         raise UsageError(f"--model: {exc}") from None
+    split = lambda text: None if text is None else tuple(text.split(","))  # noqa: E731
     campaign = cmp.Campaign(
-        scenarios=tuple(args.scenarios.split(",")),
-        controllers=None if args.controllers is None else tuple(args.controllers.split(",")),
-        seeds=tuple(args.seeds),
-        overrides=parse_overrides(args.overrides),
-        threshold=args.threshold,
-        model=args.model,
-        study=not args.no_study,
-        study_distances=tuple(args.study_distances),
-        study_headings=tuple(args.study_headings),
-        figures=not args.no_figures,
-    ).resolved(registry)
+        scenarios=split(args.scenarios), controllers=split(args.controllers), seeds=tuple(args.seeds),
+        overrides=parse_overrides(args.overrides), threshold=args.threshold, model=args.model,
+        study=not args.no_study, study_distances=tuple(args.study_distances),
+        study_headings=tuple(args.study_headings), figures=not args.no_figures,
+    ).resolved(registry)  # fmt: skip
     default = outputs.default_out(campaign, registry, ROOT, args.update_results)
     allowed = default if outputs.is_default(campaign, registry) or args.update_results else None
     out = outputs.check_out(Path(args.out) if args.out else default, ROOT, allowed, args.update_results)
-    note = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
-    res = cmp.run_campaign(
-        campaign,
-        out,
-        registry=registry,
-        resume=args.resume,
-        chunk_size=args.chunk_size,
-        backend=args.backend,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        timeout=args.scheduler_timeout,
-        progress=not args.quiet,
-        note=note,
-        command=reproduce_command(argv),
-    )
+    note = None if args.quiet else _note
+    how = {k: getattr(args, k) for k in ("resume", "chunk_size", "backend", "workers", "scheduler")}
+    how |= {"timeout": args.scheduler_timeout, "progress": not args.quiet, "note": note}
+    res = cmp.run_campaign(campaign, out, registry=registry, command=reproduce_command(argv), **how)
     if note is not None:
         note(f"wrote {out / 'metrics.csv'}, {out / 'report.md'} and {len(res.files) - 3} figures")
     return 0

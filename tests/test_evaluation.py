@@ -217,3 +217,12 @@ def test_metric_columns_are_the_library_s():
 
     header = (ROOT / "results" / "paper" / "metrics.csv").read_text().splitlines()[0]
     assert header.split(",") == list(RECORD_KEYS) and RECORD_KEYS[6:-1] == tuple(METRIC_NAMES)
+
+
+def test_matrix_keeps_its_committed_directory_for_its_seeds_only(tmp_path, monkeypatch, capsys):
+    assert outputs.matrix_out([0, 1, 2], tmp_path) == tmp_path / "results" / "matrix"
+    assert outputs.matrix_out([5, 6], tmp_path) == tmp_path / "runs" / "evaluate" / "matrix__seeds5-6"
+    root, _ = _fake_root(tmp_path, monkeypatch)
+    committed = root / "results" / "matrix"
+    assert evaluate.main(["--matrix", "--seeds", "5", "--out", str(committed), "--quiet"]) == 2
+    assert "--update-results" in capsys.readouterr().err and not committed.exists()

@@ -19,7 +19,17 @@ from usv_gym.cli import UsageError
 
 from .campaign import PAPER_SCENARIOS, Campaign
 
-__all__ = ["RESULTS", "RUNS", "default_out", "is_default", "check_out", "results_dir", "run_slug", "seed_ranges"]
+__all__ = [
+    "RESULTS",
+    "RUNS",
+    "default_out",
+    "is_default",
+    "check_out",
+    "matrix_out",
+    "results_dir",
+    "run_slug",
+    "seed_ranges",
+]
 
 RESULTS = "results"  # committed results, below the repository root
 RUNS = Path("runs") / "evaluate"  # untracked runs (runs/ is in .gitignore)
@@ -83,6 +93,14 @@ def default_out(campaign: Campaign, registry, root: Path, update_results: bool =
     if update_results or is_default(campaign, registry):
         return results_dir(campaign, root)
     return Path(root) / RUNS / run_slug(campaign, registry)
+
+
+def matrix_out(seeds, root: Path, update_results: bool = False) -> Path:
+    """Where the coverage matrix (:mod:`usv_gym.coverage`) over ``seeds`` writes: results/matrix for the
+    committed seeds 0-2 (or with ``update_results``), else runs/evaluate/matrix__seeds<seeds>."""
+    if list(seeds) == [0, 1, 2] or update_results:
+        return Path(root) / RESULTS / "matrix"
+    return Path(root) / RUNS / f"matrix__seeds{seed_ranges(seeds)}"
 
 
 def _inside(path: Path, top: Path) -> bool:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from usv_gym.scenarios import make_scenario
+from usv_gym.vessels import DJP_MONOHULL
 
 from .stats import paired, ratio_ci, scenario_means
 from .style import label
@@ -32,7 +33,7 @@ PAPER_TABLE2 = {
     "smc": (0.61, 22.8, 37, "Medium", 295),
     "aismc-ndo": (0.33, 10.9, 20, "Low", 240),
 }
-PAPER_RMSE = (0.33, 1.02)  # m, the range of Table 2's RMSE column
+PAPER_RMSE = (min(v[0] for v in PAPER_TABLE2.values()), max(v[0] for v in PAPER_TABLE2.values()))  # m
 # fields a run may change and still be the paper's setup (they do not change the experiment, only its length)
 _SETUP_FREE = {"name", "horizon", "steady_from", "dt", "vessel", "reference_vessel"}
 # (metric, column title, SI unit) of the per-scenario tables
@@ -81,6 +82,12 @@ def _initial(sc) -> tuple[float, float]:
     return float(info["position_error"]), float(math.hypot(ref[2], ref[3]))
 
 
+def _paper_gaps() -> str:
+    """Table 2's full-run RMSE and t_c of AISMC-NDO / SMC / PID, e.g. '0.33 / 0.61 / 1.02 m; 20 / 37 / 52 s'."""
+    rows = [PAPER_TABLE2[n] for n in ("aismc-ndo", "smc", "pid")]
+    return f"{' / '.join(f'{r[0]:g}' for r in rows)} m; {' / '.join(f'{r[2]:g}' for r in rows)} s"
+
+
 def _times(other: float, mine: float, whose: str) -> str:
     """'26× lower than PID's' / '1.3× higher than SMC's' for my value against another's."""
     if not (math.isfinite(other) and math.isfinite(mine)) or other <= 0 or mine <= 0:
@@ -109,7 +116,7 @@ def _intro(campaign, results, command: str) -> list[str]:
     steady = sorted({fmt(sc.steady_from_s) for sc in scen})
     dts = sorted({fmt(sc.dt) for sc in scen})
     thr = sorted({quantity(campaign.threshold_for(sc), "m") for sc in scen})
-    how = "given" if campaign.threshold is not None else "1 m for the paper's vessel, scaled by length for others"
+    how = "as given" if campaign.threshold is not None else f"the default, 1 m × L / {fmt(DJP_MONOHULL.length)} m"
     vessels = []
     for v in {sc.vessel_params.name: sc.vessel_params for sc in scen}.values():
         vessels.append(
@@ -121,7 +128,7 @@ def _intro(campaign, results, command: str) -> list[str]:
         f"at the control period of each scenario ({' / '.join(dts)} s); RMSE and IAE on the position error to the "
         "time-parameterised reference point; the steady window is t ≥ steady_from "
         f"({' / '.join(steady)} s); t_c is the first time after which the error stays below the threshold "
-        f"({' / '.join(thr)}: {how}). Chattering index CI = (1/T)Σ|Δτ|/τ_max [1/s]; effort = mean |τ|. Where "
+        f"({' / '.join(thr)}, {how}). Chattering index CI = (1/T)Σ|Δτ|/τ_max [1/s]; effort = mean |τ|. Where "
         "several seeds were run the tables show the mean over seeds (metrics.csv has every row).\n"
     ]
 
@@ -250,7 +257,7 @@ def _verdict(rows: Sequence[dict], results, facts: dict) -> str:
             text += (
                 f"; the three full-run RMSEs are within {spread:.0%} of each other: the transient is set by the shared "
                 f"guidance (k = {fmt(k)} m/s, C = {fmt(C)} m²) and the actuator limits rather than by the inner loop, "
-                "so the paper's gaps (0.33 / 0.61 / 1.02 m; 20 / 37 / 52 s) do not reproduce."
+                f"so the paper's gaps ({_paper_gaps()}) do not reproduce."
             )
         else:
             text += f"; they differ by up to {spread:.0%}."

@@ -82,6 +82,12 @@ def _initial(sc) -> tuple[float, float]:
     return float(info["position_error"]), float(math.hypot(ref[2], ref[3]))
 
 
+def _span(x) -> str:
+    """'5–20' for the range of ``x``, or '5' when it is one value."""
+    lo, hi = fmt(float(np.min(x))), fmt(float(np.max(x)))
+    return lo if lo == hi else f"{lo}–{hi}"
+
+
 def _paper_gaps() -> str:
     """Table 2's full-run RMSE and t_c of AISMC-NDO / SMC / PID, e.g. '0.33 / 0.61 / 1.02 m; 20 / 37 / 52 s'."""
     rows = [PAPER_TABLE2[n] for n in ("aismc-ndo", "smc", "pid")]
@@ -349,8 +355,8 @@ def _study_text(st: dict, speed: float | None) -> str:
             spread = " and hardly depends on the initial heading"
         elif near.any() and varies(near):
             spread = (
-                f" and depends on the initial heading (at {fmt(d[near].min())}–{fmt(d[near].max())} m the heading "
-                f"alone spreads t_c over {fmt(tc[near].min())}–{fmt(tc[near].max())} s: turning round at the "
+                f" and depends on the initial heading (at {_span(d[near])} m the heading "
+                f"alone spreads t_c over {_span(tc[near])} s: turning round at the "
                 f"yaw-rate limit, then catching up with {ref})"
             )
         else:

@@ -174,21 +174,21 @@ def test_bitwise_determinism_across_processes():
 
 
 # ------------------------------------------------------------------------------------------ controllers
-def _controller_names():
-    """Every registered controller, including rl-smc and aismc-ndo-tuned when agents/pretrained/ ships them."""
-    import controllers
-    import evaluate
+def _registry():
+    """Every controller evaluate.py knows, including rl-smc and aismc-ndo-tuned when agents/pretrained/ ships them."""
+    from usv_gym.evaluation import ControllerRegistry
 
-    evaluate.register_rl_smc()
-    evaluate.register_tuned()
-    return controllers.names()
+    return ControllerRegistry()
+
+
+def _controller_names():
+    return _registry().names()
 
 
 @pytest.fixture(scope="module")
 def all_controllers():
-    import controllers
-
-    return {name: controllers.make(name, "paper") for name in _controller_names()}
+    make = _registry()
+    return {name: make(name, "paper") for name in _controller_names()}
 
 
 def _ref_box(vessel):
@@ -236,14 +236,15 @@ def test_nonfinite_internal_state_is_reset_and_reported():
 
     X = np.array([[40.0, 20.0, 0.3, 2.0, 0.1, 0.01]] * 3)
     ref = np.array([[0.0, 0.0, 10.0, 1.0, 0.0, 0.0]] * 3)
-    for name in controllers.names():
-        c = controllers.make(name, "paper")
+    make = _registry()
+    for name in make.names():
+        c = make(name, "paper")
         if not isinstance(c, controllers.Controller):
             continue
         for n in (3, controllers.base.PARALLEL_MIN_ROWS + 1):  # serial and threaded kernels
             Xn, refn = np.resize(X, (n, 6)), np.resize(ref, (n, 6))
             c.reset(n)
-            twin = controllers.make(name, "paper")  # the same batch without the fault
+            twin = make(name, "paper")  # the same batch without the fault
             twin.reset(n)
             c(Xn, refn, 0.05)
             twin(Xn, refn, 0.05)
@@ -260,7 +261,7 @@ def test_nonfinite_internal_state_is_reset_and_reported():
             np.testing.assert_array_equal(c.signals["fault"], expect, err_msg=name)
             assert np.all(np.isfinite(c.cs)) and np.all(np.isfinite(c.obs)), name
             # the reset rows behave like freshly reset vessels: the same τ as a new controller's first call
-            fresh = controllers.make(name, "paper")
+            fresh = make(name, "paper")
             fresh.reset(1)
             np.testing.assert_array_equal(tau[1], fresh(Xn[1], refn[1], 0.05), err_msg=name)
             twin_tau = twin(Xn, refn, 0.05)

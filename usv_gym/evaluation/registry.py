@@ -112,14 +112,18 @@ class ControllerRegistry:
 
     # ------------------------------------------------------------------------------------ public
     def names(self) -> list[str]:
-        """Every name this registry can build: the library's, then rl-smc (if a policy), then the tuned gains
-        (if the file exists, even corrupt: using it is the error)."""
-        out = [n for n in controllers.names() if n not in (RL_SMC, TUNED)]
-        if self._rl is not None:
-            out.append(RL_SMC)
-        if self._tuned is not None or self._tuned_error is not None:
-            out.append(TUNED)
+        """Every name this registry can build: the library's (:func:`controllers.names`), then rl-smc (if a
+        policy) and the tuned gains (if the file exists, even corrupt: using it is the error), unless the library
+        already has them (the files then take precedence when building)."""
+        out = controllers.names()
+        for name, available in ((RL_SMC, self._rl is not None), (TUNED, self._has_tuned)):
+            if available and name not in out:
+                out.append(name)
         return out
+
+    @property
+    def _has_tuned(self) -> bool:
+        return self._tuned is not None or self._tuned_error is not None
 
     @property
     def has_rl_smc(self) -> bool:
@@ -143,7 +147,7 @@ class ControllerRegistry:
         vessel = get_vessel(vessel)
         if name == RL_SMC and self._rl is not None:
             return self._build_rl_smc(vessel, **gain_overrides)
-        if name == TUNED and (self._tuned is not None or self._tuned_error is not None):
+        if name == TUNED and self._has_tuned:
             return self._build_tuned(vessel, **gain_overrides)
         return controllers.make(name, vessel, **gain_overrides)
 
@@ -159,7 +163,7 @@ class ControllerRegistry:
                 policy_dir, zip_path = self._rl
                 model_file = zip_path or policy_dir / "model.zip"  # (RLSMC reads the statistics beside the model)
                 files = [model_file, model_file.with_name("vecnormalize.pkl"), policy_dir / "metadata.json"]
-            elif nm == TUNED and (self._tuned is not None or self._tuned_error is not None):
+            elif nm == TUNED and self._has_tuned:
                 files = [self.tuned_path]
             out[nm] = files
         return out

@@ -19,14 +19,14 @@ import numpy as np
 from usv_gym.scenarios import make_scenario
 from usv_gym.vessels import DJP_MONOHULL
 
+from .campaign import PAPER_SCENARIOS
 from .stats import paired, ratio_ci, scenario_means
 from .style import label
 from .tables import write_output
 from .units import fmt, quantity, unit_for
 
-__all__ = ["PAPER_TABLE2", "is_paper_setup", "report_text", "write_report"]
+__all__ = ["PAPER_TABLE2", "comparison_text", "is_paper_setup", "report_text", "write_report"]
 
-PAPER_SCENARIOS = ("paper-line", "paper-sine")
 # The paper's Table 2 (docs/control_design.md §1.8): RMSE [m], IAE [m·s], t_c [s], chattering, effort ("N·m").
 PAPER_TABLE2 = {
     "pid": (1.02, 31.4, 52, "High", 380),

@@ -152,10 +152,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = OneLineArgumentParser(
         prog="evaluate.py",
         description="Closed-loop evaluation of the usv-gym controllers (library: usv_gym.evaluation). With no "
-        "arguments: the paper reproduction (paper-line and paper-sine × every controller) into results/paper/. "
-        "metrics.csv: one row per episode (scenario, controller, seed, vessel, sea_state, lost, the metrics, error); "
-        "summary.csv: mean, std and 95 % CI per scenario × controller × metric, with n_lost and n_nan; report.md "
-        "and figures. Bad input exits with status 2 and a one-line message.",
+        "arguments: the paper reproduction (paper-line and paper-sine × every controller) into results/paper/; other "
+        "runs into runs/evaluate/<slug>/ or --out. Per-episode results are written chunk by chunk to <out>/episodes/ "
+        "(see --chunk-size, --resume). metrics.csv has one row per episode: scenario, controller, seed, vessel, "
+        "sea_state (empty when the disturbance ignores it), lost (terminated before the horizon; steady-window metrics "
+        "are nan if it ended before steady_from), the metrics, and error (a controller's exception: that episode only "
+        "fails, the run goes on). summary.csv counts lost episodes (n_lost) and the NaN left out of each mean (n_nan). "
+        "Bad input exits with status 2 and a one-line message.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add, h = p.add_argument, _HELP

@@ -23,7 +23,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
+
+from usv_gym._numba import compiled, inline_row
+from usv_gym.forces import diagonal_coriolis_damping
 
 from .base import Controller, compile_pair, guard_row, saturate
 from .guidance import (
@@ -205,17 +207,15 @@ def _project(x, xdot, lo, hi):
     return xdot
 
 
-_project = njit(cache=True, error_model="numpy")(_project)
+_project = compiled(_project)
 
 
 def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
     guard_row(p, cs, ob, sig, i)  # 1. a non-finite internal state is reset ("fault" = 1)
     x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-    m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
+    m11, m22, m33, d11, d22, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D22], p[i, P_D33]
     # 2. observer with (ν_{k−1}, τ_{k−1} applied, ν_k)  (§3.5)
-    dhu, dhv, dhr = ndo_update_row(
-        ob, i, m11, m22, m33, d11, p[i, P_D22], d33, p[i, A_LU], p[i, A_LV], p[i, A_LR], u, v, r, dt
-    )
+    dhu, dhv, dhr = ndo_update_row(ob, i, m11, m22, m33, d11, d22, d33, p[i, A_LU], p[i, A_LV], p[i, A_LR], u, v, r, dt)
     # 3. guidance and heading reference (§3.2), heading backstepping (§3.4)
     xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
         p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
@@ -239,7 +239,9 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
         )
         rho1_dot = _project(rho1, p[i, A_GR1] * abs(s1) - p[i, A_SR1] * (rho1 - p[i, A_RHO10]), 0.0, p[i, A_RHO1MAX])
     v1 = aud - lam1 * ue - lam1_dot * Iu - p[i, A_K1] * s1 - rho1 * switch(s1 / p[i, A_PHI1], p[i, A_SW])
-    tu = m11 * v1 - m22 * v * r + d11 * u - (dhu if comp else 0.0)
+    # τ = m v + C(ν)ν + D ν − d̂ on the nominal diagonal model (paper eq. 2)
+    cu, cv, cr, du, dv, dr = diagonal_coriolis_damping(m11, m22, d11, d22, d33, u, v, r)
+    tu = m11 * v1 + cu + du - (dhu if comp else 0.0)
     tu += model_surge_extra(p, i, u, v, r)  # nonlinear / off-diagonal nominal terms (0 on the paper's vessel)
     # 4b. yaw-rate ISMC (§3.4)
     re = r - ar
@@ -256,7 +258,7 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
         )
         rho2_dot = _project(rho2, p[i, A_GR2] * abs(s2) - p[i, A_SR2] * (rho2 - p[i, A_RHO20]), 0.0, p[i, A_RHO2MAX])
     v2 = ard - lam2 * re - lam2_dot * Ir - p[i, A_K2] * s2 - rho2 * switch(s2 / p[i, A_PHI2], p[i, A_SW])
-    tr = m33 * v2 - (m11 - m22) * u * v + d33 * r - (dhr if comp else 0.0)
+    tr = m33 * v2 + cr + dr - (dhr if comp else 0.0)
     tr += model_yaw_extra(p, i, u, v, r)
     # 5. saturation; a non-finite command (never for finite input) becomes 0
     tu, tr, sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
@@ -283,7 +285,7 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
 _aismc_row, _aismc_kernel, _aismc_kernel_parallel = compile_pair(_aismc_row)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _aismc_applied_row(ob, tau, i):
     """Row i's applied (post-actuator) τ for the NDO's next update (§3.0 step 2); :meth:`AISMCNDO.applied`."""
     ob[i, O_TU], ob[i, O_TR] = tau[i, 0], tau[i, 1]

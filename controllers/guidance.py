@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 
+from usv_gym._numba import compiled, inline_row
 from usv_gym.vessels import VesselParams
 
 from .base import GainsBase
@@ -128,7 +128,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     return p
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def model_surge_extra(p, i, u, v, r):
     """What the nominal surge model adds to the paper's −m22 v r + d11 u (the surge row of C(ν)ν + D(ν)ν,
     Fossen 2021 §6.7; damping of Skjetne et al. 2004 eq. 5) [N]: −(m x_g + M_A23) r² − (X_|u|u |u| + X_uuu u²) u.
@@ -136,7 +136,7 @@ def model_surge_extra(p, i, u, v, r):
     return -p[i, P_MXG] * r * r - (p[i, P_XUU] * abs(u) + p[i, P_XUUU] * u * u) * u
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def model_yaw_extra(p, i, u, v, r):
     """What the nominal yaw model adds to the paper's −(m11 − m22) u v + d33 r [N·m]:
     (m x_g + M_A23) u r − (N_v + N_|v|v |v| + N_|r|v |r|) v − (N_|v|r |v| + N_|r|r |r|) r. 0 for the paper's vessel."""
@@ -145,18 +145,18 @@ def model_yaw_extra(p, i, u, v, r):
     return p[i, P_MXG] * u * r - nv * v - (p[i, P_NVR] * av + p[i, P_NRR] * ar) * r
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def wrap(a):
     """Angle to (−π, π]."""
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi)) if (a <= -math.pi or a > math.pi) else a
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def clip(x, lo, hi):
     return min(max(x, lo), hi)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def guidance_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
     """Virtual law and heading reference for row i; updates the heading state ``cs[i, CS_*]``.
 
@@ -204,7 +204,7 @@ def guidance_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
     return xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def steady_sway(p, i, u, r):
     """Steady sway velocity v [m/s] of the nominal hull in a steady turn at surge u [m/s] and yaw rate r [rad/s].
 
@@ -232,7 +232,7 @@ def steady_sway(p, i, u, r):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
     """LOS manoeuvring guidance (``guidance="los"``) for row i: the same outputs as :func:`guidance_row`.
 

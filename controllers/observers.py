@@ -20,8 +20,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 
+from usv_gym._numba import compiled
+from usv_gym.forces import diagonal_coriolis_damping
 from usv_gym.vessels import VesselParams, get_vessel
 
 from .base import GainsBase
@@ -46,15 +47,14 @@ class NDOGains(GainsBase):
     _DIMS: ClassVar = {"L_u": (0, -1), "L_r": (0, -1), "L_v": (0, -1)}
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def ndo_update_row(ob, i, m11, m22, m33, d11, d22, d33, L_u, L_v, L_r, u, v, r, dt):
     """Advance row i of the observer state ``ob`` to ν_k = (u, v, r) using its stored ν_{k−1}, f_{k−1}, τ_{k−1}.
 
     Returns (d̂u [N], d̂v [N], d̂r [N·m]).
     """
-    fu = m22 * v * r - d11 * u
-    fv = -m11 * u * r - d22 * v
-    fr = (m11 - m22) * u * v - d33 * r
+    cu, cv, cr, du, dv, dr = diagonal_coriolis_damping(m11, m22, d11, d22, d33, u, v, r)
+    fu, fv, fr = -cu - du, -cv - dv, -cr - dr  # f(ν) = −C(ν)ν − D ν of the nominal model (paper eq. 2)
     if ob[i, O_INIT] != 0.0:
         au = 1.0 - math.exp(-L_u * dt)
         av = 1.0 - math.exp(-L_v * dt)
@@ -68,7 +68,7 @@ def ndo_update_row(ob, i, m11, m22, m33, d11, d22, d33, L_u, L_v, L_r, u, v, r, 
     return ob[i, O_DU], ob[i, O_DV], ob[i, O_DR]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _ndo_update(ob, q, state, tau_prev, dt, out):
     """Batch update. q = (m11, m22, m33, d11, d22, d33, L_u, L_v, L_r); tau_prev (n, 2) or empty."""
     for i in range(ob.shape[0]):

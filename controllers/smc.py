@@ -14,8 +14,8 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from numba import njit
-
+from usv_gym._numba import compiled
+from usv_gym.forces import diagonal_coriolis_damping
 from usv_gym.vessels import VesselParams
 
 from .base import Controller, compile_pair, guard_row, saturate
@@ -23,6 +23,7 @@ from .guidance import (
     NCSG,
     NPG,
     P_D11,
+    P_D22,
     P_D33,
     P_M11,
     P_M22,
@@ -42,7 +43,7 @@ __all__ = ["SMC", "SMCGains", "switch", "yaw_rate_reference", "SWITCHING"]
 SWITCHING = ("sat", "sign", "tanh")
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def switch(z, mode):
     """sw(z): 0 = sat(z) = clip(z, −1, 1), 1 = sign(z), 2 = tanh(z) (§3.6)."""
     if mode == 0.0:
@@ -52,7 +53,7 @@ def switch(z, mode):
     return math.tanh(z)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def yaw_rate_reference(k_psi, r_sat, psi, psid, psid_dot, psid_dd, r):
     """Backstepping on the heading error (§3.4): returns (ψe, αr, α̇r).
 
@@ -148,12 +149,10 @@ def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
     m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
     s1 = u - au  # §4: first-order surfaces
     s2 = r - ar
-    tu = m11 * (aud - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) - m22 * v * r + d11 * u
-    tr = (
-        m33 * (ard - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW]))
-        - (m11 - m22) * u * v
-        + d33 * r
-    )
+    # τ = m α̇ + C(ν)ν + D ν − m(k s + ρ sw(s/φ)) on the nominal diagonal model (paper eq. 2)
+    cu, cv, cr, du, dv, dr = diagonal_coriolis_damping(m11, m22, d11, p[i, P_D22], d33, u, v, r)
+    tu = m11 * (aud - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) + cu + du
+    tr = m33 * (ard - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW])) + cr + dr
     tu += model_surge_extra(p, i, u, v, r)  # nonlinear / off-diagonal nominal terms (0 on the paper's vessel)
     tr += model_yaw_extra(p, i, u, v, r)
     out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])

@@ -1,6 +1,6 @@
 """numba compile options in one place: every kernel of the project is built through these helpers.
 
-Four kinds of build, all cached on disk and with numpy's error model (division by zero gives inf/NaN
+Five kinds of build, all cached on disk and with numpy's error model (division by zero gives inf/NaN
 rather than raising, as the physics expects):
 
 * :func:`inline_row` — a row function (one vessel, index ``i``) inlined into the kernels that call it;
@@ -10,6 +10,8 @@ rather than raising, as the physics expects):
   calm-water step, see :mod:`usv_gym.core`);
 * :func:`parallel_kernel` — the threaded build of the same source for large batches (its outlined loop
   body sees the arrays without reference counts, so it needs no private option);
+* :func:`compiled` — a plain compiled function, called (not inlined) from kernels or from Python, with
+  numba's reference counting (it may allocate);
 * :func:`called_row` — a separately compiled (called, not inlined) build of a row function, for fused
   kernels that would take minutes to compile fully inlined.
 
@@ -23,7 +25,7 @@ import types
 
 from numba import njit
 
-__all__ = ["called_row", "inline_row", "parallel_kernel", "renamed", "serial_kernel"]
+__all__ = ["called_row", "compiled", "inline_row", "parallel_kernel", "renamed", "serial_kernel"]
 
 _COMMON = {"cache": True, "error_model": "numpy"}
 
@@ -40,6 +42,11 @@ def renamed(fn, suffix: str, **bind):
 def inline_row(fn):
     """A row function compiled to be inlined (at numba's IR level) into every kernel that calls it."""
     return njit(inline="always", **_COMMON)(fn)
+
+
+def compiled(fn):
+    """A plain compiled function (called, not inlined), with reference counting: it may allocate."""
+    return njit(**_COMMON)(fn)
 
 
 def serial_kernel(fn):

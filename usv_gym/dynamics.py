@@ -20,7 +20,8 @@ own acceleration R(ψ)ᵀ V̇_c is neglected (Fossen 2021, §10.3: V̇_c ≈ 0);
 
 Everything here is a numba kernel over a batch axis, so the single env (a batch of one), the vector
 env, the controllers' evaluation loops and the tests all run the same compiled code. The per-vessel
-parameters are packed into a float64 vector by :func:`pack_vessel` (layout ``VP_*``).
+parameters are packed into a float64 vector by :func:`~usv_gym.layout.pack_vessel` (layout ``VP_*``,
+generated from the fields of ``VesselParams``); the force terms C(ν)ν and D(ν)ν are in :mod:`usv_gym.forces`.
 """
 
 from __future__ import annotations
@@ -28,13 +29,42 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from .disturbances._kernel import ENV_SCRATCH, env_forces_at, prepare_step
+from ._numba import compiled, inline_row
+from .disturbances._kernel import ENV_SCRATCH, NDP, env_forces_at, prepare_step
+from .forces import coriolis_force, damping_force
+from .layout import (
+    NVP,
+    VP_M11,
+    VP_M22,
+    VP_M23,
+    VP_M32,
+    VP_MINV,
+    VP_N_R,
+    VP_N_RR,
+    VP_N_RV,
+    VP_N_V,
+    VP_N_VR,
+    VP_N_VV,
+    VP_TAUMAX_R,
+    VP_TAUMAX_U,
+    VP_X_U,
+    VP_X_UU,
+    VP_X_UUU,
+    VP_Y_R,
+    VP_Y_RR,
+    VP_Y_RV,
+    VP_Y_V,
+    VP_Y_VR,
+    VP_Y_VV,
+    pack_vessel,
+)
 from .vessels import VesselParams
 
 __all__ = [
     "NVP",
+    "VP_TAUMAX_R",
+    "VP_TAUMAX_U",
     "pack_vessel",
     "derivatives",
     "derivatives_at",
@@ -44,77 +74,25 @@ __all__ = [
     "rk4_step",
 ]
 
-# ---- packed vessel-parameter layout (float64 vector of length NVP) -------------------------------
-VP_MINV = 0  # 9 entries: M⁻¹ row-major
-# lumped M = M_RB + M_A entries: M11, M22 and the symmetrised M23 = m x_g − ½(Y_ṙ + N_v̇) used by C(ν_r)
-# (Fossen 2021, eq. 6.55 for C_A), and M32 = m x_g − N_v̇ (row 3 of M) used for M ν̇_c in the reported force
-VP_M11, VP_M22, VP_M23, VP_M32 = 9, 10, 11, 12  # kg, kg, kg·m, kg·m (slots 13, 14 unused)
-VP_DAMP = 15  # 15 entries: X_u, X_uu, X_uuu, Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr, N_v, N_vv, N_rv, N_r, N_vr, N_rr
-VP_TAUMAX_U, VP_TAUMAX_R = 30, 31  # N, N·m
-VP_LENGTH, VP_BEAM, VP_DRAFT, VP_AFW, VP_ALW = 32, 33, 34, 35, 36  # m, m, m, m², m²
-NVP = 37
 
-_DAMP_FIELDS = (
-    "X_u",
-    "X_uu",
-    "X_uuu",
-    "Y_v",
-    "Y_vv",
-    "Y_rv",
-    "Y_r",
-    "Y_vr",
-    "Y_rr",
-    "N_v",
-    "N_vv",
-    "N_rv",
-    "N_r",
-    "N_vr",
-    "N_rr",
-)
-
-
-def pack_vessel(vessel: VesselParams) -> np.ndarray:
-    """Pack a VesselParams into the float64 vector the kernels read."""
-    p = np.zeros(NVP)
-    p[VP_MINV : VP_MINV + 9] = np.linalg.inv(vessel.M).ravel()
-    M = vessel.M
-    p[VP_M11], p[VP_M22], p[VP_M32] = M[0, 0], M[1, 1], M[2, 1]
-    p[VP_M23] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # symmetrised, as C_A needs
-    p[VP_DAMP : VP_DAMP + 15] = [getattr(vessel, f) for f in _DAMP_FIELDS]
-    p[VP_TAUMAX_U], p[VP_TAUMAX_R] = vessel.tau_max
-    p[VP_LENGTH], p[VP_BEAM], p[VP_DRAFT] = vessel.length, vessel.beam, vessel.draft
-    p[VP_AFW], p[VP_ALW] = vessel.area_frontal, vessel.area_lateral
-    return p
-
-
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _damping_force(vp, i, u, v, r):
-    """D(ν)ν [N, N, N·m] (Skjetne et al. 2004, eq. 5; linear for the paper vessel)."""
-    d = VP_DAMP
-    au, av, ar = abs(u), abs(v), abs(r)
-    fx = -(vp[i, d + 0] + vp[i, d + 1] * au + vp[i, d + 2] * u * u) * u
-    fy = -(
-        (vp[i, d + 3] + vp[i, d + 4] * av + vp[i, d + 5] * ar) * v
-        + (vp[i, d + 6] + vp[i, d + 7] * av + vp[i, d + 8] * ar) * r
-    )
-    fn = -(
-        (vp[i, d + 9] + vp[i, d + 10] * av + vp[i, d + 11] * ar) * v
-        + (vp[i, d + 12] + vp[i, d + 13] * av + vp[i, d + 14] * ar) * r
-    )
-    return fx, fy, fn
+    """D(ν)ν [N, N, N·m] of vessel i (:func:`usv_gym.forces.damping_force`)."""
+    return damping_force(
+        vp[i, VP_X_U], vp[i, VP_X_UU], vp[i, VP_X_UUU],
+        vp[i, VP_Y_V], vp[i, VP_Y_VV], vp[i, VP_Y_RV], vp[i, VP_Y_R], vp[i, VP_Y_VR], vp[i, VP_Y_RR],
+        vp[i, VP_N_V], vp[i, VP_N_VV], vp[i, VP_N_RV], vp[i, VP_N_R], vp[i, VP_N_VR], vp[i, VP_N_RR],
+        u, v, r,
+    )  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _coriolis_force(vp, i, u, v, r):
-    """C(ν)ν [N, N, N·m] for the lumped M: C_RB (Fossen 2021, eq. 6.43, 3-DOF) plus C_A (eq. 6.55 reduced
-    to surge–sway–yaw, symmetrised M_A). With diagonal M it is the paper's eq. (2):
-    C(ν)ν = (−m22 v r, m11 u r, (m22 − m11) u v)."""
-    a = vp[i, VP_M22] * v + vp[i, VP_M23] * r
-    b = vp[i, VP_M11] * u
-    return -a * r, b * r, a * u - b * v
+    """C(ν)ν [N, N, N·m] of vessel i for the lumped M (:func:`usv_gym.forces.coriolis_force`)."""
+    return coriolis_force(vp[i, VP_M11], vp[i, VP_M22], vp[i, VP_M23], u, v, r)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     """Ẋ = f(t, X, τ) for vessel i of the packed arrays; also returns the equivalent environmental force.
 
@@ -127,7 +105,7 @@ def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     return derivatives_at(vp, dp, scratch, i, t, 0, x, y, psi, u, v, r, tau_u, tau_r)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def derivatives_at(vp, dp, scratch, i, t, slot, x, y, psi, u, v, r, tau_u, tau_r):
     """:func:`derivatives` at a stage of a step prepared by
     :func:`~usv_gym.disturbances._kernel.prepare_step` (``slot`` 0, 1, 2 = t0, t0 + h, t0 + 2h)."""
@@ -159,7 +137,7 @@ def derivatives_at(vp, dp, scratch, i, t, slot, x, y, psi, u, v, r, tau_u, tau_r
     return u * c - v * s, u * s + v * c, r, du, dv, dr, fx_env, fy_env, fn_env
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     """One classical RK4 step of length dt [s] for row i of the batch arrays, in place.
 
@@ -198,7 +176,7 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def rk4_batch(state, tau, t, dt, vp, dp, out_tau_env):
     """:func:`rk4_row` for every row; returns a bool array, False where the step was not finite."""
     n = state.shape[0]
@@ -213,8 +191,6 @@ def rk4_batch(state, tau, t, dt, vp, dp, out_tau_env):
 
 
 def _as_dp(disturbance_params):
-    from .disturbances import NDP
-
     if disturbance_params is None:
         return np.zeros(NDP)
     return np.asarray(disturbance_params, dtype=np.float64)

@@ -31,7 +31,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["VesselParams", "get_vessel", "VESSELS", "DJP_MONOHULL", "CYBERSHIP2"]
+from .forces import coriolis_force, damping_force, damping_matrix
+
+__all__ = ["VesselParams", "get_vessel", "VESSELS", "DJP_MONOHULL", "CYBERSHIP2", "NUMERIC_FIELDS"]
 
 
 def _check_finite(name: str, value: float) -> None:
@@ -175,17 +177,35 @@ class VesselParams:
         """System inertia matrix M = M_RB + M_A."""
         return self.M_RB + self.M_A
 
+    @property
+    def M23_sym(self) -> float:
+        """The symmetrised M23 = m x_g − ½(Y_ṙ + N_v̇) [kg·m] that C(ν) uses (Fossen 2021, eq. 6.55 for C_A)."""
+        return self.m23_rb - 0.5 * (self.Y_rdot + self.N_vdot)
+
+    def _damping_coefficients(self) -> tuple[float, ...]:
+        return (
+            self.X_u, self.X_uu, self.X_uuu,
+            self.Y_v, self.Y_vv, self.Y_rv, self.Y_r, self.Y_vr, self.Y_rr,
+            self.N_v, self.N_vv, self.N_rv, self.N_r, self.N_vr, self.N_rr,
+        )  # fmt: skip
+
     def D(self, nu) -> np.ndarray:
-        """Damping matrix D(ν) (linear + quadratic/cubic terms) at ν = (u, v, r)."""
+        """Damping matrix D(ν) (linear + quadratic/cubic terms) at ν = (u, v, r) (``forces.damping_matrix``)."""
         u, v, r = (float(x) for x in nu)
-        au, av, ar = abs(u), abs(v), abs(r)
-        return -np.array(
-            [
-                [self.X_u + self.X_uu * au + self.X_uuu * u * u, 0.0, 0.0],
-                [0.0, self.Y_v + self.Y_vv * av + self.Y_rv * ar, self.Y_r + self.Y_vr * av + self.Y_rr * ar],
-                [0.0, self.N_v + self.N_vv * av + self.N_rv * ar, self.N_r + self.N_vr * av + self.N_rr * ar],
-            ]
-        )
+        d11, d22, d23, d32, d33 = damping_matrix.py_func(*self._damping_coefficients(), u, v, r)
+        return np.array([[d11, 0.0, 0.0], [0.0, d22, d23], [0.0, d32, d33]])
+
+    def damping_force(self, nu) -> np.ndarray:
+        """D(ν)ν [N, N, N·m] at ν = (u, v, r), as the kernels compute it (:func:`usv_gym.forces.damping_force`)."""
+        u, v, r = (float(x) for x in nu)
+        return np.array(damping_force.py_func(*self._damping_coefficients(), u, v, r))
+
+    def coriolis_force(self, nu) -> np.ndarray:
+        """C(ν)ν [N, N, N·m] at ν = (u, v, r) for the lumped M, as the kernels compute it
+        (:func:`usv_gym.forces.coriolis_force`)."""
+        u, v, r = (float(x) for x in nu)
+        M = self.M
+        return np.array(coriolis_force.py_func(float(M[0, 0]), float(M[1, 1]), self.M23_sym, u, v, r))
 
     def nominal_diagonal(self) -> tuple[float, float, float, float, float, float]:
         """The diagonal model a diagonal-model controller assumes: (m11, m22, m33, d11, d22, d33).
@@ -197,8 +217,9 @@ class VesselParams:
         return (float(M[0, 0]), float(M[1, 1]), float(M[2, 2]), -self.X_u, -self.Y_v, -self.N_r)
 
     def surge_damping_force(self, u: float) -> float:
-        """d(u)·u [N]: the thrust that holds a steady surge speed u in calm water with v = r = 0."""
-        return -(self.X_u + self.X_uu * abs(u) + self.X_uuu * u * u) * u
+        """d(u)·u [N]: the thrust that holds a steady surge speed u in calm water with v = r = 0 (the surge
+        row of :func:`usv_gym.forces.damping_force` at v = r = 0)."""
+        return damping_force.py_func(*self._damping_coefficients(), u, 0.0, 0.0)[0]
 
     def steady_speed(self, tau_u: float) -> float:
         """Steady surge speed [m/s] under constant τu [N] with v = r = 0 (solves τu = d(u)·u)."""
@@ -243,6 +264,14 @@ class VesselParams:
         changes.update({f: getattr(self, f) * damping_factor for f in damp})
         return dataclasses.replace(self, name=name or f"{self.name}*", **changes)
 
+
+#: The numeric fields of :class:`VesselParams` in declaration order, as (name, number of entries): what
+#: :mod:`usv_gym.layout` packs for the kernels (``tau_max`` has two entries; ``name``, ``description`` none).
+NUMERIC_FIELDS: tuple[tuple[str, int], ...] = tuple(
+    (f.name, len(f.default) if isinstance(f.default, tuple) else 1)
+    for f in dataclasses.fields(VesselParams)
+    if f.type not in ("str", str)
+)
 
 # K. D. Do, Z.-P. Jiang, J. Pan (2004), "real data of a monohull ship": m11 = 1.2e5 kg, m22 = 1.779e5 kg,
 # m33 = 6.36e7 kg·m², d11 = 2.15e4 kg/s, d22 = 1.47e5 kg/s, d33 = 8.02e6 kg·m²/s (lumped M). Split (module

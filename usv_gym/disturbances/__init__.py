@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..layout import pack_vessel
 from ..vessels import VesselParams
 from ._kernel import (
     DP_CUR,
@@ -84,8 +85,6 @@ class Realisation:
     """One drawn realisation of a disturbance: the packed parameters plus a Python force evaluator."""
 
     def __init__(self, params: np.ndarray, vessel: VesselParams):
-        from ..dynamics import pack_vessel
-
         self.params = params
         self.vessel = vessel
         self._vp = pack_vessel(vessel)[None, :]

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .._numba import inline_row
+from ..layout import VP_AFW, VP_ALW, VP_BEAM, VP_LENGTH
 
 # flags
 DP_SIN_ON, DP_CUR_ON, DP_WIND_ON, DP_WAVE_ON = 0, 1, 2, 3
@@ -40,16 +41,13 @@ SC_SERIES = SC_T0 + 3
 NSERIES = 7
 ENV_SCRATCH = SC_SERIES + 3 * NSERIES
 
-# indices into the packed vessel vector (duplicated from dynamics to avoid an import cycle)
-_VP_LENGTH, _VP_BEAM, _VP_AFW, _VP_ALW = 32, 33, 35, 36
-
 
 # Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, k = 1…8 and 1…9
 _S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8 = (float((-1) ** k / math.factorial(2 * k + 1)) for k in range(1, 9))
 _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9 = (float((-1) ** k / math.factorial(2 * k)) for k in range(1, 10))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def sincos_near(z):
     """(sin z, cos z) for the small phase increments inside one step, without a libm call.
 
@@ -79,7 +77,7 @@ def sincos_near(z):
     return z + z * w * s, 1.0 + w * c
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _sinc_dsinc(z, sz, cz):
     """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0); one division."""
     if abs(z) < 1e-3:
@@ -89,7 +87,7 @@ def _sinc_dsinc(z, sz, cz):
     return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     """Start of a step of row i at (t [s], x [m], y [m], ψ [rad]): everything the stages reuse, into ``scratch``.
 
@@ -100,12 +98,12 @@ def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     _series3(dp, scratch, i, t, h)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _start_waves(dp, scratch, vp, i, t, x, y, psi):
     """The wave quantities at the start of a step (heading ψ_k, time t, position (x, y)), which each RK4
     stage then rotates to its own heading, time and position in :func:`env_forces_at` (so that the
     step stays fourth-order) without calling libm again."""
-    L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
+    L, B = vp[i, VP_LENGTH], vp[i, VP_BEAM]
     cp, sp = math.cos(psi), math.sin(psi)
     for j in range(NW):
         o = DP_WAVE + WAVE_FIELDS * j
@@ -123,7 +121,7 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi):
     scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def sincos_small(z):
     """(sin z, cos z) for the tiny heading increments of the wave angles within a step: for |z| ≤ 1/8
     the series to z⁹ / z¹⁰ has truncation error below 3e-18; larger arguments use :func:`sincos_near`."""
@@ -142,13 +140,13 @@ def sincos_small(z):
     return z + z * w * s, 1.0 + w * c
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _rotate(s0, c0, sd, cd):
     """(sin(θ0 + z), cos(θ0 + z)) from s0 = sin θ0, c0 = cos θ0 and sd = sin z, cd = cos z."""
     return s0 * cd + c0 * sd, c0 * cd - s0 * sd
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _sines3(dp, scratch, i, o, n, t, h, col):
     """Add Σ_j A_j sin(ω_j τ + φ_j) over the n (A, ω, φ) triples at dp[i, o:] to series column ``col``
     of the three slots τ = t, t + h, t + 2h. One libm sine and cosine per term, at t; the later
@@ -172,7 +170,7 @@ def _sines3(dp, scratch, i, o, n, t, h, col):
     scratch[i, SC_SERIES + 2 * NSERIES + col] += a2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _series3(dp, scratch, i, t, h):
     """The parts of row i's disturbances that depend on time only, into the three series slots.
 
@@ -208,7 +206,7 @@ def _series3(dp, scratch, i, t, h):
             scratch[i, c + 5], scratch[i, c + 6] = vw * cb, vw * sb
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
     """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on
     row i at a stage of the step prepared by :func:`prepare_step`: time t [s] (``slot`` 0, 1, 2 for
@@ -231,9 +229,9 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
         vrw = v - (-spsi * vwx + cpsi * vwy)
         vrel = math.sqrt(urw * urw + vrw * vrw)
         half_rho = dp[i, o + 5]
-        fx += -half_rho * dp[i, o + 2] * vp[i, _VP_AFW] * vrel * urw
-        fy += -half_rho * dp[i, o + 3] * vp[i, _VP_ALW] * vrel * vrw
-        fn += -2.0 * half_rho * dp[i, o + 4] * vp[i, _VP_ALW] * vp[i, _VP_LENGTH] * urw * vrw
+        fx += -half_rho * dp[i, o + 2] * vp[i, VP_AFW] * vrel * urw
+        fy += -half_rho * dp[i, o + 3] * vp[i, VP_ALW] * vrel * vrw
+        fn += -2.0 * half_rho * dp[i, o + 4] * vp[i, VP_ALW] * vp[i, VP_LENGTH] * urw * vrw
     if dp[i, DP_WAVE_ON] != 0.0:
         # Froude–Krylov force of each wave component on a box hull (L × B × T). For an incident component
         # η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, μ = β − ψ, integrating the linear dynamic pressure
@@ -246,7 +244,7 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
         # X̄ = Σ q B cos μ |cos μ|, Ȳ = Σ q L sin μ |sin μ| (pushing along the wave direction).
         # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
         # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
-        L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
+        L, B = vp[i, VP_LENGTH], vp[i, VP_BEAM]
         tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
         xd = 0.0
         yd = 0.0
@@ -280,7 +278,7 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
     return fx, fy, fn, uc, vc
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v):
     """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on
     row i at time t [s] and state (x, y [m], ψ [rad], u, v [m/s]): a single evaluation."""

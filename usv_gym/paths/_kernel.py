@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .._numba import compiled, inline_row
 
 PP_KIND = 0
 KIND_HARMONIC, KIND_SPLINE = 0, 1
@@ -27,7 +27,7 @@ PP_COEF = PP_BREAKS + NSEG + 1  # per segment, per axis: c0 + c1 τ + c2 τ² + 
 NPP = PP_COEF + NSEG * 2 * 4
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _harmonic_axis(pp, i, o, t):
     p, dp, ddp = 0.0, 0.0, 0.0
     for j in range(NH):
@@ -42,7 +42,7 @@ def _harmonic_axis(pp, i, o, t):
     return p, dp, ddp
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def _spline_axis(pp, i, t, axis):
     n = int(pp[i, PP_NSEG])
     b0 = pp[i, PP_BREAKS]
@@ -70,7 +70,7 @@ def _spline_axis(pp, i, t, axis):
     return p, d, dd
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def path_eval(pp, i, t):
     """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t [s] (m, m/s, m/s²)."""
     if pp[i, PP_KIND] == KIND_HARMONIC:
@@ -89,7 +89,7 @@ def path_eval(pp, i, t):
     return sx[0], sy[0], sx[1], sy[1], sx[2], sy[2]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def nearest(pp, i, px, py, s, iters):
     """Local nearest point of the geometric path to (px, py), by Newton on the curve parameter s ≥ 0.
 
@@ -118,7 +118,7 @@ def nearest(pp, i, px, py, s, iters):
     return s, (d if cross >= 0.0 else -d)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def nearest_global(pp, i, px, py, t_lo, t_hi, n_grid):
     """Nearest point by a grid search over [t_lo, t_hi] followed by Newton refinement (for resets)."""
     best_s, best_d2 = t_lo, 1e300

@@ -29,11 +29,14 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
-from usv_gym._numba import inline_row, parallel_kernel, renamed, serial_kernel
+from usv_gym._numba import compiled, inline_row, parallel_kernel, renamed, serial_kernel
 from usv_gym.core import KernelChooser
-from usv_gym.vessels import DJP_MONOHULL, VesselParams, get_vessel
+from usv_gym.scaling import Scaling
+from usv_gym.vessels import VesselParams, get_vessel
+
+from .defaults import PAPER_VESSEL, design
 
 __all__ = [
     "Controller",
@@ -76,7 +79,7 @@ def compile_pair(row):
 FAULT_SIGNAL = "fault"  # the last signal of every Controller: 1.0 on a step whose internal state was reset
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@inline_row
 def saturate(tu, tr, tumax, trmax):
     """§3.0 step 5 for every controller: (τu, τr) clipped to ±τ_max, plus the saturation flags that freeze
     the integrators (anti-windup). A non-finite command (never for a finite input) becomes 0."""
@@ -87,7 +90,7 @@ def saturate(tu, tr, tumax, trmax):
     return tu, tr, sat_u, sat_r
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def guard_row(p, cs, ob, sig, i):
     """Fault containment for row ``i`` (called first in every controller kernel).
 
@@ -122,10 +125,8 @@ class ControllerProtocol(Protocol):
 
 
 def vessel_scales(vessel: VesselParams) -> tuple[float, float, float]:
-    """(length, speed, time) factors from the paper's vessel to ``vessel`` (the scaling the scenarios use)."""
-    ls = vessel.length / DJP_MONOHULL.length
-    us = vessel.u_design / DJP_MONOHULL.u_design
-    return ls, us, ls / us
+    """(length, speed, time) factors from the paper's vessel to ``vessel`` (:meth:`Scaling.from_paper`)."""
+    return Scaling.from_paper(vessel).factors
 
 
 @dataclass(frozen=True)
@@ -180,11 +181,9 @@ class GainsBase:
     def scaled_to(cls, vessel: VesselParams, base: GainsBase | None = None) -> GainsBase:
         """The paper-vessel defaults scaled dimensionally to ``vessel`` (Froude-like: lengths by L/L_p,
         times by (L/L_p)/(U/U_p)). A starting point for a new hull, not a tuned set."""
-        ls, _, ts = vessel_scales(vessel)
+        scaling = Scaling.from_paper(vessel)
         base = base or cls()
-        changes = {}
-        for name, (a, b) in cls._DIMS.items():
-            changes[name] = getattr(base, name) * ls**a * ts**b
+        changes = {name: scaling.dimensional(getattr(base, name), a, b) for name, (a, b) in cls._DIMS.items()}
         return base.replace(**changes)
 
 
@@ -224,8 +223,6 @@ class Controller:
         """Defaults for ``vessel``: the paper's design values on the paper's vessel; on every other hull the
         gains :func:`controllers.defaults.design` derives from that hull's own model (the fields this gain
         class has; the rest keep the class defaults)."""
-        from .defaults import PAPER_VESSEL, design
-
         if vessel.name == PAPER_VESSEL:
             return cls._gains_cls()
         names = {f.name for f in dataclasses.fields(cls._gains_cls)}

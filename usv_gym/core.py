@@ -204,7 +204,7 @@ class Simulator:
         self.scenario = sc = scenario
         self.n = n = int(n)
         self.vessel = sc.vessel_params
-        self.path = make_path(sc.path, self.vessel)
+        self.path = make_path(sc.path, self.vessel, sc.scaling)
         self.dt = float(sc.dt)
         self.n_steps = sc.n_steps
         self.state = np.zeros((n, 6))

@@ -3,9 +3,10 @@
 A :class:`Scenario` is a frozen, validated configuration; every field can be overridden by a keyword
 to ``gymnasium.make("USVPathTracking-v0", scenario=..., **fields)``.
 
-Numbers that depend on the vessel's size (initial state, horizon, steady window, paper disturbance)
-are written for ``reference_vessel`` (the paper's vessel for the presets) and scaled to the chosen
-vessel: lengths by L/L_ref, speeds by U_design/U_ref, times by their ratio, forces by τ_max.
+Numbers that depend on the vessel's size (initial state, horizon, steady window, paper disturbance, and
+the paper's two paths) are written for ``reference_vessel`` (the paper's vessel for the presets) and
+scaled to the chosen vessel by one :class:`~usv_gym.scaling.Scaling` (:attr:`Scenario.scaling`):
+lengths by L/L_ref, speeds by U_design/U_ref, times by their ratio, forces by τ_max.
 
 Presets:
 
@@ -29,6 +30,7 @@ import numpy as np
 
 from .disturbances import DISTURBANCE_NAMES, Disturbance
 from .paths import PATH_NAMES, Path
+from .scaling import Scaling
 from .vessels import VESSELS, VesselParams, get_vessel
 
 __all__ = ["Scenario", "SCENARIOS", "get_scenario", "make_scenario"]
@@ -221,11 +223,15 @@ class Scenario:
         return get_vessel(self.vessel)
 
     @property
+    def scaling(self) -> Scaling:
+        """The :class:`~usv_gym.scaling.Scaling` from ``reference_vessel`` to the vessel: what every
+        size-dependent number of the scenario (including the paper's paths) is carried by."""
+        return Scaling.of(self)
+
+    @property
     def scales(self) -> tuple[float, float, float]:
         """(length, speed, time) factors from the reference vessel to the chosen vessel."""
-        ref, ves = get_vessel(self.reference_vessel), self.vessel_params
-        ls, us = ves.length / ref.length, ves.u_design / ref.u_design
-        return ls, us, ls / us
+        return self.scaling.factors
 
     @property
     def horizon_s(self) -> float:
@@ -243,15 +249,10 @@ class Scenario:
     def scaled_initial_state(self) -> tuple | None:
         if self.initial_state is None:
             return None
-        ls, us, ts = self.scales
-        x, y, psi, u, v, r = self.initial_state
-        return (x * ls, y * ls, psi, u * us, v * us, r / ts)
+        return self.scaling.state(self.initial_state)
 
     def scaled_paper_amplitudes(self) -> tuple[float, float, float]:
-        ref, ves = get_vessel(self.reference_vessel), self.vessel_params
-        ku, kr = ves.tau_max[0] / ref.tau_max[0], ves.tau_max[1] / ref.tau_max[1]
-        a = self.paper_amplitudes
-        return (a[0] * ku, a[1] * ku, a[2] * kr)
+        return self.scaling.forces(self.paper_amplitudes)
 
     def replace(self, **changes) -> Scenario:
         """A copy with fields changed; unknown names raise ValueError listing the valid ones."""

@@ -4,9 +4,10 @@ Every path is a frozen, validated configuration with ``sample(rng, vessel) -> pa
 random generator is the only one that draws), ``reference(t)`` and ``cross_track(x, y)``. The
 equations are in :mod:`usv_gym.paths._kernel`, shared with the env.
 
-Presets scaled to a vessel (:func:`make_path`): the paper's line and sine are defined for the
-paper's vessel (L_p = 32 m, U_p = 10 m/s) and, for another vessel, scaled in length by L/L_p and
-in speed by U_design/U_p (so time stretches by the ratio of the two).
+Presets scaled to a vessel (:func:`make_path`): the paper's line and sine are written for a reference
+vessel — the paper's (L_p = 32 m, U_p = 10 m/s) unless a scenario names another — and, for another
+vessel, scaled in length by L/L_ref and in speed by U_design/U_ref (so time stretches by the ratio of the
+two), with the scenario's :class:`~usv_gym.scaling.Scaling`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..vessels import DJP_MONOHULL, VesselParams, get_vessel
+from ..scaling import Scaling
+from ..vessels import VesselParams, get_vessel
 from ._kernel import (
     KIND_HARMONIC,
     KIND_SPLINE,
@@ -228,7 +230,7 @@ class RandomPath(Path):
     leg: float = 8.0  # vessel lengths
     max_turn: float = math.radians(50.0)  # rad
     speed_range: tuple[float, float] = (0.5, 1.0)  # × u_design
-    duration: float = 400.0  # s at the paper vessel's time scale (scaled like the paper paths)
+    duration: float = 400.0  # s at the paper vessel's time scale (scaled by Scaling.from_paper(vessel))
     name = "random"
 
     def __post_init__(self):
@@ -259,18 +261,27 @@ class RandomPath(Path):
 
 
 def path_scale(vessel: VesselParams) -> tuple[float, float]:
-    """(length, speed) scale factors from the paper's vessel to ``vessel``."""
-    return vessel.length / DJP_MONOHULL.length, vessel.u_design / DJP_MONOHULL.u_design
+    """(length, speed) scale factors from the paper's vessel to ``vessel`` (:meth:`Scaling.from_paper`)."""
+    sc = Scaling.from_paper(vessel)
+    return sc.length, sc.speed
 
 
 PATH_NAMES = ("paper-line", "paper-sine", "circle", "waypoints", "random")
 
 
-def make_path(spec, vessel: VesselParams) -> Path:
-    """A path from a preset name (scaled to ``vessel``) or a Path instance (used as given)."""
+def make_path(spec, vessel: VesselParams, scaling: Scaling | None = None) -> Path:
+    """A path from a preset name (scaled to ``vessel``) or a Path instance (used as given).
+
+    The paper's two paths are carried to ``vessel`` by ``scaling`` (a scenario passes its own, from its
+    reference vessel, so that the path and the initial state agree); without it, from the paper's vessel.
+    """
     if isinstance(spec, Path):
         return spec
-    ls, us = path_scale(vessel)
+    if scaling is None:
+        scaling = Scaling.from_paper(vessel)
+    elif scaling.vessel != vessel:
+        raise ValueError(f"scaling must end at the path's vessel {vessel.name!r}, got one to {scaling.vessel.name!r}")
+    ls, us = scaling.length, scaling.speed
     L, U = vessel.length, vessel.u_design
     if spec == "paper-line":
         return Line((0.0, 0.0), (10.0, 1.0)).scaled(ls, us)

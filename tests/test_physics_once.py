@@ -13,6 +13,7 @@ import usv_gym  # noqa: F401  (registers the env ids)
 from controllers.base import GainsBase, vessel_scales
 from controllers.smc import SMCGains
 from usv_gym import forces, layout
+from usv_gym._numba import python_body
 from usv_gym.paths import make_path, path_scale
 from usv_gym.scaling import Scaling
 from usv_gym.scenarios import make_scenario
@@ -145,7 +146,7 @@ def test_damping_and_coriolis_follow_skjetne_and_fossen_written_out(vessel):
 def test_nominal_diagonal_model_is_the_papers_eq_2():
     m11, m22, m33, d11, d22, d33 = DJP_MONOHULL.nominal_diagonal()
     u, v, r = 3.0, -0.5, 0.02
-    cu, cv, cr, du, dv, dr = forces.diagonal_coriolis_damping.py_func(m11, m22, d11, d22, d33, u, v, r)
+    cu, cv, cr, du, dv, dr = python_body(forces.diagonal_coriolis_damping)(m11, m22, d11, d22, d33, u, v, r)
     # C(ν)ν = (−m22 v r, m11 u r, (m22 − m11) u v), D ν = (d11 u, d22 v, d33 r)  (paper eq. 2)
     np.testing.assert_allclose([cu, cv, cr], [-1.779e5 * v * r, 1.2e5 * u * r, (1.779e5 - 1.2e5) * u * v], rtol=1e-12)
     np.testing.assert_allclose([du, dv, dr], [2.15e4 * u, 1.47e5 * v, 8.02e6 * r], rtol=1e-12)
@@ -336,3 +337,26 @@ def test_numeric_fields_cover_the_dataclass():
     names = [f.name for f in dataclasses.fields(VesselParams)]
     assert [n for n, _ in NUMERIC_FIELDS] == [n for n in names if n not in ("name", "description")]
     assert dict(NUMERIC_FIELDS)["tau_max"] == 2 and math.isfinite(layout.NVP)
+
+
+def test_python_side_equations_run_without_numba():
+    # VesselParams evaluates the kernels' own force functions in plain Python; that must also work with
+    # NUMBA_DISABLE_JIT=1 (how tools/mutate_physics.py runs the physics tests), where no .py_func exists
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from usv_gym.vessels import CYBERSHIP2 as v; nu = (0.2, -0.05, 0.1); "
+        "print(repr((v.D(nu).tolist(), v.damping_force(nu).tolist(), v.coriolis_force(nu).tolist())))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = {}
+    for flag in ("0", "1"):
+        env["NUMBA_DISABLE_JIT"] = flag
+        run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)
+        assert run.returncode == 0, run.stderr
+        out[flag] = run.stdout
+    assert out["0"] == out["1"]
+    D, dnu, _ = ast.literal_eval(out["1"])
+    np.testing.assert_allclose(dnu, np.array(D) @ [0.2, -0.05, 0.1], rtol=1e-12)

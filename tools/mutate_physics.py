@@ -38,6 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 TARGETS = (
     "usv_gym/dynamics.py",
+    "usv_gym/forces.py",
     "usv_gym/vessels.py",
     "usv_gym/disturbances/__init__.py",
     "usv_gym/disturbances/_kernel.py",

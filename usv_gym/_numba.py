@@ -15,8 +15,9 @@ rather than raising, as the physics expects):
 * :func:`called_row` — a separately compiled (called, not inlined) build of a row function, for fused
   kernels that would take minutes to compile fully inlined.
 
-:func:`renamed` gives a function's code another name (and other globals), so each variant compiles and
-caches under its own name.
+:func:`python_body` is a compiled function's plain-Python original (to evaluate the same equation from
+Python without a compiled call). :func:`renamed` gives a function's code another name (and other
+globals), so each variant compiles and caches under its own name.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import types
 
 from numba import njit
 
-__all__ = ["called_row", "compiled", "inline_row", "parallel_kernel", "renamed", "serial_kernel"]
+__all__ = ["called_row", "compiled", "inline_row", "parallel_kernel", "python_body", "renamed", "serial_kernel"]
 
 _COMMON = {"cache": True, "error_model": "numpy"}
 
@@ -37,6 +38,12 @@ def renamed(fn, suffix: str, **bind):
     h = types.FunctionType(fn.__code__, g, fn.__name__ + suffix, fn.__defaults__, fn.__closure__)
     h.__qualname__ = fn.__qualname__ + suffix
     return h
+
+
+def python_body(fn):
+    """The plain-Python function a numba dispatcher was built from (the function itself when numba is
+    disabled with ``NUMBA_DISABLE_JIT=1``, where the decorators return it unchanged)."""
+    return getattr(fn, "py_func", fn)
 
 
 def inline_row(fn):

@@ -2,7 +2,7 @@
 
 Each term is one numba function on scalars, inlined into every kernel that uses it (the plant's
 :func:`usv_gym.dynamics.derivatives_at`, the controllers' row laws and the observer) and called as plain
-Python through ``.py_func`` by :class:`~usv_gym.vessels.VesselParams` (matrices, calm-water balance).
+Python (:func:`usv_gym._numba.python_body`) by :class:`~usv_gym.vessels.VesselParams` (matrices, calm-water balance).
 Equation numbers: Fossen (2021), *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2nd ed.;
 the damping law of Skjetne, Smogeli & Fossen (2004), eq. 5; the paper's model, its eq. (2). Signs:
 C(ν)ν and D(ν)ν are the terms on the left of M ν̇ + C(ν)ν + D(ν)ν = τ (docs/models.md).

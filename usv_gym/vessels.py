@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._numba import python_body
 from .forces import coriolis_force, damping_force, damping_matrix
 
 __all__ = ["VesselParams", "get_vessel", "VESSELS", "DJP_MONOHULL", "CYBERSHIP2", "NUMERIC_FIELDS"]
@@ -192,20 +193,20 @@ class VesselParams:
     def D(self, nu) -> np.ndarray:
         """Damping matrix D(ν) (linear + quadratic/cubic terms) at ν = (u, v, r) (``forces.damping_matrix``)."""
         u, v, r = (float(x) for x in nu)
-        d11, d22, d23, d32, d33 = damping_matrix.py_func(*self._damping_coefficients(), u, v, r)
+        d11, d22, d23, d32, d33 = python_body(damping_matrix)(*self._damping_coefficients(), u, v, r)
         return np.array([[d11, 0.0, 0.0], [0.0, d22, d23], [0.0, d32, d33]])
 
     def damping_force(self, nu) -> np.ndarray:
         """D(ν)ν [N, N, N·m] at ν = (u, v, r), as the kernels compute it (:func:`usv_gym.forces.damping_force`)."""
         u, v, r = (float(x) for x in nu)
-        return np.array(damping_force.py_func(*self._damping_coefficients(), u, v, r))
+        return np.array(python_body(damping_force)(*self._damping_coefficients(), u, v, r))
 
     def coriolis_force(self, nu) -> np.ndarray:
         """C(ν)ν [N, N, N·m] at ν = (u, v, r) for the lumped M, as the kernels compute it
         (:func:`usv_gym.forces.coriolis_force`)."""
         u, v, r = (float(x) for x in nu)
         M = self.M
-        return np.array(coriolis_force.py_func(float(M[0, 0]), float(M[1, 1]), self.M23_sym, u, v, r))
+        return np.array(python_body(coriolis_force)(float(M[0, 0]), float(M[1, 1]), self.M23_sym, u, v, r))
 
     def nominal_diagonal(self) -> tuple[float, float, float, float, float, float]:
         """The diagonal model a diagonal-model controller assumes: (m11, m22, m33, d11, d22, d33).
@@ -219,7 +220,7 @@ class VesselParams:
     def surge_damping_force(self, u: float) -> float:
         """d(u)·u [N]: the thrust that holds a steady surge speed u in calm water with v = r = 0 (the surge
         row of :func:`usv_gym.forces.damping_force` at v = r = 0)."""
-        return damping_force.py_func(*self._damping_coefficients(), u, 0.0, 0.0)[0]
+        return python_body(damping_force)(*self._damping_coefficients(), u, 0.0, 0.0)[0]
 
     def steady_speed(self, tau_u: float) -> float:
         """Steady surge speed [m/s] under constant τu [N] with v = r = 0 (solves τu = d(u)·u)."""

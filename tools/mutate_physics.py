@@ -64,6 +64,7 @@ SKIP_FUNCTIONS = {
     "nominal_diagonal",
     "perturbed",
     "D",
+    "diagonal_coriolis_damping",  # the controllers' nominal model, not the plant (tests/test_controllers.py)
 }
 # Vessel fields that are assumptions of this project without an independent reference (sizes, windage
 # areas, actuator limits, design speed): a changed value is a different vessel, not wrong physics.

@@ -1,6 +1,6 @@
 """numba compile options in one place: every kernel of the project is built through these helpers.
 
-Four kinds of build, all cached on disk and with numpy's error model (division by zero gives inf/NaN
+Five kinds of build, all cached on disk and with numpy's error model (division by zero gives inf/NaN
 rather than raising, as the physics expects):
 
 * :func:`inline_row` — a row function (one vessel, index ``i``) inlined into the kernels that call it;
@@ -10,11 +10,14 @@ rather than raising, as the physics expects):
   calm-water step, see :mod:`usv_gym.core`);
 * :func:`parallel_kernel` — the threaded build of the same source for large batches (its outlined loop
   body sees the arrays without reference counts, so it needs no private option);
+* :func:`compiled` — a plain compiled function, called (not inlined) from kernels or from Python, with
+  numba's reference counting (it may allocate);
 * :func:`called_row` — a separately compiled (called, not inlined) build of a row function, for fused
   kernels that would take minutes to compile fully inlined.
 
-:func:`renamed` gives a function's code another name (and other globals), so each variant compiles and
-caches under its own name.
+:func:`python_body` is a compiled function's plain-Python original (to evaluate the same equation from
+Python without a compiled call). :func:`renamed` gives a function's code another name (and other
+globals), so each variant compiles and caches under its own name.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import types
 
 from numba import njit
 
-__all__ = ["called_row", "inline_row", "parallel_kernel", "renamed", "serial_kernel"]
+__all__ = ["called_row", "compiled", "inline_row", "parallel_kernel", "python_body", "renamed", "serial_kernel"]
 
 _COMMON = {"cache": True, "error_model": "numpy"}
 
@@ -37,9 +40,20 @@ def renamed(fn, suffix: str, **bind):
     return h
 
 
+def python_body(fn):
+    """The plain-Python function a numba dispatcher was built from (the function itself when numba is
+    disabled with ``NUMBA_DISABLE_JIT=1``, where the decorators return it unchanged)."""
+    return getattr(fn, "py_func", fn)
+
+
 def inline_row(fn):
     """A row function compiled to be inlined (at numba's IR level) into every kernel that calls it."""
     return njit(inline="always", **_COMMON)(fn)
+
+
+def compiled(fn):
+    """A plain compiled function (called, not inlined), with reference counting: it may allocate."""
+    return njit(**_COMMON)(fn)
 
 
 def serial_kernel(fn):

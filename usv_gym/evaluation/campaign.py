@@ -40,7 +40,7 @@ import numpy as np
 from usv_gym.cli import UsageError
 from usv_gym.parallel import CONNECT_TIMEOUT, BackendError, run_tasks
 from usv_gym.scenarios import SCENARIOS, make_scenario
-from usv_gym.vessels import DJP_MONOHULL
+from usv_gym.scaling import Scaling
 
 from .chunks import chunk_path, fingerprint, read_chunk, split_chunks, write_chunk
 from .lock import OutputLock
@@ -80,8 +80,8 @@ STUDY_FIELDS = ("vessel", "dt", "disturbance", "sea_state")  # the overrides the
 
 
 def default_threshold(scenario) -> float:
-    """Convergence threshold [m]: 1 m for the paper's vessel, scaled by length for others."""
-    return 1.0 * scenario.vessel_params.length / DJP_MONOHULL.length
+    """Convergence threshold [m]: the paper's 1 m on its own vessel, scaled by length for others (L/32)."""
+    return Scaling.from_paper(scenario.vessel_params).distance(1.0)
 
 
 def auto_chunk_size(n_controllers: int, n_steps: int) -> int:

@@ -39,8 +39,8 @@ import numpy as np
 
 from usv_gym.cli import UsageError
 from usv_gym.parallel import CONNECT_TIMEOUT, BackendError, run_tasks
-from usv_gym.scenarios import SCENARIOS, make_scenario
 from usv_gym.scaling import Scaling
+from usv_gym.scenarios import SCENARIOS, make_scenario
 
 from .chunks import chunk_path, fingerprint, read_chunk, split_chunks, write_chunk
 from .lock import OutputLock

@@ -211,7 +211,10 @@ def test_path_and_start_point_are_scaled_by_the_same_scaling(vessel, reference):
     # Issue 12: with vessel="cybership2", reference_vessel="cybership2" the paper line was scaled from the paper's
     # vessel but the start point from the reference vessel. Now both are written for the reference vessel and
     # carried by the scenario's one Scaling: undoing it gives the preset's numbers back, for any pair.
-    env = gym.make("USVPathTracking-v0", scenario="paper-line", vessel=vessel, reference_vessel=reference)
+    # (lost_distance 40 L: the preset's start is 44.7 m / L_ref off the path, 35.6 L when written for CyberShip II)
+    env = gym.make(
+        "USVPathTracking-v0", scenario="paper-line", vessel=vessel, reference_vessel=reference, lost_distance=40.0
+    )
     _, info = env.reset(seed=0)
     s = Scaling.between(reference, vessel)
     ref, x0 = info["reference"], info["state"]
@@ -227,7 +230,10 @@ def test_path_and_start_point_are_scaled_by_the_same_scaling(vessel, reference):
 
 
 def test_reference_vessel_equal_to_the_vessel_scales_nothing():
-    env = gym.make("USVPathTracking-v0", scenario="paper-line", vessel="cybership2", reference_vessel="cybership2")
+    env = gym.make(
+        "USVPathTracking-v0", scenario="paper-line", vessel="cybership2", reference_vessel="cybership2",
+        lost_distance=40.0,
+    )  # fmt: skip
     _, info = env.reset(seed=0)
     np.testing.assert_array_equal(info["state"], (40.0, 20.0, 0.0, 0.0, 0.0, 0.0))
     np.testing.assert_array_equal(info["reference"][:4], (0.0, 0.0, 10.0, 1.0))
@@ -360,3 +366,19 @@ def test_python_side_equations_run_without_numba():
     assert out["0"] == out["1"]
     D, dnu, _ = ast.literal_eval(out["1"])
     np.testing.assert_allclose(dnu, np.array(D) @ [0.2, -0.05, 0.1], rtol=1e-12)
+
+
+def test_a_fixed_start_beyond_lost_distance_is_refused_with_the_reason():
+    """The preset's start (40, 20) m taken as written for CyberShip II is 35.6 L off its path, beyond
+    lost_distance = 20 L: the env says so at reset instead of ending the episode on its first step."""
+    env = gym.make("USVPathTracking-v0", scenario="paper-line", vessel="cybership2", reference_vessel="cybership2")
+    with pytest.raises(ValueError, match=r"beyond lost_distance = 20 L .*reference_vessel='cybership2'"):
+        env.reset(seed=0)
+    # the same start with a lost distance beyond it runs (the check is the lost test itself, not a new limit)
+    env = gym.make(
+        "USVPathTracking-v0", scenario="paper-line", vessel="cybership2", reference_vessel="cybership2",
+        lost_distance=40.0, horizon=1.0,
+    )  # fmt: skip
+    env.reset(seed=0)
+    _, _, terminated, _, _ = env.step(np.zeros(2, dtype=np.float32))
+    assert not terminated

@@ -296,6 +296,15 @@ class Simulator:
         rr = path_eval(self.pp, i, 0.0)
         self.ref[i] = rr
         self.epos[i] = math.hypot(x0[0] - rr[0], x0[1] - rr[1])
+        lost_m = sc.lost_distance * vessel.length
+        fixed_start = "initial_state" in options or sc.initial_state is not None
+        if fixed_start and not self.epos[i] < lost_m:  # it would end on its first step: say why instead
+            raise ValueError(
+                f"initial position error {self.epos[i]:.4g} m is beyond lost_distance = {sc.lost_distance:g} L "
+                f"({lost_m:.4g} m on {vessel.name}): start closer to the path (initial_state) or raise "
+                f"lost_distance; with reference_vessel={sc.reference_vessel!r} the preset's start and path are "
+                f"taken as written for that vessel"
+            )
         ref_speed = max(math.hypot(rr[2], rr[3]), 1e-3 * vessel.u_design)
         window = 3.0 * (self.epos[i] + vessel.length) / ref_speed + self.dt
         self.s_ct[i], self.xte[i] = nearest_global(self.pp, i, x0[0], x0[1], 0.0, window, 400)

@@ -33,7 +33,7 @@ from .paths import PATH_NAMES, Path
 from .scaling import Scaling
 from .vessels import VESSELS, VesselParams, get_vessel
 
-__all__ = ["Scenario", "SCENARIOS", "get_scenario", "make_scenario"]
+__all__ = ["PAPER_SCENARIOS", "Scenario", "SCENARIOS", "get_scenario", "make_scenario"]
 
 
 def _bad(name, value, allowed):
@@ -275,6 +275,8 @@ def _stacklevel() -> int:
         f, level = f.f_back, level + 1
     return level
 
+
+PAPER_SCENARIOS = ("paper-line", "paper-sine")  # the paper's own two set-ups (its Table 2)
 
 SCENARIOS: dict[str, Scenario] = {
     "paper-line": Scenario(

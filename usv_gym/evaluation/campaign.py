@@ -40,7 +40,7 @@ import numpy as np
 from usv_gym.cli import UsageError
 from usv_gym.parallel import CONNECT_TIMEOUT, BackendError, run_tasks
 from usv_gym.scaling import Scaling
-from usv_gym.scenarios import SCENARIOS, make_scenario
+from usv_gym.scenarios import PAPER_SCENARIOS, SCENARIOS, make_scenario
 
 from .chunks import chunk_path, fingerprint, read_chunk, split_chunks, write_chunk
 from .lock import OutputLock
@@ -69,7 +69,6 @@ __all__ = [
     "simulate_chunk",
 ]
 
-PAPER_SCENARIOS = ("paper-line", "paper-sine")
 # default set for randomised comparisons (the paper reproduction runs every controller but the tuned gains)
 COMPARISON_CONTROLLERS = ("pid", "smc", "aismc-ndo", TUNED, RL_SMC)
 STUDY_DISTANCES = (5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 350.0, 500.0)  # m, for the paper vessel

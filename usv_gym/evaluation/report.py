@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from usv_gym.scenarios import make_scenario
+from usv_gym.scenarios import PAPER_SCENARIOS, make_scenario
 from usv_gym.vessels import DJP_MONOHULL
 
-from .campaign import PAPER_SCENARIOS
 from .stats import paired, ratio_ci, scenario_means
 from .style import label
 from .tables import write_output

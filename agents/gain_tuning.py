@@ -53,10 +53,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numba import njit, prange
+from numba import njit
 
-from usv_gym._numba import called_row, parallel_kernel, renamed, serial_kernel
-from usv_gym.core import OBS_CLIP, KernelChooser, Simulator, sim_row
+from usv_gym.closed_loop import ACC_CHAT, ACC_E, ACC_EFF, ACC_PREC, ACC_SAT_R, ACC_SAT_U, ClosedLoop
+from usv_gym.core import OBS_CLIP, Simulator, SimulatorLike
 from usv_gym.env import USVPathTrackingEnv
 from usv_gym.scenarios import MAX_WEIGHT, _is_num, make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv, _with_reasons
@@ -236,117 +236,18 @@ def gain_observation(meas, ref, sig, names, sat_frac, tail, vessel) -> np.ndarra
     return out
 
 
-# accumulator columns of one decision, per row
-ACC_E, ACC_PREC, ACC_CHAT, ACC_EFF, ACC_SAT_U, ACC_SAT_R = range(6)
 ACC_MAX = 1e20  # cap of each per-decision sum (all are >= 0): with weights <= MAX_WEIGHT rewards stay finite
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _no_applied(ob, tau, i):
-    pass
+class GainTuningCore(SimulatorLike):
+    """N vessels with a batched controller in the loop, one step = one decision.
 
+    A :class:`~usv_gym.core.SimulatorLike`, so the path-tracking envs' episode, seeding and autoreset logic
+    serves this env unchanged. The plant is a :class:`~usv_gym.core.Simulator` (``sim``); each decision is one
+    fused call of :class:`usv_gym.closed_loop.ClosedLoop`. It draws its own sensor noise, per control step, from
+    the generator each row was reset with (``env_draws_noise = False``)."""
 
-def _decision(
-    substeps, dt, residual_on, residual, tau_max, length, noise_seq, p, cs, ob, out, sig,
-    state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
-    code, acc, code_out,
-):  # fmt: skip
-    """One decision of every row: ``substeps`` control steps of (controller → [residual] → plant), fused.
-
-    Template: ``_ctrl_row``, ``_sim_row`` and ``_applied_row`` are bound by :func:`decision_kernels`. Per
-    control step and row this is exactly the controller's own kernel, then :func:`usv_gym.core.sim_row`
-    (the one body of ``Simulator.step``) with action τ/τ_max, then the applied τ back to the observer;
-    the per-decision reward sums go to ``acc`` (columns ``ACC_*``) over the steps before the row first
-    ends, and the code it ended with to ``code_out`` (0 = still running). ``noise_seq`` (n, substeps, 6)
-    holds the sensor noise of each step, or has 0 steps when there is none.
-    """
-    tmu, tmr = tau_max[0], tau_max[1]
-    sat_u_lim, sat_r_lim = tmu * (1.0 - 1e-9), tmr * (1.0 - 1e-9)
-    noisy = noise_seq.shape[1] > 0
-    for i in prange(state.shape[0]):
-        alive = True
-        ended = 0
-        e_sum = 0.0
-        prec = 0.0
-        chat = 0.0
-        eff = 0.0
-        sat_u = 0.0
-        sat_r = 0.0
-        for s in range(substeps):
-            _ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound per controller)
-            tu, tr = out[i, 0], out[i, 1]
-            if residual_on:
-                tu = min(max(tu + residual[i, 0], -tmu), tmu)
-                tr = min(max(tr + residual[i, 1], -tmr), tmr)
-            if abs(tu) >= sat_u_lim:
-                sat_u += 1.0
-            if abs(tr) >= sat_r_lim:
-                sat_r += 1.0
-            prev_u, prev_r = tau[i, 0], tau[i, 1]
-            if noisy:
-                for j in range(6):
-                    noise[i, j] = noise_seq[i, s, j]
-            action[i, 0], action[i, 1] = tu / tmu, tr / tmr
-            _sim_row(  # noqa: F821  (bound in decision_kernels)
-                state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward,
-                epos, xte, code, i,
-            )  # fmt: skip
-            _applied_row(ob, tau, i)  # noqa: F821  (bound per controller)
-            if alive:
-                e = epos[i]
-                e_sum += e
-                prec += math.log1p(e / (1e-3 * length))
-                chat += abs(tau[i, 0] - prev_u) / tmu + abs(tau[i, 1] - prev_r) / tmr
-                a_u, a_r = tau[i, 0] / tmu, tau[i, 1] / tmr
-                eff += a_u * a_u + a_r * a_r
-                if code[i] != 0:
-                    ended = code[i]
-                    alive = False
-        acc[i, ACC_E], acc[i, ACC_PREC], acc[i, ACC_CHAT], acc[i, ACC_EFF] = e_sum, prec, chat, eff
-        acc[i, ACC_SAT_U], acc[i, ACC_SAT_R] = sat_u, sat_r
-        code_out[i] = ended
-
-
-_DECISION_KERNELS: dict[type, tuple] = {}
-
-
-def _called(fn, suffix: str):
-    """A separately compiled (called, not inlined) build of an inlinable row function."""
-    return called_row(renamed(fn.py_func, suffix))
-
-
-_SIM_ROW_CALLED = _called(sim_row, "_called")
-
-
-def decision_kernels(ctrl_cls) -> tuple:
-    """(serial, threaded) builds of :func:`_decision` for one controller class, compiled once per process
-    (and cached on disk by numba under a per-controller name).
-
-    The plant and control-law rows are bound as separately compiled functions rather than inlined at
-    numba's IR level: inlined, the fused body is so large that compiling it took about a minute
-    (serial) to several (threaded); called, each piece is compiled once and LLVM still inlines where
-    it pays. No reference counting in the called rows (``_nrt=False``; they allocate nothing)."""
-    if ctrl_cls not in _DECISION_KERNELS:
-        bind = {
-            "_ctrl_row": _called(ctrl_cls._row, "_called"),
-            "_sim_row": _SIM_ROW_CALLED,
-            "_applied_row": ctrl_cls._applied_row or _no_applied,
-        }
-        name = "_" + ctrl_cls.__name__.lower()
-        serial = serial_kernel(renamed(_decision, name, **bind))
-        parallel = parallel_kernel(renamed(_decision, name + "_parallel", **bind))
-        _DECISION_KERNELS[ctrl_cls] = (serial, parallel)
-    return _DECISION_KERNELS[ctrl_cls]
-
-
-# One decision of one row is 20 control steps (~20–60 µs): threads pay off from a handful of rows.
-DECISION_PARALLEL_MIN_ROWS = 4
-
-
-class GainTuningCore:
-    """N vessels with a batched controller in the loop; the interface mirrors :class:`Simulator`
-    (``reset_row``, ``step``, ``obs``, ``reward``, ``code``, ``terms``, ``n_steps``) so the path-tracking
-    envs' episode, seeding and autoreset logic serves this env unchanged."""
+    env_draws_noise = False
 
     def __init__(
         self,
@@ -424,17 +325,10 @@ class GainTuningCore:
         self.code = np.zeros(n, dtype=np.int8)
         self.sat_frac = np.zeros((n, 2))
         self.iae = np.zeros(n)
-        self._noise_std = None  # sensor noise is drawn inside, per control step, from each row's generator
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._noise_seq = np.zeros((n, self.substeps if self.sim._noise_std is not None else 0, 6))
-        self._action = np.zeros((n, 2))
-        self._acc = np.zeros((n, 6))
-        self._no_residual = np.zeros((1, 2))
-        self._code = np.zeros(n, dtype=np.int8)
-        serial, parallel = decision_kernels(type(self.ctrl))
-        self._kernel = KernelChooser(serial, parallel, n, DECISION_PARALLEL_MIN_ROWS)
+        self.loop = ClosedLoop(self.sim, self.ctrl, rngs=self._rngs)
 
-    # ------------------------------------------------------------------ Simulator-like interface
+    # ------------------------------------------------------------------ SimulatorLike
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
         self.sim.reset_row(i, rng, options)
         self._rngs[i] = rng
@@ -448,8 +342,8 @@ class GainTuningCore:
         self.code[i] = 0
         self._observe(np.array([i]))
 
-    def draw_noise(self, i, rng):  # pragma: no cover - the core draws its own noise
-        pass
+    def draw_noise(self, i: int, rng: np.random.Generator) -> None:  # pragma: no cover - env_draws_noise is False
+        """Nothing: the core draws its own sensor noise in :meth:`step`."""
 
     def step(self, action: np.ndarray, live: np.ndarray | None = None) -> None:
         """One decision: set gains (or the residual) from ``action`` (n, k) and run ``substeps`` control steps.
@@ -466,18 +360,8 @@ class GainTuningCore:
             residual = self.residual_bound * a * self.tau_max
             rate = np.abs(a - self.last_action).mean(axis=1)
         self.last_action[:] = a
-        sim, ctrl = self.sim, self.ctrl
-        if sim._noise_std is not None:  # each row's generator, in the order the steps consume it
-            for i in range(self.n) if live is None else np.flatnonzero(live):
-                self._noise_seq[i] = sim._noise_std * self._rngs[i].standard_normal((self.substeps, 6))
-        self._kernel(
-            self.substeps, self.dt, residual is not None, self._no_residual if residual is None else residual,
-            self.tau_max, self.vessel.length, self._noise_seq, ctrl.p, ctrl.cs, ctrl.obs, ctrl.out, ctrl.sig,
-            sim.state, sim.meas, sim.tau, self._action, sim.k, sim.s_ct, sim.vp, sim.dp, sim.pp, sim.cf, sim.noise,
-            sim.scratch, sim.obs, sim.ref, sim.tau_env, sim.terms, sim.reward, sim.epos, sim.xte, sim.code,
-            self._acc, self._code,
-        )  # fmt: skip
-        acc, code = self._acc, self._code
+        self.loop.steps(self.substeps, live, residual)
+        acc, code = self.loop.acc, self.loop.code_out
         if code.any():  # the step a row ends may overflow its error sums (e.g. a far initial_state): cap them
             np.minimum(acc, ACC_MAX, out=acc)
         e_sum, prec_sum, chat, eff = acc[:, ACC_E], acc[:, ACC_PREC], acc[:, ACC_CHAT], acc[:, ACC_EFF]
@@ -546,14 +430,18 @@ class USVGainTuningEnv(USVPathTrackingEnv):
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         if render_mode is not None:
             raise ValueError("USVGainTuning-v0 does not render; render USVPathTracking-v0 instead")
-        self.core = GainTuningCore(1, **kwargs)
-        self.sim = self.core  # the parent's reset/step drive the core through the Simulator interface
-        self.scenario = self.core.scenario
+        self.sim: GainTuningCore = GainTuningCore(1, **kwargs)  # a SimulatorLike: the parent's reset/step drive it
+        self.scenario = self.sim.scenario
         self.render_mode = None
         self.observation_space, self.action_space = _spaces(self.core)
         self._steps = 0
         self._renderer = None
         self._track = []
+
+    @property
+    def core(self) -> GainTuningCore:
+        """The simulator of this env (``sim``): plant, controller and gain schedule."""
+        return self.sim
 
     @property
     def vessel(self):
@@ -613,9 +501,8 @@ class USVGainTuningVectorEnv(USVPathTrackingVectorEnv):
             ) from None
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, (bool, np.bool_)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        self.core = GainTuningCore(int(num_envs), **kwargs)
-        self.sim = self.core
-        self.scenario = self.core.scenario
+        self.sim: GainTuningCore = GainTuningCore(int(num_envs), **kwargs)  # a SimulatorLike
+        self.scenario = self.sim.scenario
         self.num_envs = self.core.n
         self.render_mode = None
         self.metadata = {"render_modes": [], "autoreset_mode": mode}
@@ -630,8 +517,10 @@ class USVGainTuningVectorEnv(USVPathTrackingVectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._mask = np.ones(self.num_envs, dtype=bool)
 
-    def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
-        self.core.step(a, live)
+    @property
+    def core(self) -> GainTuningCore:
+        """The simulator of this env (``sim``): plant, controller and gain schedule."""
+        return self.sim
 
     def _info(self, mask, reasons=None) -> dict:
         info = self.core.info_arrays()

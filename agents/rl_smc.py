@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from usv_gym.closed_loop import DecisionController
 from usv_gym.vessels import VesselParams, get_vessel
 
 from .gain_tuning import GainSchedule, gain_observation
@@ -99,8 +100,12 @@ def _check_policy_matches(model, env: dict, where: str) -> tuple[str, ...]:
     return names
 
 
-class RLSMC:
-    """PPO-scheduled gains on top of an analytic controller (default AISMC-NDO)."""
+class RLSMC(DecisionController):
+    """PPO-scheduled gains on top of an analytic controller (default AISMC-NDO).
+
+    A :class:`usv_gym.closed_loop.DecisionController`: every ``decision_period`` (the policy's ``action_period``)
+    :meth:`decide` builds the tuner's observation, asks the policy and moves the gains; the closed loop runs the
+    period in between as one fused call of the inner controller, and a per-step caller gets the same order."""
 
     name = "rl-smc"
 
@@ -124,7 +129,7 @@ class RLSMC:
             self.inner = controllers.make(self.base, self.vessel, **env.get("controller_gains", {}))
         except (ValueError, TypeError, KeyError) as exc:
             raise ConfigError(f"{source}: controller_gains: {exc}") from None
-        self.action_period = float(env.get("action_period", 1.0))
+        self.action_period = self.decision_period = float(env.get("action_period", 1.0))
         self._sched_args = (
             self.base,
             env.get("gain_names"),
@@ -135,50 +140,26 @@ class RLSMC:
         self.schedule: GainSchedule | None = None
         self.reset(1)
 
-    @property
-    def gains(self):
-        return self.inner.gains
-
     def reset(self, n: int = 1) -> None:
-        self.inner.reset(n)
-        self.n = self.inner.n
-        self.schedule = None  # built at the first call, when dt is known
-        self._count = 0
-        self._sat = np.zeros((self.n, 2))
-        self._substeps = 1
-        self._signals = {}
+        super().reset(n)
+        self.schedule = None  # built at the first step, when dt is known
 
-    def __call__(self, state, reference, dt: float) -> np.ndarray:
-        st = np.asarray(state, dtype=np.float64)
-        rf = np.asarray(reference, dtype=np.float64)
-        single = st.ndim == 1
-        st2, rf2 = st.reshape(-1, 6), rf.reshape(-1, 6)
+    def start(self, dt: float) -> None:
+        self.schedule = GainSchedule(self.inner, *self._sched_args, dt)
+        self.schedule.resize(self.n)
+        self.schedule.apply()
+
+    def decide(self, meas: np.ndarray, ref: np.ndarray, sat_frac: np.ndarray, dt: float) -> None:
+        """The tuner's observation (:func:`agents.gain_tuning.gain_observation`) → deterministic policy action →
+        :meth:`GainSchedule.update` (rate-limited, constrained gains into the inner controller)."""
+        obs = gain_observation(
+            meas, ref, self.inner.sig, self.inner.SIGNALS, sat_frac, self.schedule.log / self.schedule.c, self.vessel
+        )
+        action, _ = self.model.predict(self.normalize(obs.astype(np.float32)), deterministic=True)
+        self.schedule.update(np.asarray(action, dtype=np.float64).reshape(self.n, -1))
+
+    def decision_signals(self) -> dict[str, np.ndarray]:
         if self.schedule is None:
-            self.schedule = GainSchedule(self.inner, *self._sched_args[:4], self._sched_args[4], dt)
-            self.schedule.resize(self.n)
-            self.schedule.apply()
-            self._substeps = max(1, int(round(self.action_period / dt)))
-        if self._count % self._substeps == 0:
-            frac = self._sat / self._substeps if self._count else self._sat
-            obs = gain_observation(
-                st2, rf2, self.inner.sig, self.inner.SIGNALS, frac, self.schedule.log / self.schedule.c, self.vessel
-            )
-            action, _ = self.model.predict(self.normalize(obs.astype(np.float32)), deterministic=True)
-            self.schedule.update(np.asarray(action, dtype=np.float64).reshape(self.n, -1))
-            self._sat[:] = 0.0
-        tau = self.inner(st2, rf2, dt)
-        self._sat += np.abs(tau) >= np.asarray(self.vessel.tau_max) * (1.0 - 1e-9)
-        self._count += 1
-        return tau[0] if single else tau
-
-    def applied(self, tau) -> None:
-        self.inner.applied(tau)
-
-    @property
-    def signals(self) -> dict[str, np.ndarray]:
-        sig = dict(self.inner.signals)
-        if self.schedule is not None:
-            mult = np.exp(self.schedule.log)
-            for j, name in enumerate(self.schedule.names):
-                sig[f"mult_{name}"] = mult[:, j]
-        return sig
+            return {}
+        mult = np.exp(self.schedule.log)
+        return {f"mult_{name}": mult[:, j] for j, name in enumerate(self.schedule.names)}

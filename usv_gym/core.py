@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numba import njit, prange
@@ -195,8 +196,44 @@ class KernelChooser:
             self.current = 1 - j
 
 
+@runtime_checkable
+class SimulatorLike(Protocol):
+    """What :class:`~usv_gym.env.USVPathTrackingEnv` and :class:`~usv_gym.vector_env.USVPathTrackingVectorEnv`
+    need from their simulator: N rows, reset one at a time from a generator, stepped together.
+
+    Implemented by :class:`Simulator` (the path-tracking plant) and by
+    :class:`agents.gain_tuning.GainTuningCore` (the plant with a controller in the loop, one step = one decision).
+    The env owns episodes, seeding and autoreset; the simulator owns the arrays. After :meth:`step` the env reads
+    ``obs`` (n, nobs), ``reward`` (n,), ``code`` (n,: 0 running, else a key of ``TERMINATION_REASONS``) and
+    ``terms`` (n, n_terms).
+    """
+
+    n: int  # rows
+    n_steps: int  # env steps in an episode (the horizon)
+    dt: float  # [s] control period of the plant
+    obs: np.ndarray
+    reward: np.ndarray
+    code: np.ndarray
+    terms: np.ndarray
+    # True: before each step the env draws the step's sensor noise, ``draw_noise(i, rng)`` for each live row with
+    # that row's generator. False: the simulator needs none from the env (no sensor noise, or it draws its own
+    # from the generators given to ``reset_row``).
+    env_draws_noise: bool
+
+    def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None: ...
+
+    def draw_noise(self, i: int, rng: np.random.Generator) -> None: ...
+
+    def step(self, action: np.ndarray, live: np.ndarray | None = None) -> None:
+        """Advance every row with actions (n, k) in [-1, 1]; ``live`` (bool (n,), None = all) marks the rows whose
+        generators may be consumed (a row the vector env resets right after this call must not draw first)."""
+        ...
+
+
 class Simulator:
-    """N vessels of one scenario, advanced together. Rows are reset individually (each with its own generator)."""
+    """N vessels of one scenario, advanced together. Rows are reset individually (each with its own generator).
+
+    A :class:`SimulatorLike`; the closed loop (:mod:`usv_gym.closed_loop`) also steps row ranges of its arrays."""
 
     def __init__(self, scenario: Scenario, n: int):
         if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
@@ -245,6 +282,7 @@ class Simulator:
         )
         self.cf = np.tile(cf, (n, 1))
         self._noise_std = None if sc.sensor_noise is None else np.asarray(sc.sensor_noise, dtype=float)
+        self.env_draws_noise = self._noise_std is not None  # SimulatorLike: the env draws step noise for it
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
         self._kernel = KernelChooser(sim_step, sim_step_parallel, n)
@@ -313,13 +351,20 @@ class Simulator:
         u = math.hypot(rr[2], rr[3]) * rng.uniform(*sc.initial_speed)
         return np.array([rr[0] + dist * math.cos(bearing), rr[1] + dist * math.sin(bearing), psi, u, 0.0, 0.0])
 
+    @property
+    def noise_std(self) -> np.ndarray | None:
+        """Standard deviations (6,) of the sensor noise on (x, y, ψ, u, v, r), or None without noise."""
+        return self._noise_std
+
     def draw_noise(self, i: int, rng: np.random.Generator) -> None:
+        """Row i's sensor noise for the next step, one ``standard_normal(6)`` draw from ``rng`` (none without noise)."""
         if self._noise_std is not None:
             self.noise[i] = self._noise_std * rng.standard_normal(6)
 
     # ------------------------------------------------------------------ step
-    def step(self, action: np.ndarray) -> None:
-        """Advance all rows with normalised actions (N, 2); results are left in the arrays."""
+    def step(self, action: np.ndarray, live: np.ndarray | None = None) -> None:
+        """Advance all rows with normalised actions (N, 2); results are left in the arrays. (``live`` is not
+        used: the step noise is drawn by the env, :attr:`env_draws_noise`.)"""
         self._kernel(
             self.state,
             self.meas,

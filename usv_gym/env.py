@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .core import CODE_NONFINITE, NOBS, OBS_CLIP, REWARD_TERMS, TERMINATION_REASONS, Simulator
+from .core import CODE_NONFINITE, NOBS, OBS_CLIP, REWARD_TERMS, TERMINATION_REASONS, Simulator, SimulatorLike
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingEnv", "observation_space", "action_space"]
@@ -126,7 +126,7 @@ class USVPathTrackingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.scenario = make_scenario(scenario, **overrides)
-        self.sim = Simulator(self.scenario, 1)
+        self.sim: SimulatorLike = Simulator(self.scenario, 1)
         self.render_mode = render_mode
         self.observation_space = observation_space()
         self.action_space = action_space()
@@ -179,7 +179,7 @@ class USVPathTrackingEnv(gym.Env):
     def step(self, action):
         sim = self.sim
         a = check_action(action, 1, self.action_space.shape[0], single=True)
-        if sim._noise_std is not None:
+        if sim.env_draws_noise:
             sim.draw_noise(0, self.np_random)
         sim.step(a)
         self._steps += 1

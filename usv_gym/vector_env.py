@@ -9,7 +9,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import REWARD_TERMS, TERMINATION_REASONS, Simulator
+from .core import REWARD_TERMS, TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import action_space, check_action, check_seed, clear_nonfinite_force, observation_space
 from .scenarios import make_scenario
 
@@ -65,7 +65,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
                 f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}"
             ) from None
         self.scenario = make_scenario(scenario, **overrides)
-        self.sim = Simulator(self.scenario, num_envs)
+        self.sim: SimulatorLike = Simulator(self.scenario, num_envs)
         self.num_envs = self.sim.n
         self.render_mode = None
         self.metadata = dict(self.metadata, autoreset_mode=mode)
@@ -191,10 +191,10 @@ class USVPathTrackingVectorEnv(VectorEnv):
     def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
         """One step of every row; step noise is drawn for the ``live`` rows (all when None)."""
         sim = self.sim
-        if sim._noise_std is not None:
+        if sim.env_draws_noise:
             for i in range(self.num_envs) if live is None else np.flatnonzero(live):
                 sim.draw_noise(int(i), self._rngs[i])
-        sim.step(a)
+        sim.step(a, live)
 
     def _reasons(self, terminated: np.ndarray) -> np.ndarray | None:
         """``termination_reason`` per row ("" where not terminated), None if no row terminated."""

@@ -6,11 +6,13 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
 
 import controllers
 from usv_gym.cli import UsageError, one_line
+from usv_gym.closed_loop import ClosedLoop
+from usv_gym.core import Simulator
 from usv_gym.rollout import Trajectory
 from usv_gym.scenarios import make_scenario
 
@@ -82,72 +84,74 @@ class EpisodeFault(RuntimeError):
     output); set up and reset errors are not wrapped. :func:`simulate_chunk` isolates the failing episodes."""
 
 
+PROGRESS_STEPS = 200  # control steps between progress updates (each a fused call per controller)
+
+
+def _reset(scenario, seeds: list[int], options: list[dict] | None = None) -> tuple[Simulator, list]:
+    """A simulator with a row per seed, reset as ``gymnasium.make_vec(...).reset(seed=seeds)`` resets its rows
+    (row i from a fresh generator seeded ``seeds[i]``); returns it and the rows' generators."""
+    sim = Simulator(make_scenario(scenario), len(seeds))
+    rngs = [seeding.np_random(int(s))[0] for s in seeds]
+    for i, rng in enumerate(rngs):
+        sim.reset_row(i, rng, None if options is None else options[i])
+    return sim, rngs
+
+
 def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, make=None) -> Run:
-    """One native vector env with a row per (controller, seed); every controller batched over its seeds.
+    """A row per (controller, seed) in one simulator; each controller runs on its rows through the closed loop
+    (:class:`usv_gym.closed_loop.ClosedLoop`: fused for compiled controllers and RL-SMC, Python for any other).
 
     ``make(name, vessel)`` builds a controller (default :func:`controllers.make`)."""
     make = controllers.make if make is None else make
     ns, nc = len(seeds), len(names)
     n = ns * nc
-    env = gym.make_vec("USVPathTracking-v0", num_envs=n, scenario=scenario, autoreset_mode="Disabled")
-    base = env.unwrapped if hasattr(env, "unwrapped") else env
-    vessel, dt = base.vessel, base.dt
-    K = base.scenario.n_steps
+    sim, rngs = _reset(scenario, [s for _ in names for s in seeds])
+    vessel, dt, K = sim.vessel, sim.dt, sim.n_steps
     ctrls = [make(nm, vessel) for nm in names]
     for c in ctrls:
         c.reset(ns)
-    tau_max = np.asarray(vessel.tau_max, dtype=float)
-    _, info = env.reset(seed=[s for _ in names for s in seeds])
-    sea_state = np.asarray(info["sea_state"], dtype=np.int64).copy()
+    sea_state = sim.sea_state.copy()
     t = np.arange(K + 1) * dt
     epos, xte = np.empty((K + 1, n)), np.empty((K + 1, n))
     tau = np.empty((K, n, 2))
     state, ref = np.empty((K + 1, nc, 6)), np.empty((K + 1, nc, 6))
     tau_env = np.empty((K, nc, 3))
-    # first-seed signal history: our controllers expose one (n, nsig) array (fast path); others a dict of arrays
-    fast = [isinstance(c, controllers.Controller) for c in ctrls]
-    sig = [np.empty((K, len(c.SIGNALS))) if f else {} for c, f in zip(ctrls, fast)]
     first = np.arange(nc) * ns
-    epos[0], xte[0] = info["position_error"], info["cross_track_error"]
-    state[0], ref[0] = info["state"][first], info["reference"][first]
+    epos[0], xte[0] = sim.epos, sim.xte
+    state[0], ref[0] = sim.state[first], sim.ref[first]
+    rows = [slice(ci * ns, (ci + 1) * ns) for ci in range(nc)]
+    loops = [ClosedLoop(sim, c, sl, rngs[sl]) for c, sl in zip(ctrls, rows)]
+    recs = [lp.record(K) for lp in loops]
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)
-    action = np.zeros((n, 2))
-    try:  # a fault while stepping (a controller raising, the env refusing a NaN action) fails these episodes
-        for k in range(K):
-            meas, rf = info["measurement"], info["reference"]
-            for ci, c in enumerate(ctrls):
-                sl = slice(ci * ns, (ci + 1) * ns)
-                action[sl] = c(meas[sl], rf[sl], dt) / tau_max
-                if fast[ci]:
-                    sig[ci][k] = c.sig[0]
-                else:
-                    for key, val in c.signals.items():
-                        sig[ci].setdefault(key, np.full(K, np.nan))[k] = np.asarray(val).reshape(-1)[0]
-            _, _, term, _, info = env.step(action)
-            applied = info["tau"]
-            for ci, c in enumerate(ctrls):
-                if hasattr(c, "applied"):
-                    c.applied(applied[ci * ns : (ci + 1) * ns])
-            tau[k] = applied
-            tau_env[k] = info["tau_env"][first]
-            epos[k + 1], xte[k + 1] = info["position_error"], info["cross_track_error"]
-            state[k + 1], ref[k + 1] = info["state"][first], info["reference"][first]
-            new = term & ~terminated
-            if new.any():
-                end[new] = k + 1
-                terminated |= term
-            if progress is not None and (k % 200 == 199 or k == K - 1):
-                progress.update(200 if k % 200 == 199 else (k % 200) + 1)
+    k = 0
+    running = loops[0]
+    try:  # a fault while stepping (a controller raising, a non-finite command refused) fails these episodes
+        while k < K:
+            m = min(PROGRESS_STEPS, K - k)
+            for ci, lp in enumerate(loops):
+                running = lp
+                lp.run(m, recs[ci], at=k)
+                sl = lp.rows
+                new = (lp.end_out > 0) & ~terminated[sl]
+                end[sl][new] = k + lp.end_out[new]
+                terminated[sl] |= new
+            k += m
+            if progress is not None:
+                progress.update(m)
     except UsageError:
         raise
-    except Exception as exc:
-        env.close()
-        raise EpisodeFault(f"{type(exc).__name__} at t = {k * dt:g} s: {one_line(exc)}") from exc
-    env.close()
-    signals = [{nm: sg[:, j] for j, nm in enumerate(c.SIGNALS)} if f else sg for c, sg, f in zip(ctrls, sig, fast)]
+    except Exception as exc:  # running.k: the steps its loop completed, so the failing one is step running.k
+        raise EpisodeFault(f"{type(exc).__name__} at t = {running.k * dt:g} s: {one_line(exc)}") from exc
+    signals = []
+    for ci, (lp, rec) in enumerate(zip(loops, recs)):
+        sl = lp.rows
+        epos[1:, sl], xte[1:, sl], tau[:, sl] = rec.epos, rec.xte, rec.tau
+        state[1:, ci], ref[1:, ci], tau_env[:, ci] = rec.state, rec.ref, rec.tau_env
+        names_c = _signal_names(lp)
+        signals.append({**{nm: rec.sig[:, j] for j, nm in enumerate(names_c)}, **rec.signals})
     return Run(
-        scenario=base.scenario,
+        scenario=sim.scenario,
         names=names,
         seeds=seeds,
         t=t,
@@ -161,9 +165,16 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
         ref=ref,
         tau_env=tau_env,
         signals=signals,
-        tau_max=tuple(tau_max),
+        tau_max=tuple(np.asarray(vessel.tau_max, dtype=float)),
         dt=dt,
     )
+
+
+def _signal_names(loop: ClosedLoop) -> tuple[str, ...]:
+    """Names of the columns of a record's ``sig`` matrix (a compiled controller's, or a decider's inner's)."""
+    if loop.law is None:
+        return ()
+    return tuple((loop.ctrl.inner if loop.decider else loop.ctrl).SIGNALS)
 
 
 def fixed_time_study(distances, headings_deg, overrides: dict, threshold: float, progress=None) -> dict:
@@ -177,22 +188,23 @@ def fixed_time_study(distances, headings_deg, overrides: dict, threshold: float,
     ls = sc.scales[0]
     x0 = np.column_stack([d * ls * math.cos(bearing), d * ls * math.sin(bearing), h, np.zeros((d.size, 3))])
     n = d.size
-    env = gym.make_vec("USVPathTracking-v0", num_envs=n, scenario=sc, autoreset_mode="Disabled")
-    vessel, dt, K = env.unwrapped.vessel, env.unwrapped.dt, env.unwrapped.scenario.n_steps
+    # rows reset as make_vec(...).reset(seed=0, options={"initial_state": x0}) resets them
+    sim, rngs = _reset(sc, list(range(n)), [{"initial_state": x0[i]} for i in range(n)])
+    vessel, dt, K = sim.vessel, sim.dt, sim.n_steps
     c = controllers.make("aismc-ndo", vessel)
     c.reset(n)
-    tau_max = np.asarray(vessel.tau_max)
-    _, info = env.reset(seed=0, options={"initial_state": x0})
+    loop = ClosedLoop(sim, c, rngs=rngs)
+    rec = loop.record(K, tau=False, first=False)
     e = np.empty((K + 1, n))
-    e[0] = info["position_error"]
-    for k in range(K):
-        tau = c(info["measurement"], info["reference"], dt)
-        _, _, _, _, info = env.step(tau / tau_max)
-        c.applied(info["tau"])
-        e[k + 1] = info["position_error"]
-        if progress is not None and (k % 200 == 199 or k == K - 1):
-            progress.update(200 if k % 200 == 199 else (k % 200) + 1)
-    env.close()
+    e[0] = sim.epos
+    k = 0
+    while k < K:
+        m = min(PROGRESS_STEPS, K - k)
+        loop.run(m, rec, at=k)
+        k += m
+        if progress is not None:
+            progress.update(m)
+    e[1:] = rec.epos
     from usv_gym.metrics import convergence_time
 
     t = np.arange(K + 1) * dt

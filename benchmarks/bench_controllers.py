@@ -2,9 +2,10 @@
 
     python benchmarks/bench_controllers.py [--steps 20000] [--batch 256]
 
-Reports (1) single-vessel closed loop ``controller(...)`` + ``env.step`` + ``applied(...)`` in steps/s and as a
-ratio to ``Pendulum-v1`` steps/s (target ≥ 0.3), (2) the cost of one controller call for one vessel, and (3) the
-batched closed loop on the native vector env (vessel-steps/s). Best of three repetitions; on a shared VM the
+Every loop is :mod:`usv_gym.closed_loop`'s. Reports (1) the single-vessel closed loop ``controller(...)`` +
+``env.step`` + ``applied(...)`` (its Python form, as ``usv_gym.rollout`` runs it) in steps/s and as a ratio to
+``Pendulum-v1`` steps/s (target ≥ 0.3), (2) the cost of one controller call for one vessel, and (3) the batched
+closed loop on a simulator's rows, Python form and fused (vessel-steps/s). Best of three repetitions; on a shared VM the
 threaded (n ≥ 64) numbers can jitter by an order of magnitude from run to run.
 """
 
@@ -22,6 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import controllers
 import usv_gym  # noqa: F401  (registers the env ids)
+from usv_gym.closed_loop import ClosedLoop, EnvPlant, python_steps
+from usv_gym.core import Simulator
+from usv_gym.scenarios import make_scenario
 
 
 def best_of(fn, reps: int = 3) -> float:
@@ -45,19 +49,19 @@ def pendulum_rate(steps: int) -> float:
 
 
 def closed_loop_rate(name: str, steps: int) -> float:
+    """Single vessel, the closed loop's Python form through ``env.step`` (what :func:`usv_gym.rollout` runs)."""
     env = gym.make("USVPathTracking-v0", scenario="paper-line")
     c = controllers.make(name, env.unwrapped.vessel)
-    tmax = env.unwrapped.tau_max
+    tmax = np.asarray(env.unwrapped.tau_max, dtype=float)
+    dt = env.unwrapped.dt
     n = min(steps, env.unwrapped.sim.n_steps - 1)
 
     def run():
         _, info = env.reset(seed=0)
         c.reset(1)
+        plant = EnvPlant(env, info)
         t = time.perf_counter()
-        for _ in range(n):
-            tau = c(info["measurement"], info["reference"], 0.05)
-            _, _, _, _, info = env.step(tau / tmax)
-            c.applied(info["tau"])
+        python_steps(c, plant, n, dt, tmax)
         return time.perf_counter() - t
 
     run()  # compile / warm caches
@@ -78,21 +82,19 @@ def call_cost_us(name: str, n_calls: int) -> float:
     return best_of(run) / n_calls * 1e6
 
 
-def batch_rate(name: str, n: int, steps: int) -> float:
-    env = gym.make_vec("USVPathTracking-v0", num_envs=n, scenario="paper-line", autoreset_mode="Disabled")
-    sim = env.unwrapped.sim
-    tmax = np.asarray(env.unwrapped.vessel.tau_max)
+def batch_rate(name: str, n: int, steps: int, fused: bool) -> float:
+    """n vessels, the closed loop on the simulator's rows: fused (one compiled call for all steps) or Python."""
+    sc = make_scenario("paper-line")
     c = controllers.make(name)
-    c.reset(n)
 
     def run():
-        env.reset(seed=0)
+        sim = Simulator(sc, n)
+        for i in range(n):
+            sim.reset_row(i, np.random.default_rng(i))
         c.reset(n)
+        loop = ClosedLoop(sim, c, fused=fused)
         t = time.perf_counter()
-        for _ in range(steps):
-            tau = c(sim.meas, sim.ref, 0.05)
-            env.step(tau / tmax)
-            c.applied(sim.tau)
+        loop.steps(steps)
         return time.perf_counter() - t
 
     run()
@@ -109,10 +111,11 @@ def main(argv=None) -> int:
     for name in controllers.names():
         cl = closed_loop_rate(name, args.steps)
         us = call_cost_us(name, 20000)
-        br = batch_rate(name, args.batch, 200)
+        bp = batch_rate(name, args.batch, 200, fused=False)
+        bf = batch_rate(name, args.batch, 200, fused=True)
         print(
             f"{name:14s} closed loop {cl:9,.0f} steps/s = {cl / pend:4.2f}× Pendulum-v1 | call {us:5.2f} µs | "
-            f"batch {args.batch}: {br:12,.0f} vessel-steps/s"
+            f"batch {args.batch}: {bp:12,.0f} (Python form) / {bf:12,.0f} (fused) vessel-steps/s"
         )
     return 0
 

@@ -33,6 +33,7 @@ from numba import prange
 
 from ._numba import called_row, inline_row, parallel_kernel, renamed, serial_kernel
 from .core import KernelChooser, sim_row, sim_step, sim_step_parallel
+from .env import check_action
 
 __all__ = [
     "ACC_CHAT",
@@ -267,9 +268,6 @@ class _RowsPlant:
     action checked like ``env.step`` does, the rows' sensor noise from their generators, one ``sim_step`` call)."""
 
     def __init__(self, loop: ClosedLoop):
-        from .env import check_action
-
-        self._check = check_action
         self.loop = loop
         self.shape = (loop.n, 2)
         sim, sl = loop.sim, loop.rows
@@ -293,7 +291,7 @@ class _RowsPlant:
 
     def step(self, action: np.ndarray) -> None:
         loop = self.loop
-        a = self._check(action, loop.n)
+        a = check_action(action, loop.n)
         loop._draw_step_noise(self.live)
         state, meas, tau, rest = loop._views
         self._kernel(state, meas, tau, a, *rest)

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from .closed_loop import EnvPlant, python_steps
+
 __all__ = ["Trajectory", "rollout", "is_controller"]
 
 
@@ -102,28 +104,39 @@ def rollout(
     terminated = truncated = False
     reason = ""
     k = 0
-    for k in range(n):
-        if ctrl:
-            tau_cmd = np.asarray(policy(info["measurement"], info["reference"], dt), dtype=float).reshape(2)
-            action = tau_cmd / tau_max
+    if ctrl:  # the closed loop's Python form (usv_gym.closed_loop), through env.step so wrappers apply
+
+        def commanded(s, tau_cmd, action):
+            act[s] = action
             sig = getattr(policy, "signals", None)
             if sig:
                 for name, val in sig.items():
                     v = np.asarray(val, dtype=float).reshape(-1)
                     if name not in signals:
                         signals[name] = np.full((n,) + (v.shape if v.size > 1 else ()), np.nan)
-                    signals[name][k] = v if v.size > 1 else v[0]
-        else:
-            action = np.asarray(policy(obs), dtype=float).reshape(2)
-        obs, r, terminated, truncated, info = env.step(action)
-        if ctrl and hasattr(policy, "applied"):
-            policy.applied(info["tau"])
-        act[k], rew[k] = action, r
-        tau[k], tau_env[k] = info["tau"], info["tau_env"]
-        record(k + 1, info)
+                    signals[name][s] = v if v.size > 1 else v[0]
+
+        def stepped(s) -> bool:
+            rew[s] = plant.reward
+            tau[s], tau_env[s] = plant.info["tau"], plant.info["tau_env"]
+            record(s + 1, plant.info)
+            return plant.terminated or plant.truncated
+
+        plant = EnvPlant(env, info)
+        k = python_steps(policy, plant, n, dt, tau_max, commanded=commanded, stepped=stepped) - 1
+        info, terminated, truncated = plant.info, plant.terminated, plant.truncated
         if terminated or truncated:
             reason = info.get("termination_reason", "")
-            break
+    else:  # an agent: obs -> action
+        for k in range(n):
+            action = np.asarray(policy(obs), dtype=float).reshape(2)
+            obs, r, terminated, truncated, info = env.step(action)
+            act[k], rew[k] = action, r
+            tau[k], tau_env[k] = info["tau"], info["tau_env"]
+            record(k + 1, info)
+            if terminated or truncated:
+                reason = info.get("termination_reason", "")
+                break
     m = k + 1
     sc = base.scenario
     return Trajectory(

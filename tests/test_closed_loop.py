@@ -1,0 +1,275 @@
+"""The one closed loop (usv_gym.closed_loop): its fused and Python forms agree bit for bit, and every user of it
+(rollout, the evaluation runner, the gain-tuning core, RL-SMC) gets what the step-by-step loop gives."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils import seeding
+
+import controllers
+import usv_gym
+from agents.gain_tuning import GainTuningCore
+from usv_gym.closed_loop import ACC_PREC, ClosedLoop, DecisionController, compiled_law
+from usv_gym.core import Simulator, SimulatorLike
+from usv_gym.evaluation.runner import EpisodeFault, run_scenario
+from usv_gym.scenarios import make_scenario
+
+NOISE = (0.5, 0.5, 0.01, 0.05, 0.05, 0.005)
+# random path, sea state 4 (waves, wind, current), sensor noise, short episodes
+SC = dict(sea_state=4, sensor_noise=NOISE, horizon=12.0)
+PLANT = ("state", "meas", "tau", "ref", "tau_env", "epos", "xte", "code", "k", "s_ct", "noise", "obs")
+
+
+def _sim(n: int, seed0: int = 500, **kw):
+    sim = Simulator(make_scenario("random", **{**SC, **kw}), n)
+    rngs = [seeding.np_random(seed0 + i)[0] for i in range(n)]
+    for i, rng in enumerate(rngs):
+        sim.reset_row(i, rng)
+    return sim, rngs
+
+
+def _pair(name: str, n: int = 3, rows=None, **kw):
+    """Two identical set-ups of controller ``name`` on a simulator: fused and Python form."""
+    out = []
+    for fused in (True, False):
+        sim, rngs = _sim(n, **kw)
+        sl = rows or slice(0, n)
+        c = controllers.make(name, sim.vessel)
+        c.reset(sl.stop - sl.start)
+        out.append((sim, c, ClosedLoop(sim, c, sl, rngs[sl], fused=fused)))
+    return out
+
+
+def _assert_same(a, b):
+    (sa, ca, la), (sb, cb, lb) = a, b
+    for name in PLANT:
+        np.testing.assert_array_equal(getattr(sa, name), getattr(sb, name), err_msg=name)
+    for name in ("p", "cs", "obs", "out", "sig"):
+        np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name), err_msg=name)
+    np.testing.assert_array_equal(la.code_out, lb.code_out)
+    np.testing.assert_array_equal(la.end_out, lb.end_out)
+    acc_a, acc_b = np.delete(la.acc, ACC_PREC, axis=1), np.delete(lb.acc, ACC_PREC, axis=1)
+    np.testing.assert_array_equal(acc_a, acc_b)
+    # log1p: the kernel's libm call against numpy's, equal to rounding
+    np.testing.assert_allclose(la.acc[:, ACC_PREC], lb.acc[:, ACC_PREC], rtol=1e-13)
+
+
+@pytest.mark.parametrize("name", ["pid", "smc", "smc-sign", "aismc-ndo", "paper-literal"])
+def test_fused_loop_equals_the_python_loop_for_each_compiled_controller(name):
+    assert set(controllers.names()) >= {"pid", "smc", "smc-sign", "aismc-ndo", "paper-literal"}
+    fused, python = _pair(name)
+    assert fused[2].fused and not python[2].fused
+    recs = [lp.record(60) for _, _, lp in (fused, python)]
+    for k0, m in ((0, 7), (7, 20), (27, 33)):  # calls of different lengths, one record
+        for (_, _, lp), rec in zip((fused, python), recs):
+            lp.steps(m, record=rec, at=k0)
+        _assert_same(fused, python)
+    for key in ("epos", "xte", "tau", "state", "ref", "tau_env", "sig"):
+        np.testing.assert_array_equal(getattr(recs[0], key), getattr(recs[1], key), err_msg=key)
+    # the records are the plant's own values: the last step's are the arrays the plant holds now
+    sim = fused[0]
+    np.testing.assert_array_equal(recs[0].epos[-1], sim.epos)
+    np.testing.assert_array_equal(recs[0].tau[-1], sim.tau)
+    np.testing.assert_array_equal(recs[0].state[-1], sim.state[0])
+    np.testing.assert_array_equal(recs[0].sig[-1], fused[1].sig[0])
+    assert np.ptp(recs[0].epos, axis=0).min() > 0  # the vessels really moved
+
+
+def test_a_loop_on_some_rows_leaves_the_other_rows_alone():
+    fused, python = _pair("aismc-ndo", n=5, rows=slice(1, 4))
+    before = fused[0].state.copy()
+    for _, _, lp in (fused, python):
+        lp.steps(25)
+    _assert_same(fused, python)
+    np.testing.assert_array_equal(fused[0].state[[0, 4]], before[[0, 4]])
+    assert not np.array_equal(fused[0].state[1:4], before[1:4])
+
+
+def test_the_loop_records_the_first_end_of_each_row():
+    # lost after a few steps: a far start with lost_distance 1 vessel length
+    fused, python = _pair("pid", lost_distance=1.0, initial_offset=(0.9, 0.95))
+    for _, _, lp in (fused, python):
+        lp.steps(200)
+    _assert_same(fused, python)
+    lp = fused[2]
+    assert (lp.end_out > 0).all() and (lp.code_out == 2).all()  # CODE_LOST
+
+
+class _Wrapped:
+    """A Python controller (not fusable): a compiled controller called through plain Python."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    gains = property(lambda self: self.inner.gains)
+    signals = property(lambda self: self.inner.signals)
+
+    def reset(self, n=1):
+        self.inner.reset(n)
+
+    def __call__(self, meas, ref, dt):
+        return self.inner(meas, ref, dt)
+
+    def applied(self, tau):
+        self.inner.applied(tau)
+
+
+class _Tweaked(controllers.AISMCNDO):
+    """A subclass whose Python call differs from its row law: it must not be fused."""
+
+    def __call__(self, state, reference, dt):
+        return 0.5 * super().__call__(state, reference, dt)
+
+
+def test_only_unchanged_compiled_controllers_are_fused():
+    assert compiled_law(controllers.make("smc")) is controllers.SMC
+    assert compiled_law(_Wrapped(controllers.make("smc"))) is None
+    assert compiled_law(_Tweaked()) is None
+
+
+def test_run_scenario_gives_a_python_controller_exactly_the_fused_result():
+    sc = make_scenario("random", **SC)
+    make = {"aismc-ndo": controllers.make, "wrapped": lambda nm, v: _Wrapped(controllers.make("aismc-ndo", v))}
+    fused = run_scenario(sc, ["aismc-ndo"], [3, 4], make=lambda nm, v: make["aismc-ndo"](nm, v))
+    python = run_scenario(sc, ["wrapped"], [3, 4], make=lambda nm, v: make["wrapped"](nm, v))
+    for key in ("epos", "xte", "tau", "end", "terminated", "state", "ref", "tau_env", "sea_state"):
+        np.testing.assert_array_equal(getattr(fused, key), getattr(python, key), err_msg=key)
+    assert list(fused.signals[0]) == list(python.signals[0]) == list(controllers.AISMCNDO.SIGNALS)
+    for key, val in fused.signals[0].items():
+        np.testing.assert_array_equal(val, python.signals[0][key], err_msg=key)
+
+
+def test_run_scenario_rows_equal_the_vector_env_stepped_by_hand():
+    """The runner (a simulator reset like make_vec's rows, the closed loop) against the env it replaced."""
+    sc = make_scenario("random", **SC)
+    seeds = [11, 12]
+    run = run_scenario(sc, ["smc", "pid"], seeds)
+    env = gym.make_vec("USVPathTracking-v0", num_envs=4, scenario=sc, autoreset_mode="Disabled")
+    _, info = env.reset(seed=seeds * 2)
+    cs = [controllers.make(nm, env.unwrapped.vessel) for nm in ("smc", "pid")]
+    for c in cs:
+        c.reset(2)
+    tmax, dt = np.asarray(env.unwrapped.tau_max), env.unwrapped.dt
+    a = np.zeros((4, 2))
+    for k in range(sc.n_steps):
+        for ci, c in enumerate(cs):
+            sl = slice(2 * ci, 2 * ci + 2)
+            a[sl] = c(info["measurement"][sl], info["reference"][sl], dt)
+        _, _, _, _, info = env.step(a / tmax)
+        for ci, c in enumerate(cs):
+            c.applied(info["tau"][2 * ci : 2 * ci + 2])
+        np.testing.assert_array_equal(run.epos[k + 1], info["position_error"])
+        np.testing.assert_array_equal(run.tau[k], info["tau"])
+    np.testing.assert_array_equal(run.state[-1], info["state"][[0, 2]])
+
+
+def test_a_fault_of_a_python_controller_names_the_step():
+    class Bad(_Wrapped):
+        def __call__(self, meas, ref, dt):
+            self.k = getattr(self, "k", 0) + 1
+            tau = self.inner(meas, ref, dt)
+            return tau * np.nan if self.k > 7 else tau
+
+    sc = make_scenario("paper-line", horizon=5.0)
+    with pytest.raises(EpisodeFault, match=r"ValueError at t = 0\.35 s: action must be finite"):
+        run_scenario(
+            sc,
+            ["pid", "bad"],
+            [0],
+            make=lambda nm, v: controllers.make("pid", v) if nm == "pid" else Bad(controllers.make("pid", v)),
+        )
+
+
+def test_rollout_through_the_env_equals_the_fused_loop_on_the_simulator():
+    kw = dict(scenario="random", **SC)
+    traj = usv_gym.rollout(gym.make("USVPathTracking-v0", **kw), controllers.make("aismc-ndo"), seed=21)
+    sim, rngs = _sim(1, seed0=21)
+    c = controllers.make("aismc-ndo", sim.vessel)
+    c.reset(1)
+    lp = ClosedLoop(sim, c, rngs=rngs)
+    rec = lp.record(sim.n_steps)
+    lp.steps(sim.n_steps, record=rec)
+    np.testing.assert_array_equal(traj.state[1:], rec.state)
+    np.testing.assert_array_equal(traj.tau, rec.tau[:, 0])
+    np.testing.assert_array_equal(traj.position_error[1:], rec.epos[:, 0])
+    np.testing.assert_array_equal(traj.signals["s1"], rec.sig[:, controllers.AISMCNDO.SIGNALS.index("s1")])
+
+
+class _Scheduler(DecisionController):
+    """A decision hook without a policy: every 0.35 s it scales k_psi by the measured heading error's size and the
+    last period's saturation (deterministic, depends on the state it is given)."""
+
+    decision_period = 0.35
+
+    def __init__(self, vessel="paper"):
+        self.inner = controllers.make("aismc-ndo", vessel)
+        self.decisions = 0
+        self.reset(1)
+
+    def start(self, dt):
+        from controllers.aismc_ndo import A_KPSI
+
+        self.j, self.k0 = A_KPSI, self.inner.p[:, A_KPSI].copy()
+
+    def decide(self, meas, ref, sat_frac, dt):
+        self.decisions += 1
+        self.inner.p[:, self.j] = self.k0 * (1.0 + 0.3 * np.tanh(meas[:, 2]) - 0.2 * sat_frac[:, 1])
+
+    def decision_signals(self):
+        return {"k_psi": self.inner.p[:, self.j].copy()}
+
+
+def test_a_decision_controller_fused_equals_its_per_step_calls():
+    out = []
+    for fused in (True, False):
+        sim, rngs = _sim(3)
+        c = _Scheduler(sim.vessel)
+        c.reset(3)
+        lp = ClosedLoop(sim, c, rngs=rngs, fused=fused)
+        rec = lp.record(60)
+        lp.run(25, rec)  # periods of 7 steps: the second call starts mid-period
+        lp.run(35, rec)
+        out.append((sim, c, lp, rec))
+    (sa, ca, la, ra), (sb, cb, lb, rb) = out
+    assert la.fused and not lb.fused
+    assert ca.decisions == cb.decisions == 9  # steps 0, 7, ..., 56
+    for name in PLANT:
+        np.testing.assert_array_equal(getattr(sa, name), getattr(sb, name), err_msg=name)
+    np.testing.assert_array_equal(ca.inner.p, cb.inner.p)
+    np.testing.assert_array_equal(ca.sat, cb.sat)
+    for key in ("epos", "tau", "state", "sig"):
+        np.testing.assert_array_equal(getattr(ra, key), getattr(rb, key), err_msg=key)
+    np.testing.assert_array_equal(ra.signals["k_psi"], rb.signals["k_psi"])
+    assert np.unique(ra.signals["k_psi"]).size > 1  # the decisions changed the gain
+
+
+@pytest.mark.skipif(
+    not __import__("agents.rl_smc", fromlist=["x"]).pretrained_available(), reason="no shipped RL-SMC policy"
+)
+def test_rl_smc_fused_equals_its_per_step_calls():
+    from agents.rl_smc import RLSMC
+
+    sc = make_scenario("random", **SC)
+    fused = run_scenario(sc, ["rl-smc"], [5, 6], make=lambda nm, v: RLSMC(v))
+    python = run_scenario(sc, ["rl-smc"], [5, 6], make=lambda nm, v: _Wrapped(RLSMC(v)))
+    for key in ("epos", "xte", "tau", "end", "state", "ref", "tau_env"):
+        np.testing.assert_array_equal(getattr(fused, key), getattr(python, key), err_msg=key)
+    assert list(fused.signals[0]) == list(python.signals[0])
+    for key, val in fused.signals[0].items():
+        np.testing.assert_array_equal(val, python.signals[0][key], err_msg=key)
+
+
+def test_simulators_implement_the_protocol_explicitly():
+    sim = Simulator(make_scenario("paper-line"), 2)
+    noisy = Simulator(make_scenario("paper-line", sensor_noise=NOISE), 2)
+    core = GainTuningCore(2, scenario="paper-line", sensor_noise=NOISE)
+    for s in (sim, noisy, core):
+        assert isinstance(s, SimulatorLike)
+    assert isinstance(core, SimulatorLike) and SimulatorLike in type(core).__mro__
+    # who draws the sensor noise: the env for a noisy Simulator, nobody for a quiet one, the core itself
+    assert (sim.env_draws_noise, noisy.env_draws_noise, core.env_draws_noise) == (False, True, False)
+    env = gym.make("USVGainTuning-v0", scenario="paper-line", sensor_noise=NOISE).unwrapped
+    assert env.sim is env.core and isinstance(env.sim, GainTuningCore)
+    assert not hasattr(env.core, "_noise_std")

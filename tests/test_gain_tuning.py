@@ -189,7 +189,7 @@ def _decision_by_hand(core, action, rngs):
         tau = ctrl(sim.meas, sim.ref, core.dt)
         if residual is not None:
             tau = np.clip(tau + residual, -core.tau_max, core.tau_max)
-        if sim._noise_std is not None:
+        if sim.noise_std is not None:
             for i in range(core.n):
                 sim.draw_noise(i, rngs[i])
         sim.step(tau / core.tau_max)

@@ -5,7 +5,9 @@ controller (``reset(n)``, ``ctrl(state, reference, dt) -> τ``, ``applied(τ)``,
 ``usv_gym.rollout`` and ``evaluate.py`` treat it exactly like AISMC-NDO. Every ``action_period`` it
 builds the same observation as ``USVGainTuning-v0`` (:func:`agents.gain_tuning.gain_observation`),
 asks the policy (deterministic) for multipliers and applies them through the same
-:class:`~agents.gain_tuning.GainSchedule`; in between, the inner controller runs at ``dt``.
+:class:`~agents.gain_tuning.GainSchedule`; in between, the inner controller runs at ``dt``. It is a
+:class:`usv_gym.closed_loop.DecisionController`: the closed loop (evaluation) runs each period in between
+as one fused compiled call of the inner controller and the plant, bit-identical to calling it per step.
 """
 
 from __future__ import annotations

@@ -104,6 +104,13 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     beta_fb = 0.66 / kb_tv if nmp else 1.0
     if kind == "pid" and nmp:  # the PID heading loop is slower: half the measured share
         beta_fb *= 0.5
+    # earth-frame drift estimate (guidance_los_row): needed where the measured sideslip is only partly fed back
+    # (c < 1); with c = 1 the measured ground sideslip already holds the current's crab angle. The e/s loop
+    # ė = −(U/Δ) e + c̃, ĉ̇ = γ_c e is s² + (U/Δ) s + γ_c: γ_c = (U/Δ)²/8 gives damping ratio √2.
+    gamma_c = (U / delta) ** 2 / 8.0 if beta_fb < 1.0 else 0.0
+    # ALOS rate. PID with ĉ: off; its heading integral and ĉ already integrate the course error, and a third
+    # integrator made CyberShip II's calm line oscillate at ≈ z (period ≈ 120 s, ±0.09 L; docs/controllers.md)
+    gamma_beta = 0.0 if kind == "pid" and gamma_c > 0.0 else 1.0 / (5.0 * t_chi * delta)
     g = {
         # guidance
         "guidance": "los",
@@ -111,10 +118,17 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "beta_max": 0.5,
         "beta_fb": beta_fb,
         "delta": delta,
-        "gamma_beta": 1.0 / (5.0 * t_chi * delta),  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 5 t_χ
+        "gamma_beta": gamma_beta,  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 5 t_χ
         "u_close": u_close,
         "delta_s": max(u_close / w_chi, 0.5 * L),  # along-track loop at the course bandwidth
         "u_cap": 0.9 * lim.U_top,
+        "gamma_c": gamma_c,
+        "c_max": 0.5 * U,
+        # lookahead scheduled on the course zero of the path's turn (non-minimum-phase hulls only; Δ above is
+        # the straight-leg value, the largest): ω_χ = min(kψ/3, 0.7 z(v_ss)), Δ ≥ 2L
+        "z_frac": 0.7 if nmp else 0.0,
+        "w_psi": k_psi / 3.0,
+        "delta_min": 2.0 * L,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

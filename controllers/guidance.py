@@ -46,10 +46,16 @@ P_SW_M11, P_YV, P_YVV, P_YRV, P_YR, P_YVR, P_YRR = range(22, 29)
 # nonlinear surge and yaw damping, sway→yaw damping, and the m·x_g + M_A23 Coriolis coupling
 P_XUU, P_XUUU, P_NV, P_NVV, P_NRV, P_NVR, P_NRR, P_MXG = range(29, 37)
 P_BFB = 37  # share c of the measured sideslip in the LOS compensation (the rest is the model feedforward)
-NPG = 38
+# earth-frame drift (current) estimate of the LOS law: adaptation rate γ_c [1/s²], clip |ĉ| ≤ c_max [m/s]
+P_GC, P_CMAX = 38, 39
+# lookahead scheduled on the course zero of the turn the path asks for: Δ = clip(U_d/ω_χ, Δ_min, Δ),
+# ω_χ = min(ω_ψ, f_z z(v_ss, r_p)) (f_z = 0: a fixed Δ); ω_ψ = the heading loop's course bandwidth [rad/s]
+P_DMIN, P_WPSI, P_FZ = 40, 41, 42
+NPG = 43
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
-NCSG = 4
+CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
+NCSG = 6
 GUIDANCE_MODES = ("cb", "los")
 
 
@@ -75,6 +81,13 @@ class GuidanceGains(GainsBase):
     delta_s: float = 80.0  # m, along-track error at which the closing speed reaches tanh(1)·U_a
     u_cap: float = 13.0  # m/s, cap on the commanded speed (below the hull's top speed)
     beta_fb: float = 1.0  # -, share c of the measured sideslip atan2(v, u) in the LOS compensation (1 = Fossen's)
+    gamma_c: float = 0.0  # 1/s², rate of the LOS law's earth-frame drift estimate ĉ̇ = γ_c (p − p_d) (0 = off)
+    c_max: float = 1.0  # m/s, clip on |ĉ|
+    # LOS lookahead scheduled on the course zero z of the turn the path asks for (see guidance_los_row):
+    # Δ_eff = clip(U_d / min(w_psi, z_frac·z), delta_min, delta); z_frac = 0 keeps Δ fixed
+    z_frac: float = 0.0  # -, share of the course zero used as course bandwidth (0 = fixed Δ)
+    w_psi: float = 1.0  # rad/s, course bandwidth the heading loop allows
+    delta_min: float = 1.0  # m, smallest scheduled lookahead
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -90,6 +103,11 @@ class GuidanceGains(GainsBase):
         "delta_s": (0.0, math.inf, True, False),
         "u_cap": (0.0, math.inf, True, False),
         "beta_fb": (0.0, 1.0, False, False),
+        "gamma_c": (0.0, math.inf, False, False),
+        "c_max": (0.0, math.inf, False, False),
+        "z_frac": (0.0, 1.0, False, False),
+        "w_psi": (0.0, math.inf, True, False),
+        "delta_min": (0.0, math.inf, True, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -104,6 +122,10 @@ class GuidanceGains(GainsBase):
         "u_close": (1, -1),
         "delta_s": (1, 0),
         "u_cap": (1, -1),
+        "gamma_c": (0, -2),
+        "c_max": (1, -1),
+        "w_psi": (0, -1),
+        "delta_min": (1, 0),
     }
     _CHOICES: ClassVar = {"guidance": GUIDANCE_MODES}
 
@@ -124,6 +146,8 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_XUU], p[P_XUUU] = vessel.X_uu, vessel.X_uuu
     p[P_NV], p[P_NVV], p[P_NRV], p[P_NVR], p[P_NRR] = vessel.N_v, vessel.N_vv, vessel.N_rv, vessel.N_vr, vessel.N_rr
     p[P_BFB] = g.beta_fb
+    p[P_GC], p[P_CMAX] = g.gamma_c, g.c_max
+    p[P_DMIN], p[P_WPSI], p[P_FZ] = g.delta_min, g.w_psi, g.z_frac
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -233,6 +257,28 @@ def steady_sway(p, i, u, r):
 
 
 @njit(cache=True, error_model="numpy")
+def scheduled_lookahead(p, i, U, r):
+    """LOS lookahead Δ [m] for a turn at speed U [m/s] and yaw rate r [rad/s] of the path.
+
+    The heading→course response of a hull steered by yaw moment alone has the zero
+    z = d22 U / (M11 U − Y_r' − m22 U) (controllers.defaults, step 2), here with the damping derivatives of
+    the steady turn: d22 = −∂Y/∂v = −(Y_v + 2 Y_|v|v |v| + Y_|r|v |r|), Y_r' = ∂Y/∂r = Y_r + Y_|v|r |v| + 2 Y_|r|r |r|,
+    at v = the steady sway of that turn (:func:`steady_sway`). Nearly undamped sway on a straight leg puts z
+    low (CyberShip II: 0.055 rad/s at 0.3 m/s) and the quadratic damping of the sideslip in a turn raises it
+    (≈ 0.15 rad/s in a 10 L turn), so the course loop may be faster in the turn: Δ = U/ω_χ with
+    ω_χ = min(ω_ψ, f_z z), clipped to [Δ_min, Δ]."""
+    v = steady_sway(p, i, U, r)
+    av, ar = abs(v), abs(r)
+    d22 = -(p[i, P_YV] + 2.0 * p[i, P_YVV] * av + p[i, P_YRV] * ar)
+    yr = p[i, P_YR] + p[i, P_YVR] * av + 2.0 * p[i, P_YRR] * ar
+    den = p[i, P_SW_M11] * U - yr - p[i, P_M22] * U
+    w = p[i, P_WPSI]
+    if den > 0.0 and d22 > 0.0:
+        w = min(w, p[i, P_FZ] * d22 * U / den)
+    return clip(U / w, p[i, P_DMIN], p[i, P_DELTA])
+
+
+@njit(cache=True, error_model="numpy")
 def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ayd):
     """LOS manoeuvring guidance (``guidance="los"``) for row i: the same outputs as :func:`guidance_row`.
 
@@ -285,14 +331,46 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     Ud_dot = Upd - Ua * (1.0 - th * th) * sdot / Ds
     if Ud <= 0.0 or Ud >= p[i, P_UCAP]:
         Ud_dot = 0.0
-    # geometric task: LOS with sideslip feedforward and ALOS
+    if p[i, P_FZ] > 0.0 and p[i, P_BETA_ON] != 0.0:
+        Delta = scheduled_lookahead(p, i, max(Ud, 1e-6), chipd)
+    # geometric task: the LOS course over ground (Fossen 2021 eq. 12.104 without the sideslip terms)
+    chil = chip - math.atan(e / Delta)
+    chil_dot = chipd - Delta * edot / (Delta * Delta + e * e)
+    # earth-frame drift estimate ĉ (indirect adaptive ILOS in the spirit of Fossen & Lekkas 2017): the hull
+    # must make good w = U_d (cos χ_los, sin χ_los) − ĉ through the water. With ė = U_d sin(χ_los − χ_p) + n_pᵀ c̃
+    # and ṡ likewise along t_p, V = ½(s² + e²) + c̃ᵀc̃/(2γ_c) gives ĉ̇ = γ_c (p − p_d). A drift fixed in the earth
+    # frame (current, mean wave drift) turns in the body frame on a curve: β̂ of ALOS cannot follow it, ĉ can.
+    gc = p[i, P_GC]
+    chiw, chiw_dot, Uw, Uw_dot = chil, chil_dot, Ud, Ud_dot
+    cx = cs[i, CS_CX] if init else 0.0
+    cy = cs[i, CS_CY] if init else 0.0
+    cx_dot = 0.0
+    cy_dot = 0.0
+    ucb = 0.0  # ĉ in the body frame at the measured heading [m/s]
+    vcb = 0.0
+    if gc > 0.0:
+        if dx * dx + dy * dy <= (0.25 * Delta) ** 2:  # no integration while approaching (anti-windup)
+            cx_dot, cy_dot = gc * dx, gc * dy
+        cl, sl = math.cos(chil), math.sin(chil)
+        wx, wy = Ud * cl - cx, Ud * sl - cy
+        Uw = math.sqrt(wx * wx + wy * wy)
+        if Uw > 1e-9:
+            wxd = Ud_dot * cl - Ud * sl * chil_dot - cx_dot
+            wyd = Ud_dot * sl + Ud * cl * chil_dot - cy_dot
+            chiw = math.atan2(wy, wx)
+            chiw_dot = (wx * wyd - wy * wxd) / (Uw * Uw)
+            Uw_dot = (wx * wxd + wy * wyd) / Uw
+        else:
+            Uw_dot = 0.0
+        ucb, vcb = c * cx + sn * cy, -sn * cx + c * cy
+    # sideslip through the water: model feedforward, measured share, ALOS
     bmax = p[i, P_BETA_MAX]
     bhat = cs[i, CS_BHAT] if init else 0.0
     bff = 0.0
     vss = 0.0
     bhat_dot = 0.0
     if p[i, P_BETA_ON] != 0.0:
-        uref = max(Ud, 1e-6)
+        uref = max(Uw, 1e-6)
         vss = steady_sway(p, i, uref, chipd)
         bff = clip(math.atan2(vss, uref), -bmax, bmax)
         bhat_dot = p[i, P_GAMMA] * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
@@ -300,16 +378,29 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
             bhat_dot = 0.0  # projection onto |β̂| ≤ β_max; no integration while approaching (anti-windup)
     cfb = p[i, P_BFB]
     if cfb > 0.0 and p[i, P_BETA_ON] != 0.0:  # measured sideslip, partly: c < τ_v/K_β keeps the sway pole stable
-        bff = (1.0 - cfb) * bff + cfb * clip(math.atan2(v, max(abs(u), 1e-6)), -bmax, bmax)
+        ur, vr = u - ucb, v - vcb  # relative to the estimated drift
+        bff = (1.0 - cfb) * bff + cfb * clip(math.atan2(vr, max(abs(ur), 1e-6)), -bmax, bmax)
     beta = bff + bhat
-    psid = wrap(chip - math.atan(e / Delta) - beta)
-    psid_dot = clip(chipd - Delta * edot / (Delta * Delta + e * e) - bhat_dot, -p[i, P_RMAX], p[i, P_RMAX])
+    psid = wrap(chiw - beta)
+    psid_dot = clip(chiw_dot - bhat_dot, -p[i, P_RMAX], p[i, P_RMAX])
     zeta = cs[i, CS_ZETA] if init else psid_dot
     Td = p[i, P_TD]
     psid_dd = clip((psid_dot - zeta) / Td, -p[i, P_AMAX], p[i, P_AMAX])
     cs[i, CS_ZETA] = zeta + (1.0 - math.exp(-dt / Td)) * (psid_dot - zeta)
     cs[i, CS_PSID] = psid
     cs[i, CS_BHAT] = clip(bhat + dt * bhat_dot, -bmax, bmax)
+    if gc > 0.0:  # ĉ ← ĉ + dt ĉ̇, projected onto |ĉ| ≤ c_max
+        cx, cy = cx + dt * cx_dot, cy + dt * cy_dot
+        cn = math.sqrt(cx * cx + cy * cy)
+        if cn > p[i, P_CMAX]:
+            cx, cy = cx * p[i, P_CMAX] / cn, cy * p[i, P_CMAX] / cn
+        cs[i, CS_CX], cs[i, CS_CY] = cx, cy
     cs[i, CS_INIT] = 1.0
     cb = math.cos(beta)
-    return s, e, math.sqrt(s * s + e * e), Ud * cb, vss, Ud_dot * cb, 0.0, psid, psid_dot, psid_dd, Ud
+    au, av, aud = Uw * cb, vss, Uw_dot * cb
+    if gc > 0.0:  # the body-frame ground velocity at ψ = ψd: water velocity plus R(ψd)ᵀ ĉ
+        cd, sd = math.cos(psid), math.sin(psid)
+        au += cd * cx + sd * cy
+        av += -sd * cx + cd * cy
+        aud += psid_dot * (-sd * cx + cd * cy) + cd * cx_dot + sd * cy_dot
+    return s, e, math.sqrt(s * s + e * e), au, av, aud, 0.0, psid, psid_dot, psid_dd, Ud

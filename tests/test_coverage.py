@@ -22,10 +22,9 @@ NOT_MET = {
     # above L/32 = 1 m (RMSE ≤ 0.035 L); SMC and AISMC-NDO meet every paper-vessel cell on the new physics
     ("djp-monohull", "paper-sine", "pid", "rough"),
     ("djp-monohull", "circle", "pid", "rough"),
-    # CyberShip II: heading→course response with a right-half-plane zero (z ≈ 0.055 rad/s at 0.3 m/s) and a
-    # ~40 s sway time constant bound the course bandwidth (docs/controllers.md). Calm line and circle pass
-    # (PID: circle only); paths whose curvature changes within a leg of 8 L, and every rough cell, do not.
-    ("cybership2", "paper-line", "pid", "*"),
+    # CyberShip II: heading→course response with a right-half-plane zero (z ≈ 0.055 rad/s at 0.3 m/s on a straight
+    # leg) and a ~40 s sway time constant bound the course bandwidth (docs/controllers.md). Calm line and circle
+    # pass; paths whose curvature changes within a leg of 8–10 L, and every rough cell, do not.
     ("cybership2", "paper-line", "*", "rough"),
     ("cybership2", "paper-sine", "*", "*"),
     ("cybership2", "circle", "*", "rough"),
@@ -34,8 +33,14 @@ NOT_MET = {
     # Otter in sea state 2: first-order wave surge/sway motion keeps the error above L/32 = 6 cm (docs/otter.md)
     ("otter", "*", "*", "rough"),
 }
-# entries that pass on seed 0 (the default run's seed) and fail only on seeds 1–2 (checked in the slow test)
-FAIL_ON_LATER_SEEDS = {("djp-monohull", "paper-sine", "pid", "rough"), ("djp-monohull", "circle", "pid", "rough")}
+# cells that pass on seed 0 (the default run's seed) and fail only on seeds 1–2 (checked in the slow test). The two
+# CyberShip II cells get below L/32 on seed 0 only in the last 5–11 s of the 392 s run.
+FAIL_ON_LATER_SEEDS = {
+    ("djp-monohull", "paper-sine", "pid", "rough"),
+    ("djp-monohull", "circle", "pid", "rough"),
+    ("cybership2", "paper-line", "aismc-ndo", "rough"),
+    ("cybership2", "circle", "aismc-ndo", "rough"),
+}
 
 
 def _not_met(v, p, c, d) -> bool:

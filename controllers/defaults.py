@@ -38,9 +38,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from usv_gym.vessels import VesselParams, get_vessel
 
-__all__ = ["HullLimits", "hull_limits", "design", "PAPER_VESSEL"]
+__all__ = ["HullLimits", "hull_limits", "design", "steady_turn", "reference_demand", "PAPER_VESSEL"]
 
 PAPER_VESSEL = "djp-monohull"
 _DT = 0.05  # s, the control period the observer bandwidth cap assumes (the scenarios' default dt)
@@ -75,6 +77,82 @@ def hull_limits(vessel: VesselParams | str) -> HullLimits:
     den = M11 * U - v.Y_r - m22 * U
     z = d22 * U / den if den > 0.0 and d22 > 0.0 else math.inf
     return HullLimits(U=U, U_top=U_top, r_top=r_top, T_u=T_u, T_r=T_r, z_course=z)
+
+
+def steady_turn(vessel: VesselParams | str, U: float, r: float) -> tuple[float, float, float]:
+    """The steady turn of ``vessel`` at ground speed U [m/s] and yaw rate r [rad/s] in calm water:
+    (sideslip β [rad], τu [N], τr [N·m]) with ν = (U cos β, U sin β, r) and ν̇ = 0 for the full plant model
+    (:func:`usv_gym.dynamics.state_derivative`: M, C(ν), D(ν) with every coupling term). A hull steered by
+    yaw moment alone has no sway force, so the sway row fixes β; surge and yaw rows give the forces."""
+    from scipy.optimize import brentq
+
+    from usv_gym.dynamics import state_derivative
+
+    v = get_vessel(vessel)
+    U, r = float(U), float(r)
+    if not (math.isfinite(U) and U > 0.0 and math.isfinite(r)):
+        raise ValueError(f"U must be > 0 [m/s] and r finite [rad/s], got U={U!r}, r={r!r}")
+    M = v.M
+
+    def forces(beta):  # M ν̇ at τ = 0 is −(C(ν)ν + D(ν)ν): the force each row needs for ν̇ = 0
+        nu = (U * math.cos(beta), U * math.sin(beta), r)
+        return -(M @ state_derivative(v, (0.0, 0.0, 0.0, *nu), (0.0, 0.0))[3:])
+
+    def sway(beta):  # sway force needed for ν̇ = 0 (must be 0: no sway actuator)
+        return forces(beta)[1]
+
+    lo, hi = -0.5 * math.pi + 1e-6, 0.5 * math.pi - 1e-6
+    if r == 0.0:
+        beta = 0.0
+    elif sway(lo) * sway(hi) > 0.0:  # no sideslip balances the sway row below 90°
+        beta = math.copysign(0.5 * math.pi, -r)
+        return beta, math.nan, math.nan
+    else:
+        beta = brentq(sway, lo, hi, xtol=1e-12)
+    f = forces(beta)
+    return beta, float(f[0]), float(f[2])
+
+
+def reference_demand(vessel: VesselParams | str, path, horizon: float, n: int = 400, seed: int = 0) -> dict:
+    """What a reference path asks of ``vessel``: the steady turn (:func:`steady_turn`) at each of ``n`` times in
+    [0, ``horizon``] s of the reference (speed U_p, curvature κ, yaw rate r = κ U_p). ``path`` is a preset name
+    (scaled to the vessel, ``"random"`` drawn with ``seed``) or a packed path vector. Returns the extremes:
+    ``U_min`` [m/s], ``beta_max`` [rad] (|β| = π/2 when no sideslip balances the turn), ``r_max`` [rad/s],
+    ``tau_u_max`` [N], ``tau_r_max`` [N·m] (NaN where no steady turn exists) and ``feasible``: every steady
+    turn exists with |β| ≤ 45° and |τ| within 80 % of the box (headroom for the feedback)."""
+    from usv_gym.paths import make_path, reference_batch
+
+    v = get_vessel(vessel)
+    if isinstance(path, str):
+        p = make_path(path, v)
+        pp = p.sample(np.random.default_rng(seed), v)
+    else:
+        pp = np.asarray(path, dtype=float)
+    if not (n >= 2 and math.isfinite(horizon) and horizon > 0.0):
+        raise ValueError(f"n must be >= 2 and horizon > 0 [s], got n={n!r}, horizon={horizon!r}")
+    ref = reference_batch(pp, np.linspace(0.0, horizon, int(n)))
+    vx, vy, ax, ay = ref[:, 2], ref[:, 3], ref[:, 4], ref[:, 5]
+    Up = np.hypot(vx, vy)
+    rr = (vx * ay - vy * ax) / np.maximum(Up, 1e-12) ** 2  # r = κ U_p
+    turns = [steady_turn(v, max(a, 1e-9), b) for a, b in zip(Up, rr, strict=True)]
+    beta = np.array([t[0] for t in turns])
+    tu = np.array([t[1] for t in turns])
+    tr = np.array([t[2] for t in turns])
+    tu_box, tr_box = v.tau_max
+    ok = bool(
+        np.all(np.isfinite(tr))
+        and np.max(np.abs(beta)) <= math.radians(45.0)
+        and np.max(np.abs(tu)) <= 0.8 * tu_box
+        and np.max(np.abs(tr)) <= 0.8 * tr_box
+    )
+    return {
+        "U_min": float(Up.min()),
+        "beta_max": float(np.max(np.abs(beta))),
+        "r_max": float(np.max(np.abs(rr))),
+        "tau_u_max": float(np.nanmax(np.abs(tu))) if np.any(np.isfinite(tu)) else math.nan,
+        "tau_r_max": float(np.nanmax(np.abs(tr))) if np.any(np.isfinite(tr)) else math.nan,
+        "feasible": ok,
+    }
 
 
 def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float | str]:
@@ -129,6 +207,7 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "z_frac": 0.7 if nmp else 0.0,
         "w_psi": k_psi / 3.0,
         "delta_min": 2.0 * L,
+        "beta_rate_ff": 1.0,  # ψ̇d includes the rate of the model sideslip feedforward (no effect where c = 1)
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

@@ -51,11 +51,13 @@ P_GC, P_CMAX = 38, 39
 # lookahead scheduled on the course zero of the turn the path asks for: Δ = clip(U_d/ω_χ, Δ_min, Δ),
 # ω_χ = min(ω_ψ, f_z z(v_ss, r_p)) (f_z = 0: a fixed Δ); ω_ψ = the heading loop's course bandwidth [rad/s]
 P_DMIN, P_WPSI, P_FZ = 40, 41, 42
-NPG = 43
+P_BDFF = 43  # weight of the model feedforward's rate d/dt[(1 − c) β_ff] in ψ̇d (0 = neglected, 1 = included)
+NPG = 44
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
-NCSG = 6
+CS_BFF = 6  # the last step's model sideslip feedforward (1 − c) β_ff [rad] (for its rate)
+NCSG = 7
 GUIDANCE_MODES = ("cb", "los")
 
 
@@ -88,6 +90,7 @@ class GuidanceGains(GainsBase):
     z_frac: float = 0.0  # -, share of the course zero used as course bandwidth (0 = fixed Δ)
     w_psi: float = 1.0  # rad/s, course bandwidth the heading loop allows
     delta_min: float = 1.0  # m, smallest scheduled lookahead
+    beta_rate_ff: float = 0.0  # -, weight of d/dt of the model sideslip feedforward in ψ̇d (0 = neglected)
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -108,6 +111,7 @@ class GuidanceGains(GainsBase):
         "z_frac": (0.0, 1.0, False, False),
         "w_psi": (0.0, math.inf, True, False),
         "delta_min": (0.0, math.inf, True, False),
+        "beta_rate_ff": (0.0, 1.0, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -148,6 +152,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_BFB] = g.beta_fb
     p[P_GC], p[P_CMAX] = g.gamma_c, g.c_max
     p[P_DMIN], p[P_WPSI], p[P_FZ] = g.delta_min, g.w_psi, g.z_frac
+    p[P_BDFF] = g.beta_rate_ff
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -379,10 +384,19 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     cfb = p[i, P_BFB]
     if cfb > 0.0 and p[i, P_BETA_ON] != 0.0:  # measured sideslip, partly: c < τ_v/K_β keeps the sway pole stable
         ur, vr = u - ucb, v - vcb  # relative to the estimated drift
-        bff = (1.0 - cfb) * bff + cfb * clip(math.atan2(vr, max(abs(ur), 1e-6)), -bmax, bmax)
+        bff_model = (1.0 - cfb) * bff
+        bff = bff_model + cfb * clip(math.atan2(vr, max(abs(ur), 1e-6)), -bmax, bmax)
+    else:
+        bff_model = bff
+    # rate of the model feedforward (a function of the reference only, so smooth): backward difference
+    bff_dot = 0.0
+    if p[i, P_BDFF] > 0.0:
+        if init:
+            bff_dot = p[i, P_BDFF] * (bff_model - cs[i, CS_BFF]) / dt
+        cs[i, CS_BFF] = bff_model
     beta = bff + bhat
     psid = wrap(chiw - beta)
-    psid_dot = clip(chiw_dot - bhat_dot, -p[i, P_RMAX], p[i, P_RMAX])
+    psid_dot = clip(chiw_dot - bhat_dot - bff_dot, -p[i, P_RMAX], p[i, P_RMAX])
     zeta = cs[i, CS_ZETA] if init else psid_dot
     Td = p[i, P_TD]
     psid_dd = clip((psid_dot - zeta) / Td, -p[i, P_AMAX], p[i, P_AMAX])

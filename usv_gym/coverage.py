@@ -45,6 +45,8 @@ __all__ = [
     "aggregate",
     "passes",
     "write_matrix",
+    "wave_frequency_motion",
+    "wave_motion_floor",
 ]
 
 VESSELS = ("djp-monohull", "cybership2", "otter")
@@ -77,6 +79,66 @@ def cell_scenario(vessel: str, path: str, condition: str) -> dict:
     if condition == "rough":  # calm passes no sea state (the env warns that disturbance="none" ignores one)
         kw.update(disturbance="sea-state", sea_state=rough_sea_state(vessel))
     return kw
+
+
+def wave_frequency_motion(force, dt: float, mass: float, damping: float, w_cut: float) -> np.ndarray:
+    """Position response [m] of m ẍ + d ẋ = F(t) to the part of the force series ``force`` [N] (step ``dt`` [s])
+    above ``w_cut`` [rad/s]: x(ω) = F(ω)/(−m ω² + i ω d) for ω > w_cut, 0 below (the low-frequency part is the
+    controller's). Periodic (FFT) response: the series should span many wave periods."""
+    f = np.asarray(force, dtype=float)
+    if f.ndim != 1 or len(f) < 4 or not np.all(np.isfinite(f)):
+        raise ValueError("force must be a finite 1-D series of at least 4 samples")
+    if not (dt > 0.0 and mass > 0.0 and damping >= 0.0 and w_cut >= 0.0):
+        raise ValueError(
+            f"need dt > 0 [s], mass > 0 [kg], damping >= 0 [kg/s], w_cut >= 0 [rad/s]; "
+            f"got dt={dt!r}, mass={mass!r}, damping={damping!r}, w_cut={w_cut!r}"
+        )
+    w = 2.0 * math.pi * np.fft.rfftfreq(len(f), dt)
+    F = np.fft.rfft(f)
+    H = np.zeros_like(F)
+    hi = w > w_cut
+    H[hi] = 1.0 / (-mass * w[hi] ** 2 + 1j * w[hi] * damping)
+    return np.fft.irfft(F * H, len(f))
+
+
+def wave_motion_floor(vessel: str, sea_state: int, heading: float, periods: float = 300.0, seed: int = 0) -> dict:
+    """The first-order (wave-frequency) motion of ``vessel`` whose low-frequency motion is perfectly controlled.
+
+    The env's own wave model (:class:`usv_gym.disturbances.Waves` of the sea state, Froude-scaled for a model)
+    is evaluated along a straight run at the design speed, at ``heading`` [rad] relative to the mean wave
+    direction (0 = following, π/2 = beam), over ``periods`` peak periods. The surge and sway forces above
+    0.3 ω_p drive the rigid-body inertia with added mass and the linear damping (:func:`wave_frequency_motion`);
+    everything below is left to the controller. Sway above the wave cut-off is beyond any controller of a hull
+    without a sway actuator (a yaw moment moves the position only through the course loop), so the sway part is
+    a hard floor. Returns standard deviations [m] of surge and sway motion, the RMS of the horizontal
+    displacement, its 99th percentile, L/32 and the fraction of time the displacement exceeds L/32.
+    """
+    from .disturbances import SeaState
+
+    ves = get_vessel(vessel)
+    waves = SeaState(sea_state).parts(ves, 0.0)[0]
+    real = waves.realise(np.random.default_rng(seed), ves)
+    wp = 2.0 * math.pi / max(waves.tp, 1e-12)
+    dt = waves.tp / 20.0
+    t = np.arange(int(periods * 20)) * dt
+    U = ves.u_design
+    c, s = math.cos(heading), math.sin(heading)
+    F = np.array([real.force(tt, (U * tt * c, U * tt * s, heading, U, 0.0, 0.0)) for tt in t])
+    M = ves.M
+    x = wave_frequency_motion(F[:, 0] - F[:, 0].mean(), dt, float(M[0, 0]), -ves.X_u, 0.3 * wp)
+    y = wave_frequency_motion(F[:, 1] - F[:, 1].mean(), dt, float(M[1, 1]), -ves.Y_v, 0.3 * wp)
+    d = np.hypot(x, y)
+    L32 = CONVERGENCE_FRACTION * ves.length
+    return {
+        "hs": waves.hs,
+        "tp": waves.tp,
+        "surge_std": float(x.std()),
+        "sway_std": float(y.std()),
+        "rms": float(np.sqrt(np.mean(d * d))),
+        "p99": float(np.quantile(d, 0.99)),
+        "L_over_32": L32,
+        "fraction_above": float(np.mean(d > L32)),
+    }
 
 
 def run_group(vessel: str, path: str, condition: str, controllers: Sequence[str], seeds: Sequence[int]) -> list[dict]:

@@ -1,0 +1,141 @@
+"""LOS guidance on hulls steered by yaw moment alone: drift estimate, scheduled lookahead, feasibility, wave floor.
+
+Expected values come from closed forms (linear sway row, mass–damper response) or from the plant model through an
+independent solver, not from the code under test.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import controllers
+from controllers.defaults import design, hull_limits, reference_demand, steady_turn
+from controllers.guidance import CS_CX, CS_CY, GuidanceGains, pack_guidance, scheduled_lookahead
+from usv_gym import coverage
+from usv_gym.disturbances import Current
+from usv_gym.vector_env import USVPathTrackingVectorEnv
+from usv_gym.vessels import get_vessel
+
+
+def _circle_in_current(gamma_c: float):
+    """SMC (default gains but γ_c) on CyberShip II's circle preset in a steady 0.03 m/s current toward +y (no
+    fluctuation), from a start on the circle. Returns ĉ at the end and the mean |cross-track error| [m] over
+    the second half of 784 s (1.8 laps)."""
+    cur = Current(speed=0.03, direction=math.pi / 2, speed_std=0.0, direction_std=0.0)
+    kw = coverage.cell_scenario("cybership2", "circle", "calm")
+    kw.update(disturbance=cur, initial_state=(0.0, -12.55 / 0.0392, 0.0, 0.0, 0.0, 0.0), horizon=600.0)
+    env = USVPathTrackingVectorEnv(1, autoreset_mode="Disabled", **kw)
+    ves = env.vessel
+    ctl = controllers.make("smc", ves, gamma_c=gamma_c)
+    ctl.reset(1)
+    _, info = env.reset(seed=[0])
+    tmax = np.asarray(ves.tau_max)
+    xte = []
+    for k in range(env.sim.n_steps):
+        a = ctl(info["measurement"], info["reference"], env.dt) / tmax
+        _, _, term, _, info = env.step(a)
+        assert not term[0]
+        if k * env.dt > 0.5 * env.scenario.horizon_s:
+            xte.append(abs(info["cross_track_error"][0]))
+    env.close()
+    return np.array([ctl.cs[0, CS_CX], ctl.cs[0, CS_CY]]), float(np.mean(xte))
+
+
+def test_drift_estimate_follows_a_current_that_turns_in_the_body_frame():
+    # on a circle a fixed current turns with the course: ALOS's constant β̂ cannot hold it, the earth-frame ĉ can
+    c_hat, xte_on = _circle_in_current(design("cybership2")["gamma_c"])
+    _, xte_off = _circle_in_current(0.0)
+    assert xte_on < 0.7 * xte_off
+    # ĉ points along the current (+y) within 30° and has a good part of its speed
+    assert abs(math.atan2(c_hat[1], c_hat[0]) - math.pi / 2) < math.radians(30.0)
+    assert 0.3 * 0.03 < float(np.hypot(*c_hat)) < 1.5 * 0.03
+
+
+def test_design_turns_the_drift_estimate_on_only_where_sideslip_is_partly_fed_back():
+    cs2, otter = design("cybership2"), design("otter")
+    assert cs2["beta_fb"] < 1.0 and cs2["gamma_c"] > 0.0
+    assert otter["beta_fb"] == 1.0 and otter["gamma_c"] == 0.0 and otter["z_frac"] == 0.0
+    # ζ = √2 for s² + (U/Δ)s + γ_c
+    U, d = hull_limits("cybership2").U, cs2["delta"]
+    assert (U / d) / (2.0 * math.sqrt(cs2["gamma_c"])) == pytest.approx(math.sqrt(2.0))
+
+
+def _packed(vessel, **over):
+    v = get_vessel(vessel)
+    g = GuidanceGains().replace(**{k: x for k, x in design(v).items() if k in GuidanceGains.__dataclass_fields__})
+    return v, g.replace(**over), pack_guidance(g.replace(**over), v, 60)[None, :]
+
+
+def test_scheduled_lookahead_on_a_straight_leg_is_the_linear_course_zero():
+    v, g, p = _packed("cybership2")
+    U = v.u_design
+    z = hull_limits(v).z_course  # d22 U / (M11 U − Y_r − m22 U) of the linear sway row
+    expected = min(max(U / min(g.w_psi, g.z_frac * z), g.delta_min), g.delta)
+    assert scheduled_lookahead(p, 0, U, 0.0) == pytest.approx(expected, rel=1e-9)
+
+
+def test_scheduled_lookahead_shortens_in_a_turn_where_quadratic_sway_damping_acts():
+    v, g, p = _packed("cybership2")
+    U, R = 0.18, 10.0 * v.length  # the circle preset
+    r = U / R
+    # steady sway of the controller's sway row, solved independently: M11 U r − Y(v, r) = 0 with v < 0
+    M11 = float(v.M[0, 0])
+    # Y = (Y_v + Y_|v|v |v| + Y_|r|v |r|) v + (Y_r + Y_|v|r |v| + Y_|r|r |r|) r, for v < 0: |v| = −v
+    coeffs = [-v.Y_vv, v.Y_v + v.Y_rv * r - v.Y_vr * r, v.Y_r * r + v.Y_rr * r * r - M11 * U * r]
+    roots = np.roots(coeffs)
+    vs = float(min(x.real for x in roots if abs(x.imag) < 1e-12 and x.real < 0.0))
+    d22 = -(v.Y_v - 2.0 * v.Y_vv * vs + v.Y_rv * r)
+    yr = v.Y_r - v.Y_vr * vs + 2.0 * v.Y_rr * r
+    z = d22 * U / (M11 * U - yr - float(v.M[1, 1]) * U)
+    expected = min(max(U / min(g.w_psi, g.z_frac * z), g.delta_min), g.delta)
+    got = scheduled_lookahead(p, 0, U, r)
+    assert got == pytest.approx(expected, rel=1e-6)
+    assert got < 0.6 * scheduled_lookahead(p, 0, U, 0.0)
+
+
+def test_steady_turn_matches_the_linear_diagonal_closed_form():
+    v = get_vessel("paper")  # linear damping, diagonal M, Y_r = N_v = 0
+    m11, m22, _, d11, d22, _ = v.nominal_diagonal()
+    U, r = 8.0, 0.02
+    beta, tu, _ = steady_turn(v, U, r)
+    # sway row m11 u r + d22 v = 0 → tan β = −m11 r / d22; surge row −m22 v r + d11 u = τu
+    assert math.tan(beta) == pytest.approx(-m11 * r / d22, rel=1e-9)
+    u, vv = U * math.cos(beta), U * math.sin(beta)
+    assert tu == pytest.approx(-m22 * vv * r + d11 * u, rel=1e-9)
+    with pytest.raises(ValueError, match="U must be > 0"):
+        steady_turn(v, 0.0, r)
+
+
+def test_scaled_paper_sine_has_no_steady_turn_on_cybership2():
+    # the sine's 0.35 L radius at 0.03 m/s: no sideslip below 90° balances CyberShip II's sway row
+    sine = reference_demand("cybership2", "paper-sine", horizon=392.0, n=120)
+    assert not sine["feasible"] and sine["beta_max"] == pytest.approx(0.5 * math.pi)
+    circle = reference_demand("cybership2", "circle", horizon=392.0, n=40)
+    assert circle["feasible"] and circle["beta_max"] < math.radians(25.0)
+    assert reference_demand("paper", "paper-sine", horizon=300.0, n=120)["feasible"]
+
+
+def test_wave_frequency_motion_is_the_mass_damper_response_above_the_cut():
+    dt, m, d = 0.05, 80.0, 20.0
+    t = np.arange(4000) * dt  # 200 s: whole periods of both components below
+    w = 2.0 * math.pi * 25 / (4000 * dt)  # on the FFT grid
+    w_low = 2.0 * math.pi * 2 / (4000 * dt)
+    f = 10.0 * np.sin(w * t) + 50.0 * np.sin(w_low * t)
+    x = coverage.wave_frequency_motion(f, dt, m, d, w_cut=0.5 * w)
+    amp = 10.0 / abs(-m * w * w + 1j * w * d)
+    # a sinusoid of amplitude A has RMS A/√2 over whole periods; the low component is left out
+    assert math.sqrt(2.0) * float(np.sqrt(np.mean(x * x))) == pytest.approx(amp, rel=1e-9)
+    with pytest.raises(ValueError, match="force"):
+        coverage.wave_frequency_motion([1.0, np.nan, 0.0, 1.0], dt, m, d, 0.1)
+
+
+def test_otter_sea_state_2_wave_motion_exceeds_the_convergence_band():
+    # beam seas: the sway part alone (no sway actuator can cancel it) is above L/32 most of the time
+    fl = coverage.wave_motion_floor("otter", 2, 0.5 * math.pi, periods=150)
+    assert fl["sway_std"] > fl["L_over_32"] and fl["fraction_above"] > 0.5
+    # CyberShip II in Froude-scaled sea state 3: the first-order motion is a few millimetres, far inside L/32
+    cs2 = coverage.wave_motion_floor("cybership2", 3, 0.5 * math.pi, periods=150)
+    assert cs2["p99"] < 0.25 * cs2["L_over_32"]

@@ -213,7 +213,10 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "T_d": max(1.0, 0.5 * lim.T_r),
         "a_max": tr_max / (2.0 * m33),
         # shared heading loop and SMC inner loops
-        "k_psi": k_psi,
+        # heading gain of SMC/AISMC-NDO. On a non-minimum-phase hull the course loop is held below z ≪ kψ/3 and
+        # the hull is steered mostly by feedforward (χ̇_p, β_ff and its rate), so the heading must follow ψd with
+        # little lag: kψ = k2/2 (lag ψ̇d/kψ halved; measured on CyberShip II, docs/controllers.md)
+        "k_psi": 2.0 * k_psi if nmp else k_psi,
         "r_sat": 0.5 * lim.r_top,
         "k1": k1,
         "k2": k2,

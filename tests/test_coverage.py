@@ -22,24 +22,30 @@ NOT_MET = {
     # above L/32 = 1 m (RMSE ≤ 0.035 L); SMC and AISMC-NDO meet every paper-vessel cell on the new physics
     ("djp-monohull", "paper-sine", "pid", "rough"),
     ("djp-monohull", "circle", "pid", "rough"),
-    # CyberShip II: heading→course response with a right-half-plane zero (z ≈ 0.055 rad/s at 0.3 m/s on a straight
-    # leg) and a ~40 s sway time constant bound the course bandwidth (docs/controllers.md). Calm line and circle
-    # pass; paths whose curvature changes within a leg of 8–10 L, and every rough cell, do not.
+    # CyberShip II, steered by yaw moment alone: its heading→course response has a right-half-plane zero
+    # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, ≈ 0.15 rad/s in a 10 L turn), which bounds the course
+    # bandwidth (docs/controllers.md). Calm line and circle pass. The scaled paper sine (0.35 L radius at
+    # 0.03 m/s) has no steady turn at all (controllers.defaults.reference_demand: no sideslip below 90° balances
+    # the sway row). Waypoints (4 L corners, 33° sideslip) and random (curvature reversals within 8 L) come to
+    # 0.05–0.26 L calm. Rough: current fluctuations (36 s time constant, Froude-scaled) and wave drift move the
+    # hull faster than the course loop can follow; the first-order wave motion itself is < 5 mm (L/32 = 39 mm).
     ("cybership2", "paper-line", "*", "rough"),
     ("cybership2", "paper-sine", "*", "*"),
     ("cybership2", "circle", "*", "rough"),
     ("cybership2", "waypoints", "*", "*"),
     ("cybership2", "random", "*", "*"),
-    # Otter in sea state 2: first-order wave surge/sway motion keeps the error above L/32 = 6 cm (docs/otter.md)
+    # Otter in sea state 2: the first-order wave motion of a perfectly controlled hull is 0.15–0.31 m RMS, above
+    # L/32 = 6.25 cm 80–87 % of the time, and its sway part (0.14 m std in beam seas) no yaw-moment steering can
+    # cancel (usv_gym.coverage.wave_motion_floor; docs/otter.md)
     ("otter", "*", "*", "rough"),
 }
-# cells that pass on seed 0 (the default run's seed) and fail only on seeds 1–2 (checked in the slow test). The two
-# CyberShip II cells get below L/32 on seed 0 only in the last 5–11 s of the 392 s run.
+# cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The two
+# CyberShip II cells get below L/32 on seed 0 only in the last 6–14 s of the 392 s run (docs/controllers.md).
 FAIL_ON_LATER_SEEDS = {
     ("djp-monohull", "paper-sine", "pid", "rough"),
     ("djp-monohull", "circle", "pid", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
-    ("cybership2", "circle", "aismc-ndo", "rough"),
+    ("cybership2", "circle", "smc", "rough"),
 }
 
 

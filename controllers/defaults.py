@@ -14,16 +14,23 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    wrong way: CyberShip II); otherwise z = ∞.
 3. **Inner loops** (model-based SMC/AISMC: exact first-order error dynamics): yaw-rate gain k2 = 2/T_r,
    capped so that m33·k2·r_top ≤ τr_max; surge gain k1 = 2/T_u, capped likewise with m11·k1·0.5U ≤ τu_max.
-   Heading gain kψ = k2/4 (time-scale separation), heading-correction saturation r_sat = r_top/2.
-4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(kψ/3, 0.7z), lookahead
-   Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it);
-   ALOS rate γ = 1/(5 t_χ Δ) (β̂ slower than the course loop, t_χ = Δ/U); measured-sideslip share
-   c = 0.66 τ_v/K_β if K_β > τ_v, else 1 (step 2: c K_β/τ_v < 1 keeps the sway pole stable); along-track closing speed
+   Heading gain kψ = k2/4 (time-scale separation; k2/2 for SMC/AISMC-NDO on a non-minimum-phase hull, which is
+   steered mostly by feedforward and needs little heading lag), heading-correction saturation r_sat = r_top/2.
+4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(ω_ψ, 0.7z) with ω_ψ = (k2/4)/3, lookahead
+   Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it). On a
+   non-minimum-phase hull Δ is the straight-leg value and the kernel schedules Δ(t) = clip(U_d/min(ω_ψ, 0.7 z(v_ss)),
+   2L, Δ) on the zero of the turn the path asks for (quadratic sway damping at the turn's steady sway v_ss raises z:
+   :func:`controllers.guidance.scheduled_lookahead`). ALOS rate γ = 1/(5 t_χ Δ) (β̂ slower than the course loop,
+   t_χ = Δ/U); measured-sideslip share c = 0.66 τ_v/K_β if K_β > τ_v, else 1 (step 2: c K_β/τ_v < 1 keeps the sway
+   pole stable); where c < 1 an earth-frame drift estimate ĉ̇ = γ_c (p − p_d) with γ_c = (U/Δ)²/8 (damping ratio
+   √2 of the cross-track loop s² + (U/Δ)s + γ_c) takes the current and mean wave drift the measured sideslip no
+   longer holds, |ĉ| ≤ 0.5U; ψ̇d includes the rate of the model sideslip feedforward. Along-track closing speed
    U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
    (the along-track loop at the course bandwidth);
    speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
-5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2kψ: its heading loop is the whole
-   inner loop), and half the measured-sideslip share c on a non-minimum-phase hull.
+5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2·(k2/4): its heading loop is the whole
+   inner loop), and half the measured-sideslip share c on a non-minimum-phase hull; with ĉ on, no ALOS (its heading
+   integral and ĉ already integrate the course error; a third integrator made the calm line oscillate).
 6. **AISMC-NDO additions**: observer bandwidths L_u = min(10 k1, 0.25/dt), L_r = min(3 k2, 0.25/dt);
    boundary layers φ1 = 0.02 U, φ2 = 0.02 r_top; nominal switching gains 1 % of the actuator authority per
    unit inertia (ρ1⁰ = 0.01 τu_max/m11, ρ2⁰ = 0.01 τr_max/m33) and caps 10× that; integral and adaptation
@@ -31,6 +38,8 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    error clips e_u = 0.2U, e_r = 0.2 r_top).
 
 Notes per preset are in docs/controllers.md (numbers printed by ``python -m controllers.defaults``).
+:func:`reference_demand` says what a path asks of a hull (steady sideslip, forces; :func:`steady_turn`), so an
+infeasible reference is named, not tuned against.
 """
 
 from __future__ import annotations

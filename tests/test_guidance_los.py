@@ -139,3 +139,18 @@ def test_otter_sea_state_2_wave_motion_exceeds_the_convergence_band():
     # CyberShip II in Froude-scaled sea state 3: the first-order motion is a few millimetres, far inside L/32
     cs2 = coverage.wave_motion_floor("cybership2", 3, 0.5 * math.pi, periods=150)
     assert cs2["p99"] < 0.25 * cs2["L_over_32"]
+
+
+def test_measured_sideslip_share_above_the_sway_stability_bound_breaks_the_circle():
+    # ψd = χd − c·atan(v/u) closes v → ψd → r → v with loop gain c·K_β/τ_v = c (M11 U − Y_r)/(m22 U): above 1 the
+    # sway pole is unstable. On the circle preset (0.6 U = 0.18 m/s) c = 1.2/(K_β/τ_v) must fail, the default pass.
+    v = get_vessel("cybership2")
+    U = 0.6 * v.u_design
+    kb_tv = (float(v.M[0, 0]) * U - v.Y_r) / (float(v.M[1, 1]) * U)
+    assert design(v)["beta_fb"] * kb_tv < 1.0
+    ok = coverage.run_group("cybership2", "circle", "calm", ["smc"], [0])[0]
+    bad = coverage.run_group("cybership2", "circle", "calm", ["smc"], [0], gains={"smc": {"beta_fb": 1.2 / kb_tv}})[0]
+    assert coverage.passes(ok) and not coverage.passes(bad)
+    assert bad["rmse_ss_L"] > 3.0 * ok["rmse_ss_L"]
+    with pytest.raises(ValueError, match="not in controllers"):
+        coverage.run_group("cybership2", "circle", "calm", ["smc"], [0], gains={"pid": {}})

@@ -141,8 +141,16 @@ def wave_motion_floor(vessel: str, sea_state: int, heading: float, periods: floa
     }
 
 
-def run_group(vessel: str, path: str, condition: str, controllers: Sequence[str], seeds: Sequence[int]) -> list[dict]:
-    """Every controller × seed of one (vessel, path, condition), as one vector-env batch. One dict per episode."""
+def run_group(
+    vessel: str,
+    path: str,
+    condition: str,
+    controllers: Sequence[str],
+    seeds: Sequence[int],
+    gains: dict[str, dict] | None = None,
+) -> list[dict]:
+    """Every controller × seed of one (vessel, path, condition), as one vector-env batch. One dict per episode.
+    ``gains`` maps a controller name to gain overrides for :func:`controllers.make` (to measure a design change)."""
     import controllers as ctrl_mod  # the library's controllers package (not a dependency of usv_gym's core)
 
     seeds = [int(s) for s in seeds]
@@ -153,7 +161,11 @@ def run_group(vessel: str, path: str, condition: str, controllers: Sequence[str]
     ves = env.vessel
     L = ves.length
     tau_max = np.asarray(ves.tau_max, dtype=float)
-    ctrls = [ctrl_mod.make(c, ves) for c in controllers]
+    gains = gains or {}
+    unknown = sorted(set(gains) - set(controllers))
+    if unknown:
+        raise ValueError(f"gains names controllers {unknown} that are not in controllers={list(controllers)}")
+    ctrls = [ctrl_mod.make(c, ves, **gains.get(c, {})) for c in controllers]
     for c in ctrls:
         c.reset(ns)
     _, info = env.reset(seed=[s for _ in controllers for s in seeds])
@@ -207,14 +219,15 @@ def run_matrix(
     conditions: Iterable[str] = CONDITIONS,
     seeds: Sequence[int] = (0,),
     progress=None,
+    gains: dict[str, dict] | None = None,
 ) -> list[dict]:
-    """All cells (see :func:`run_group`); ``progress(msg)`` is called after each group if given."""
+    """All cells (see :func:`run_group`, also for ``gains``); ``progress(msg)`` is called after each group if given."""
     rows = []
     for v in vessels:
         for p in paths:
             for cond in conditions:
                 t0 = time.perf_counter()
-                rows += run_group(v, p, cond, controllers, seeds)
+                rows += run_group(v, p, cond, controllers, seeds, gains)
                 if progress is not None:
                     progress(f"{get_vessel(v).name} {p} {cond}: {time.perf_counter() - t0:.1f} s")
     return rows

@@ -291,21 +291,26 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     Breivik & Fossen 2004): course χ_p = atan2(ẏd, ẋd), speed U_p, curvature κ = (ẋd ÿd − ẏd ẍd)/U_p³,
     (s, e) = R(χ_p)ᵀ(p − p_d): along-track s (> 0 ahead of the reference), cross-track e (> 0 to the left).
 
-    * Geometric task (path following): ψd = χ_p − atan(e/Δ) − β_ff − β̂  (LOS with sideslip compensation,
-      Fossen 2021 eq. 12.104). β_ff = atan2(v_ss, u) is the nominal hull's steady sideslip in the turn the
-      path asks for (r = κ U_p; :func:`steady_sway`): a feedforward from the *reference*, so the measured
-      sway never enters ψd. That matters on hulls whose course answers a heading change the wrong way
-      first (CyberShip II: sway almost undamped and driven by the yaw rate), where ψd = χd − atan(v/u)
-      closes the positive loop v → ψd → r → v. What the model misses (current, mismatch) is left to the
+    * Geometric task (path following): ψd = χ_w − β_ff − β̂  (LOS with sideslip compensation, Fossen 2021
+      eq. 12.104), χ_w = χ_los = χ_p − atan(e/Δ) without a drift estimate; with one (γ_c > 0) χ_w is the course
+      through the water that makes χ_los good over ground against the earth-frame drift ĉ (see the code). Δ is
+      fixed, or scheduled on the course zero of the path's turn (:func:`scheduled_lookahead`, z_frac > 0).
+      β_ff = atan2(v_ss, u) is the nominal hull's steady sideslip in the turn the path asks for (r = κ U_p;
+      :func:`steady_sway`): a feedforward from the *reference*, blended with a share c of the measured
+      sideslip. That matters on hulls whose course answers a heading change the wrong way first (CyberShip II:
+      sway almost undamped and driven by the yaw rate), where ψd = χd − atan(v/u) closes the positive loop
+      v → ψd → r → v (c < τ_v/K_β keeps it stable). What the model misses (mismatch) is left to the
       adaptive estimate β̂ of ALOS (Fossen, Pettersen & Galeazzi 2015): β̂̇ = γ Δ e / √(Δ² + (e + Δβ̂)²),
       integrated only within |e| ≤ Δ/4 (no wind-up on the approach).
     * Dynamic task (speed assignment, Skjetne, Fossen & Kokotović 2004): the commanded speed
       U_d = U_p − U_a tanh(s/Δ_s), capped at u_cap, closes the along-track error, so the vessel also tracks
       the time-parameterised reference; U_a = 0 is pure path following at the path speed.
 
-    The surge reference is αu = U_d cos(β_ff + β̂) (the body-frame part of a ground speed U_d at that
-    sideslip), αv = v_ss; ψ̇d is analytic (with ė from the measured velocity, β̇_ff neglected) and ψ̈d the
-    dirty derivative of §3.2. Returns (s, e, W, αu, αv, α̇u, α̇v, ψd, ψ̇d, ψ̈d, U_d) with W = √(s² + e²).
+    The surge reference is αu = U_w cos(β_ff + β̂) (the body-frame part of a speed U_w through the water at
+    that sideslip; U_w = U_d without ĉ) plus the body-frame ĉ at ψd, αv = v_ss (plus ĉ likewise); ψ̇d is
+    analytic (with ė from the measured velocity; the rate of (1 − c)β_ff by a backward difference if
+    beta_rate_ff > 0) and ψ̈d the dirty derivative of §3.2.
+    Returns (s, e, W, αu, αv, α̇u, α̇v, ψd, ψ̇d, ψ̈d, U_d) with W = √(s² + e²).
     """
     Up = math.sqrt(vxd * vxd + vyd * vyd)
     init = cs[i, CS_INIT] != 0.0

@@ -36,7 +36,7 @@ NOT_MET = {
     ("cybership2", "random", "*", "*"),
     # Otter in sea state 2: the first-order wave motion of a perfectly controlled hull is 0.15–0.31 m RMS, above
     # L/32 = 6.25 cm 80–87 % of the time, and its sway part (0.14 m std in beam seas) no yaw-moment steering can
-    # cancel (usv_gym.coverage.wave_motion_floor; docs/otter.md)
+    # cancel (usv_gym.coverage.wave_motion_floor; docs/controllers.md)
     ("otter", "*", "*", "rough"),
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The two

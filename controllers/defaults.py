@@ -24,8 +24,9 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    t_χ = Δ/U); measured-sideslip share c = 0.66 τ_v/K_β if K_β > τ_v, else 1 (step 2: c K_β/τ_v < 1 keeps the sway
    pole stable); where c < 1 an earth-frame drift estimate ĉ̇ = γ_c (p − p_d) with γ_c = (U/Δ)²/8 (damping ratio
    √2 of the cross-track loop s² + (U/Δ)s + γ_c) takes the current and mean wave drift the measured sideslip no
-   longer holds, |ĉ| ≤ 0.5U; ψ̇d includes the rate of the model sideslip feedforward. Along-track closing speed
-   U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
+   longer holds, |ĉ| ≤ 0.5U; ψ̇d includes the rate of the model sideslip feedforward, and β_ff is taken at the path's
+   yaw rate extrapolated by τ_p = 0.5/z (a preview: the sideslip must lead the curvature on such a hull).
+   Along-track closing speed U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
    (the along-track loop at the course bandwidth);
    speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
 5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2·(k2/4): its heading loop is the whole
@@ -217,6 +218,8 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "w_psi": k_psi / 3.0,
         "delta_min": 2.0 * L,
         "beta_rate_ff": 1.0,  # ψ̇d includes the rate of the model sideslip feedforward (no effect where c = 1)
+        # preview of the sideslip feedforward by half the zero's time constant (0 on a minimum-phase hull)
+        "t_preview": 0.5 / lim.z_course if nmp else 0.0,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

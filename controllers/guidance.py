@@ -52,12 +52,14 @@ P_GC, P_CMAX = 38, 39
 # ω_χ = min(ω_ψ, f_z z(v_ss, r_p)) (f_z = 0: a fixed Δ); ω_ψ = the heading loop's course bandwidth [rad/s]
 P_DMIN, P_WPSI, P_FZ = 40, 41, 42
 P_BDFF = 43  # weight of the model feedforward's rate d/dt[(1 − c) β_ff] in ψ̇d (0 = neglected, 1 = included)
-NPG = 44
+P_TPREV = 44  # s, preview time τ_p of the sideslip feedforward: β_ff at the extrapolated yaw rate r_p + τ_p ṙ_p
+NPG = 45
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
 CS_BFF = 6  # the last step's model sideslip feedforward (1 − c) β_ff [rad] (for its rate)
-NCSG = 7
+CS_RP = 7  # the last step's path yaw rate r_p = κ U_p [rad/s] (for ṙ_p)
+NCSG = 8
 GUIDANCE_MODES = ("cb", "los")
 
 
@@ -91,6 +93,7 @@ class GuidanceGains(GainsBase):
     w_psi: float = 1.0  # rad/s, course bandwidth the heading loop allows
     delta_min: float = 1.0  # m, smallest scheduled lookahead
     beta_rate_ff: float = 0.0  # -, weight of d/dt of the model sideslip feedforward in ψ̇d (0 = neglected)
+    t_preview: float = 0.0  # s, preview τ_p of the sideslip feedforward (0 = β_ff at the present curvature)
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -112,6 +115,7 @@ class GuidanceGains(GainsBase):
         "w_psi": (0.0, math.inf, True, False),
         "delta_min": (0.0, math.inf, True, False),
         "beta_rate_ff": (0.0, 1.0, False, False),
+        "t_preview": (0.0, math.inf, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -130,6 +134,7 @@ class GuidanceGains(GainsBase):
         "c_max": (1, -1),
         "w_psi": (0, -1),
         "delta_min": (1, 0),
+        "t_preview": (0, 1),
     }
     _CHOICES: ClassVar = {"guidance": GUIDANCE_MODES}
 
@@ -153,6 +158,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_GC], p[P_CMAX] = g.gamma_c, g.c_max
     p[P_DMIN], p[P_WPSI], p[P_FZ] = g.delta_min, g.w_psi, g.z_frac
     p[P_BDFF] = g.beta_rate_ff
+    p[P_TPREV] = g.t_preview
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -296,7 +302,8 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
       through the water that makes χ_los good over ground against the earth-frame drift ĉ (see the code). Δ is
       fixed, or scheduled on the course zero of the path's turn (:func:`scheduled_lookahead`, z_frac > 0).
       β_ff = atan2(v_ss, u) is the nominal hull's steady sideslip in the turn the path asks for (r = κ U_p;
-      :func:`steady_sway`): a feedforward from the *reference*, blended with a share c of the measured
+      :func:`steady_sway`; with t_preview = τ_p at r_p + τ_p ṙ_p): a feedforward from the *reference*, blended
+      with a share c of the measured
       sideslip. That matters on hulls whose course answers a heading change the wrong way first (CyberShip II:
       sway almost undamped and driven by the yaw rate), where ψd = χd − atan(v/u) closes the positive loop
       v → ψd → r → v (c < τ_v/K_β keeps it stable). What the model misses (mismatch) is left to the
@@ -381,7 +388,14 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     bhat_dot = 0.0
     if p[i, P_BETA_ON] != 0.0:
         uref = max(Uw, 1e-6)
-        vss = steady_sway(p, i, uref, chipd)
+        # preview: on a non-minimum-phase hull the sideslip must start to change before the curvature does (the
+        # zero dynamics are unstable forward in time), so β_ff is taken at the path's yaw rate extrapolated by τ_p
+        rp = chipd
+        if p[i, P_TPREV] > 0.0:
+            rdot = (chipd - cs[i, CS_RP]) / dt if init else 0.0
+            cs[i, CS_RP] = chipd
+            rp = chipd + p[i, P_TPREV] * rdot
+        vss = steady_sway(p, i, uref, rp)
         bff = clip(math.atan2(vss, uref), -bmax, bmax)
         bhat_dot = p[i, P_GAMMA] * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
         if (bhat >= bmax and bhat_dot > 0.0) or (bhat <= -bmax and bhat_dot < 0.0) or abs(e) > 0.25 * Delta:

@@ -154,3 +154,13 @@ def test_measured_sideslip_share_above_the_sway_stability_bound_breaks_the_circl
     assert bad["rmse_ss_L"] > 3.0 * ok["rmse_ss_L"]
     with pytest.raises(ValueError, match="not in controllers"):
         coverage.run_group("cybership2", "circle", "calm", ["smc"], [0], gains={"pid": {}})
+
+
+def test_feedforward_preview_cuts_the_waypoint_error_on_cybership2():
+    # the zero dynamics of a non-minimum-phase course response run unstable forward in time: the sideslip must
+    # start to change before the curvature does. Preview by τ_p = 0.5/z (defaults) against none:
+    tp = design("cybership2")["t_preview"]
+    assert tp == pytest.approx(0.5 / hull_limits("cybership2").z_course) and design("otter")["t_preview"] == 0.0
+    on = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0])[0]
+    off = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0], gains={"smc": {"t_preview": 0.0}})[0]
+    assert on["rmse_ss_L"] < 0.75 * off["rmse_ss_L"]

@@ -27,7 +27,7 @@ NOT_MET = {
     # bandwidth (docs/controllers.md). Calm line and circle pass. The scaled paper sine (0.35 L radius at
     # 0.03 m/s) has no steady turn at all (controllers.defaults.reference_demand: no sideslip below 90° balances
     # the sway row). Waypoints (4 L corners, 33° sideslip) and random (curvature reversals within 8 L) come to
-    # 0.05–0.26 L calm. Rough: current fluctuations (36 s time constant, Froude-scaled) and wave drift move the
+    # 0.03–0.16 L calm. Rough: current fluctuations (36 s time constant, Froude-scaled) and wave drift move the
     # hull faster than the course loop can follow; the first-order wave motion itself is < 5 mm (L/32 = 39 mm).
     ("cybership2", "paper-line", "*", "rough"),
     ("cybership2", "paper-sine", "*", "*"),

@@ -14,16 +14,24 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    wrong way: CyberShip II); otherwise z = ∞.
 3. **Inner loops** (model-based SMC/AISMC: exact first-order error dynamics): yaw-rate gain k2 = 2/T_r,
    capped so that m33·k2·r_top ≤ τr_max; surge gain k1 = 2/T_u, capped likewise with m11·k1·0.5U ≤ τu_max.
-   Heading gain kψ = k2/4 (time-scale separation), heading-correction saturation r_sat = r_top/2.
-4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(kψ/3, 0.7z), lookahead
-   Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it);
-   ALOS rate γ = 1/(5 t_χ Δ) (β̂ slower than the course loop, t_χ = Δ/U); measured-sideslip share
-   c = 0.66 τ_v/K_β if K_β > τ_v, else 1 (step 2: c K_β/τ_v < 1 keeps the sway pole stable); along-track closing speed
-   U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
+   Heading gain kψ = k2/4 (time-scale separation; k2/2 for SMC/AISMC-NDO on a non-minimum-phase hull, which is
+   steered mostly by feedforward and needs little heading lag), heading-correction saturation r_sat = r_top/2.
+4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(ω_ψ, 0.7z) with ω_ψ = (k2/4)/3, lookahead
+   Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it). On a
+   non-minimum-phase hull Δ is the straight-leg value and the kernel schedules Δ(t) = clip(U_d/min(ω_ψ, 0.7 z(v_ss)),
+   2L, Δ) on the zero of the turn the path asks for (quadratic sway damping at the turn's steady sway v_ss raises z:
+   :func:`controllers.guidance.scheduled_lookahead`). ALOS rate γ = 1/(5 t_χ Δ) (β̂ slower than the course loop,
+   t_χ = Δ/U); measured-sideslip share c = 0.66 τ_v/K_β if K_β > τ_v, else 1 (step 2: c K_β/τ_v < 1 keeps the sway
+   pole stable); where c < 1 an earth-frame drift estimate ĉ̇ = γ_c (p − p_d) with γ_c = (U/Δ)²/8 (damping ratio
+   √2 of the cross-track loop s² + (U/Δ)s + γ_c) takes the current and mean wave drift the measured sideslip no
+   longer holds, |ĉ| ≤ 0.5U; ψ̇d includes the rate of the model sideslip feedforward, and β_ff is taken at the path's
+   yaw rate extrapolated by τ_p = 0.5/z (a preview: the sideslip must lead the curvature on such a hull).
+   Along-track closing speed U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
    (the along-track loop at the course bandwidth);
    speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
-5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2kψ: its heading loop is the whole
-   inner loop), and half the measured-sideslip share c on a non-minimum-phase hull.
+5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2·(k2/4): its heading loop is the whole
+   inner loop), and half the measured-sideslip share c on a non-minimum-phase hull; with ĉ on, no ALOS (its heading
+   integral and ĉ already integrate the course error; a third integrator made the calm line oscillate).
 6. **AISMC-NDO additions**: observer bandwidths L_u = min(10 k1, 0.25/dt), L_r = min(3 k2, 0.25/dt);
    boundary layers φ1 = 0.02 U, φ2 = 0.02 r_top; nominal switching gains 1 % of the actuator authority per
    unit inertia (ρ1⁰ = 0.01 τu_max/m11, ρ2⁰ = 0.01 τr_max/m33) and caps 10× that; integral and adaptation
@@ -31,6 +39,8 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    error clips e_u = 0.2U, e_r = 0.2 r_top).
 
 Notes per preset are in docs/controllers.md (numbers printed by ``python -m controllers.defaults``).
+:func:`reference_demand` says what a path asks of a hull (steady sideslip, forces; :func:`steady_turn`), so an
+infeasible reference is named, not tuned against.
 """
 
 from __future__ import annotations
@@ -38,9 +48,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from usv_gym.vessels import VesselParams, get_vessel
 
-__all__ = ["HullLimits", "hull_limits", "design", "PAPER_VESSEL"]
+__all__ = ["HullLimits", "hull_limits", "design", "steady_turn", "reference_demand", "PAPER_VESSEL"]
 
 PAPER_VESSEL = "djp-monohull"
 _DT = 0.05  # s, the control period the observer bandwidth cap assumes (the scenarios' default dt)
@@ -77,6 +89,82 @@ def hull_limits(vessel: VesselParams | str) -> HullLimits:
     return HullLimits(U=U, U_top=U_top, r_top=r_top, T_u=T_u, T_r=T_r, z_course=z)
 
 
+def steady_turn(vessel: VesselParams | str, U: float, r: float) -> tuple[float, float, float]:
+    """The steady turn of ``vessel`` at ground speed U [m/s] and yaw rate r [rad/s] in calm water:
+    (sideslip β [rad], τu [N], τr [N·m]) with ν = (U cos β, U sin β, r) and ν̇ = 0 for the full plant model
+    (:func:`usv_gym.dynamics.state_derivative`: M, C(ν), D(ν) with every coupling term). A hull steered by
+    yaw moment alone has no sway force, so the sway row fixes β; surge and yaw rows give the forces."""
+    from scipy.optimize import brentq
+
+    from usv_gym.dynamics import state_derivative
+
+    v = get_vessel(vessel)
+    U, r = float(U), float(r)
+    if not (math.isfinite(U) and U > 0.0 and math.isfinite(r)):
+        raise ValueError(f"U must be > 0 [m/s] and r finite [rad/s], got U={U!r}, r={r!r}")
+    M = v.M
+
+    def forces(beta):  # M ν̇ at τ = 0 is −(C(ν)ν + D(ν)ν): the force each row needs for ν̇ = 0
+        nu = (U * math.cos(beta), U * math.sin(beta), r)
+        return -(M @ state_derivative(v, (0.0, 0.0, 0.0, *nu), (0.0, 0.0))[3:])
+
+    def sway(beta):  # sway force needed for ν̇ = 0 (must be 0: no sway actuator)
+        return forces(beta)[1]
+
+    lo, hi = -0.5 * math.pi + 1e-6, 0.5 * math.pi - 1e-6
+    if r == 0.0:
+        beta = 0.0
+    elif sway(lo) * sway(hi) > 0.0:  # no sideslip balances the sway row below 90°
+        beta = math.copysign(0.5 * math.pi, -r)
+        return beta, math.nan, math.nan
+    else:
+        beta = brentq(sway, lo, hi, xtol=1e-12)
+    f = forces(beta)
+    return beta, float(f[0]), float(f[2])
+
+
+def reference_demand(vessel: VesselParams | str, path, horizon: float, n: int = 400, seed: int = 0) -> dict:
+    """What a reference path asks of ``vessel``: the steady turn (:func:`steady_turn`) at each of ``n`` times in
+    [0, ``horizon``] s of the reference (speed U_p, curvature κ, yaw rate r = κ U_p). ``path`` is a preset name
+    (scaled to the vessel, ``"random"`` drawn with ``seed``) or a packed path vector. Returns the extremes:
+    ``U_min`` [m/s], ``beta_max`` [rad] (|β| = π/2 when no sideslip balances the turn), ``r_max`` [rad/s],
+    ``tau_u_max`` [N], ``tau_r_max`` [N·m] (NaN where no steady turn exists) and ``feasible``: every steady
+    turn exists with |β| ≤ 45° and |τ| within 80 % of the box (headroom for the feedback)."""
+    from usv_gym.paths import make_path, reference_batch
+
+    v = get_vessel(vessel)
+    if isinstance(path, str):
+        p = make_path(path, v)
+        pp = p.sample(np.random.default_rng(seed), v)
+    else:
+        pp = np.asarray(path, dtype=float)
+    if not (n >= 2 and math.isfinite(horizon) and horizon > 0.0):
+        raise ValueError(f"n must be >= 2 and horizon > 0 [s], got n={n!r}, horizon={horizon!r}")
+    ref = reference_batch(pp, np.linspace(0.0, horizon, int(n)))
+    vx, vy, ax, ay = ref[:, 2], ref[:, 3], ref[:, 4], ref[:, 5]
+    Up = np.hypot(vx, vy)
+    rr = (vx * ay - vy * ax) / np.maximum(Up, 1e-12) ** 2  # r = κ U_p
+    turns = [steady_turn(v, max(a, 1e-9), b) for a, b in zip(Up, rr, strict=True)]
+    beta = np.array([t[0] for t in turns])
+    tu = np.array([t[1] for t in turns])
+    tr = np.array([t[2] for t in turns])
+    tu_box, tr_box = v.tau_max
+    ok = bool(
+        np.all(np.isfinite(tr))
+        and np.max(np.abs(beta)) <= math.radians(45.0)
+        and np.max(np.abs(tu)) <= 0.8 * tu_box
+        and np.max(np.abs(tr)) <= 0.8 * tr_box
+    )
+    return {
+        "U_min": float(Up.min()),
+        "beta_max": float(np.max(np.abs(beta))),
+        "r_max": float(np.max(np.abs(rr))),
+        "tau_u_max": float(np.nanmax(np.abs(tu))) if np.any(np.isfinite(tu)) else math.nan,
+        "tau_r_max": float(np.nanmax(np.abs(tr))) if np.any(np.isfinite(tr)) else math.nan,
+        "feasible": ok,
+    }
+
+
 def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float | str]:
     """Every gain :func:`controllers.base.Controller.default_gains` may set, derived from ``vessel``'s model
     (steps 3–6 of the module docstring). Each gain class keeps the names it has. ``kind="pid"``: the PID
@@ -104,6 +192,13 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     beta_fb = 0.66 / kb_tv if nmp else 1.0
     if kind == "pid" and nmp:  # the PID heading loop is slower: half the measured share
         beta_fb *= 0.5
+    # earth-frame drift estimate (guidance_los_row): needed where the measured sideslip is only partly fed back
+    # (c < 1); with c = 1 the measured ground sideslip already holds the current's crab angle. The e/s loop
+    # ė = −(U/Δ) e + c̃, ĉ̇ = γ_c e is s² + (U/Δ) s + γ_c: γ_c = (U/Δ)²/8 gives damping ratio √2.
+    gamma_c = (U / delta) ** 2 / 8.0 if beta_fb < 1.0 else 0.0
+    # ALOS rate. PID with ĉ: off; its heading integral and ĉ already integrate the course error, and a third
+    # integrator made CyberShip II's calm line oscillate at ≈ z (period ≈ 120 s, ±0.09 L; docs/controllers.md)
+    gamma_beta = 0.0 if kind == "pid" and gamma_c > 0.0 else 1.0 / (5.0 * t_chi * delta)
     g = {
         # guidance
         "guidance": "los",
@@ -111,16 +206,29 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "beta_max": 0.5,
         "beta_fb": beta_fb,
         "delta": delta,
-        "gamma_beta": 1.0 / (5.0 * t_chi * delta),  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 5 t_χ
+        "gamma_beta": gamma_beta,  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 5 t_χ
         "u_close": u_close,
         "delta_s": max(u_close / w_chi, 0.5 * L),  # along-track loop at the course bandwidth
         "u_cap": 0.9 * lim.U_top,
+        "gamma_c": gamma_c,
+        "c_max": 0.5 * U,
+        # lookahead scheduled on the course zero of the path's turn (non-minimum-phase hulls only; Δ above is
+        # the straight-leg value, the largest): ω_χ = min(kψ/3, 0.7 z(v_ss)), Δ ≥ 2L
+        "z_frac": 0.7 if nmp else 0.0,
+        "w_psi": k_psi / 3.0,
+        "delta_min": 2.0 * L,
+        "beta_rate_ff": 1.0,  # ψ̇d includes the rate of the model sideslip feedforward (no effect where c = 1)
+        # preview of the sideslip feedforward by half the zero's time constant (0 on a minimum-phase hull)
+        "t_preview": 0.5 / lim.z_course if nmp else 0.0,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),
         "a_max": tr_max / (2.0 * m33),
         # shared heading loop and SMC inner loops
-        "k_psi": k_psi,
+        # heading gain of SMC/AISMC-NDO. On a non-minimum-phase hull the course loop is held below z ≪ kψ/3 and
+        # the hull is steered mostly by feedforward (χ̇_p, β_ff and its rate), so the heading must follow ψd with
+        # little lag: kψ = k2/2 (lag ψ̇d/kψ halved; measured on CyberShip II, docs/controllers.md)
+        "k_psi": 2.0 * k_psi if nmp else k_psi,
         "r_sat": 0.5 * lim.r_top,
         "k1": k1,
         "k2": k2,

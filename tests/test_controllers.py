@@ -134,8 +134,8 @@ def test_aismc_ndo_tracks_cybership2_line():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation: on the scaled paper sine (0.03–0.1 m/s) CyberShip II's heading→course response "
-    "has a right-half-plane zero near 0.004 rad/s (docs/controllers.md); no guidance bandwidth tracks it",
+    reason="infeasible reference: the scaled paper sine's crest radius (0.35 L at 0.03 m/s) has no steady turn of "
+    "CyberShip II at any speed (controllers.defaults.reference_demand, docs/controllers.md); no controller can track it",
 )
 def test_aismc_ndo_tracks_cybership2_sine():
     v = usv_gym.get_vessel("cybership2")

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numba import prange
 
-from ._numba import called_row, inline_row, parallel_kernel, renamed, serial_kernel
+from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .core import KernelChooser, sim_row, sim_step, sim_step_parallel
 from .env import check_action
 
@@ -155,7 +155,7 @@ _FUSED_KERNELS: dict[type, tuple] = {}
 
 def _called(fn, suffix: str):
     """A separately compiled (called, not inlined) build of an inlinable row function."""
-    return called_row(renamed(fn.py_func, suffix))
+    return called_row(renamed(python_body(fn), suffix))
 
 
 _SIM_ROW_CALLED = _called(sim_row, "_called")

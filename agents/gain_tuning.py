@@ -39,9 +39,14 @@ second (the chattering index), ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), `
 mean|Δ log θ|/c per decision (default weight 0; the shipped config sets it, for smooth gain schedules),
 ``termination`` = −w_lost.
 
-Training and evaluation seeds: training envs are seeded ``seed + i`` once and continue their
-generators; ``evaluate.py`` evaluates on fresh generators seeded from 100000 upward, which training
-never uses (``HELD_OUT_SEEDS``).
+Seeds (:mod:`usv_gym.seeds`): training envs are seeded ``seed + i`` once (in the training range
+0–99999) and continue their generators; selection uses validation episodes (200000+), the fixed-gain tuner
+its own range (300000+), and ``evaluate.py``'s final tables fresh generators seeded 100000+ (held-out),
+which none of them uses.
+
+Gain bounds: ``c`` is ln 2 for every gain by default (×0.5–2, the shipped policy's box); ``c="wide"`` is
+the fixed-gain baseline's box (:data:`WIDE_LOG_RANGE`), and a mapping sets it per gain. a = 0 is the
+controller's default gains either way.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from usv_gym._numba import called_row, parallel_kernel, renamed, serial_kernel
 from usv_gym.core import OBS_CLIP, KernelChooser, Simulator, sim_row
 from usv_gym.env import USVPathTrackingEnv
 from usv_gym.scenarios import MAX_WEIGHT, _is_num, make_scenario
+from usv_gym.seeds import HELD_OUT
 from usv_gym.vector_env import USVPathTrackingVectorEnv, _with_reasons
 
 __all__ = [
@@ -66,11 +72,14 @@ __all__ = [
     "USVGainTuningEnv",
     "USVGainTuningVectorEnv",
     "GAIN_SETS",
+    "GAIN_BOUNDS",
     "HELD_OUT_SEEDS",
+    "GainSchedule",
+    "log_range",
     "REWARD_TERMS",
 ]
 
-HELD_OUT_SEEDS = range(100_000, 101_000)
+HELD_OUT_SEEDS = HELD_OUT  # usv_gym.seeds.HELD_OUT (the final tables only)
 REWARD_TERMS = ("tracking", "precision", "chattering", "effort", "gain_rate", "termination")
 NOBS_BASE = 17
 
@@ -120,8 +129,48 @@ def _gain_sets() -> dict[str, dict[str, int]]:
 GAIN_SETS = ("aismc-ndo", "smc", "pid")
 
 
+# Named gain bounds: the log-multiplier half-range c per gain, a ∈ [-1, 1] ↦ θ0·exp(c·a), so a = 0 is
+# always the controller's default gains. "default" is round 1's box (×0.5–2 on every gain; the shipped
+# policy's). "wide" is the box of the fixed-gain baseline (agents.tune_fixed) and of the next training
+# config: the round-1 tuned optimum sat on the corner of "default" (k at ×1.98 of ×2, several gains near
+# ×0.5), and a fixed k ×6 with the bandwidth cap at its default beat it by 38 % (issue 15). So the closing
+# speed k gets ×1/32–32 and every other gain ×1/8–8 (a first CMA-ES run with ×1/4–4 put kψ and k2 near
+# ×1/4). The stability constraints apply after scaling either way: the bandwidth cap raises C where k needs
+# it (far above C's own box), L·dt ≤ 0.5 caps the observer gains.
+DEFAULT_LOG_RANGE = math.log(2.0)
+WIDE_LOG_RANGE = {"k": math.log(32.0)}
+WIDE_LOG_RANGE_OTHER = math.log(8.0)
+GAIN_BOUNDS = ("default", "wide")
+
+
+def log_range(c, names) -> float | np.ndarray:
+    """The half-range c of a ∈ [-1, 1] in log θ per gain of ``names``: a float (one range for every gain, as
+    round 1), or an array (k,) from a named preset (:data:`GAIN_BOUNDS`) or a mapping ``{gain: c}`` (gains
+    not named keep ln 2). Raises ValueError naming ``c`` for anything else."""
+    if isinstance(c, str):
+        if c == "default":
+            return DEFAULT_LOG_RANGE
+        if c == "wide":
+            return np.array([WIDE_LOG_RANGE.get(g, WIDE_LOG_RANGE_OTHER) for g in names])
+        raise ValueError(f"c must be a number > 0, a mapping gain → number or one of {list(GAIN_BOUNDS)}, got {c!r}")
+    if isinstance(c, dict):
+        unknown = sorted(str(g) for g in set(c) - set(names))
+        if unknown:
+            raise ValueError(f"c names gains {unknown} that are not in the gain set {list(names)}")
+        bad = {g: v for g, v in c.items() if not (_is_num(v) and 0 < v <= 10)}
+        if bad:
+            raise ValueError(f"c values must be finite numbers in (0, 10], got {bad}")
+        return np.array([float(c.get(g, DEFAULT_LOG_RANGE)) for g in names])
+    if not (_is_num(c) and 0 < c <= 10):
+        raise ValueError(f"c must be a finite number in (0, 10] (a multiplier range e^±c), got {c!r}")
+    return float(c)
+
+
 class GainSchedule:
     """Gain multipliers θ = θ0·exp(log θ) on a controller's packed parameters, one row per vessel.
+
+    ``c`` is the half-range of log θ: a number (every gain), a mapping gain → number, or a named preset
+    (``"default"``: ln 2 everywhere; ``"wide"``: the fixed-gain baseline's box, see :data:`WIDE_LOG_RANGE`).
 
     ``update(a)`` moves log θ towards c·a by at most ``max_log_rate`` per decision (gains must change
     smoothly: the laws treat λ̇ and the θ-dependence of α̇ as known, §3.9), then :meth:`apply`
@@ -148,14 +197,14 @@ class GainSchedule:
         unknown = [g for g in names if g not in table]
         if unknown:
             raise ValueError(f"gain_names {unknown} are not tunable for {base_controller}; valid: {list(table)}")
-        if not (_is_num(c) and c > 0):
-            raise ValueError(f"c must be a finite number > 0, got {c!r}")
-        self.ctrl, self.names, self.c, self.dt = ctrl, names, float(c), float(dt)
+        self.ctrl, self.names, self.c, self.dt = ctrl, names, log_range(c, names), float(dt)
         if max_log_rate is not None and not (_is_num(max_log_rate) and max_log_rate > 0):
             raise ValueError(f"max_log_rate must be None (c/4) or a finite number > 0, got {max_log_rate!r}")
         self.max_log_rate = float(max_log_rate) if max_log_rate is not None else 0.25 * self.c
         self.index = np.array([table[g] for g in names], dtype=np.int64)
         self.theta0 = ctrl.p[0, self.index].copy()
+        if not (_is_num(bandwidth_ratio_max) and bandwidth_ratio_max > 1):
+            raise ValueError(f"bandwidth_ratio_max must be a finite number > 1, got {bandwidth_ratio_max!r}")
         self.bandwidth_max = bandwidth_ratio_max * ctrl.p[0, table["k"]] / math.sqrt(ctrl.p[0, table["C"]])  # rad/s
         self._ik = names.index("k") if "k" in names else None
         self._iC = names.index("C") if "C" in names else None
@@ -188,6 +237,17 @@ class GainSchedule:
     def theta(self) -> np.ndarray:
         """Current gain values (n, k), after the constraints."""
         return self.ctrl.p[:, self.index].copy()
+
+    def log_rate(self, before: np.ndarray) -> np.ndarray:
+        """Mean |Δ log θ| / c per row since ``before`` (the ``gain_rate`` reward term's measure)."""
+        if isinstance(self.c, float):  # one range for every gain: the round-1 expression, bit for bit
+            return np.abs(self.log - before).mean(axis=1) / self.c
+        return (np.abs(self.log - before) / self.c).mean(axis=1)
+
+    def set_fixed(self, a: np.ndarray) -> None:
+        """Jump (no rate limit) to the fixed multipliers θ0·exp(c·a) of ``a`` (n, k) in [-1, 1] and apply them."""
+        self.log[:] = self.c * np.clip(a, -1.0, 1.0)
+        self.apply()
 
 
 _SIG_SCALE = ("psi_e", "ue", "ve", "re", "s1", "s2", "d_hat_u", "d_hat_r", "d_hat_v")
@@ -356,7 +416,7 @@ class GainTuningCore:
         action_period: float = 1.0,
         mode: str = "gains",
         gain_names: tuple[str, ...] | None = None,
-        c: float = math.log(2.0),
+        c: float | str | dict = DEFAULT_LOG_RANGE,
         max_log_rate: float | None = None,
         residual_bound: float = 0.2,
         bandwidth_ratio_max: float = 1.34,
@@ -460,7 +520,7 @@ class GainTuningCore:
         if self.mode == "gains":
             before = self.schedule.log.copy()
             self.schedule.update(a)
-            rate = np.abs(self.schedule.log - before).mean(axis=1) / self.schedule.c
+            rate = self.schedule.log_rate(before)
             residual = None
         else:
             residual = self.residual_bound * a * self.tau_max

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from usv_gym import seeds as seedlib
 from usv_gym.cli import UsageError
 from usv_gym.io import atomic_save, atomic_write, atomic_write_json, atomic_write_text, remove_stale_temp_files
 
@@ -56,11 +57,18 @@ __all__ = [
     "check_run_name",
     "rollout_notice",
     "ConfigError",
-    "EVAL_SEED_OFFSET",
+    "DEFAULT_EVAL_EPISODES",
+    "build_train_parser",
+    "train_main",
+    "train_task",
+    "train_seeds",
+    "parse_seed_list",
 ]
 
 DEFAULT_CONFIG = Path(__file__).parent / "configs" / "ppo_gain_tuning.yml"
-EVAL_SEED_OFFSET = 1_000_000  # EvalCallback episodes: seed + this (training uses seed + i, i < n_envs)
+# In-training evaluation: the first n validation episodes (usv_gym.seeds.VALIDATION, 200000+), one env row per
+# episode, reseeded before every evaluation, so every evaluation of every training seed sees the same episodes.
+DEFAULT_EVAL_EPISODES = 50
 _ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "policy_kwargs", "env_kwargs", "eval_env_kwargs"}
 
 
@@ -522,7 +530,8 @@ def _parse_normalize(value: Any) -> dict | None:
 def check_gain_env_kwargs(kw: dict, where: str = "env_kwargs") -> None:
     """The gain-tuning keywords whose bad values the env would accept silently or crash on: ``gain_names``
     (a non-empty list of distinct names, not a plain string), ``max_log_rate`` (None or > 0), ``action_period``
-    and ``c`` (> 0). Shared by train.py's config and RL-SMC's metadata.json."""
+    and ``c`` (> 0, a named box ``"default"``/``"wide"`` or a mapping gain → number; see
+    :func:`agents.gain_tuning.log_range`). Shared by train.py's config and RL-SMC's metadata.json."""
     if "gain_names" in kw and kw["gain_names"] is not None:
         g = kw["gain_names"]
         if not isinstance(g, (list, tuple)) or not g or not all(isinstance(x, str) for x in g) or len(set(g)) != len(g):
@@ -530,11 +539,21 @@ def check_gain_env_kwargs(kw: dict, where: str = "env_kwargs") -> None:
     for key, r in (
         ("max_log_rate", _Range("float", 0.0, lo_open=True, optional=True)),
         ("action_period", _Range("float", 0.0, lo_open=True)),
-        ("c", _Range("float", 0.0, lo_open=True)),
         ("bandwidth_ratio_max", _Range("float", 1.0, lo_open=True)),
     ):
         if key in kw:
             r.check(f"{where}.{key}", kw[key])
+    if "c" in kw:  # a number, a named box ("default", "wide") or a mapping gain → number
+        from .gain_tuning import _gain_sets, log_range
+
+        names = kw.get("gain_names") or list(_gain_sets().get(kw.get("base_controller", "aismc-ndo"), {}))
+        c = kw["c"]
+        if not isinstance(c, (str, dict)):
+            _Range("float", 0.0, lo_open=True).check(f"{where}.c", c)
+        try:
+            log_range(thaw(c) if isinstance(c, dict) else c, names)
+        except ValueError as exc:
+            raise ConfigError(f"{where}.c: {exc}") from None
     if "base_controller" in kw:
         from .gain_tuning import GAIN_SETS
 
@@ -1172,7 +1191,8 @@ def _make_envs(cfg: TrainConfig, n_envs: int, seed: int, n_eval_envs: int):
 
     train_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_envs, seed=seed, **thaw(cfg.env_kwargs)))
     eval_kwargs = thaw({**cfg.env_kwargs, **cfg.eval_env_kwargs})
-    eval_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_eval_envs, seed=seed + EVAL_SEED_OFFSET, **eval_kwargs))
+    v0 = seedlib.VALIDATION.start
+    eval_env = VecMonitor(make_sb3_vec_env(cfg.env_id, n_envs=n_eval_envs, seed=v0, **eval_kwargs))
     if cfg.normalize is not None:
         gamma = cfg.ppo.get("gamma", 0.99)
         norm = {"gamma": gamma, **thaw(cfg.normalize)}
@@ -1194,7 +1214,7 @@ def train(
     overwrite: bool = False,
     tensorboard: str | None = None,
     eval_freq: int = 20_000,
-    n_eval_episodes: int = 8,
+    n_eval_episodes: int = DEFAULT_EVAL_EPISODES,
     checkpoint_freq: int = 20_000,
     torch_threads: int = 1,
     progress_bar: bool = True,
@@ -1246,7 +1266,7 @@ def train(
         notify(notice)
     atomic_write_text(run_dir / "config.yml", yaml.safe_dump(cfg.to_zoo(), sort_keys=False))
 
-    n_eval_envs = max(1, min(4, n_eval_episodes))
+    n_eval_envs = max(1, int(n_eval_episodes))  # one row per validation episode: a fresh generator each
     try:
         train_env, eval_env = _make_envs(cfg, n_envs, seed, n_eval_envs)
         obs_shape, act_shape = train_env.observation_space.shape, train_env.action_space.shape
@@ -1285,7 +1305,7 @@ def train(
     checkpoint = Checkpoint(run_dir, max(1, checkpoint_freq // n_envs))
     resume_from = ckpt["timesteps"] if ckpt else None
     evaluator = Eval(eval_env, run_dir, max(1, eval_freq // n_envs), n_eval_episodes, resume_from)
-    evaluator._eval_seed = seed + EVAL_SEED_OFFSET
+    evaluator._eval_seed = seedlib.VALIDATION.start
     remaining = total - model.num_timesteps
     t0 = time.time()
     wall_before = float(meta.get("wall_time_s", 0.0) or 0.0)
@@ -1345,6 +1365,8 @@ def _write_meta(path, meta, model, cfg, seed, command, wall, evaluator, interrup
         "interrupted": interrupted,
         "eval_mean_reward_last": finite_or_none(results[-1].mean()) if len(results) else None,
         "eval_mean_reward_best": finite_or_none(results.mean(axis=1).max()) if len(results) else None,
+        # the in-training evaluation's episodes: validation seeds (usv_gym.seeds), never held-out ones
+        "eval_seeds": [seedlib.VALIDATION.start, seedlib.VALIDATION.start + evaluator.n_eval_episodes - 1],
         "versions": {
             "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__,
@@ -1396,6 +1418,7 @@ def plot_training_curve(run_dir: str | os.PathLike) -> Path:
         d = np.load(ev)
         if len(d["timesteps"]):
             m, s = d["results"].mean(axis=1), d["results"].std(axis=1)
+            n_val = d["results"].shape[1]
             ax.errorbar(
                 d["timesteps"],
                 m,
@@ -1404,7 +1427,7 @@ def plot_training_curve(run_dir: str | os.PathLike) -> Path:
                 marker="o",
                 ms=3,
                 capsize=2,
-                label="evaluation (deterministic, held-out seeds)",
+                label=f"validation (deterministic; {n_val} episodes, seeds {seedlib.VALIDATION.start}+)",
             )
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
@@ -1483,3 +1506,307 @@ def _reason(exc: BaseException) -> str:
     """``ExcType: first line of the message`` (one line, at most 200 characters)."""
     msg = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {msg[:200]}" if msg else type(exc).__name__
+
+
+# ------------------------------------------------------------------------------------------- command line
+
+
+def build_train_parser():
+    """train.py's argument parser (every flag explained in ``--help``)."""
+    import argparse
+
+    from usv_gym.cli import OneLineArgumentParser
+    from usv_gym.parallel import BACKENDS
+
+    p = OneLineArgumentParser(
+        prog="train.py",
+        description="Train PPO to tune the gains of the AISMC-NDO controller (RL-SMC). Writes runs/<name>/ with "
+        "model.zip, best_model.zip, vecnormalize.pkl, config.yml, evaluations.npz, training_curve.png and "
+        "checkpoints/ (atomically, so an interrupted run can be resumed). Training seeds must lie in the training "
+        f"range {seedlib.TRAINING.start}-{seedlib.TRAINING.stop - 1} (usv_gym.seeds); the best model is chosen on "
+        "validation episodes, never on held-out ones. Bad flags, a missing or corrupt config, checkpoint or model, "
+        "an existing run directory, an unsafe --name or an unwritable --out exit with status 2 and a one-line "
+        "message. model.zip and vecnormalize.pkl are pickles: resume only runs you trust.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add = p.add_argument
+    add(
+        "--config",
+        type=Path,
+        default=None,
+        help="RL Zoo-style YAML hyperparameter file (default: agents/configs/ppo_gain_tuning.yml; with "
+        "--resume: the run's own config.yml); every value is checked (policy_kwargs is parsed, never executed)",
+    )
+    add("--env", default=None, help="which entry (env id) of the config file to use, if it has several")
+    add(
+        "--total-timesteps",
+        type=int,
+        default=None,
+        help="total environment steps of the run (with --resume: the new total, counted from 0); PPO learns in "
+        "whole rollouts of n_steps × n_envs steps, so a total that is not a multiple is rounded up (a note says so)",
+    )
+    add("--n-envs", type=int, default=None, help="parallel environments in the native vector env")
+    add("--seed", type=int, default=0, help="seed of PPO and of the training envs (sub-env i: seed + i)")
+    add("--out", type=Path, default=Path("runs"), help="directory that holds the run directories")
+    add(
+        "--name",
+        default=None,
+        help="run directory name under --out, a single directory name (letters, digits, '.', '_', '-', '+', '='; "
+        "no '/'; default: <config stem>-seed<seed>; with --seeds: <config stem>)",
+    )
+    add(
+        "--overwrite",
+        action="store_true",
+        help="if the run directory already holds a run, delete train.py's files there and start again (without "
+        "it, an existing run directory is refused: continue it with --resume or choose a new --name)",
+    )
+    add(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR from its last checkpoint (timesteps, normalisation, evaluation history "
+        "and monitor.csv kept). Checkpoints are pickles (SB3's model.zip, VecNormalize's .pkl): loading one "
+        "runs any code it contains, so resume only run directories you trust",
+    )
+    add("--tensorboard", type=Path, default=None, metavar="DIR", help="also log to TensorBoard in DIR")
+    add(
+        "--eval-freq",
+        type=int,
+        default=20_000,
+        help="evaluate every this many environment steps (deterministic policy, validation episodes); the best "
+        "evaluation is saved as best_model.zip",
+    )
+    add(
+        "--eval-episodes",
+        type=int,
+        default=DEFAULT_EVAL_EPISODES,
+        help=f"validation episodes per evaluation: seeds {seedlib.VALIDATION.start}, {seedlib.VALIDATION.start + 1}, "
+        "... (the same episodes every time and for every training seed, one env row each)",
+    )
+    add("--checkpoint-freq", type=int, default=20_000, help="checkpoint every this many environment steps")
+    add("--torch-threads", type=int, default=1, help="torch CPU threads (1 is fastest for small MLPs)")
+    add("--no-progress", action="store_true", help="disable the progress bar")
+    add("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
+    add(
+        "--seeds",
+        default=None,
+        help="train several seeds as separate tasks ('0,1,2' or '0-4'); each writes its own "
+        "<out>/<name or config stem>/seed<k>/ (replaces --seed; not with --resume)",
+    )
+    add(
+        "--backend",
+        choices=BACKENDS,
+        default="serial",
+        help="where the --seeds tasks run: this process, local worker processes, or a Dask cluster "
+        "(pip install 'usv-gym[distributed]'); a failed task is retried",
+    )
+    add("--workers", type=int, default=None, help="worker processes (processes backend or LocalCluster)")
+    add(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="with --backend dask: an existing scheduler 'tcp://host:8786' or a scheduler file (*.json); "
+        "default: a LocalCluster",
+    )
+    return p
+
+
+def parse_seed_list(text: str) -> list[int]:
+    """'0,1,2' or '0-4' (or a mix) → distinct non-negative integers, in order."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part[1:]:
+                a, b = part.split("-", 1)
+                seeds.extend(range(int(a), int(b) + 1))
+            else:
+                seeds.append(int(part))
+        except ValueError:
+            raise ConfigError(f"--seeds must be integers like '0,1,2' or '0-4', got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise ConfigError(f"--seeds must list non-negative integers, got {text!r}")
+    return list(dict.fromkeys(seeds))
+
+
+def default_run_name(config, suffix: str = "") -> str:
+    """<config stem><suffix>, checked like --name (a config '.x.yml' would otherwise make a hidden directory)."""
+    name = f"{Path(config).stem if config else DEFAULT_CONFIG.stem}{suffix}"
+    try:
+        return check_run_name(name)
+    except ConfigError:
+        raise ConfigError(
+            f"the default run name {name!r} (from the --config file name) is not a safe directory name; pass --name"
+        ) from None
+
+
+def train_task(task: dict) -> dict:
+    """One seed of a ``--seeds`` run (the unit of work of every backend); returns the run's metadata."""
+    cfg = load_config(task["config"], task["env"])
+    return train(cfg, Path(task["run_dir"]), **task["train_kwargs"])
+
+
+def _train_kwargs(args, command: str) -> dict:
+    return dict(
+        total_timesteps=args.total_timesteps,
+        n_envs=args.n_envs,
+        tensorboard=str(args.tensorboard) if args.tensorboard else None,
+        eval_freq=args.eval_freq,
+        n_eval_episodes=args.eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+        torch_threads=args.torch_threads,
+        command=command,
+        verbose=args.verbose,
+    )
+
+
+def train_seeds(args, config, command: str) -> list[dict]:
+    """``--seeds``: one training per seed on the chosen backend, each in ``<out>/<name>/seed<k>/``, collected as
+    they finish. Every run directory is refused (or, with --overwrite, cleared) before any task starts."""
+    from usv_gym.parallel import BackendError, run_tasks
+
+    if args.resume is not None:
+        raise ConfigError("--seeds cannot be combined with --resume; resume each run directory on its own")
+    seeds = parse_seed_list(args.seeds) if args.seeds is not None else [args.seed]
+    group = args.out / (check_run_name(args.name) if args.name else default_run_name(config))
+    run_dirs = [group / f"seed{k}" for k in seeds]
+    for d in run_dirs:
+        prepare_run_dir(d, overwrite=args.overwrite)
+    kw = {**_train_kwargs(args, command), "resume": False, "overwrite": True, "progress_bar": False}
+    tasks = [
+        {
+            "config": str(config) if config else None,
+            "env": args.env,
+            "run_dir": str(d),
+            "train_kwargs": {**kw, "seed": k},
+        }
+        for k, d in zip(seeds, run_dirs, strict=True)
+    ]
+
+    def arrived(i, meta):
+        print(
+            f"seed {seeds[i]}: {tasks[i]['run_dir']}: {meta['timesteps']} timesteps in {meta['wall_time_s']} s, "
+            f"best validation return {meta['eval_mean_reward_best']}",
+            flush=True,
+        )
+
+    try:
+        metas = run_tasks(train_task, tasks, args.backend, args.workers, args.scheduler, on_result=arrived)
+    except BackendError as exc:
+        raise ConfigError(str(exc)) from None
+    plot_seed_curves(group)
+    return metas
+
+
+def plot_seed_curves(group: str | os.PathLike) -> Path:
+    """``<group>/training_curves.png``: the validation curve (mean deterministic return over the validation
+    episodes) of every ``seed<k>/`` run of a ``--seeds`` directory, on one axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    group = Path(group)
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    n_val = None
+    for d in sorted(group.glob("seed*"), key=lambda p: (len(p.name), p.name)):
+        ev = d / "evaluations.npz"
+        if ev.is_file():
+            with np.load(ev) as e:
+                if len(e["timesteps"]):
+                    ax.plot(e["timesteps"], e["results"].mean(axis=1), marker="o", ms=2, lw=1, label=d.name)
+                    n_val = e["results"].shape[1]
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean validation return")
+    ax.set_title(
+        f"PPO training, all seeds: {group.name} (validation: {n_val} episodes, seeds {seedlib.VALIDATION.start}+)"
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = group / "training_curves.png"
+    atomic_save(out, lambda p: fig.savefig(p, format="png"))
+    plt.close(fig)
+    return out
+
+
+def train_main(argv: list[str] | None = None) -> int:
+    """train.py: parse, check everything that can be checked before a run starts, train (one seed or several)."""
+    import shlex
+    import sys
+
+    from usv_gym.cli import one_line
+
+    args = build_train_parser().parse_args(argv)
+    run_dir = None
+    try:
+        for name in ("total_timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "torch_threads"):
+            v = getattr(args, name)
+            if v is not None and v < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
+        if args.workers is not None and args.workers < 1:
+            raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+        if args.eval_episodes > MAX_ENVS:
+            raise ConfigError(f"--eval-episodes must be <= {MAX_ENVS} (one env row each), got {args.eval_episodes}")
+        if args.name is not None:
+            check_run_name(args.name)
+        check_tensorboard(args.tensorboard)
+        several = args.seeds is not None or args.backend != "serial"
+        if args.resume is not None:
+            if args.overwrite:
+                raise ConfigError("--overwrite cannot be combined with --resume")
+            run_dir = args.resume
+            if not run_dir.is_dir():
+                raise ConfigError(f"--resume: {run_dir} is not a run directory")
+            config = args.config or run_dir / "config.yml"
+            if not config.exists():  # e.g. an empty directory: say what is missing for a resume
+                check_resume(run_dir)
+        else:
+            config = args.config
+            if not several:
+                run_dir = args.out / (args.name or default_run_name(config, f"-seed{args.seed}"))
+        cfg = load_config(config, args.env)
+        check_envs(cfg)
+        if args.resume is not None:
+            check_resume(run_dir)
+        else:
+            run_seeds = parse_seed_list(args.seeds) if args.seeds is not None else [args.seed]
+            try:
+                seedlib.check_training_seeds(run_seeds, int(args.n_envs or cfg.n_envs))
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
+        command = "python train.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+        if several:
+            train_seeds(args, config, command.strip())
+            return 0
+        meta = train(
+            cfg,
+            run_dir,
+            **_train_kwargs(args, command.strip()),
+            seed=args.seed,
+            resume=args.resume is not None,
+            overwrite=args.overwrite,
+            progress_bar=not args.no_progress,
+            notify=lambda msg: print(f"train.py: note: {one_line(msg)}", file=sys.stderr, flush=True),
+        )
+    except ConfigError as exc:
+        print(f"train.py: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the disk filled up or --out became read-only mid-run
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"train.py: error: cannot write {where}{one_line(exc.strerror or exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            f"train.py: interrupted; checkpoint written, resume with: python train.py --resume {run_dir}",
+            file=sys.stderr,
+        )
+        return 130
+    print(
+        f"run written to {run_dir}: {meta['timesteps']} timesteps in {meta['wall_time_s']} s, "
+        f"best validation return {meta['eval_mean_reward_best']}"
+    )
+    return 0

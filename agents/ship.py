@@ -1,10 +1,13 @@
 """Copy a finished ``train.py`` run into ``agents/pretrained/`` as the shipped RL-SMC policy.
 
-    python -m agents.ship runs/ppo_gain_tuning-seed0            # best model (by held-out-style evaluation)
+    python -m agents.ship runs/ppo_gain_tuning-seed0            # best model (by validation evaluation)
     python -m agents.ship runs/ppo_gain_tuning-seed0 --final    # the last model instead
+    python -m agents.ship runs/ppo_gain_tuning                  # a --seeds run: the seed best on validation
 
-Writes ``model.zip``, ``vecnormalize.pkl``, ``training_curve.png`` and ``metadata.json`` (command, timesteps, wall time,
-evaluation score, the env keywords the policy was trained with) atomically.
+Writes ``model.zip``, ``vecnormalize.pkl``, ``training_curve.png`` and ``metadata.json`` atomically. Every key of
+``metadata.json`` is written here (:data:`METADATA_KEYS`): the env id and keywords the policy was trained with, its
+base controller and gain names, the training config and PPO hyper-parameters, the seed, the timesteps, how it was
+selected (on validation episodes, :mod:`usv_gym.seeds`), the command, wall time and versions.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 
 from usv_gym.cli import OneLineArgumentParser, one_line
 from usv_gym.io import atomic_save, atomic_write_json
+from usv_gym.seeds import HELD_OUT, TRAINING, VALIDATION
 
 from .ppo import ConfigError, load_config, load_policy
 from .rl_smc import _check_policy_matches
@@ -25,10 +29,29 @@ from .rl_smc import _check_policy_matches
 PRETRAINED = Path(__file__).parent / "pretrained"
 
 
+def choose_seed(group: Path) -> tuple[Path, dict[int, float]]:
+    """The seed run of a ``train.py --seeds`` directory (``seed<k>/``) with the best mean validation return
+    (``eval_mean_reward_best`` of its run.json, every seed on the same validation episodes)."""
+    scores: dict[int, float] = {}
+    for d in sorted(group.glob("seed*")):
+        if d.name[4:].isdigit() and (d / "run.json").is_file():
+            best = _read_run_json(d / "run.json").get("eval_mean_reward_best")
+            if isinstance(best, (int, float)) and np.isfinite(best):
+                scores[int(d.name[4:])] = float(best)
+    if not scores:
+        raise ConfigError(f"{group} is neither a finished train.py run (no run.json) nor holds seed<k>/ runs")
+    k = max(scores, key=scores.get)
+    return group / f"seed{k}", scores
+
+
 def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     """Copy a run's best (or final) model into ``dest``; the model, its statistics and the run's records are
-    checked first (:class:`ConfigError`, one line). The model files are pickles: ship only runs you trust."""
+    checked first (:class:`ConfigError`, one line). ``run_dir`` may also be a ``--seeds`` directory: the seed
+    with the best validation score is shipped. The model files are pickles: ship only runs you trust."""
     run_dir = Path(run_dir)
+    seed_scores = None
+    if not (run_dir / "run.json").exists() and run_dir.is_dir():
+        run_dir, seed_scores = choose_seed(run_dir)
     meta_path = run_dir / "run.json"
     if not meta_path.exists():
         raise ConfigError(f"{run_dir} is not a finished train.py run (no run.json)")
@@ -57,18 +80,29 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
         if exc.filename and Path(exc.filename).parent == run_dir:  # the source failed, not --dest
             raise ConfigError(f"cannot read {exc.filename}: {exc.strerror or exc}") from None
         raise ConfigError(f"--dest {dest} is not writable: {exc.strerror or exc}") from None
+    entry = cfg.to_zoo()[cfg.env_id]
+    selected = "final model" if final else "best deterministic validation evaluation during training"
+    if seed_scores is not None:
+        selected += f"; seed {run.get('seed')} of {sorted(seed_scores)}, best mean validation return"
     meta = {
         "env_id": cfg.env_id,
         # recorded by train.py when the policy was trained (and checked against config.yml above)
         "env_kwargs": run["env_kwargs"],
         "base_controller": run["base_controller"],
         "gain_names": run["gain_names"],
+        "config": entry,
+        "hyperparameters": {
+            k: v for k, v in entry.items() if k not in ("env_kwargs", "eval_env_kwargs", "n_timesteps")
+        },
         "command": run.get("command", ""),
+        "source_run": str(run_dir),
         "timesteps_trained": run["timesteps"],
         "timesteps": int(ev_steps[j]),
-        "selected": "final model" if final else "best deterministic evaluation during training",
+        "selected": selected,
+        "seed_scores": {str(k): v for k, v in seed_scores.items()} if seed_scores else None,
         "eval_mean_return": float(means[j]),
         "eval_episodes": int(results.shape[1]),
+        "eval_seeds": [VALIDATION.start, VALIDATION.start + int(results.shape[1]) - 1],
         "wall_time_s": run.get("wall_time_s"),
         "seed": run.get("seed"),
         "cpu_count": run.get("cpu_count"),
@@ -83,9 +117,32 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
 
 
 SEED_SPLIT = (
-    "training envs: generators seeded seed + i (i < n_envs) and continued (a resumed run restores their state "
-    "from the checkpoint); in-training evaluation: seed + 1000000 onwards; held-out evaluation (evaluate.py): "
-    "fresh generators seeded 100000+"
+    f"usv_gym.seeds: training envs: generators seeded seed + i (i < n_envs, seeds {TRAINING.start}-"
+    f"{TRAINING.stop - 1}) and continued (a resumed run restores their state from the checkpoint); in-training "
+    f"evaluation and selection: validation episodes {VALIDATION.start}+ (fresh generators); held-out evaluation "
+    f"(evaluate.py): fresh generators seeded {HELD_OUT.start}-{HELD_OUT.stop - 1}"
+)
+METADATA_KEYS = (
+    "env_id",
+    "env_kwargs",
+    "base_controller",
+    "gain_names",
+    "config",
+    "hyperparameters",
+    "command",
+    "source_run",
+    "timesteps_trained",
+    "timesteps",
+    "selected",
+    "seed_scores",
+    "eval_mean_return",
+    "eval_episodes",
+    "eval_seeds",
+    "wall_time_s",
+    "seed",
+    "cpu_count",
+    "versions",
+    "seed_split",
 )
 
 # run.json fields ship reads, and the types they must have
@@ -174,7 +231,9 @@ def main(argv=None) -> int:
         "checked first; model.zip and vecnormalize.pkl are pickles, so ship only runs you trust. Errors are one line, "
         "exit status 2.",
     )
-    p.add_argument("run_dir", type=Path, help="the run directory written by train.py")
+    p.add_argument(
+        "run_dir", type=Path, help="the run directory written by train.py, or a --seeds directory (best seed shipped)"
+    )
     p.add_argument("--final", action="store_true", help="ship the last model instead of the best evaluated one")
     p.add_argument("--dest", type=Path, default=PRETRAINED, help="destination directory")
     args = p.parse_args(argv)

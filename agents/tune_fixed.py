@@ -1,18 +1,32 @@
-"""AISMC-NDO (tuned): the best *fixed* gains over the RL gain set, found offline by differential evolution.
+"""AISMC-NDO (tuned): the best *fixed* gains over the RL gain set, found offline by CMA-ES.
 
-This is the comparison a control engineer makes before trusting RL: the same gain set, the same
-bounds (multipliers 0.5–2, the same stability constraints), the same objective (the episode return
-of ``USVGainTuning-v0``) and the same training distribution, but one constant gain vector for every
-episode. Each generation evaluates the whole population at once on the native batch (population ×
-episodes vessels), with common random numbers: every member sees the same training episodes.
+This is the comparison a control engineer makes before trusting RL: the same gain set, the same stability
+constraints (k/√C cap at its default, L·dt ≤ 0.5), the same objective (the episode return of
+``USVGainTuning-v0`` with its default weights: −IAE/(L·T_a) tracking plus the precision, chattering, effort
+and loss terms) and the same kind of episodes, but one constant gain vector for every episode, on the wide
+gain box (``c="wide"``, :data:`agents.gain_tuning.WIDE_LOG_RANGE`: k ×1/32–32, the others ×1/8–8) so the
+optimum is interior.
+Each generation evaluates the whole population at once on the native batch (population × episodes
+vessels) with common random numbers: every member sees the same tuner episodes (:data:`usv_gym.seeds.TUNER`).
 
-    python -m agents.tune_fixed            # writes agents/pretrained/tuned_gains.json
+    python -m agents.tune_fixed                      # → runs/tune_fixed/<name>/ (resumable)
+    python -m agents.tune_fixed --resume             # continue that run from its last generation
+    python -m agents.tune_fixed --install            # ... and install it as agents/pretrained/tuned_gains.json
+
+Files of a run (all written atomically): ``checkpoint.pkl`` (the CMA-ES state and history after every
+generation; a pickle, resume only your own runs), ``history.json`` (every candidate evaluated, with its mean
+return and IAE: the headroom tool's candidate set) and ``tuned_gains.json`` (the result: gains, action,
+interior check, tuned-vs-default on validation episodes with a paired bootstrap CI).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import pickle
+import re
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -20,29 +34,41 @@ from pathlib import Path
 import numpy as np
 from gymnasium.utils import seeding
 
-from usv_gym.io import atomic_write_json
+from usv_gym import seeds as seedlib
+from usv_gym.cli import OneLineArgumentParser, UsageError, one_line
+from usv_gym.io import atomic_save, atomic_write_json
 
-from .gain_tuning import GainTuningCore
+from .gain_tuning import GAIN_BOUNDS, GainTuningCore
 
-__all__ = ["episode_returns", "tune", "load_tuned", "TUNED_PATH", "TRAIN_SEEDS"]
+__all__ = [
+    "episode_returns",
+    "tune",
+    "load_tuned",
+    "paired_ratio",
+    "interior_report",
+    "TUNED_PATH",
+    "DEFAULT_OUT",
+    "DEFAULT_ENV",
+]
 
 TUNED_PATH = Path(__file__).parent / "pretrained" / "tuned_gains.json"
-TRAIN_SEEDS = range(0, 100_000)  # training-distribution episodes (held-out evaluation uses 100000+)
+DEFAULT_OUT = Path("runs") / "tune_fixed"
+DEFAULT_ENV = {"scenario": "random", "base_controller": "aismc-ndo", "c": "wide"}
+INTERIOR_MARGIN = 0.95  # |a| above this counts as "on the bound" of the box
 
 
 def episode_returns(actions: np.ndarray, seeds, env_kwargs: dict | None = None, return_iae: bool = False):
     """Episode returns (and IAE [m·s]) of fixed multipliers: ``actions`` (m, k) in [-1, 1] → (m, len(seeds)).
 
-    Member j's gains are θ0·exp(c·a_j) (after the constraints) from t = 0 on every episode.
-    """
+    Member j's gains are θ0·exp(c·a_j) (after the constraints) from t = 0 on every episode; row j·e + i runs
+    episode ``seeds[i]`` (a fresh generator), so every member sees the same episodes."""
     actions = np.atleast_2d(np.asarray(actions, dtype=float))
     m, e = actions.shape[0], len(seeds)
     core = GainTuningCore(m * e, **(env_kwargs or {}))
     rows_a = np.repeat(actions, e, axis=0)
     for i in range(m * e):
         core.reset_row(i, seeding.np_random(int(seeds[i % e]))[0])
-    core.schedule.log[:] = core.schedule.c * np.clip(rows_a, -1, 1)
-    core.schedule.apply()
+    core.schedule.set_fixed(rows_a)
     total = np.zeros(m * e)
     alive = np.ones(m * e, dtype=bool)
     for _ in range(core.n_steps):
@@ -53,65 +79,175 @@ def episode_returns(actions: np.ndarray, seeds, env_kwargs: dict | None = None, 
     return (out, core.iae.reshape(m, e)) if return_iae else out
 
 
+def episode_metrics(actions, seeds, env_kwargs, batch: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`episode_returns` with IAE, in batches of at most ``batch`` rows (memory stays bounded)."""
+    actions = np.atleast_2d(np.asarray(actions, dtype=float))
+    per = max(1, batch // max(1, len(seeds)))
+    parts = [episode_returns(actions[i : i + per], seeds, env_kwargs, True) for i in range(0, len(actions), per)]
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def paired_ratio(x: np.ndarray, y: np.ndarray, n_boot: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """mean(x) / mean(y) over paired episodes, with a 95 % percentile bootstrap CI (episodes resampled in pairs)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    idx = np.random.default_rng(seed).integers(0, len(x), (n_boot, len(x)))
+    boot = x[idx].mean(axis=1) / y[idx].mean(axis=1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return float(x.mean() / y.mean()), float(lo), float(hi)
+
+
+def interior_report(action, gain_names, core: GainTuningCore) -> dict:
+    """Is the optimum inside the box? The gains whose |a| ≥ 0.95 (on the bound), and those a constraint
+    (bandwidth cap on C, L·dt ≤ 0.5) moved away from θ0·exp(c·a): their own bound does not bind, so they do not
+    count against "interior"."""
+    a = np.asarray(action, float)
+    sched = core.schedule
+    sched.set_fixed(a[None, :].repeat(core.n, axis=0))
+    raw = sched.theta0 * np.exp(sched.c * a)
+    got = sched.theta()[0]
+    active = [g for g, r, v in zip(gain_names, raw, got) if not np.isclose(r, v, rtol=1e-12)]
+    free = [abs(x) for g, x in zip(gain_names, a) if g not in active]  # a constrained gain's box does not bind
+    return {
+        "max_abs_action": float(max(free, default=0.0)),
+        "interior": bool(all(x < INTERIOR_MARGIN for x in free)),
+        "on_bound": [g for g, x in zip(gain_names, a) if abs(x) >= INTERIOR_MARGIN and g not in active],
+        "constraint_active": active,
+    }
+
+
+def _default_name(env_kwargs: dict, n_episodes: int, seed: int) -> str:
+    c = env_kwargs.get("c", "default")
+    bounds = c if isinstance(c, str) else "custom"
+    return f"{env_kwargs.get('base_controller', 'aismc-ndo')}-{bounds}-e{n_episodes}-s{seed}"
+
+
 def tune(
-    n_episodes: int = 16,
-    popsize: int = 5,
-    maxiter: int = 15,
+    run_dir: str | Path,
+    n_episodes: int = 64,
+    generations: int = 30,
+    popsize: int | None = None,
+    sigma0: float = 0.3,
     seed: int = 0,
     env_kwargs: dict | None = None,
-    out: Path = TUNED_PATH,
+    validation_episodes: int = 100,
+    resume: bool = False,
     progress: bool = True,
+    command: str = "",
 ) -> dict:
-    """Differential evolution over a ∈ [-1, 1]^k maximising the mean episode return; writes ``out``."""
-    from scipy.optimize import differential_evolution
+    """CMA-ES over a ∈ [-1, 1]^k (start a = 0: the defaults) maximising the mean return on ``n_episodes`` tuner
+    episodes; writes ``run_dir`` after every generation and returns the result (also ``tuned_gains.json``)."""
+    import cma
     from tqdm import tqdm
 
-    env_kwargs = dict(env_kwargs or {"scenario": "random", "base_controller": "aismc-ndo"})
+    run_dir = Path(run_dir)
+    env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
+    ckpt_path = run_dir / "checkpoint.pkl"
+    if resume:
+        if not ckpt_path.is_file():
+            raise UsageError(f"--resume: no checkpoint at {ckpt_path}")
+        try:
+            state = pickle.loads(ckpt_path.read_bytes())
+            es, history, wall = state["es"], state["history"], state["wall_time_s"]
+            es.opts.set({"maxiter": generations})  # a resumed run may be asked for more generations
+            if state["env_kwargs"] != env_kwargs or state["n_episodes"] != n_episodes or state["seed"] != seed:
+                raise UsageError(
+                    f"--resume: {ckpt_path} was run with env {state['env_kwargs']}, {state['n_episodes']} episodes, "
+                    f"seed {state['seed']}; pass the same settings"
+                )
+        except (OSError, pickle.UnpicklingError, KeyError, EOFError, AttributeError, TypeError) as exc:
+            raise UsageError(f"--resume: {ckpt_path} is corrupt: {one_line(exc)}") from None
+    else:
+        if (run_dir / "tuned_gains.json").exists() or ckpt_path.exists():
+            raise UsageError(f"{run_dir} already holds a tuner run; continue it with --resume or choose a new --name")
+        es = history = None
+        wall = 0.0
+    tuner_eps = seedlib.tuner_seeds(n_episodes)
     probe = GainTuningCore(1, **env_kwargs)
-    k = len(probe.gain_names)
-    seeds = [int(s) for s in np.random.default_rng(seed).choice(len(TRAIN_SEEDS), n_episodes, replace=False)]
-    bar = tqdm(total=maxiter + 1, desc="DE generations", disable=not progress)
+    names, k = list(probe.gain_names), len(probe.gain_names)
+    if es is None:
+        opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9, "maxiter": generations}
+        if popsize is not None:
+            opts["popsize"] = popsize
+        es = cma.CMAEvolutionStrategy(np.zeros(k), sigma0, opts)
+        # generation 0: the defaults (a = 0), the reference every later number is compared with
+        r0, i0 = episode_metrics(np.zeros((1, k)), tuner_eps, env_kwargs)
+        history = {"gain_names": names, "default": {"return": float(r0.mean()), "iae": float(i0.mean())}, "gens": []}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    done = len(history["gens"])
+    bar = tqdm(total=generations, initial=done, desc="CMA-ES generations", disable=not progress)
     t0 = time.time()
-
-    def objective(pop):  # scipy's vectorized form: pop is (k, S)
-        r = episode_returns(pop.T, seeds, env_kwargs)
-        return -r.mean(axis=1)
-
-    res = differential_evolution(
-        objective,
-        [(-1.0, 1.0)] * k,
-        popsize=popsize,
-        maxiter=maxiter,
-        seed=seed,
-        vectorized=True,
-        updating="deferred",
-        polish=False,
-        tol=1e-3,
-        callback=lambda *a, **kw: bar.update(1),
-    )
+    while len(history["gens"]) < generations and not es.stop():
+        X = np.asarray(es.ask())
+        r, iae = episode_metrics(X, tuner_eps, env_kwargs)
+        f = -r.mean(axis=1)
+        es.tell(list(X), f.tolist())
+        history["gens"].append({"x": X.tolist(), "return": (-f).tolist(), "iae": iae.mean(axis=1).tolist()})
+        state = {
+            "es": es,
+            "history": history,
+            "wall_time_s": wall + time.time() - t0,
+            "env_kwargs": env_kwargs,
+            "n_episodes": n_episodes,
+            "seed": seed,
+        }
+        atomic_save(ckpt_path, lambda p, s=state: Path(p).write_bytes(pickle.dumps(s)))
+        atomic_write_json(run_dir / "history.json", history, allow_nan=False)
+        best = max(max(g["return"]) for g in history["gens"])
+        bar.set_postfix(best=f"{best:.2f}", default=f"{history['default']['return']:.2f}")
+        bar.update(1)
     bar.close()
-    default = episode_returns(np.zeros((1, k)), seeds, env_kwargs)[0].mean()
-    best = np.clip(res.x, -1, 1)
-    probe.schedule.log[:] = probe.schedule.c * best
-    probe.schedule.apply()
-    gains = dict(zip(probe.gain_names, probe.schedule.theta()[0].tolist()))
+    wall += time.time() - t0
+    result = _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall, command, sigma0)
+    atomic_write_json(run_dir / "tuned_gains.json", result, allow_nan=False)
+    return result
+
+
+def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall, command, sigma0) -> dict:
+    names = history["gain_names"]
+    X = np.concatenate([np.asarray(g["x"]) for g in history["gens"]])
+    R = np.concatenate([np.asarray(g["return"]) for g in history["gens"]])
+    I = np.concatenate([np.asarray(g["iae"]) for g in history["gens"]])
+    j = int(np.argmax(R))
+    best = np.clip(X[j], -1, 1)
+    probe = GainTuningCore(1, **env_kwargs)
+    interior = interior_report(best, names, probe)
+    gains = dict(zip(names, probe.schedule.theta()[0].tolist()))
+    mult = (probe.schedule.theta()[0] / probe.schedule.theta0).tolist()
     result = {
         "base_controller": env_kwargs.get("base_controller", "aismc-ndo"),
+        "vessel": probe.vessel.name,
         "env_kwargs": env_kwargs,
-        "gain_names": list(probe.gain_names),
+        "gain_names": names,
         "action": best.tolist(),
-        "multipliers": np.exp(probe.schedule.c * best).tolist(),
+        "multipliers": mult,
         "gains": gains,
-        "objective_mean_return": float(-res.fun),
-        "default_mean_return": float(default),
-        "training_seeds": seeds,
-        "popsize": popsize,
-        "maxiter": maxiter,
-        "evaluations": int(res.nfev),
-        "wall_time_s": round(time.time() - t0, 1),
-        "command": "python -m agents.tune_fixed " + " ".join(sys.argv[1:]),
+        "objective": "mean episode return of USVGainTuning-v0 (default reward weights; tracking term = -IAE/(L*T_a))",
+        "objective_mean_return": float(R[j]),
+        "objective_mean_iae": float(I[j]),
+        "default_mean_return": history["default"]["return"],
+        "default_mean_iae": history["default"]["iae"],
+        "tuner_episodes": [int(tuner_eps[0]), int(tuner_eps[-1])],
+        "optimizer": f"CMA-ES (cma), popsize {len(history['gens'][0]['x'])}, sigma0 {sigma0}, bounds [-1, 1]",
+        "generations": len(history["gens"]),
+        "evaluations": int(len(R)),
+        "stopped": {str(k): (v if isinstance(v, (int, float, str)) else str(v)) for k, v in es.stop().items()},
+        "seed": seed,
+        **interior,
+        "wall_time_s": round(wall, 1),
+        "command": command,
     }
-    atomic_write_json(out, result)
+    if validation_episodes:
+        val = seedlib.validation_seeds(validation_episodes)
+        r, iae = episode_metrics(np.stack([np.zeros(len(names)), best]), val, env_kwargs)
+        ratio, lo, hi = paired_ratio(iae[1], iae[0])
+        result["validation"] = {
+            "episodes": [val[0], val[-1]],
+            "iae_ratio_tuned_over_default": [ratio, lo, hi],
+            "mean_return_tuned": float(r[1].mean()),
+            "mean_return_default": float(r[0].mean()),
+            "mean_iae_tuned": float(iae[1].mean()),
+            "mean_iae_default": float(iae[0].mean()),
+        }
     return result
 
 
@@ -119,32 +255,106 @@ def load_tuned(path: str | Path = TUNED_PATH) -> dict:
     """The stored tuned gains: ``{"gains": {name: value}, ...}``."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"no tuned gains at {path}; run python -m agents.tune_fixed")
+        raise FileNotFoundError(f"no tuned gains at {path}; run python -m agents.tune_fixed --install")
     return json.loads(path.read_text())
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        description="Find the best fixed AISMC-NDO gains over the RL gain set by "
-        "differential evolution on the training distribution.",
+def install(result_path: Path, dest: Path = TUNED_PATH) -> None:
+    """Copy a finished run's ``tuned_gains.json`` over the shipped one (atomically)."""
+    atomic_save(dest, lambda p: shutil.copyfile(result_path, p))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = OneLineArgumentParser(
+        prog="tune_fixed",
+        description="Find the best fixed gains of the RL gain set by CMA-ES on the tuner episodes "
+        f"({seedlib.TUNER.start}+, usv_gym.seeds), every member on the same episodes. Writes <out>/<name>/ "
+        "(checkpoint.pkl, history.json, tuned_gains.json) after each generation; agents/pretrained/tuned_gains.json "
+        "is replaced only with --install. Errors are one line, exit status 2.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--episodes", type=int, default=16, help="training episodes per objective evaluation")
-    p.add_argument("--popsize", type=int, default=5, help="population size multiplier (members = popsize × gains)")
-    p.add_argument("--maxiter", type=int, default=15, help="DE generations")
-    p.add_argument("--seed", type=int, default=0, help="seed of DE and of the choice of training episodes")
-    p.add_argument("--out", type=Path, default=TUNED_PATH, help="where to write the result (JSON)")
+    p.add_argument("--episodes", type=int, default=64, help="tuner episodes per objective evaluation (common to all)")
+    p.add_argument("--generations", type=int, default=30, help="CMA-ES generations (the run may stop earlier)")
+    p.add_argument("--popsize", type=int, default=None, help="CMA-ES population (default 4 + 3 ln k: 10 for 10 gains)")
+    p.add_argument("--sigma0", type=float, default=0.3, help="initial CMA-ES step size in action units (a ∈ [-1, 1])")
+    p.add_argument("--seed", type=int, default=0, help="seed of CMA-ES's sampling")
+    p.add_argument("--base-controller", default="aismc-ndo", help="controller whose gain set is tuned")
+    p.add_argument(
+        "--bounds", default="wide", choices=GAIN_BOUNDS, help="the gain box (agents.gain_tuning.WIDE_LOG_RANGE)"
+    )
+    p.add_argument("--scenario", default="random", help="scenario of the tuner episodes")
+    p.add_argument(
+        "--validation-episodes",
+        type=int,
+        default=100,
+        help="validation episodes (200000+) for the tuned-vs-default IAE ratio and CI in the result; 0 skips it",
+    )
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="directory holding tuner runs")
+    p.add_argument("--name", default=None, help="run directory (default <controller>-<bounds>-e<episodes>-s<seed>)")
+    p.add_argument("--resume", action="store_true", help="continue the run in <out>/<name>/ from its last generation")
+    p.add_argument(
+        "--install",
+        action="store_true",
+        help="when the run has finished, copy its tuned_gains.json to agents/pretrained/tuned_gains.json "
+        "(the gains evaluate.py uses as aismc-ndo-tuned); without it the shipped gains are never touched",
+    )
     p.add_argument("--no-progress", action="store_true", help="disable the progress bar")
-    args = p.parse_args(argv)
-    for name in ("episodes", "popsize", "maxiter"):
-        if getattr(args, name) < 1:
-            print(f"tune_fixed: error: --{name} must be >= 1", file=sys.stderr)
-            return 2
-    r = tune(args.episodes, args.popsize, args.maxiter, args.seed, out=args.out, progress=not args.no_progress)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        for name, lo in (("episodes", 1), ("generations", 1), ("validation_episodes", 0)):
+            if getattr(args, name) < lo:
+                raise UsageError(f"--{name.replace('_', '-')} must be >= {lo}, got {getattr(args, name)}")
+        if args.popsize is not None and args.popsize < 2:
+            raise UsageError(f"--popsize must be >= 2, got {args.popsize}")
+        if not (math.isfinite(args.sigma0) and 0 < args.sigma0 <= 2):
+            raise UsageError(f"--sigma0 must be in (0, 2], got {args.sigma0}")
+        if args.episodes > len(seedlib.TUNER) or args.validation_episodes > len(seedlib.VALIDATION):
+            raise UsageError(f"--episodes and --validation-episodes must be <= {len(seedlib.TUNER)}")
+        env = {"scenario": args.scenario, "base_controller": args.base_controller, "c": args.bounds}
+        try:
+            GainTuningCore(1, **env)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        name = args.name or _default_name(env, args.episodes, args.seed)
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._+=-]*", name):
+            raise UsageError(f"--name must be a single directory name (letters, digits, '._+=-'), got {name!r}")
+        run_dir = args.out / name
+        if (run_dir / "tuned_gains.json").resolve() == TUNED_PATH.resolve():
+            raise UsageError(f"{TUNED_PATH} holds the shipped tuned gains; write elsewhere and use --install")
+        command = "python -m agents.tune_fixed " + " ".join(argv if argv is not None else sys.argv[1:])
+        r = tune(
+            run_dir,
+            args.episodes,
+            args.generations,
+            args.popsize,
+            args.sigma0,
+            args.seed,
+            env,
+            args.validation_episodes,
+            resume=args.resume,
+            progress=not args.no_progress,
+            command=command.strip(),
+        )
+        if args.install:
+            install(run_dir / "tuned_gains.json", TUNED_PATH)
+    except UsageError as exc:
+        print(f"tune_fixed: error: {one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"tune_fixed: error: cannot write {exc.filename or ''}: {one_line(exc.strerror or exc)}", file=sys.stderr)
+        return 2
+    v = r.get("validation")
     print(
-        f"tuned gains written to {args.out}: mean return {r['objective_mean_return']:.2f} "
-        f"(defaults {r['default_mean_return']:.2f}); multipliers "
+        f"{run_dir}/tuned_gains.json: mean return {r['objective_mean_return']:.2f} (defaults "
+        f"{r['default_mean_return']:.2f}) on {args.episodes} tuner episodes; "
+        + (f"validation IAE tuned/default {v['iae_ratio_tuned_over_default'][0]:.3f} " if v else "")
+        + f"[interior: {r['interior']}, max |a| {r['max_abs_action']:.2f}]; multipliers "
         + ", ".join(f"{n}={m:.2f}" for n, m in zip(r["gain_names"], r["multipliers"]))
+        + (f"; installed as {TUNED_PATH}" if args.install else "")
     )
     return 0
 

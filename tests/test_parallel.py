@@ -162,9 +162,10 @@ def test_train_several_seeds_as_tasks(tmp_path):
     )
     assert res.returncode == 0, res.stderr[-2000:]
     for k in (3, 4):
-        run = tmp_path / f"tiny-seed{k}"
+        run = tmp_path / "tiny" / f"seed{k}"  # <out>/<config stem>/seed<k>/
         assert (run / "model.zip").exists() and (run / "run.json").exists()
         assert f'"seed": {k}' in (run / "run.json").read_text()
+    assert (tmp_path / "tiny" / "training_curves.png").is_file()  # every seed's validation curve on one plot
 
 
 def _die_once(task):

@@ -775,3 +775,83 @@ def test_resume_continues_the_training_envs_generators(run):
     assert not np.allclose(resumed, first)
     for env in (a, ea, b, eb):
         env.close()
+
+
+# --------------------------------------------------------------------------------- metadata and selection
+
+
+def _assert_meta_matches_model(meta: dict, model_zip: Path) -> None:
+    """What metadata.json says about the policy is what model.zip holds: timesteps, PPO hyper-parameters,
+    the env keywords' action and observation sizes (17 + one multiplier per gain)."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(model_zip), device="cpu")
+    assert model.num_timesteps == meta["timesteps"]
+    hp = meta["hyperparameters"]
+    for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "ent_coef", "max_grad_norm"):
+        if key in hp:
+            assert getattr(model, key) == hp[key], key
+    if "learning_rate" in hp:
+        assert model.learning_rate == hp["learning_rate"]
+    if "clip_range" in hp:
+        assert model.clip_range(1.0) == hp["clip_range"]
+    k = len(meta["gain_names"])
+    assert model.action_space.shape == (k,) and model.observation_space.shape == (17 + k,)
+    assert meta["config"]["env_kwargs"] == meta["env_kwargs"]
+
+
+def test_ship_writes_every_metadata_key_and_it_matches_the_model(run, tmp_path):
+    from agents import ship
+
+    d = _run_copy(run, tmp_path)
+    meta = ship.ship(d, dest=tmp_path / "out")
+    on_disk = json.loads((tmp_path / "out" / "metadata.json").read_text())
+    assert tuple(on_disk) == ship.METADATA_KEYS and on_disk == meta  # every key written here, none copied blindly
+    _assert_meta_matches_model(on_disk, tmp_path / "out" / "model.zip")
+    assert on_disk["hyperparameters"]["n_steps"] == TINY["n_steps"] and on_disk["seed"] == 0
+    assert on_disk["eval_seeds"][0] == 200_000  # selection on validation episodes, not held-out ones
+
+
+def test_ship_chooses_the_seed_best_on_validation(run, tmp_path):
+    from agents import ship
+
+    group = tmp_path / "group"
+    scores = {3: -50.0, 7: -20.0, 9: -35.0}
+    for k, best in scores.items():
+        d = group / f"seed{k}"
+        shutil.copytree(run["dir"], d, ignore=shutil.ignore_patterns("checkpoints"))
+        rec = json.loads((d / "run.json").read_text())
+        (d / "run.json").write_text(json.dumps({**rec, "seed": k, "eval_mean_reward_best": best}))
+    meta = ship.ship(group, dest=tmp_path / "out")
+    assert meta["seed"] == 7 and meta["source_run"] == str(group / "seed7")
+    assert meta["seed_scores"] == {str(k): v for k, v in scores.items()} and "seed 7 of [3, 7, 9]" in meta["selected"]
+
+
+def test_training_curve_and_run_record_label_validation_episodes(run):
+    rec = json.loads((run["dir"] / "run.json").read_text())
+    assert rec["eval_seeds"] == [200_000, 200_001]  # FAST: 2 episodes, fresh validation generators
+    with np.load(run["dir"] / "evaluations.npz") as ev:
+        assert ev["results"].shape[1] == 2
+
+
+def test_shipped_metadata_matches_its_model():
+    """The shipped policy predates agents.ship writing hyper-parameters: its timesteps and sizes are checked
+    against model.zip, and model.zip's hyper-parameters against the config the metadata names."""
+    from stable_baselines3 import PPO
+
+    from agents.ppo import load_config
+
+    meta = json.loads((PRETRAINED / "metadata.json").read_text())
+    model = PPO.load(str(PRETRAINED / "model.zip"), device="cpu")
+    assert model.num_timesteps == meta["timesteps"]
+    k = len(meta["gain_names"])
+    assert model.action_space.shape == (k,) and model.observation_space.shape == (17 + k,)
+    if "hyperparameters" in meta:
+        _assert_meta_matches_model(meta, PRETRAINED / "model.zip")
+    else:
+        cfg = load_config()  # "agents/configs/ppo_gain_tuning.yml (identical to the file the run used)"
+        assert meta["config"].startswith("agents/configs/ppo_gain_tuning.yml")
+        assert dict(cfg.env_kwargs) == meta["env_kwargs"]
+        for key, v in cfg.ppo.items():
+            got = model.clip_range(1.0) if key == "clip_range" else getattr(model, key)
+            assert got == v, key

@@ -1,0 +1,171 @@
+"""The fixed-gain tuner (CMA-ES, agents.tune_fixed), the wide gain box and the headroom tool."""
+
+from __future__ import annotations
+
+import json
+import math
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents import headroom as hr
+from agents import tune_fixed as tf
+from agents.gain_tuning import WIDE_LOG_RANGE, GainTuningCore, log_range
+
+ENV = {"scenario": "random", "base_controller": "aismc-ndo", "c": "wide", "horizon": 20.0, "steady_from": 10.0}
+
+
+def test_wide_box_keeps_the_defaults_at_zero_and_reaches_k_x32():
+    narrow, wide = GainTuningCore(2, scenario="random"), GainTuningCore(2, scenario="random", c="wide")
+    for core in (narrow, wide):
+        core.schedule.reset_rows([0, 1])
+    np.testing.assert_array_equal(wide.schedule.theta(), narrow.schedule.theta())  # a = 0: the defaults, bitwise
+    assert isinstance(narrow.schedule.c, float) and narrow.schedule.c == math.log(2.0)
+    names = list(wide.gain_names)
+    a = np.zeros((2, len(names)))
+    a[:, names.index("k")] = 1.0
+    wide.schedule.set_fixed(a)
+    th, th0 = wide.schedule.theta()[0], wide.schedule.theta0
+    assert th[names.index("k")] == pytest.approx(32 * th0[names.index("k")])
+    # the bandwidth cap k/√C ≤ 1.34 × default raised C, far beyond its own box (×8)
+    bw0 = th0[names.index("k")] / math.sqrt(th0[names.index("C")])
+    assert th[names.index("k")] / math.sqrt(th[names.index("C")]) == pytest.approx(1.34 * bw0)
+    assert np.exp(WIDE_LOG_RANGE["k"]) >= 8
+    np.testing.assert_array_equal(log_range({"k": 1.0}, names)[1:], math.log(2.0))
+    for bad, word in (("huge", "default"), ({"zz": 1.0}, "zz"), ({"k": -1.0}, "c values"), (0.0, "c must")):
+        with pytest.raises(ValueError, match=word):
+            log_range(bad, names)
+
+
+def test_paired_ratio_closed_form():
+    y = np.arange(1.0, 21.0)
+    r, lo, hi = tf.paired_ratio(2 * y, y)
+    assert r == pytest.approx(2.0) and lo == pytest.approx(2.0) and hi == pytest.approx(2.0)
+    r, lo, hi = tf.paired_ratio(y + np.random.default_rng(0).normal(0, 1, 20), y)
+    assert lo < r < hi
+
+
+def test_tuner_smoke_resume_and_result(tmp_path):
+    run = tmp_path / "run"
+    res = tf.tune(run, n_episodes=4, generations=2, popsize=4, seed=1, env_kwargs=ENV, validation_episodes=2,
+                  progress=False)  # fmt: skip
+    hist = json.loads((run / "history.json").read_text())
+    assert len(hist["gens"]) == 2 and all(len(g["x"]) == 4 for g in hist["gens"])
+    # the result is the best member evaluated, and re-evaluating it on the same episodes gives its return
+    best = max(max(g["return"]) for g in hist["gens"])
+    assert res["objective_mean_return"] == best
+    again = tf.episode_returns(np.array([res["action"]]), tf.seedlib.tuner_seeds(4), ENV)[0].mean()
+    assert again == pytest.approx(best, rel=1e-12)
+    # gains = θ0·exp(c·a) after the constraints
+    core = GainTuningCore(1, **ENV)
+    raw = core.schedule.theta0 * np.exp(core.schedule.c * np.asarray(res["action"]))
+    names = res["gain_names"]
+    for j, g in enumerate(names):
+        if g not in res["constraint_active"]:
+            assert res["gains"][g] == pytest.approx(raw[j])
+    assert res["interior"] == (res["max_abs_action"] < tf.INTERIOR_MARGIN)
+    assert {"iae_ratio_tuned_over_default", "episodes"} <= set(res["validation"])
+    assert res["validation"]["episodes"] == [200_000, 200_001]
+    # resumable: one generation more continues the same CMA-ES state and keeps the history
+    res3 = tf.tune(run, n_episodes=4, generations=3, popsize=4, seed=1, env_kwargs=ENV, validation_episodes=0,
+                   resume=True, progress=False)  # fmt: skip
+    hist3 = json.loads((run / "history.json").read_text())
+    assert len(hist3["gens"]) == 3 and hist3["gens"][:2] == hist["gens"] and res3["generations"] == 3
+    assert pickle.loads((run / "checkpoint.pkl").read_bytes())["es"].countiter == 3
+    with pytest.raises(tf.UsageError, match="already holds"):
+        tf.tune(run, n_episodes=4, generations=1, env_kwargs=ENV, progress=False)
+    with pytest.raises(tf.UsageError, match="same settings"):
+        tf.tune(run, n_episodes=5, generations=4, popsize=4, seed=1, env_kwargs=ENV, resume=True, progress=False)
+
+
+def test_cli_never_touches_the_shipped_gains_without_install(tmp_path, monkeypatch, capsys):
+    shipped = tmp_path / "pretrained" / "tuned_gains.json"
+    shipped.parent.mkdir()
+    shipped.write_text('{"gains": {}}')
+    monkeypatch.setattr(tf, "TUNED_PATH", shipped)
+    # writing the run into the shipped file's place is refused
+    code = tf.main(["--out", str(tmp_path), "--name", "pretrained", "--episodes", "2", "--generations", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--install" in err[0] and shipped.read_text() == '{"gains": {}}'
+    tiny = ["--out", str(tmp_path / "runs"), "--episodes", "2", "--generations", "1", "--popsize", "2"]
+    tiny += ["--validation-episodes", "0", "--no-progress", "--scenario", "paper-line"]
+    assert tf.main(tiny) == 0
+    out = next((tmp_path / "runs").iterdir()) / "tuned_gains.json"
+    assert out.is_file() and shipped.read_text() == '{"gains": {}}'  # the run is written, the shipped gains kept
+    assert tf.main([*tiny, "--resume", "--install"]) == 0
+    assert json.loads(shipped.read_text()) == json.loads(out.read_text())
+    assert tf.main([*tiny, "--episodes", "0"]) == 2 and "--episodes must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        tf.main([*tiny, "--bounds", "huge"])
+    assert exc.value.code == 2 and "--bounds" in capsys.readouterr().err
+
+
+def test_oracle_table_closed_form():
+    M = np.array([[1.0, 3.0], [3.0, 1.0]])  # each candidate is best on one episode
+    rows = hr.oracle_table(M, {"split": np.array(["a", "b"])})
+    assert rows[0]["value"] == 2.0 and rows[1]["ratio"] == 0.5
+    assert rows[2]["ratio"] == 0.5  # in-sample: each regime gets its own best candidate
+    assert rows[2]["cv_ratio"] == 1.0  # cross-validated: a regime unseen in the fitting half falls back to fixed
+    # the oracle and in-sample regime choices can never be worse than the single best fixed vector
+    R = np.random.default_rng(0).uniform(1, 2, (7, 30))
+    rows = hr.oracle_table(R, {"g": np.arange(30) % 3})
+    assert rows[1]["ratio"] <= 1 and rows[2]["ratio"] <= 1 and rows[1]["ratio"] <= rows[2]["ratio"]
+
+
+def test_headroom_quick_writes_tables_generated_from_the_numbers(tmp_path):
+    tuned = tmp_path / "tuned.json"
+    names = list(GainTuningCore(1, **ENV).gain_names)
+    a = np.zeros(len(names))
+    a[0] = 0.5
+    tuned.write_text(json.dumps({"env_kwargs": ENV, "gain_names": names, "action": a.tolist()}))
+    assert hr.main(["--quick", "--tuned", str(tuned), "--run", str(tmp_path / "none"), "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "headroom.md").read_text()
+    rows = list(__import__("csv").DictReader(open(tmp_path / "headroom.csv")))
+    oracle = next(r for r in rows if r["metric"] == "iae" and r["split"].startswith("per-episode"))
+    assert float(oracle["ratio"]) <= 1.0 and f"{float(oracle['ratio']):.3f}×" in md
+    sens = list(__import__("csv").DictReader(open(tmp_path / "sensitivity.csv")))
+    assert [r["gain"] for r in sens] == names and "seeds 200000–200003" in md
+
+
+def _evaluate_rows(tmp_path, seeds: str, controllers: str, chunk: int) -> tuple[dict, dict]:
+    """(this code's rows, the committed results/random/metrics.csv rows) for ``seeds`` × ``controllers``."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "ev"
+    cmd = [sys.executable, str(root / "evaluate.py"), "--scenarios", "random", "--seeds", seeds, "--chunk-size"]
+    cmd += [str(chunk), "--controllers", controllers, "--no-figures", "--no-study", "--quiet", "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, cwd=root)
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = {tuple(line.split(",")[1:3]): line for line in (out / "metrics.csv").read_text().splitlines()[1:]}
+    want = {}
+    for line in (root / "results" / "random" / "metrics.csv").read_text().splitlines()[1:]:
+        key = tuple(line.split(",")[1:3])
+        if key in got:
+            want[key] = line
+    assert len(want) == len(got) > 0
+    return got, want
+
+
+def test_default_gain_env_is_unchanged_smoke(tmp_path):
+    """Two held-out episodes: AISMC-NDO rows byte for byte; RL-SMC rows to 6 digits (its policy runs as a batch of
+    the chunk's episodes, and torch's matmul rounds differently for another batch size: the slow test below
+    reproduces the committed chunk exactly)."""
+    got, want = _evaluate_rows(tmp_path, "100000-100001", "rl-smc,aismc-ndo", 2)
+    for key, line in want.items():
+        if key[0] == "aismc-ndo":
+            assert got[key] == line
+        else:
+            a, b = got[key].split(",")[6:16], line.split(",")[6:16]
+            np.testing.assert_allclose(np.array(a, float), np.array(b, float), rtol=1e-5)
+
+
+@pytest.mark.slow
+def test_default_gain_env_is_unchanged_rl_smc_rows_reproduce(tmp_path):
+    """The shipped policy runs on the default box (c = ln 2, a float): the committed RL-SMC rows of the first
+    chunk of results/random (33 seeds: 5 controllers × 6000 steps per chunk) reproduce byte for byte."""
+    got, want = _evaluate_rows(tmp_path, "100000-100032", "rl-smc", 33)
+    assert got == want

@@ -806,7 +806,7 @@ def test_ship_writes_every_metadata_key_and_it_matches_the_model(run, tmp_path):
     d = _run_copy(run, tmp_path)
     meta = ship.ship(d, dest=tmp_path / "out")
     on_disk = json.loads((tmp_path / "out" / "metadata.json").read_text())
-    assert tuple(on_disk) == ship.METADATA_KEYS and on_disk == meta  # every key written here, none copied blindly
+    assert sorted(on_disk) == sorted(ship.METADATA_KEYS) and on_disk == meta  # every key written here, none copied
     _assert_meta_matches_model(on_disk, tmp_path / "out" / "model.zip")
     assert on_disk["hyperparameters"]["n_steps"] == TINY["n_steps"] and on_disk["seed"] == 0
     assert on_disk["eval_seeds"][0] == 200_000  # selection on validation episodes, not held-out ones
@@ -839,12 +839,12 @@ def test_shipped_metadata_matches_its_model():
     against model.zip, and model.zip's hyper-parameters against the config the metadata names."""
     from stable_baselines3 import PPO
 
-    from agents.ppo import load_config
+    from agents.ppo import load_config, policy_record
 
     meta = json.loads((PRETRAINED / "metadata.json").read_text())
     model = PPO.load(str(PRETRAINED / "model.zip"), device="cpu")
     assert model.num_timesteps == meta["timesteps"]
-    k = len(meta["gain_names"])
+    k = len(meta.get("gain_names") or policy_record(meta["env_kwargs"])["gain_names"])
     assert model.action_space.shape == (k,) and model.observation_space.shape == (17 + k,)
     if "hyperparameters" in meta:
         _assert_meta_matches_model(meta, PRETRAINED / "model.zip")

@@ -134,11 +134,12 @@ GAIN_SETS = ("aismc-ndo", "smc", "pid")
 # policy's). "wide" is the box of the fixed-gain baseline (agents.tune_fixed) and of the next training
 # config: the round-1 tuned optimum sat on the corner of "default" (k at ×1.98 of ×2, several gains near
 # ×0.5), and a fixed k ×6 with the bandwidth cap at its default beat it by 38 % (issue 15). So the closing
-# speed k gets ×1/32–32 and every other gain ×1/8–8 (a first CMA-ES run with ×1/4–4 put kψ and k2 near
-# ×1/4). The stability constraints apply after scaling either way: the bandwidth cap raises C where k needs
-# it (far above C's own box), L·dt ≤ 0.5 caps the observer gains.
+# speed k and the yaw boundary layer φ2 get ×1/32–32 and every other gain ×1/8–8: CMA-ES with ×1/4–4 on the
+# others put kψ and k2 near ×1/4, and with ×1/8–8 put φ2 at ×7.7 (from 0.005 rad/s: the chattering term
+# favours a wider yaw boundary layer). The stability constraints apply after scaling either way: the
+# bandwidth cap raises C where k needs it (far above C's own box), L·dt ≤ 0.5 caps the observer gains.
 DEFAULT_LOG_RANGE = math.log(2.0)
-WIDE_LOG_RANGE = {"k": math.log(32.0)}
+WIDE_LOG_RANGE = {"k": math.log(32.0), "phi2": math.log(32.0)}
 WIDE_LOG_RANGE_OTHER = math.log(8.0)
 GAIN_BOUNDS = ("default", "wide")
 

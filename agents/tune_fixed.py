@@ -130,12 +130,14 @@ def tune(
     seed: int = 0,
     env_kwargs: dict | None = None,
     validation_episodes: int = 100,
+    start: dict | None = None,
     resume: bool = False,
     progress: bool = True,
     command: str = "",
 ) -> dict:
-    """CMA-ES over a ∈ [-1, 1]^k (start a = 0: the defaults) maximising the mean return on ``n_episodes`` tuner
-    episodes; writes ``run_dir`` after every generation and returns the result (also ``tuned_gains.json``)."""
+    """CMA-ES over a ∈ [-1, 1]^k maximising the mean return on ``n_episodes`` tuner episodes, from a = 0 (the
+    defaults) or from the gains of an earlier result ``start`` (a ``tuned_gains.json``, mapped into this box);
+    writes ``run_dir`` after every generation and returns the result (also ``tuned_gains.json``)."""
     import cma
     from tqdm import tqdm
 
@@ -168,7 +170,8 @@ def tune(
         opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9, "maxiter": generations}
         if popsize is not None:
             opts["popsize"] = popsize
-        es = cma.CMAEvolutionStrategy(np.zeros(k), sigma0, opts)
+        x0 = np.zeros(k) if start is None else start_action(start, probe)
+        es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
         # generation 0: the defaults (a = 0), the reference every later number is compared with
         r0, i0 = episode_metrics(np.zeros((1, k)), tuner_eps, env_kwargs)
         history = {"gain_names": names, "default": {"return": float(r0.mean()), "iae": float(i0.mean())}, "gens": []}
@@ -197,12 +200,22 @@ def tune(
         bar.update(1)
     bar.close()
     wall += time.time() - t0
-    result = _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall, command, sigma0)
+    result = _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall, command, sigma0, start)
     atomic_write_json(run_dir / "tuned_gains.json", result, allow_nan=False)
     return result
 
 
-def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall, command, sigma0) -> dict:
+def start_action(start: dict, core: GainTuningCore) -> np.ndarray:
+    """The action a in ``core``'s box of the gains of an earlier result: log(θ/θ0)/c, clipped to [-1, 1]."""
+    gains = start.get("gains", {})
+    missing = [g for g in core.gain_names if g not in gains]
+    if missing:
+        raise UsageError(f"--start: the result has no gains {missing}")
+    theta = np.array([float(gains[g]) for g in core.gain_names])
+    return np.clip(np.log(theta / core.schedule.theta0) / core.schedule.c, -1.0, 1.0)
+
+
+def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall, command, sigma0, start) -> dict:
     names = history["gain_names"]
     X = np.concatenate([np.asarray(g["x"]) for g in history["gens"]])
     R = np.concatenate([np.asarray(g["return"]) for g in history["gens"]])
@@ -232,6 +245,7 @@ def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall,
         "evaluations": int(len(R)),
         "stopped": {str(k): (v if isinstance(v, (int, float, str)) else str(v)) for k, v in es.stop().items()},
         "seed": seed,
+        "start": "defaults (a = 0)" if start is None else f"gains of {start.get('_path', 'an earlier result')}",
         **interior,
         "wall_time_s": round(wall, 1),
         "command": command,
@@ -289,6 +303,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=100,
         help="validation episodes (200000+) for the tuned-vs-default IAE ratio and CI in the result; 0 skips it",
     )
+    p.add_argument(
+        "--start",
+        type=Path,
+        default=None,
+        metavar="TUNED_JSON",
+        help="start CMA-ES from the gains of an earlier tuned_gains.json (mapped into this box) instead of a = 0",
+    )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="directory holding tuner runs")
     p.add_argument("--name", default=None, help="run directory (default <controller>-<bounds>-e<episodes>-s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in <out>/<name>/ from its last generation")
@@ -319,6 +340,12 @@ def main(argv=None) -> int:
             GainTuningCore(1, **env)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+        start = None
+        if args.start is not None:
+            try:
+                start = {**json.loads(args.start.read_text()), "_path": str(args.start)}
+            except (OSError, ValueError) as exc:
+                raise UsageError(f"--start {args.start}: {one_line(exc)}") from None
         name = args.name or _default_name(env, args.episodes, args.seed)
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._+=-]*", name):
             raise UsageError(f"--name must be a single directory name (letters, digits, '._+=-'), got {name!r}")
@@ -335,6 +362,7 @@ def main(argv=None) -> int:
             args.seed,
             env,
             args.validation_episodes,
+            start=start,
             resume=args.resume,
             progress=not args.no_progress,
             command=command.strip(),

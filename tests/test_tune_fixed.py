@@ -169,3 +169,14 @@ def test_default_gain_env_is_unchanged_rl_smc_rows_reproduce(tmp_path):
     chunk of results/random (33 seeds: 5 controllers × 6000 steps per chunk) reproduce byte for byte."""
     got, want = _evaluate_rows(tmp_path, "100000-100032", "rl-smc", 33)
     assert got == want
+
+
+def test_start_action_inverts_the_box():
+    core = GainTuningCore(1, **ENV)
+    a = np.linspace(-0.9, 0.9, len(core.gain_names))
+    gains = dict(zip(core.gain_names, (core.schedule.theta0 * np.exp(core.schedule.c * a)).tolist()))
+    np.testing.assert_allclose(tf.start_action({"gains": gains}, core), a, atol=1e-12)
+    gains["k"] *= 1e6  # outside the box: clipped to its bound
+    assert tf.start_action({"gains": gains}, core)[list(core.gain_names).index("k")] == 1.0
+    with pytest.raises(tf.UsageError, match="no gains"):
+        tf.start_action({"gains": {"k": 1.0}}, core)

@@ -256,7 +256,20 @@ def headroom(
         "wall_time_s": round(wall, 1),
         "history": history is not None,
         "tuned_path": str(tuned_path),
+        "constraint_active": list(tuned_json.get("constraint_active", [])),
     }
+
+
+def describe(label: str, gain_names, delta: float) -> str:
+    """A candidate label in words: ``sens:3:+`` → "tuned, k2 a+0.25"."""
+    if label.startswith("sens:"):
+        _, j, sgn = label.split(":")
+        return f"tuned, {gain_names[int(j)]} a{sgn}{delta:g}"
+    if label.startswith("cma:"):
+        return f"CMA-ES member #{int(label[4:]) + 1} by tuner return"
+    if label.startswith("rand:"):
+        return f"random perturbation #{int(label[5:]) + 1} of the tuned vector"
+    return label
 
 
 def _f(x, nd=3) -> str:
@@ -277,6 +290,7 @@ def write_report(h: dict, out: Path) -> list[Path]:
     out = Path(out)
     rows = [{"metric": "iae", **r} for r in h["iae"]] + [{"metric": "rmse_ss", **r} for r in h["rmse_ss"]]
     M, n = h["matrix"], len(h["seeds"])
+    best_name = describe(h["best_iae_label"], h["gain_names"], h["delta"])
     best_iae, per_ep = h["iae"][0]["value"], h["iae"][1]["ratio"]
     regime = {r["split"]: r for r in h["iae"][2:]}
     best_reg = min(regime.values(), key=lambda r: r["ratio"])
@@ -302,7 +316,7 @@ def write_report(h: dict, out: Path) -> list[Path]:
         "",
         "## Full-run IAE",
         "",
-        f"The single best fixed vector (`{h['best_iae_label']}`) has a mean IAE of {best_iae:.1f} m·s. Picking the "
+        f"The single best fixed vector ({best_name}) has a mean IAE of {best_iae:.1f} m·s. Picking the "
         f"best candidate for each episode in hindsight reaches {per_ep:.3f}× that; the best per-regime tuning "
         f"({best_reg['split'][12:]}) reaches {best_reg['ratio']:.3f}× in-sample and "
         f"{best_cv['cv_ratio']:.3f}× cross-validated ({best_cv['split'][12:]}).",
@@ -354,7 +368,14 @@ def write_report(h: dict, out: Path) -> list[Path]:
         "",
         f"Gains whose ±δ change moves mean IAE by at least 1 %: {', '.join(matter) or 'none'}; steady RMSE by at "
         f"least 5 %: {', '.join(matter_r) or 'none'}. An RL action set should hold these; the others barely change "
-        "the outcome and would only add exploration noise.",
+        "the outcome and would only add exploration noise."
+        + (
+            f" At the tuned vector {', '.join(h['constraint_active'])} "
+            f"{'is' if len(h['constraint_active']) == 1 else 'are'} held by a stability constraint (the bandwidth "
+            "cap k/√C raises C, L·dt ≤ 0.5 caps the observer gains): raising their action has no effect."
+            if h["constraint_active"]
+            else ""
+        ),
         "",
     ]
     out.mkdir(parents=True, exist_ok=True)

@@ -69,6 +69,7 @@ DEFAULT_CONFIG = Path(__file__).parent / "configs" / "ppo_gain_tuning.yml"
 # In-training evaluation: the first n validation episodes (usv_gym.seeds.VALIDATION, 200000+), one env row per
 # episode, reseeded before every evaluation, so every evaluation of every training seed sees the same episodes.
 DEFAULT_EVAL_EPISODES = 50
+DEFAULT_EVAL_FREQ = 100_000  # environment steps between evaluations (each ~9 s for 50 episodes on 2 cores)
 _ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "policy_kwargs", "env_kwargs", "eval_env_kwargs"}
 
 
@@ -1213,7 +1214,7 @@ def train(
     resume: bool = False,
     overwrite: bool = False,
     tensorboard: str | None = None,
-    eval_freq: int = 20_000,
+    eval_freq: int = DEFAULT_EVAL_FREQ,
     n_eval_episodes: int = DEFAULT_EVAL_EPISODES,
     checkpoint_freq: int = 20_000,
     torch_threads: int = 1,
@@ -1573,9 +1574,10 @@ def build_train_parser():
     add(
         "--eval-freq",
         type=int,
-        default=20_000,
+        default=DEFAULT_EVAL_FREQ,
         help="evaluate every this many environment steps (deterministic policy, validation episodes); the best "
-        "evaluation is saved as best_model.zip",
+        "evaluation is saved as best_model.zip. One evaluation of 50 episodes takes about 9 s on 2 cores: 25 of "
+        "them in a 2.5M-step run",
     )
     add(
         "--eval-episodes",

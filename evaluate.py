@@ -29,6 +29,7 @@ from usv_gym.evaluation.lock import LOCK_NAME  # noqa: E402
 from usv_gym.evaluation.registry import ControllerRegistry  # noqa: E402
 from usv_gym.parallel import BACKENDS, CONNECT_TIMEOUT  # noqa: E402
 from usv_gym.scenarios import SCENARIOS  # noqa: E402
+from usv_gym.seeds import evaluation_seed_warning  # noqa: E402
 
 PRETRAINED = ROOT / "agents" / "pretrained"  # the shipped policy and tuned gains
 # flags that change how a run executes or where it writes, not its numbers: left out of the report's command
@@ -242,6 +243,10 @@ def _main(argv: list[str]) -> int:
     default = outputs.default_out(campaign, registry, ROOT, args.update_results)
     allowed = default if outputs.is_default(campaign, registry) or args.update_results else None
     out = outputs.check_out(Path(args.out) if args.out else default, ROOT, allowed, args.update_results)
+    for sc in campaign.scenarios:  # in-sample numbers for a fitted controller are said, even with --quiet
+        warn = evaluation_seed_warning(campaign.seeds, campaign.controllers, sc not in cmp.PAPER_SCENARIOS)
+        if warn:
+            print(f"evaluate.py: warning: {sc}: {warn}", file=sys.stderr)
     note = None if args.quiet else _note
     how = {k: getattr(args, k) for k in ("resume", "chunk_size", "backend", "workers", "scheduler")}
     how |= {"timeout": args.scheduler_timeout, "progress": not args.quiet, "note": note}

@@ -134,8 +134,9 @@ def test_aismc_ndo_tracks_cybership2_line():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="infeasible reference: the scaled paper sine's crest radius (0.35 L at 0.03 m/s) has no steady turn of "
-    "CyberShip II at any speed (controllers.defaults.reference_demand, docs/controllers.md); no controller can track it",
+    reason="infeasible reference: the scaled paper sine's crest radius (0.35 L at 0.03 m/s) has no steady turn "
+    "of CyberShip II at any speed (controllers.defaults.reference_demand, docs/controllers.md): "
+    "no controller can follow it",
 )
 def test_aismc_ndo_tracks_cybership2_sine():
     v = usv_gym.get_vessel("cybership2")

@@ -63,3 +63,14 @@ def test_train_refuses_held_out_seeds_with_one_line(tmp_path):
         assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith("train.py: error: "), res.stderr
         assert "training range" in lines[0]
     assert not any(tmp_path.iterdir())  # refused before anything was written
+
+
+def test_evaluate_warns_when_a_tuned_controller_runs_on_the_seeds_it_was_tuned_on(tmp_path, capsys):
+    import evaluate
+
+    argv = ["--scenarios", "random", "--controllers", "aismc-ndo-tuned", "--set", "horizon=2", "--set", "steady_from=1"]
+    argv += ["--no-figures", "--no-study", "--quiet", "--out", str(tmp_path / "x")]
+    assert evaluate.main([*argv, "--seeds", "300000"]) == 0
+    assert "aismc-ndo-tuned evaluated on tuner seeds" in capsys.readouterr().err
+    assert evaluate.main([*argv[:-1], str(tmp_path / "y"), "--seeds", "100000"]) == 0
+    assert "warning" not in capsys.readouterr().err

@@ -119,7 +119,11 @@ def _make_vec(n: int, **kw):
 
     import usv_gym  # noqa: F401
 
-    return gym.make_vec("USVPathTracking-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    prepare = getattr(venv.unwrapped.sim, "prepare_kernels", None)
+    if prepare is not None:  # both builds compiled now (the chooser would defer an uncached threaded one)
+        prepare()
+    return venv
 
 
 def _path_obs_kernels():

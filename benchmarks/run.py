@@ -123,6 +123,9 @@ def _make_vector(env_id: str, n: int, **kwargs):
     import usv_gym  # noqa: F401
 
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    prepare = getattr(getattr(venv.unwrapped, "sim", None), "prepare_kernels", None)
+    if prepare is not None:  # both builds compiled now, whatever numba's cache holds (they race each other)
+        prepare()
     actions = _presample(venv.action_space, 64)
     _vector_rate(venv, actions, 70)  # warm-up: past the first re-timing of the other kernel build (call 64)
     return venv, actions

@@ -4,11 +4,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from usv_gym import core
 from usv_gym.core import PARALLEL_MIN_ROWS
 
 
 @pytest.mark.parametrize("n", [3, PARALLEL_MIN_ROWS + 2])  # serial and threaded kernels
-def test_vector_equals_single_envs_step_for_step(n):
+def test_vector_equals_single_envs_step_for_step(n, monkeypatch):
+    monkeypatch.setattr(core, "THREADED_COMPILE_AFTER_S", None)  # the threaded build from the first step
     kwargs = dict(scenario="random", horizon=20.0)  # short horizon: the run crosses autoresets
     venv = gym.make_vec("USVPathTracking-v0", num_envs=n, **kwargs)
     singles = [gym.make("USVPathTracking-v0", **kwargs) for _ in range(n)]

@@ -149,6 +149,22 @@ def _sim_step(
 sim_step = serial_kernel(_sim_step)
 sim_step_parallel = parallel_kernel(renamed(_sim_step, "_parallel"))
 PARALLEL_MIN_ROWS = 64  # below this the serial build always wins (a threaded call costs a few µs to start)
+# Seconds of serial-build calls before the simulator compiles a threaded build that numba has not cached yet
+# (about 10–30 s the first time on a 2-core machine; it gains at most ~half of the serial time, so a short
+# run never pays for it). A threaded build already in numba's cache is used from the first call. None: no
+# deferral (the threaded build is compiled on the first call, as the other kernels' choosers do).
+THREADED_COMPILE_AFTER_S: float | None = 5.0
+
+
+def is_ready(kernel) -> bool:
+    """Whether calling ``kernel`` (a numba dispatcher) will not compile: it has a compiled overload, or numba's
+    on-disk cache holds a fresh one. Reads numba's cache index (internal API): if that fails, False."""
+    if getattr(kernel, "overloads", None):
+        return True
+    try:
+        return bool(kernel._cache._cache_file._load_index())
+    except Exception:  # not a dispatcher, caching off, or numba's internals moved: assume it would compile
+        return False
 
 
 class KernelChooser:
@@ -160,23 +176,54 @@ class KernelChooser:
     bit-identical results, so the choice changes the speed only. Below ``min_rows`` rows the serial
     build is always used. Otherwise the build in use is timed on every call (exponential average) and
     the other one is re-timed once every ``interval`` calls; the interval doubles, up to 4096 calls,
-    each time the other build loses again, so probing costs well under 1 % in a steady state.
+    each time the other build loses again, so probing costs well under 1 % in a steady state. The first
+    call of each build (which compiles it or loads it from numba's cache) is not timed.
+
+    ``defer`` (seconds; None = never defer): when the threaded build is neither compiled nor in numba's
+    cache (:func:`is_ready`), only the serial build runs until its calls have taken ``defer`` seconds in
+    total; then the threaded build is compiled and timed as above. :meth:`prepare` compiles both now.
     """
 
-    def __init__(self, serial, parallel, rows: int, min_rows: int | None = None):
+    def __init__(self, serial, parallel, rows: int, min_rows: int | None = None, defer: float | None = None):
         self.kernels = (serial, parallel)
         self.fixed = rows < (PARALLEL_MIN_ROWS if min_rows is None else min_rows)
-        self.current = 0 if self.fixed else 1
         self.cost = [math.nan, math.nan]  # seconds per call; NaN = not timed yet
         self.interval = self.countdown = 64
+        self.called = [False, False]  # a build's first call compiles or loads it: not timed
+        # serial seconds left before the threaded build is compiled (None: it is used from now on)
+        self.pending = None if self.fixed or defer is None or is_ready(parallel) else float(defer)
+        self.current = 0 if self.fixed or self.pending is not None else 1
+
+    def prepare(self, *args) -> None:
+        """Compile (or load) both builds now with one call each on ``args`` (which they advance)."""
+        for j in (0,) if self.fixed else (0, 1):
+            self.kernels[j](*args)
+            self.called[j] = True
+        if not self.fixed:
+            self.pending = None
 
     def __call__(self, *args) -> None:
         if self.fixed:
             self.kernels[0](*args)
             return
+        if self.pending is not None:  # serial only, until it has run long enough to pay for a compile
+            t0 = time.perf_counter()
+            self.kernels[0](*args)
+            if self.called[0]:
+                dt = time.perf_counter() - t0
+                self.pending -= dt
+                self.cost[0] = dt if math.isnan(self.cost[0]) else self.cost[0] + 0.25 * (dt - self.cost[0])
+            self.called[0] = True
+            if self.pending <= 0.0:
+                self.pending, self.current = None, 1
+            return
         self.countdown -= 1
         probing = self.countdown <= 0
         j = 1 - self.current if probing else self.current
+        if not self.called[j]:  # compiles or loads: not a timing
+            self.kernels[j](*args)
+            self.called[j] = True
+            return
         t0 = time.perf_counter()
         self.kernels[j](*args)
         dt = time.perf_counter() - t0
@@ -247,7 +294,7 @@ class Simulator:
         self._noise_std = None if sc.sensor_noise is None else np.asarray(sc.sensor_noise, dtype=float)
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
-        self._kernel = KernelChooser(sim_step, sim_step_parallel, n)
+        self._kernel = KernelChooser(sim_step, sim_step_parallel, n, defer=THREADED_COMPILE_AFTER_S)
 
     # ------------------------------------------------------------------ reset
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -318,9 +365,14 @@ class Simulator:
             self.noise[i] = self._noise_std * rng.standard_normal(6)
 
     # ------------------------------------------------------------------ step
-    def step(self, action: np.ndarray) -> None:
-        """Advance all rows with normalised actions (N, 2); results are left in the arrays."""
-        self._kernel(
+    def prepare_kernels(self) -> None:
+        """Compile (or load from numba's cache) every build of the step kernel this batch may use, now, on
+        copies of the arrays: the simulator's state is unchanged (benchmarks call it before timing)."""
+        self._kernel.prepare(*(a.copy() for a in self._arrays(np.zeros((self.n, 2)))))
+
+    def _arrays(self, action: np.ndarray) -> tuple:
+        """The step kernel's arguments, in its order."""
+        return (
             self.state,
             self.meas,
             self.tau,
@@ -342,6 +394,10 @@ class Simulator:
             self.xte,
             self.code,
         )
+
+    def step(self, action: np.ndarray) -> None:
+        """Advance all rows with normalised actions (N, 2); results are left in the arrays."""
+        self._kernel(*self._arrays(action))
 
     @property
     def t(self) -> np.ndarray:

@@ -12,6 +12,8 @@ import math
 
 from numba import njit
 
+from .._numba import called_row
+
 # flags
 DP_SIN_ON, DP_CUR_ON, DP_WIND_ON, DP_WAVE_ON = 0, 1, 2, 3
 # paper-style body-frame sinusoids: 3 channels × NS terms × (A [N or N·m], ω [rad/s], φ [rad])
@@ -89,7 +91,7 @@ def _sinc_dsinc(z, sz, cz):
     return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # called, not inlined: inlining it everywhere tripled the compile time
 def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     """Start of a step of row i at (t [s], x [m], y [m], ψ [rad]): everything the stages reuse, into ``scratch``.
 
@@ -208,7 +210,7 @@ def _series3(dp, scratch, i, t, h):
             scratch[i, c + 5], scratch[i, c + 6] = vw * cb, vw * sb
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # called, not inlined: inlining it everywhere tripled the compile time
 def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
     """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on
     row i at a stage of the step prepared by :func:`prepare_step`: time t [s] (``slot`` 0, 1, 2 for

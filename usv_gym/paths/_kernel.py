@@ -16,6 +16,8 @@ import math
 
 from numba import njit
 
+from .._numba import called_row
+
 PP_KIND = 0
 KIND_HARMONIC, KIND_SPLINE = 0, 1
 NH = 3  # harmonic terms per axis
@@ -70,7 +72,7 @@ def _spline_axis(pp, i, t, axis):
     return p, d, dd
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # called, not inlined: inlining it everywhere tripled the compile time
 def path_eval(pp, i, t):
     """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t [s] (m, m/s, m/s²)."""
     if pp[i, PP_KIND] == KIND_HARMONIC:

@@ -9,7 +9,8 @@ its environment, so numba caches
 in the clone's own ``__pycache__`` directories, as for a user of a fresh clone; a cache elsewhere (the
 caller's tree) is never read. "Cold" means the clone has no ``__pycache__`` at all (a fresh clone, or
 :meth:`Clone.reset_caches`). Times are wall times of the whole subprocess, interpreter start and
-imports included.
+imports included, each with the subprocess's CPU time (user + system, ``*_cpu_s``): on a shared machine the
+wall time includes waiting for a core, the CPU time is what the start itself costs.
 
 Why not an empty ``NUMBA_CACHE_DIR``: numba then caches there, but the project's cache guard
 (``usv_gym._cache``) stamps that location only once it exists, so the second process finds an
@@ -23,6 +24,7 @@ import contextlib
 import json
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -59,6 +61,7 @@ class Clone:
     commit: str = ""
     source_dirty: bool = False
     path: Path = field(init=False)
+    last_cpu: float = field(init=False, default=float("nan"))
     _tmp: tempfile.TemporaryDirectory = field(init=False, repr=False)
 
     def __enter__(self) -> Clone:
@@ -96,7 +99,8 @@ class Clone:
         return env
 
     def timed(self, args: list[str], timeout: float = 3600.0) -> tuple[float, str]:
-        """Run ``args`` in the clone; returns (wall seconds, stdout)."""
+        """Run ``args`` in the clone; returns (wall seconds, stdout). Its CPU seconds are left in ``last_cpu``."""
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         try:
             proc = subprocess.run(
@@ -105,6 +109,8 @@ class Clone:
         except subprocess.TimeoutExpired:
             raise ColdStartError(f"{' '.join(args[:3])}... timed out after {timeout:.0f} s") from None
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        self.last_cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         if proc.returncode != 0:
             tail = ((proc.stderr or "") + (proc.stdout or "")).strip().splitlines()[-1:] or ["?"]
             raise ColdStartError(f"{' '.join(args[:3])}... exited with {proc.returncode}: {tail[0]}")
@@ -127,11 +133,15 @@ def measure(source: Path, n: int = 256, evaluate: bool = True) -> dict:
     ``evaluate.py`` (and that run warm)."""
     with Clone(source) as c:
         out: dict = {"commit": c.commit, "source_dirty": c.source_dirty, "num_envs": n}
-        out["single_cold_s"] = c.python(SINGLE_SNIPPET)
-        out["vector_after_single_s"] = c.python(VECTOR_SNIPPET.format(n=n))
-        out["single_warm_s"] = c.python(SINGLE_SNIPPET)  # what is left once compiled: imports, cache loads
+
+        def put(key: str, wall: float) -> None:
+            out[key], out[key[: -len("_s")] + "_cpu_s"] = wall, c.last_cpu
+
+        put("single_cold_s", c.python(SINGLE_SNIPPET))
+        put("vector_after_single_s", c.python(VECTOR_SNIPPET.format(n=n)))
+        put("single_warm_s", c.python(SINGLE_SNIPPET))  # what is left once compiled: imports, cache loads
         c.reset_caches()
-        out["vector_cold_s"] = c.python(VECTOR_SNIPPET.format(n=n))
+        put("vector_cold_s", c.python(VECTOR_SNIPPET.format(n=n)))
         if evaluate:
             if not (c.path / "evaluate.py").exists():
                 out["evaluate_note"] = "evaluate.py does not exist at this commit"
@@ -139,7 +149,7 @@ def measure(source: Path, n: int = 256, evaluate: bool = True) -> dict:
                 c.reset_caches()
                 for key in ("evaluate_cold_s", "evaluate_warm_s"):
                     with tempfile.TemporaryDirectory() as res:
-                        out[key] = c.timed([sys.executable, "evaluate.py", "--out", res])[0]
+                        put(key, c.timed([sys.executable, "evaluate.py", "--out", res])[0])
         return out
 
 

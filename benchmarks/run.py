@@ -558,12 +558,16 @@ def bench_b8(cfg: Config) -> list[Result]:
         limit = B8_TARGET[key]
         r = Result(bid, name, m[key], "s", target=f"<= {limit:g} s", passed=m[key] <= limit, samples=[m[key]])
         r.extra = dict(extra)
+        cpu = m.get(key[: -len("_s")] + "_cpu_s")
+        if cpu is not None:
+            r.extra["cpu_s"] = cpu
         if key == "evaluate_cold_s":
             r.extra["evaluate_warm_s"] = m.get("evaluate_warm_s")
             note = f"the same run warm right after: {m.get('evaluate_warm_s', float('nan')):.1f} s"
         if key == "vector_after_single_s":
             r.extra["vector_cold_s"], r.extra["single_warm_s"] = m["vector_cold_s"], m["single_warm_s"]
-        r.note = f"{where}; {note}".rstrip("; ")
+        cpu_note = f"CPU {cpu:.1f} s (user + system)" if cpu is not None else ""
+        r.note = "; ".join(x for x in (where, cpu_note, note) if x)
         out.append(r)
     return out
 

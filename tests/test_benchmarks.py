@@ -216,6 +216,10 @@ def test_clone_is_the_callers_head_in_a_temp_dir_and_leaves_the_caller_alone(tin
         assert c.caches() == [c.path / "__pycache__"]  # the import left bytecode in the clone
         c.reset_caches()
         assert c.caches() == [] and (c.path / "mod.py").exists()
+        # CPU time of the subprocess: a busy loop of ~0.3 s CPU, then a sleep that costs wall time only
+        burn = "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.3: pass\ntime.sleep(0.3)"
+        wall, _ = c.timed([sys.executable, "-c", burn])
+        assert 0.3 <= c.last_cpu < wall
         with pytest.raises(coldstart.ColdStartError, match="exited with 3"):
             c.timed([sys.executable, "-c", "import sys; sys.exit(3)"])
     assert not where.exists()  # removed afterwards
@@ -282,6 +286,7 @@ def test_b8_rows_compare_each_time_with_its_target(monkeypatch):
         "vector_cold_s": 20.0,
         "evaluate_cold_s": 31.0,  # over 30 s
         "evaluate_warm_s": 9.0,
+        "single_cold_cpu_s": 7.5,
     }
     monkeypatch.setattr(coldstart, "measure", lambda root, n=256, evaluate=True: dict(fake))
     rows = {r.id: r for r in bench.bench_b8(bench.Config())}
@@ -289,4 +294,6 @@ def test_b8_rows_compare_each_time_with_its_target(monkeypatch):
     assert rows["B8-single"].value == 7.9 and rows["B8-single"].target == "<= 8 s"
     assert rows["B8-vector"].extra["vector_cold_s"] == 20.0 and "20.0 s" in rows["B8-vector"].note
     assert rows["B8-evaluate"].extra["evaluate_warm_s"] == 9.0
+    assert rows["B8-single"].extra["cpu_s"] == 7.5 and "CPU 7.5 s" in rows["B8-single"].note
+    assert "cpu_s" not in rows["B8-vector"].extra  # not measured: not invented
     assert all("uncommitted" in r.note for r in rows.values())  # the dirty caller is said

@@ -91,6 +91,40 @@ def test_non_finite_action_raises(make_env, bad):
         env.step(np.array(bad))
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_fast_action_path_equals_the_general_one(make_env, dtype):
+    """A (2,) float array (the fast path) gives the same steps as lists and (1, 2) arrays (the general
+    path); the action buffer is reused without touching the caller's array."""
+    rng = np.random.default_rng(7)
+    actions = rng.uniform(-1.5, 1.5, (40, 2)).astype(dtype)
+    kept = actions.copy()
+    fast = run_actions(make_env(scenario="random"), list(actions), seed=3)
+    general = run_actions(make_env(scenario="random"), [a.tolist() for a in actions], seed=3)
+    general2 = run_actions(make_env(scenario="random"), [a.reshape(1, 2) for a in actions], seed=3)
+    for other in (general, general2):
+        for x, y in zip(fast[0], other[0]):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(fast[1], other[1])
+        for ia, ib in zip(fast[2], other[2]):
+            np.testing.assert_array_equal(ia["state"], ib["state"])
+            np.testing.assert_array_equal(ia["tau"], ib["tau"])
+    np.testing.assert_array_equal(actions, kept)
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [-np.inf, 1.0]])
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_non_finite_float_array_action_raises_and_leaves_the_env_alone(make_env, bad, dtype):
+    env = make_env()
+    env.reset(seed=0)
+    env.step(np.array([0.3, 0.1], dtype=dtype))
+    before = env.unwrapped.state
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array(bad, dtype=dtype))
+    np.testing.assert_array_equal(env.unwrapped.state, before)
+    with pytest.raises(ValueError, match=r"shape \(2,\) or \(1, 2\)"):
+        env.step(np.zeros(3, dtype=dtype))
+
+
 def test_reward_is_sum_of_named_terms(make_env):
     env = make_env(scenario="random")
     env.reset(seed=1)

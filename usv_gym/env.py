@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -64,6 +65,26 @@ def check_action(a: np.ndarray, n: int, k: int = 2, single: bool = False) -> np.
     return arr
 
 
+def check_action_into(a, out: np.ndarray) -> np.ndarray:
+    """:func:`check_action` for a single env, written into ``out`` (1, k) float64 and returned.
+
+    The common case, a float array of shape (k,), takes a fast path with the same checks (a fifth of
+    the general one's time, which was a quarter of a single env's step); anything else goes through
+    :func:`check_action`."""
+    k = out.shape[1]
+    if type(a) is np.ndarray and a.dtype.kind == "f" and a.shape == (k,):
+        vals = a.tolist()
+        if not all(map(math.isfinite, vals)):
+            raise ValueError(f"action must be finite (no NaN or inf), got {a!r}")
+        if k == 2:
+            out[0, 0], out[0, 1] = vals
+        else:
+            out[0] = vals
+        return out
+    out[:] = check_action(a, 1, k, single=True)
+    return out
+
+
 class USVPathTrackingEnv(gym.Env):
     """Path tracking for an underactuated 3-DOF vessel under wind, waves and current.
 
@@ -121,6 +142,7 @@ class USVPathTrackingEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    _action: np.ndarray | None = None  # the checked action (1, k), as the kernel reads it; made on first use
 
     def __init__(self, scenario="paper-line", render_mode: str | None = None, **overrides: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -178,15 +200,18 @@ class USVPathTrackingEnv(gym.Env):
 
     def step(self, action):
         sim = self.sim
-        a = check_action(action, 1, self.action_space.shape[0], single=True)
+        a = self._action
+        if a is None:  # subclasses with other action spaces (the gain-tuning env) get theirs here
+            a = self._action = np.zeros((1, self.action_space.shape[0]))
+        a = check_action_into(action, a)
         if sim._noise_std is not None:
             sim.draw_noise(0, self.np_random)
         sim.step(a)
         self._steps += 1
-        code = int(sim.code[0])
+        code = sim.code.item(0)
         terminated = code != 0
         truncated = not terminated and self._steps >= sim.n_steps
-        reward = float(sim.reward[0])
+        reward = sim.reward.item(0)
         if self.render_mode is not None:
             self._track.append(tuple(sim.state[0, :3]))
             if self.render_mode == "human":
@@ -200,18 +225,18 @@ class USVPathTrackingEnv(gym.Env):
 
     def _info(self, with_terms: bool) -> dict:
         sim = self.sim
-        terms = sim.terms[0]
+        # .item(0) gives the same Python float/int as float(x[0]), without a numpy scalar in between
         return {
-            "t": float(sim.k[0]) * sim.dt,
+            "t": sim.k.item(0) * sim.dt,
             "state": sim.state[0].copy(),
             "measurement": sim.meas[0].copy(),
             "reference": sim.ref[0].copy(),
             "tau": sim.tau[0].copy(),
             "tau_env": sim.tau_env[0].copy(),
-            "position_error": float(sim.epos[0]),
-            "cross_track_error": float(sim.xte[0]),
-            "reward_terms": dict(zip(REWARD_TERMS, terms.tolist() if with_terms else (0.0, 0.0, 0.0, 0.0))),
-            "sea_state": int(sim.sea_state[0]),
+            "position_error": sim.epos.item(0),
+            "cross_track_error": sim.xte.item(0),
+            "reward_terms": dict(zip(REWARD_TERMS, sim.terms[0].tolist() if with_terms else (0.0, 0.0, 0.0, 0.0))),
+            "sea_state": sim.sea_state.item(0),
         }
 
     def render(self):

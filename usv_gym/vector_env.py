@@ -15,6 +15,21 @@ from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingVectorEnv"]
 
+_INFO_KEYS = (
+    "t",
+    "state",
+    "measurement",
+    "reference",
+    "tau",
+    "tau_env",
+    "position_error",
+    "cross_track_error",
+    "reward_terms",
+    "sea_state",
+)
+_INFO_MASKS = tuple("_" + k for k in _INFO_KEYS)
+_TERM_MASKS = tuple("_" + k for k in REWARD_TERMS)
+
 
 def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
     if reasons is not None:
@@ -154,12 +169,15 @@ class USVPathTrackingVectorEnv(VectorEnv):
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.
         pending = self._needs_reset if mode is AutoresetMode.NEXT_STEP else None
-        self._advance(a, None if pending is None or not pending.any() else ~pending)
+        if pending is not None and not pending.any():
+            pending = None
+        self._advance(a, None if pending is None else ~pending)
         self._steps += 1
         terminated = sim.code != 0
-        truncated = ~terminated & (self._steps >= sim.n_steps)
+        truncated = self._steps >= sim.n_steps
+        truncated &= ~terminated
         rewards = sim.reward.copy()
-        if pending is not None and pending.any():
+        if pending is not None:
             rows = np.flatnonzero(pending)
             for i in rows:
                 sim.reset_row(int(i), self._rngs[i])
@@ -208,23 +226,26 @@ class USVPathTrackingVectorEnv(VectorEnv):
     def _info(self, mask: np.ndarray, reasons: np.ndarray | None = None) -> dict:
         sim = self.sim
         columns = sim.terms.T.copy()  # one copy; each term is a contiguous row of it
-        terms = {name: columns[j] for j, name in enumerate(REWARD_TERMS)}
-        for name in REWARD_TERMS:
-            terms["_" + name] = mask
-        info = {
-            "t": sim.t,
-            "state": sim.state.copy(),
-            "measurement": sim.meas.copy(),
-            "reference": sim.ref.copy(),
-            "tau": sim.tau.copy(),
-            "tau_env": sim.tau_env.copy(),
-            "position_error": sim.epos.copy(),
-            "cross_track_error": sim.xte.copy(),
-            "reward_terms": terms,
-            "sea_state": sim.sea_state.copy(),
-        }
-        for key in list(info):
-            info["_" + key] = mask
+        terms = dict(zip(REWARD_TERMS, columns))
+        terms.update(dict.fromkeys(_TERM_MASKS, mask))
+        info = dict(
+            zip(
+                _INFO_KEYS,
+                (
+                    sim.t,
+                    sim.state.copy(),
+                    sim.meas.copy(),
+                    sim.ref.copy(),
+                    sim.tau.copy(),
+                    sim.tau_env.copy(),
+                    sim.epos.copy(),
+                    sim.xte.copy(),
+                    terms,
+                    sim.sea_state.copy(),
+                ),
+            )
+        )
+        info.update(dict.fromkeys(_INFO_MASKS, mask))
         return _with_reasons(info, reasons)
 
     def close_extras(self, **kwargs):

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ._numba import called_row
 
 __all__ = ["actuate"]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def actuate(tau_prev, a, tau_max, dt, lag, rate):
     """Applied force after lag, rate limit and saturation (``lag`` ≤ 0 or ``rate`` ≤ 0 disables them)."""
     a = min(max(a, -1.0), 1.0)

@@ -29,7 +29,7 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from ._numba import parallel_kernel, renamed, serial_kernel
+from ._numba import called_row, parallel_kernel, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
 from .disturbances._kernel import ENV_SCRATCH
@@ -51,7 +51,7 @@ CODE_OK, CODE_NONFINITE, CODE_LOST = 0, 1, 2
 TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _clip(x, lim):
     return min(max(x, -lim), lim)
 

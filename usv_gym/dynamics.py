@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ._numba import called_row
 from .disturbances._kernel import ENV_SCRATCH, env_forces_at, prepare_step
 from .vessels import VesselParams
 
@@ -87,7 +88,7 @@ def pack_vessel(vessel: VesselParams) -> np.ndarray:
     return p
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _damping_force(vp, i, u, v, r):
     """D(ν)ν [N, N, N·m] (Skjetne et al. 2004, eq. 5; linear for the paper vessel)."""
     d = VP_DAMP
@@ -104,7 +105,7 @@ def _damping_force(vp, i, u, v, r):
     return fx, fy, fn
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _coriolis_force(vp, i, u, v, r):
     """C(ν)ν [N, N, N·m] for the lumped M: C_RB (Fossen 2021, eq. 6.43, 3-DOF) plus C_A (eq. 6.55 reduced
     to surge–sway–yaw, symmetrised M_A). With diagonal M it is the paper's eq. (2):

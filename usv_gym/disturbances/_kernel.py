@@ -51,7 +51,7 @@ _S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8 = (float((-1) ** k / math.factorial(2 * k
 _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9 = (float((-1) ** k / math.factorial(2 * k)) for k in range(1, 10))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def sincos_near(z):
     """(sin z, cos z) for the small phase increments inside one step, without a libm call.
 
@@ -81,7 +81,7 @@ def sincos_near(z):
     return z + z * w * s, 1.0 + w * c
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _sinc_dsinc(z, sz, cz):
     """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0); one division."""
     if abs(z) < 1e-3:
@@ -91,7 +91,7 @@ def _sinc_dsinc(z, sz, cz):
     return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
-@called_row  # called, not inlined: inlining it everywhere tripled the compile time
+@called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer
 def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     """Start of a step of row i at (t [s], x [m], y [m], ψ [rad]): everything the stages reuse, into ``scratch``.
 
@@ -125,7 +125,7 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi):
     scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def sincos_small(z):
     """(sin z, cos z) for the tiny heading increments of the wave angles within a step: for |z| ≤ 1/8
     the series to z⁹ / z¹⁰ has truncation error below 3e-18; larger arguments use :func:`sincos_near`."""
@@ -144,7 +144,7 @@ def sincos_small(z):
     return z + z * w * s, 1.0 + w * c
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _rotate(s0, c0, sd, cd):
     """(sin(θ0 + z), cos(θ0 + z)) from s0 = sin θ0, c0 = cos θ0 and sd = sin z, cd = cos z."""
     return s0 * cd + c0 * sd, c0 * cd - s0 * sd
@@ -210,7 +210,55 @@ def _series3(dp, scratch, i, t, h):
             scratch[i, c + 5], scratch[i, c + 6] = vw * cb, vw * sb
 
 
-@called_row  # called, not inlined: inlining it everywhere tripled the compile time
+@called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer
+def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
+    """(fx, fy, fn) plus the Froude-Krylov and drift forces of the waves (see :func:`env_forces_at`)."""
+    # Froude–Krylov force of each wave component on a box hull (L × B × T). For an incident component
+    # η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, μ = β − ψ, integrating the linear dynamic pressure
+    # ρ g a e^{kz} cos θ over the hull's vertical faces gives (Faltinsen 1990, *Sea Loads on Ships and
+    # Offshore Structures*, §3, Froude–Krylov part only; no diffraction, no radiation):
+    #   X = −2 P B sin(h_x) sinc(h_y) sin θ,   Y = −2 P L sin(h_y) sinc(h_x) sin θ,
+    #   N =  P [B² sin(h_x) sinc′(h_y) − L² sin(h_y) sinc′(h_x)] cos θ,
+    # P = ρ g a (1 − e^{−kT})/k, h_x = ½ k L cos μ, h_y = ½ k B sin μ. Mean drift of a wall-sided hull
+    # (Maruo; Faltinsen 1990, §5): q = ½ ρ g a² R², R² = 1 − e^{−2kT}, on each face's projected length,
+    # X̄ = Σ q B cos μ |cos μ|, Ȳ = Σ q L sin μ |sin μ| (pushing along the wave direction).
+    # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
+    # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
+    L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
+    tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
+    xd = 0.0
+    yd = 0.0
+    for j in range(NW):
+        o = DP_WAVE + WAVE_FIELDS * j
+        q = SC_WAVE + SC_WAVE_FIELDS * j
+        P, qk, kcb, ksb = dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
+        kx = kcb * cpsi + ksb * spsi  # k cos μ
+        ky = ksb * cpsi - kcb * spsi  # k sin μ
+        hx, hy = 0.5 * L * kx, 0.5 * B * ky
+        if slot == 0:
+            shx, chx = scratch[i, q + 2], scratch[i, q + 3]
+            shy, chy = scratch[i, q + 4], scratch[i, q + 5]
+            sth, cth = scratch[i, q + 6], scratch[i, q + 7]
+        else:
+            sd, cd = sincos_small(hx - scratch[i, q])
+            shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
+            sd, cd = sincos_small(hy - scratch[i, q + 1])
+            shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
+            sd, cd = sincos_near(dp[i, o + 1] * tt - (kcb * dx + ksb * dy))
+            sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
+        sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
+        sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
+        fx += -2.0 * P * B * shx * sinc_y * sth
+        fy += -2.0 * P * L * shy * sinc_x * sth
+        fn += P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x) * cth
+        xd += qk * kx * abs(kx)  # q cos μ |cos μ|
+        yd += qk * ky * abs(ky)
+    fx += B * xd
+    fy += L * yd
+    return fx, fy, fn
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
     """Body-frame environmental forces (X [N], Y [N], N [N·m]) and body-frame current (u_c, v_c) [m/s] on
     row i at a stage of the step prepared by :func:`prepare_step`: time t [s] (``slot`` 0, 1, 2 for
@@ -237,48 +285,7 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
         fy += -half_rho * dp[i, o + 3] * vp[i, _VP_ALW] * vrel * vrw
         fn += -2.0 * half_rho * dp[i, o + 4] * vp[i, _VP_ALW] * vp[i, _VP_LENGTH] * urw * vrw
     if dp[i, DP_WAVE_ON] != 0.0:
-        # Froude–Krylov force of each wave component on a box hull (L × B × T). For an incident component
-        # η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, μ = β − ψ, integrating the linear dynamic pressure
-        # ρ g a e^{kz} cos θ over the hull's vertical faces gives (Faltinsen 1990, *Sea Loads on Ships and
-        # Offshore Structures*, §3, Froude–Krylov part only; no diffraction, no radiation):
-        #   X = −2 P B sin(h_x) sinc(h_y) sin θ,   Y = −2 P L sin(h_y) sinc(h_x) sin θ,
-        #   N =  P [B² sin(h_x) sinc′(h_y) − L² sin(h_y) sinc′(h_x)] cos θ,
-        # P = ρ g a (1 − e^{−kT})/k, h_x = ½ k L cos μ, h_y = ½ k B sin μ. Mean drift of a wall-sided hull
-        # (Maruo; Faltinsen 1990, §5): q = ½ ρ g a² R², R² = 1 − e^{−2kT}, on each face's projected length,
-        # X̄ = Σ q B cos μ |cos μ|, Ȳ = Σ q L sin μ |sin μ| (pushing along the wave direction).
-        # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
-        # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
-        L, B = vp[i, _VP_LENGTH], vp[i, _VP_BEAM]
-        tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
-        xd = 0.0
-        yd = 0.0
-        for j in range(NW):
-            o = DP_WAVE + WAVE_FIELDS * j
-            q = SC_WAVE + SC_WAVE_FIELDS * j
-            P, qk, kcb, ksb = dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
-            kx = kcb * cpsi + ksb * spsi  # k cos μ
-            ky = ksb * cpsi - kcb * spsi  # k sin μ
-            hx, hy = 0.5 * L * kx, 0.5 * B * ky
-            if slot == 0:
-                shx, chx = scratch[i, q + 2], scratch[i, q + 3]
-                shy, chy = scratch[i, q + 4], scratch[i, q + 5]
-                sth, cth = scratch[i, q + 6], scratch[i, q + 7]
-            else:
-                sd, cd = sincos_small(hx - scratch[i, q])
-                shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
-                sd, cd = sincos_small(hy - scratch[i, q + 1])
-                shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
-                sd, cd = sincos_near(dp[i, o + 1] * tt - (kcb * dx + ksb * dy))
-                sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
-            sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
-            sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
-            fx += -2.0 * P * B * shx * sinc_y * sth
-            fy += -2.0 * P * L * shy * sinc_x * sth
-            fn += P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x) * cth
-            xd += qk * kx * abs(kx)  # q cos μ |cos μ|
-            yd += qk * ky * abs(ky)
-        fx += B * xd
-        fy += L * yd
+        fx, fy, fn = _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn)
     return fx, fy, fn, uc, vc
 
 

@@ -72,7 +72,7 @@ def _spline_axis(pp, i, t, axis):
     return p, d, dd
 
 
-@called_row  # called, not inlined: inlining it everywhere tripled the compile time
+@called_row  # called, not inlined: inlined into every kernel it made the first compile ~3× longer
 def path_eval(pp, i, t):
     """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t [s] (m, m/s, m/s²)."""
     if pp[i, PP_KIND] == KIND_HARMONIC:

@@ -123,6 +123,9 @@ def _make_vector(env_id: str, n: int, **kwargs):
     import usv_gym  # noqa: F401
 
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    prepare = getattr(getattr(venv.unwrapped, "sim", None), "prepare_kernels", None)
+    if prepare is not None:  # both builds compiled now, whatever numba's cache holds (they race each other)
+        prepare()
     actions = _presample(venv.action_space, 64)
     _vector_rate(venv, actions, 70)  # warm-up: past the first re-timing of the other kernel build (call 64)
     return venv, actions
@@ -555,12 +558,16 @@ def bench_b8(cfg: Config) -> list[Result]:
         limit = B8_TARGET[key]
         r = Result(bid, name, m[key], "s", target=f"<= {limit:g} s", passed=m[key] <= limit, samples=[m[key]])
         r.extra = dict(extra)
+        cpu = m.get(key[: -len("_s")] + "_cpu_s")
+        if cpu is not None:
+            r.extra["cpu_s"] = cpu
         if key == "evaluate_cold_s":
             r.extra["evaluate_warm_s"] = m.get("evaluate_warm_s")
             note = f"the same run warm right after: {m.get('evaluate_warm_s', float('nan')):.1f} s"
         if key == "vector_after_single_s":
             r.extra["vector_cold_s"], r.extra["single_warm_s"] = m["vector_cold_s"], m["single_warm_s"]
-        r.note = f"{where}; {note}".rstrip("; ")
+        cpu_note = f"CPU {cpu:.1f} s (user + system)" if cpu is not None else ""
+        r.note = "; ".join(x for x in (where, cpu_note, note) if x)
         out.append(r)
     return out
 

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from ._numba import compiled, inline_row
+from ._numba import called_row, compiled, inline_row
 from .disturbances._kernel import ENV_SCRATCH, NDP, env_forces_at, prepare_step
 from .forces import coriolis_force, damping_force
 from .layout import (
@@ -75,7 +75,7 @@ __all__ = [
 ]
 
 
-@inline_row
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _damping_force(vp, i, u, v, r):
     """D(ν)ν [N, N, N·m] of vessel i (:func:`usv_gym.forces.damping_force`)."""
     return damping_force(
@@ -86,7 +86,7 @@ def _damping_force(vp, i, u, v, r):
     )  # fmt: skip
 
 
-@inline_row
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _coriolis_force(vp, i, u, v, r):
     """C(ν)ν [N, N, N·m] of vessel i for the lumped M (:func:`usv_gym.forces.coriolis_force`)."""
     return coriolis_force(vp[i, VP_M11], vp[i, VP_M22], vp[i, VP_M23], u, v, r)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from .._numba import compiled, inline_row
+from .._numba import called_row, compiled, inline_row
 
 PP_KIND = 0
 KIND_HARMONIC, KIND_SPLINE = 0, 1
@@ -70,7 +70,7 @@ def _spline_axis(pp, i, t, axis):
     return p, d, dd
 
 
-@inline_row
+@called_row  # called, not inlined: inlined into every kernel it made the first compile ~3× longer
 def path_eval(pp, i, t):
     """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t [s] (m, m/s, m/s²)."""
     if pp[i, PP_KIND] == KIND_HARMONIC:

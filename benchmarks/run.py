@@ -189,25 +189,27 @@ def bench_b2(cfg: Config) -> Result:
     import gymnasium as gym
 
     import usv_gym  # noqa: F401
+    from usv_gym.closed_loop import EnvPlant, python_steps
 
     controllers = _controllers()
     env = gym.make("USVPathTracking-v0", scenario="paper-sine")
     base = env.unwrapped
     ctrl = controllers.make("aismc-ndo", base.vessel)
-    tau_max, dt = base.tau_max, base.dt
-    applied = getattr(ctrl, "applied", None)
+    tau_max, dt = np.asarray(base.tau_max, dtype=float), base.dt
 
     def run(steps: int) -> float:
+        # the library's closed loop in its Python form through env.step (what usv_gym.rollout runs)
         _, info = env.reset(seed=0)
         ctrl.reset(1)
+        plant = EnvPlant(env, info)
+        ended = lambda s: plant.terminated or plant.truncated  # noqa: E731
         t0 = time.perf_counter()
-        for _ in range(steps):
-            tau = ctrl(info["measurement"], info["reference"], dt)
-            _, _, terminated, truncated, info = env.step(tau / tau_max)
-            if applied is not None:
-                applied(info["tau"])
-            if terminated or truncated:
-                _, info = env.reset()
+        done = 0
+        while done < steps:
+            done += python_steps(ctrl, plant, steps - done, dt, tau_max, stepped=ended)
+            if ended(0):
+                _, plant.info = env.reset()
+                plant.terminated = plant.truncated = False
                 ctrl.reset(1)
         return steps / (time.perf_counter() - t0)
 
@@ -218,7 +220,9 @@ def bench_b2(cfg: Config) -> Result:
     res = _ratio_result(
         "B2", "closed loop AISMC-NDO + env.step, 1 vessel", s, "steps/s", "Pendulum-v1 from B1", r, TARGET["B2"]
     )
-    res.note = "loop: ctrl(info['measurement'], info['reference'], dt) -> env.step(tau / tau_max) -> ctrl.applied"
+    res.note = (
+        "usv_gym.closed_loop.python_steps through env.step: ctrl(measurement, reference, dt) -> env.step -> applied"
+    )
     return res
 
 
@@ -394,9 +398,9 @@ class _ZeroCostVecEnv:
 
 
 def bench_b6(cfg: Config) -> Result:
-    import gymnasium as gym
-
     import usv_gym  # noqa: F401
+    from usv_gym.evaluation.runner import run_scenario
+    from usv_gym.scenarios import make_scenario
 
     controllers = _controllers()
     episodes = 1000
@@ -405,22 +409,15 @@ def bench_b6(cfg: Config) -> Result:
     kw = dict(scenario="paper-sine", disturbance="sea-state", sea_state=4, autoreset_mode="Disabled", **over)
 
     def run(n: int) -> tuple[float, float, int]:
+        # what a user's Monte Carlo runs: the evaluation runner (one simulator, the fused closed loop, per-step
+        # records of every episode's errors and τ)
         t0 = time.perf_counter()
-        venv = gym.make_vec("USVPathTracking-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
-        base = venv.unwrapped
-        ctrl = controllers.make("aismc-ndo", base.vessel)
-        tau_max, dt, k = base.tau_max, base.dt, base.sim.n_steps
-        applied = getattr(ctrl, "applied", None)
-        _, info = venv.reset(seed=0)
-        ctrl.reset(n)
+        sc = make_scenario(kw["scenario"], **{k: v for k, v in kw.items() if k not in ("scenario", "autoreset_mode")})
         t1 = time.perf_counter()
-        for _ in range(k):
-            tau = ctrl(info["measurement"], info["reference"], dt)
-            _, _, _, _, info = venv.step(tau / tau_max)
-            if applied is not None:
-                applied(info["tau"])
+        run_ = run_scenario(sc, ["aismc-ndo"], list(range(n)), make=controllers.make)
         t2 = time.perf_counter()
-        return t2 - t0, n * k / (t2 - t1), k * dt
+        k = len(run_.t) - 1
+        return t2 - t0, n * k / (t2 - t1), k * run_.dt
 
     run(2)  # warm-up (numba caches of the env and the controller)
     out = [run(episodes) for _ in range(cfg.slow_repeat)]
@@ -437,7 +434,7 @@ def bench_b6(cfg: Config) -> Result:
     )
     res.passed = res.value < TARGET["B6"] if horizon is None else None
     res.note = (
-        f"{res.extra['vessel_steps_per_s']:,.0f} vessel-steps/s in the stepping loop (construction+reset in wall)"
+        f"{res.extra['vessel_steps_per_s']:,.0f} vessel-steps/s in the closed loop (set-up and reset in the wall)"
     )
     return res
 

@@ -28,7 +28,7 @@ import numpy as np
 from .io import atomic_save, atomic_write_text
 from .metrics import convergence_time, rmse, steady_mask
 from .paths import PATH_NAMES
-from .vector_env import USVPathTrackingVectorEnv
+from .scenarios import make_scenario
 from .vessels import get_vessel
 
 __all__ = [
@@ -149,45 +149,33 @@ def run_group(
     seeds: Sequence[int],
     gains: dict[str, dict] | None = None,
 ) -> list[dict]:
-    """Every controller × seed of one (vessel, path, condition), as one vector-env batch. One dict per episode.
+    """Every controller × seed of one (vessel, path, condition), as one batch of the evaluation runner (the
+    library's closed loop). One dict per episode.
     ``gains`` maps a controller name to gain overrides for :func:`controllers.make` (to measure a design change)."""
     import controllers as ctrl_mod  # the library's controllers package (not a dependency of usv_gym's core)
+
+    from .evaluation.runner import run_scenario
 
     seeds = [int(s) for s in seeds]
     nc, ns = len(controllers), len(seeds)
     if nc == 0 or ns == 0:
         raise ValueError("controllers and seeds must not be empty")
-    env = USVPathTrackingVectorEnv(nc * ns, autoreset_mode="Disabled", **cell_scenario(vessel, path, condition))
-    ves = env.vessel
-    L = ves.length
-    tau_max = np.asarray(ves.tau_max, dtype=float)
+    kw = cell_scenario(vessel, path, condition)
+    scenario = make_scenario(kw.pop("scenario"), **kw)
     gains = gains or {}
     unknown = sorted(set(gains) - set(controllers))
     if unknown:
         raise ValueError(f"gains names controllers {unknown} that are not in controllers={list(controllers)}")
-    ctrls = [ctrl_mod.make(c, ves, **gains.get(c, {})) for c in controllers]
-    for c in ctrls:
-        c.reset(ns)
-    _, info = env.reset(seed=[s for _ in controllers for s in seeds])
-    n_steps = env.sim.n_steps
-    dt = env.dt
-    e = np.empty((n_steps + 1, nc * ns))
-    e[0] = info["position_error"]
-    lost = np.zeros(nc * ns, dtype=bool)
-    action = np.empty((nc * ns, 2))
-    for k in range(n_steps):
-        meas, ref = info["measurement"], info["reference"]
-        for j, c in enumerate(ctrls):
-            rows = slice(j * ns, (j + 1) * ns)
-            action[rows] = c(meas[rows], ref[rows], dt) / tau_max
-        _, _, term, _, info = env.step(action)
-        for j, c in enumerate(ctrls):
-            if hasattr(c, "applied"):
-                c.applied(info["tau"][j * ns : (j + 1) * ns])
-        lost |= term
-        e[k + 1] = np.where(lost, np.inf, info["position_error"])
+    # the library's one closed loop: every controller batched over the seeds, rows (controller, seed)
+    run = run_scenario(scenario, list(controllers), seeds, make=lambda nm, v: ctrl_mod.make(nm, v, **gains.get(nm, {})))
+    ves = scenario.vessel_params
+    L = ves.length
+    n_steps, dt = len(run.t) - 1, run.dt
+    lost = run.terminated
+    steps = np.arange(n_steps + 1)[:, None]
+    e = np.where(lost[None, :] & (steps >= run.end[None, :]), np.inf, run.epos)  # a lost row: ∞ from its end on
     t = np.arange(n_steps + 1) * dt
-    m = steady_mask(t, env.scenario.steady_from_s)
+    m = steady_mask(t, scenario.steady_from_s)
     out = []
     for j, name in enumerate(controllers):
         for q, seed in enumerate(seeds):
@@ -208,7 +196,6 @@ def run_group(
                     "lost": bool(lost[j * ns + q]),
                 }
             )
-    env.close()
     return out
 
 

@@ -382,8 +382,8 @@ class Simulator:
         self.ref[i] = rr
         self.epos[i] = math.hypot(x0[0] - rr[0], x0[1] - rr[1])
         lost_m = sc.lost_distance * vessel.length
-        fixed_start = "initial_state" in options or sc.initial_state is not None
-        if fixed_start and not self.epos[i] < lost_m:  # it would end on its first step: say why instead
+        preset_start = "initial_state" not in options and sc.initial_state is not None
+        if preset_start and not self.epos[i] < lost_m:  # it would end on its first step: say why instead
             raise ValueError(
                 f"initial position error {self.epos[i]:.4g} m is beyond lost_distance = {sc.lost_distance:g} L "
                 f"({lost_m:.4g} m on {vessel.name}): start closer to the path (initial_state) or raise "

@@ -16,7 +16,8 @@ the stability constraints of §3.9 enforced after scaling:
 ``mode="residual"`` instead keeps the controller's gains and adds a residual ``residual_bound``·a·τ_max
 to its τ (the sum is saturated at τ_max).
 
-Observation (float32, 17 + k entries; L = vessel length, U = design speed, ψ-rates scaled by U/L):
+Observation (float32, 17 + k entries, + 9 with ``observation="extended"``; L = vessel length, U = design speed,
+ψ-rates scaled by U/L):
 
 ==========  ================================================================  =========
 idx         quantity                                                          range
@@ -32,12 +33,42 @@ idx         quantity                                                          ra
 17…         current log-multipliers log θ / c (gain mode; residual: last a)    [-1, 1]
 ==========  ================================================================  =========
 
+``observation="extended"`` appends, after the tail (j = 17 + k), what a gain scheduler needs; computed once per
+decision (not per control step) from the decision-instant signals, reset with the row:
+
+==========  ================================================================  =========
+idx         quantity                                                          range
+==========  ================================================================  =========
+j…j+3       wave-frequency level: log10(RMS + 1e-4) / 4 of the high-pass       [-1, 0.25]
+            part (x minus its 20 s exponential mean; RMS over a 20 s
+            exponential window) of x = d̂_u/τu_max, d̂_r/τr_max (NDO, entries
+            9, 10), r·L/U, v/U (entries 14, 13)
+j+4, j+5    reference curvature κ·L at t + 5 L/U and t + 15 L/U                 ±10 (≈ ±0.2)
+j+6, j+7    reference speed / U at the same horizons                            [0, 10] (≈ 0.5–1)
+j+8         time since convergence (e_p < L/32) / (T/2), capped at 1;           [-1, 1]
+            −1 while not converged (T: episode horizon)
+==========  ================================================================  =========
+
+Residual on tuned gains: ``base_gains="tuned"`` (``agents/pretrained/tuned_gains.json`` through
+:func:`agents.tune_fixed.load_tuned`; or a path to such a file, or a dict of gains) makes the tuned gains the
+schedule's θ0, so θ = θ_tuned · exp(c·a): episodes start at the tuned gains and a constant a = 0 is the tuned
+controller bitwise. The bandwidth cap stays ``bandwidth_ratio_max`` × the *default* k/√C (a physical limit);
+base gains that violate a constraint are refused. ``gain_names`` picks the subset acted on (e.g. ``["k", "C",
+"k_psi"]``), the others stay at their base values.
+
 Reward per decision (weights are keyword arguments, reported in ``info["reward_terms"]``):
 ``tracking`` = −w_track · mean(e_p / L) over the period (its episode sum is −w·IAE/(L·T_a)),
 ``precision`` = −w_prec · mean(log(1 + e_p / (1e-3 L))), ``chattering`` = −w_chat · Σ|Δτ|/τ_max per
 second (the chattering index), ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``gain_rate`` = −w_rate ·
 mean|Δ log θ|/c per decision (default weight 0; the shipped config sets it, for smooth gain schedules),
 ``termination`` = −w_lost.
+
+``reward_baseline="twin"`` scores each decision against a baseline twin: a second batch of the same episodes (a
+copy of each row's generator taken at reset: same plant, path, sea, start and sensor noise) run at the base gains
+(a = 0). Every term is then (agent's term − twin's term), i.e. twin's cost − agent's cost, so a = 0 earns exactly
+0 and the return is what the agent gained over the base controller on its own episode; ``gain_rate`` is the
+agent's alone. After a twin row has been lost its cost terms are taken as the agent's (0) for the rest of the
+episode, its loss counted once as +w_lost. ``info["baseline_iae"]`` is the twin's IAE. Twice the plant rows.
 
 Training and evaluation seeds: training envs are seeded ``seed + i`` once and continue their
 generators; ``evaluate.py`` evaluates on fresh generators seeded from 100000 upward, which training
@@ -46,8 +77,10 @@ never uses (``HELD_OUT_SEEDS``).
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -55,9 +88,11 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from usv_gym._numba import serial_kernel
 from usv_gym.closed_loop import ACC_CHAT, ACC_E, ACC_EFF, ACC_PREC, ACC_SAT_R, ACC_SAT_U, ClosedLoop
 from usv_gym.core import OBS_CLIP, Simulator, SimulatorLike
 from usv_gym.env import USVPathTrackingEnv
+from usv_gym.paths._kernel import path_eval
 from usv_gym.scenarios import MAX_WEIGHT, _is_num, make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv, _with_reasons
 
@@ -239,6 +274,194 @@ def gain_observation(meas, ref, sig, names, sat_frac, tail, vessel) -> np.ndarra
 ACC_MAX = 1e20  # cap of each per-decision sum (all are >= 0): with weights <= MAX_WEIGHT rewards stay finite
 
 
+# ---------------------------------------------------------------------------------------------- opt-in options
+OBSERVATIONS = ("default", "extended")
+REWARD_BASELINES = (None, "twin")
+
+
+def _resolve_base_gains(base_gains, base_controller: str) -> dict:
+    """``base_gains`` → {gain name: value} (empty: the controller's defaults). "tuned" reads
+    ``agents/pretrained/tuned_gains.json`` (:func:`agents.tune_fixed.load_tuned`), a str/Path any such file, a
+    mapping is used as given."""
+    if base_gains is None:
+        return {}
+    if isinstance(base_gains, (str, Path)):
+        from .tune_fixed import TUNED_PATH, load_tuned
+
+        path = TUNED_PATH if base_gains == "tuned" else Path(base_gains)
+        try:
+            record = load_tuned(path)
+            gains, trained_on = record["gains"], record.get("base_controller", base_controller)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"base_gains={base_gains!r}: cannot read tuned gains from {path}: {exc}") from None
+        if trained_on != base_controller:
+            raise ValueError(
+                f"base_gains={base_gains!r}: {path} holds gains of {trained_on!r}, not of base_controller "
+                f"{base_controller!r}"
+            )
+    elif isinstance(base_gains, dict):
+        gains = base_gains
+    else:
+        raise ValueError(
+            f"base_gains must be None, 'tuned', a path to a tuned-gains JSON or a dict, got {base_gains!r}"
+        )
+    if not isinstance(gains, dict) or not all(isinstance(k, str) and _is_num(v) and v > 0 for k, v in gains.items()):
+        raise ValueError(f"base_gains must map gain names to finite numbers > 0, got {gains!r}")
+    return {k: float(v) for k, v in gains.items()}
+
+
+def _make_base_controller(base_controller: str, vessel, overrides: dict, base_gains: dict):
+    import controllers
+
+    try:
+        return controllers.make(base_controller, vessel, **{**overrides, **base_gains})
+    except (TypeError, ValueError) as exc:
+        if not base_gains:
+            raise
+        raise ValueError(f"base_gains {sorted(base_gains)} are not valid {base_controller} gains: {exc}") from None
+
+
+def _bandwidth_ratio(base_controller: str, vessel, overrides: dict, ctrl, ratio_max: float) -> float:
+    """The ratio to the base gains' k/√C that keeps the cap at ``ratio_max`` × the *default* bandwidth."""
+    import controllers
+    from controllers import guidance as g
+
+    ref = controllers.make(base_controller, vessel, **overrides)
+    bw_default = ref.p[0, g.P_K] / math.sqrt(ref.p[0, g.P_C])
+    bw_base = ctrl.p[0, g.P_K] / math.sqrt(ctrl.p[0, g.P_C])
+    return ratio_max * bw_default / bw_base
+
+
+def _check_base_gains_feasible(schedule: GainSchedule) -> None:
+    """At a = 0 the schedule must leave the base gains as they are (else "a = 0 is the base controller" fails)."""
+    p = schedule.ctrl.p
+    before = p[:, schedule.index].copy()
+    schedule.apply()
+    after = p[:, schedule.index]
+    if not np.array_equal(before, after):
+        bad = [n for j, n in enumerate(schedule.names) if before[0, j] != after[0, j]]
+        raise ValueError(
+            f"base_gains violate the stability constraints (k/√C ≤ bandwidth cap, L·dt ≤ 0.5): {bad} would be changed"
+        )
+
+
+# Extended observation (``observation="extended"``): entries after the tail, see the module docstring.
+WAVE_SRC = (9, 10, 14, 13)  # base entries d̂_u/τu_max, d̂_r/τr_max, r·L/U, v/U whose wave-frequency level is tracked
+WAVE_TAU = 20.0  # [s] time constant of the slow mean (high-pass) and of the mean square
+PREVIEW = (5.0, 15.0)  # preview horizons in units of L/U (the vessel's time constant; 4.3 s and 13 s, paper vessel)
+N_EXTENDED = len(WAVE_SRC) + 2 * len(PREVIEW) + 1
+
+
+@serial_kernel
+def _preview(pp, t, horizons, length, speed_ref, out):
+    """Reference curvature κ·L and speed / U at t + h for each horizon h [s] (:func:`path_eval`, read-only)."""
+    nh = horizons.shape[0]
+    for i in range(pp.shape[0]):
+        for j in range(nh):
+            _, _, dx, dy, ddx, ddy = path_eval(pp, i, t[i] + horizons[j])
+            v = math.sqrt(dx * dx + dy * dy)
+            kappa = (dx * ddy - dy * ddx) / (v * v * v) * length if v > 1e-9 else 0.0
+            out[i, j] = kappa
+            out[i, nh + j] = v / speed_ref
+
+
+class _ExtendedObservation:
+    """The running estimates of the extended observation, one row per vessel, updated once per decision."""
+
+    def __init__(self, core: GainTuningCore):
+        n, v = core.n, core.vessel
+        self.core = core
+        self.off = NOBS_BASE + core.k_act
+        self.src = np.array(WAVE_SRC)
+        self.alpha = 1.0 - math.exp(-core.action_period / WAVE_TAU)
+        self.mean = np.zeros((n, len(WAVE_SRC)))
+        self.ms = np.zeros((n, len(WAVE_SRC)))
+        self.horizons = np.array(PREVIEW) * v.length / v.u_design
+        self.conv = v.length / 32.0  # [m] converged: e_p < L/32
+        self.since = np.full(n, -1.0)  # [s] time since convergence (−1: not converged)
+        self.t_scale = 0.5 * core.n_steps * core.action_period  # [s]
+        self._prev = np.zeros((n, 2 * len(PREVIEW)))
+
+    def reset_row(self, i: int) -> None:
+        self.mean[i] = self.core.obs[i, self.src]
+        self.ms[i] = 0.0
+        self.since[i] = 0.0 if self.core.sim.epos[i] < self.conv else -1.0
+        self._write(np.array([i]))
+
+    def update(self) -> None:
+        x = self.core.obs[:, self.src]
+        a = self.alpha
+        self.mean += a * (x - self.mean)
+        self.ms += a * ((x - self.mean) ** 2 - self.ms)
+        conv = self.core.sim.epos < self.conv
+        self.since = np.where(conv, np.where(self.since < 0, 0.0, self.since + self.core.action_period), -1.0)
+        self._write(slice(None))
+
+    def _write(self, r) -> None:
+        core, o, nw = self.core, self.off, len(WAVE_SRC)
+        sim = core.sim
+        out = core.obs[r]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[:, o : o + nw] = np.log10(np.sqrt(self.ms[r]) + 1e-4) / 4.0
+        t = sim.k[r] * sim.dt
+        prev = self._prev[r]
+        _preview(np.ascontiguousarray(sim.pp[r]), t, self.horizons, float(core.vessel.length),
+                 float(core.vessel.u_design), prev)  # fmt: skip
+        out[:, o + nw : o + nw + prev.shape[1]] = prev
+        s = self.since[r]
+        out[:, -1] = np.where(s < 0, -1.0, np.minimum(s / self.t_scale, 1.0))
+        tail = out[:, o:]
+        tail[~np.isfinite(tail)] = 0.0
+        np.clip(tail, -OBS_CLIP, OBS_CLIP, out=tail)
+        out[:, o:] = tail
+        core.obs[r] = out
+
+
+class _Twin:
+    """The baseline twin of ``reward_baseline="twin"``: the same episodes (a copy of each row's generator at reset,
+    so the same plant, path, sea, start and sensor noise) run with the base gains (a = 0) alongside the agent."""
+
+    def __init__(self, core: GainTuningCore, ctrl, schedule: GainSchedule):
+        n = core.n
+        self.core, self.ctrl, self.schedule = core, ctrl, schedule
+        self.sim = Simulator(core.scenario, n)
+        self.rngs: list[np.random.Generator | None] = [None] * n
+        self.loop = ClosedLoop(self.sim, ctrl, rngs=self.rngs)
+        self.alive = np.zeros(n, dtype=bool)
+        self.iae = np.zeros(n)
+        self.terms = np.zeros((n, len(REWARD_TERMS)))
+
+    def reset_row(self, i: int, rng: np.random.Generator, options: dict | None) -> None:
+        self.sim.reset_row(i, rng, options)
+        self.rngs[i] = rng
+        self.ctrl.reset_rows([i])
+        self.schedule.reset_rows([i])
+        self.alive[i] = True
+        self.iae[i] = 0.0
+
+    def step(self, live) -> np.ndarray:
+        """One decision at the base gains; returns its reward terms. Where the twin has already ended (lost), its
+        cost terms are taken as the agent's (no signal rather than one on another scale) and it adds no penalty."""
+        core, w = self.core, self.core.w
+        self.loop.steps(core.substeps, live)
+        acc, code = self.loop.acc, self.loop.code_out
+        np.minimum(acc, ACC_MAX, out=acc)
+        m, L = float(core.substeps), core.vessel.length
+        t = self.terms
+        t[:, 0] = -w[0] * acc[:, ACC_E] / (m * L)
+        t[:, 1] = -w[1] * acc[:, ACC_PREC] / m
+        t[:, 2] = -w[2] * acc[:, ACC_CHAT] / (m * core.dt)
+        t[:, 3] = -w[3] * acc[:, ACC_EFF] / m
+        t[:, 4] = 0.0
+        t[:, 5] = np.where(code != 0, -w[5], 0.0)
+        dead = ~self.alive
+        t[dead, :4] = core.terms[dead, :4]
+        t[dead, 4:] = 0.0
+        self.iae += np.where(self.alive, acc[:, ACC_E] * core.dt, 0.0)
+        self.alive &= code == 0
+        return t
+
+
 class GainTuningCore(SimulatorLike):
     """N vessels with a batched controller in the loop, one step = one decision.
 
@@ -268,15 +491,21 @@ class GainTuningCore(SimulatorLike):
         reward_gain_rate: float = 0.0,
         reward_lost: float = 100.0,
         controller_gains: dict | None = None,
+        base_gains: str | dict | None = None,
+        observation: str = "default",
+        reward_baseline: str | None = None,
         **scenario_overrides: Any,
     ):
-        import controllers
 
         sets = _gain_sets()
         if base_controller not in sets:
             raise ValueError(f"base_controller must be one of {sorted(sets)}, got {base_controller!r}")
         if mode not in ("gains", "residual"):
             raise ValueError(f"mode must be 'gains' or 'residual', got {mode!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {list(OBSERVATIONS)}, got {observation!r}")
+        if reward_baseline not in REWARD_BASELINES:
+            raise ValueError(f"reward_baseline must be one of {list(REWARD_BASELINES)}, got {reward_baseline!r}")
         for name, val, lo in (
             ("action_period", action_period, 0.0),
             ("residual_bound", residual_bound, 0.0),
@@ -304,15 +533,32 @@ class GainTuningCore(SimulatorLike):
         self.n_steps = int(math.ceil(self.sim.n_steps / self.substeps))
         self.mode = mode
         self.base_controller = base_controller
-        self.ctrl = controllers.make(base_controller, self.vessel, **(controller_gains or {}))
+        self.base_gains = _resolve_base_gains(base_gains, base_controller)
+        overrides = dict(controller_gains or {})
+        self.ctrl = _make_base_controller(base_controller, self.vessel, overrides, self.base_gains)
         self.ctrl.reset(n)
-        self.schedule = GainSchedule(
-            self.ctrl, base_controller, gain_names, c, max_log_rate, bandwidth_ratio_max, self.dt
-        )
+        if self.base_gains:  # the stability cap stays that of the controller without them (§3.9), not theirs
+            ratio = _bandwidth_ratio(base_controller, self.vessel, overrides, self.ctrl, bandwidth_ratio_max)
+        else:
+            ratio = bandwidth_ratio_max
+        sched_args = (base_controller, gain_names, c, max_log_rate, ratio, self.dt)
+        self.schedule = GainSchedule(self.ctrl, *sched_args)
+        if self.base_gains:
+            _check_base_gains_feasible(self.schedule)
         self.gain_names = self.schedule.names
         self.residual_bound = float(residual_bound)
         self.k_act = len(self.gain_names) if mode == "gains" else 2
-        self.nobs = NOBS_BASE + self.k_act
+        self.observation = observation
+        self.n_extra = N_EXTENDED if observation == "extended" else 0
+        self.nobs = NOBS_BASE + self.k_act + self.n_extra
+        self.reward_baseline = reward_baseline
+        if observation == "extended":
+            self._ext = _ExtendedObservation(self)
+        self.twin: _Twin | None = None
+        if reward_baseline == "twin":
+            twin_ctrl = _make_base_controller(base_controller, self.vessel, overrides, self.base_gains)
+            twin_ctrl.reset(n)
+            self.twin = _Twin(self, twin_ctrl, GainSchedule(twin_ctrl, *sched_args))
         self.w = np.array(
             [reward_tracking, reward_precision, reward_chattering, reward_effort, reward_gain_rate, reward_lost],
             dtype=np.float64,
@@ -330,6 +576,8 @@ class GainTuningCore(SimulatorLike):
 
     # ------------------------------------------------------------------ SimulatorLike
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
+        if self.twin is not None:  # the twin's generator: a copy taken before the row draws its episode
+            self.twin.reset_row(i, copy.deepcopy(rng), options)
         self.sim.reset_row(i, rng, options)
         self._rngs[i] = rng
         self.ctrl.reset_rows([i])
@@ -341,6 +589,8 @@ class GainTuningCore(SimulatorLike):
         self.reward[i] = 0.0
         self.code[i] = 0
         self._observe(np.array([i]))
+        if self.n_extra:
+            self._ext.reset_row(i)
 
     def draw_noise(self, i: int, rng: np.random.Generator) -> None:  # pragma: no cover - env_draws_noise is False
         """Nothing: the core draws its own sensor noise in :meth:`step`."""
@@ -375,23 +625,27 @@ class GainTuningCore(SimulatorLike):
         self.terms[:, 3] = -self.w[3] * eff / m
         self.terms[:, 4] = -self.w[4] * rate
         self.terms[:, 5] = np.where(code != 0, -self.w[5], 0.0)
+        if self.twin is not None:  # scored against the base gains on the same episode: reward = its cost − ours
+            self.terms -= self.twin.step(live)
         self.reward[:] = self.terms.sum(axis=1)
         self.code[:] = code
         self.sat_frac[:] = sat / m
         self._observe(None)
+        if self.n_extra:
+            self._ext.update()
 
     def _observe(self, rows) -> None:
         r = slice(None) if rows is None else rows
         tail = self.schedule.log[r] / self.schedule.c if self.mode == "gains" else self.last_action[r]
         sim, ctrl = self.sim, self.ctrl
-        self.obs[r] = gain_observation(
+        self.obs[r, : NOBS_BASE + self.k_act] = gain_observation(
             sim.meas[r], sim.ref[r], ctrl.sig[r], ctrl.SIGNALS, self.sat_frac[r], tail, self.vessel
         )
 
     # -------------------------------------------------------------- info
     def info_arrays(self) -> dict:
         sim = self.sim
-        return {
+        info = {
             "t": sim.t,
             "state": sim.state.copy(),
             "reference": sim.ref.copy(),
@@ -403,6 +657,9 @@ class GainTuningCore(SimulatorLike):
             "iae": self.iae.copy(),
             "sea_state": sim.sea_state.copy(),
         }
+        if self.twin is not None:
+            info["baseline_iae"] = self.twin.iae.copy()
+        return info
 
 
 def _spaces(core: GainTuningCore):
@@ -422,7 +679,9 @@ class USVGainTuningEnv(USVPathTrackingEnv):
     ``iae`` (episode IAE so far [m·s]), ``reward_terms`` and ``sea_state``.
 
     ``gymnasium.make("USVGainTuning-v0", scenario="random", base_controller="aismc-ndo",
-    action_period=1.0, mode="gains", **scenario_fields)``.
+    action_period=1.0, mode="gains", base_gains=None, observation="default", reward_baseline=None,
+    **scenario_fields)``; the last three are opt-in (residual on tuned gains, extended observation, twin
+    baseline reward) and leave the env as it was when not given.
     """
 
     metadata = {"render_modes": [], "render_fps": 1}

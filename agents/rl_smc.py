@@ -121,6 +121,9 @@ class RLSMC(DecisionController):
         self.meta, env, source = _policy_env_kwargs(policy_dir)
         if env.get("mode", "gains") != "gains":
             raise ConfigError("RLSMC deploys gain-mode policies only (mode='gains')")
+        for key, default in (("base_gains", None), ("observation", "default")):
+            if env.get(key, default) != default:  # it would run on other gains / build another observation
+                raise ConfigError(f"{source}: RLSMC does not deploy policies trained with {key}={env[key]!r} (yet)")
         model_path = Path(model) if model is not None else policy_dir / "model.zip"
         # model.zip ↔ vecnormalize.pkl, best_model.zip ↔ best_vecnormalize.pkl, model_N_steps ↔ vecnormalize_N_steps
         stats = model_path.with_name(model_path.stem.replace("model", "vecnormalize") + ".pkl")

@@ -295,3 +295,73 @@ def test_vector_env_with_the_options_equals_single_envs_across_autoreset():
                 pending[i] = term or trunc
             np.testing.assert_array_equal(vo[i], o)
             assert vr[i] == r
+
+
+@pytest.mark.parametrize("extra", [{"base_gains": "tuned"}, {"observation": "extended"}])
+def test_rl_smc_refuses_policies_it_cannot_deploy_faithfully(tmp_path, extra):
+    """Deploying a residual policy on the default gains / observation would be silently wrong: refused."""
+    from agents.ppo import ConfigError
+    from agents.rl_smc import RLSMC
+
+    meta = {"env_kwargs": {"base_controller": "aismc-ndo", "action_period": 1.0, "mode": "gains", **extra}}
+    (tmp_path / "metadata.json").write_text(json.dumps(meta))
+    (tmp_path / "model.zip").write_bytes(b"")
+    with pytest.raises(ConfigError, match=f"{next(iter(extra))}="):
+        RLSMC("paper", policy_dir=tmp_path)
+
+
+# ---------------------------------------------------------------------------------------------- 4. config, training
+CONFIG = "agents/configs/ppo_residual_tuned.yml"
+
+
+def _root():
+    from pathlib import Path
+
+    return Path(__file__).resolve().parents[1]
+
+
+def test_residual_config_is_valid_and_builds_its_env():
+    """Fast smoke: the config passes train.py's checks and its env is the residual one (a = 0 earns 0)."""
+    from agents.ppo import check_envs, load_config
+
+    cfg = load_config(_root() / CONFIG)
+    check_envs(cfg)
+    kw = dict(cfg.env_kwargs)
+    assert kw["base_gains"] == "tuned" and kw["observation"] == "extended" and kw["reward_baseline"] == "twin"
+    env = gym.make(cfg.env_id, **{**kw, "horizon": 5.0})
+    env.reset(seed=0)
+    _, r, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert r == 0.0
+
+
+@pytest.mark.slow
+def test_residual_config_trains_end_to_end_through_train_py(tmp_path):
+    """train.py with the residual config (shrunk: 2 envs, 64-step rollouts, 20 s episodes) runs, records the env
+    keywords, and the saved model acts on the extended observation."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    from agents.ppo import load_policy
+
+    cfg = yaml.safe_load((_root() / CONFIG).read_text())
+    entry = cfg["USVGainTuning-v0"]
+    entry.update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1, n_timesteps=256)
+    entry["env_kwargs"]["horizon"] = 20.0
+    tiny = tmp_path / "tiny.yml"
+    tiny.write_text(yaml.safe_dump(cfg))
+    res = subprocess.run(
+        [sys.executable, "train.py", "--no-progress", "--config", str(tiny), "--out", str(tmp_path), "--name", "r",
+         "--eval-freq", "128", "--eval-episodes", "1", "--torch-threads", "1"],
+        capture_output=True, text=True, timeout=900, cwd=_root(),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    run = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert run["env_kwargs"]["base_gains"] == "tuned" and run["gain_names"] == ["k", "C", "k_psi", "k2"]
+    model, normalize = load_policy(tmp_path / "r" / "model.zip", tmp_path / "r" / "vecnormalize.pkl")
+    env = gym.make("USVGainTuning-v0", **entry["env_kwargs"])
+    obs, _ = env.reset(seed=1)
+    assert model.observation_space.shape == obs.shape == (NOBS_BASE + 4 + N_EXTENDED,)
+    a, _ = model.predict(normalize(obs), deterministic=True)
+    assert a.shape == (4,)

@@ -305,7 +305,10 @@ def test_rl_smc_refuses_policies_it_cannot_deploy_faithfully(tmp_path, extra):
 
     meta = {"env_kwargs": {"base_controller": "aismc-ndo", "action_period": 1.0, "mode": "gains", **extra}}
     (tmp_path / "metadata.json").write_text(json.dumps(meta))
-    (tmp_path / "model.zip").write_bytes(b"")
+    from stable_baselines3 import PPO
+
+    # a real policy of the default sizes: without the check, a base_gains one would load and run on default gains
+    PPO("MlpPolicy", gym.make("USVGainTuning-v0", **FAST), policy_kwargs=dict(net_arch=[8])).save(tmp_path / "model")
     with pytest.raises(ConfigError, match=f"{next(iter(extra))}="):
         RLSMC("paper", policy_dir=tmp_path)
 

@@ -240,8 +240,8 @@ class GainSchedule:
         self.max_log_rate = float(max_log_rate) if max_log_rate is not None else 0.25 * self.c
         self.index = np.array([table[g] for g in names], dtype=np.int64)
         self.theta0 = ctrl.p[0, self.index].copy()
-        if not (_is_num(bandwidth_ratio_max) and bandwidth_ratio_max > 1):
-            raise ValueError(f"bandwidth_ratio_max must be a finite number > 1, got {bandwidth_ratio_max!r}")
+        if not (_is_num(bandwidth_ratio_max) and bandwidth_ratio_max >= 1):  # 1: base gains already at the cap
+            raise ValueError(f"bandwidth_ratio_max must be a finite number >= 1, got {bandwidth_ratio_max!r}")
         self.bandwidth_max = bandwidth_ratio_max * ctrl.p[0, table["k"]] / math.sqrt(ctrl.p[0, table["C"]])  # rad/s
         self._ik = names.index("k") if "k" in names else None
         self._iC = names.index("C") if "C" in names else None
@@ -391,7 +391,7 @@ def _bandwidth_ratio(base_controller: str, vessel, overrides: dict, ctrl, ratio_
     ref = controllers.make(base_controller, vessel, **overrides)
     bw_default = ref.p[0, g.P_K] / math.sqrt(ref.p[0, g.P_C])
     bw_base = ctrl.p[0, g.P_K] / math.sqrt(ctrl.p[0, g.P_C])
-    return ratio_max * bw_default / bw_base
+    return max(1.0, ratio_max * bw_default / bw_base)  # base gains tuned onto the cap: 1 (k only with C)
 
 
 def _check_base_gains_feasible(schedule: GainSchedule) -> None:

@@ -5,9 +5,10 @@
 # (wave-frequency level, reference curvature/speed ahead, time since convergence) and is rewarded against the
 # baseline twin (reward = tuned controller's cost − agent's cost on the same episode: 0 for a = 0).
 # Default gain bounds (multipliers 0.5–2, bandwidth cap 1.34 × the default k/√C).
-# One seed (0), 1e6 steps, 753 s on the shared 2-core machine; validation seeds 200000-200049: IAE 0.738× the
-# tuned gains [0.712, 0.771]; but the constant a = (1, 0, 0, 0) (k ×2 from tuned, C raised by the cap) gives 0.682×:
-# with today's tuned gains most of the residual's gain is their own suboptimality. Not shipped.
+# Measured against the ROUND-1 tuned gains (DE, box ×0.5–2), before the CMA-ES wide-box gains replaced them:
+# one seed (0), 1e6 steps, 753 s on the shared 2-core machine; validation seeds 200000-200049: IAE 0.738× those
+# tuned gains [0.712, 0.771]; but the constant a = (1, 0, 0, 0) (k ×2 from them) gave 0.682×: most of that gain
+# was their own suboptimality. Not yet re-run on the new tuned gains. Not shipped.
 USVGainTuning-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

@@ -1,6 +1,7 @@
 """How much can a gain *schedule* gain over the best fixed gains? The ceiling, measured before RL is trained.
 
-    python -m agents.headroom                      # → results/headroom/ (headroom.md and three CSV tables)
+    python -m agents.headroom                      # → runs/headroom/ (headroom.md and three CSV tables)
+    python -m agents.headroom --update-results     # → results/headroom/, the committed tables
     python -m agents.headroom --quick --out /tmp/h # smoke run (a few episodes and candidates)
 
 On validation episodes (:func:`usv_gym.seeds.validation_seeds`; never held-out ones) every vector of a candidate
@@ -48,7 +49,9 @@ from .tune_fixed import DEFAULT_OUT, TUNED_PATH
 
 __all__ = ["candidates", "episode_matrix", "headroom", "oracle_table", "sensitivity", "main"]
 
-DEFAULT_RESULTS = Path("results") / "headroom"
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_RESULTS = ROOT / "results" / "headroom"  # the committed tables: written only with --update-results
+DEFAULT_SCRATCH = ROOT / "runs" / "headroom"  # any other run without --out
 DEFAULT_RUN = DEFAULT_OUT / "aismc-ndo-wide-e64-s0"
 CALM_MAX = 2  # sea states 0–2 are "calm", 3+ "rough"
 
@@ -404,7 +407,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--random", type=int, default=12, help="random perturbations of the tuned vector (σ = delta)")
     p.add_argument("--delta", type=float, default=0.25, help="perturbation size in action units (a ∈ [-1, 1])")
     p.add_argument("--seed", type=int, default=0, help="seed of the random perturbations")
-    p.add_argument("--out", type=Path, default=DEFAULT_RESULTS, help="output directory")
+    p.add_argument(
+        "--out", type=Path, default=None,
+        help="output directory (default: runs/headroom/, untracked; results/headroom/ with --update-results)",
+    )  # fmt: skip
+    p.add_argument(
+        "--update-results", action="store_true",
+        help="write the committed tables in results/headroom/ (refused with --quick or --out)",
+    )  # fmt: skip
     p.add_argument("--quick", action="store_true", help="smoke run: 4 episodes, no history or random candidates")
     return p
 
@@ -414,6 +424,9 @@ def main(argv=None) -> int:
     if args.quick:
         args.episodes, args.history, args.random = 4, 0, 0
     try:
+        if args.update_results and (args.quick or args.out is not None):
+            raise UsageError("--update-results writes results/headroom/ itself: not with --quick or --out")
+        out = args.out if args.out is not None else (DEFAULT_RESULTS if args.update_results else DEFAULT_SCRATCH)
         if not 2 <= args.episodes <= len(seedlib.VALIDATION):
             raise UsageError(f"--episodes must be in [2, {len(seedlib.VALIDATION)}], got {args.episodes}")
         if args.history < 0 or args.random < 0:
@@ -426,13 +439,14 @@ def main(argv=None) -> int:
             h = headroom(args.episodes, args.tuned, args.run, args.history, args.random, args.delta, args.seed)
         except (KeyError, ValueError) as exc:
             raise UsageError(f"{args.tuned}: {one_line(exc)}") from None
-        paths = write_report(h, args.out)
+        paths = write_report(h, out)
     except UsageError as exc:
         print(f"headroom: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(
-            f"headroom: error: cannot write {exc.filename or args.out}: {one_line(exc.strerror or exc)}",
+            f"headroom: error: cannot write {exc.filename or args.out or DEFAULT_SCRATCH}: "
+            f"{one_line(exc.strerror or exc)}",
             file=sys.stderr,
         )
         return 2

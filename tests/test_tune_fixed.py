@@ -180,3 +180,21 @@ def test_start_action_inverts_the_box():
     assert tf.start_action({"gains": gains}, core)[list(core.gain_names).index("k")] == 1.0
     with pytest.raises(tf.UsageError, match="no gains"):
         tf.start_action({"gains": {"k": 1.0}}, core)
+
+
+def test_headroom_writes_the_committed_tables_only_when_asked(tmp_path, monkeypatch, capsys):
+    """Without --out a run goes to runs/headroom/ (untracked); results/headroom/ only with --update-results,
+    which refuses --quick and --out (a smoke run must never replace the committed tables)."""
+    monkeypatch.setattr(hr, "DEFAULT_RESULTS", tmp_path / "results" / "headroom")
+    monkeypatch.setattr(hr, "DEFAULT_SCRATCH", tmp_path / "runs" / "headroom")
+    tuned = tmp_path / "tuned.json"
+    names = list(GainTuningCore(1, **ENV).gain_names)
+    tuned.write_text(json.dumps({"env_kwargs": ENV, "gain_names": names, "action": [0.0] * len(names)}))
+    common = ["--tuned", str(tuned), "--run", str(tmp_path / "none")]
+    assert hr.main(["--quick", *common]) == 0
+    assert (tmp_path / "runs" / "headroom" / "headroom.md").is_file()
+    assert not (tmp_path / "results").exists()
+    for extra in (["--quick"], ["--out", str(tmp_path / "x")]):
+        assert hr.main([*extra, "--update-results", *common]) == 2
+        assert "--update-results" in capsys.readouterr().err
+    assert not (tmp_path / "results").exists()

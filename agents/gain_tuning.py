@@ -50,7 +50,7 @@ j+8         time since convergence (e_p < L/32) / (T/2), capped at 1;           
 ==========  ================================================================  =========
 
 Residual on tuned gains: ``base_gains="tuned"`` (``agents/pretrained/tuned_gains.json`` through
-:func:`agents.tune_fixed.load_tuned`; or a path to such a file, or a dict of gains) makes the tuned gains the
+:func:`agents.tuned.load_tuned`; or a path to such a file, or a dict of gains) makes the tuned gains the
 schedule's θ0, so θ = θ_tuned · exp(c·a): episodes start at the tuned gains and a constant a = 0 is the tuned
 controller bitwise. The bandwidth cap stays ``bandwidth_ratio_max`` × the *default* k/√C (a physical limit);
 base gains that violate a constraint are refused. ``gain_names`` picks the subset acted on (e.g. ``["k", "C",
@@ -343,12 +343,12 @@ REWARD_BASELINES = (None, "twin")
 
 def _resolve_base_gains(base_gains, base_controller: str) -> dict:
     """``base_gains`` → {gain name: value} (empty: the controller's defaults). "tuned" reads
-    ``agents/pretrained/tuned_gains.json`` (:func:`agents.tune_fixed.load_tuned`), a str/Path any such file, a
+    ``agents/pretrained/tuned_gains.json`` (:func:`agents.tuned.load_tuned`), a str/Path any such file, a
     mapping is used as given."""
     if base_gains is None:
         return {}
     if isinstance(base_gains, (str, Path)):
-        from .tune_fixed import TUNED_PATH, load_tuned
+        from .tuned import TUNED_PATH, load_tuned
 
         path = TUNED_PATH if base_gains == "tuned" else Path(base_gains)
         try:

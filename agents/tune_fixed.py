@@ -39,6 +39,7 @@ from usv_gym.cli import OneLineArgumentParser, UsageError, one_line
 from usv_gym.io import atomic_save, atomic_write_json
 
 from .gain_tuning import GAIN_BOUNDS, GainTuningCore
+from .tuned import TUNED_PATH, load_tuned
 
 __all__ = [
     "episode_returns",
@@ -51,7 +52,6 @@ __all__ = [
     "DEFAULT_ENV",
 ]
 
-TUNED_PATH = Path(__file__).parent / "pretrained" / "tuned_gains.json"
 DEFAULT_OUT = Path("runs") / "tune_fixed"
 DEFAULT_ENV = {"scenario": "random", "base_controller": "aismc-ndo", "c": "wide"}
 INTERIOR_MARGIN = 0.95  # |a| above this counts as "on the bound" of the box
@@ -263,14 +263,6 @@ def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall,
             "mean_iae_default": float(iae[0].mean()),
         }
     return result
-
-
-def load_tuned(path: str | Path = TUNED_PATH) -> dict:
-    """The stored tuned gains: ``{"gains": {name: value}, ...}``."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no tuned gains at {path}; run python -m agents.tune_fixed --install")
-    return json.loads(path.read_text())
 
 
 def install(result_path: Path, dest: Path = TUNED_PATH) -> None:

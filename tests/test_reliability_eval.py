@@ -378,7 +378,8 @@ def _wait_for(cond, seconds, proc=None):
         time.sleep(0.1)
 
 
-LONG = ["--scenarios", "random", "--controllers", "pid", "--seeds", "0-3", "--chunk-size", "1"]
+# long enough to be killed mid-run: 40 one-seed chunks of 30,000 s (about 1.5 s each with the fused closed loop)
+LONG = ["--scenarios", "random", "--controllers", "pid", "--seeds", "0-39", "--chunk-size", "1"]
 LONG += ["--set", "horizon=30000", "--no-figures", "--quiet"]
 
 

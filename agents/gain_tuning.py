@@ -85,6 +85,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import inspect
 import math
 from pathlib import Path
 from typing import Any
@@ -427,48 +428,60 @@ def _preview(pp, t, horizons, length, speed_ref, out):
             out[i, nh + j] = v / speed_ref
 
 
-class _ExtendedObservation:
-    """The running estimates of the extended observation, one row per vessel, updated once per decision."""
+def measured_position_error(meas: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """|p_meas − p_ref| [m] per row: the position error a scheduler knows (the true one without sensor noise)."""
+    ex, ey = meas[:, 0] - ref[:, 0], meas[:, 1] - ref[:, 1]
+    return np.sqrt(ex * ex + ey * ey)
 
-    def __init__(self, core: GainTuningCore):
-        n, v = core.n, core.vessel
-        self.core = core
-        self.off = NOBS_BASE + core.k_act
+
+class ExtendedObservation:
+    """The running estimates of the extended observation, one row per vessel, updated once per decision.
+
+    Written once for the training env (:class:`GainTuningCore`) and the deployed controller
+    (:class:`agents.rl_smc.RLSMC`): each call gets the observation array ``obs`` (n, ≥ ``off`` + N_EXTENDED) whose
+    base entries are filled and whose tail it writes, the position error ``epos`` [m] (n,), the time since the
+    episode started ``t`` [s] (n,) and the rows' path parameters ``pp`` (for the preview). ``horizon`` [s] is the
+    training episode's length (T in the module docstring: the time-since-convergence scale)."""
+
+    def __init__(self, n: int, vessel, action_period: float, horizon: float, off: int):
+        self.off = off
         self.src = np.array(WAVE_SRC)
-        self.alpha = 1.0 - math.exp(-core.action_period / WAVE_TAU)
+        self.period = float(action_period)
+        self.alpha = 1.0 - math.exp(-self.period / WAVE_TAU)
         self.mean = np.zeros((n, len(WAVE_SRC)))
         self.ms = np.zeros((n, len(WAVE_SRC)))
-        self.horizons = np.array(PREVIEW) * v.length / v.u_design
-        self.conv = v.length / 32.0  # [m] converged: e_p < L/32
+        self.length, self.speed = float(vessel.length), float(vessel.u_design)
+        self.horizons = np.array(PREVIEW) * self.length / self.speed
+        self.conv = self.length / 32.0  # [m] converged: e_p < L/32
         self.since = np.full(n, -1.0)  # [s] time since convergence (−1: not converged)
-        self.t_scale = 0.5 * core.n_steps * core.action_period  # [s]
+        self.t_scale = 0.5 * float(horizon)  # [s]
         self._prev = np.zeros((n, 2 * len(PREVIEW)))
 
-    def reset_row(self, i: int) -> None:
-        self.mean[i] = self.core.obs[i, self.src]
-        self.ms[i] = 0.0
-        self.since[i] = 0.0 if self.core.sim.epos[i] < self.conv else -1.0
-        self._write(np.array([i]))
+    def reset_rows(self, r, obs: np.ndarray, epos: np.ndarray, t: np.ndarray, pp: np.ndarray) -> None:
+        """Start the estimates of rows ``r`` (an index array) from their first observation."""
+        self.mean[r] = obs[r][:, self.src]
+        self.ms[r] = 0.0
+        self.since[r] = np.where(epos[r] < self.conv, 0.0, -1.0)
+        self._write(r, obs, t, pp)
 
-    def update(self) -> None:
-        x = self.core.obs[:, self.src]
+    def update(self, obs: np.ndarray, epos: np.ndarray, t: np.ndarray, pp: np.ndarray) -> None:
+        """One decision later: every row's estimates, then the tail of ``obs``."""
+        x = obs[:, self.src]
         a = self.alpha
         self.mean += a * (x - self.mean)
         self.ms += a * ((x - self.mean) ** 2 - self.ms)
-        conv = self.core.sim.epos < self.conv
-        self.since = np.where(conv, np.where(self.since < 0, 0.0, self.since + self.core.action_period), -1.0)
-        self._write(slice(None))
+        conv = epos < self.conv
+        self.since = np.where(conv, np.where(self.since < 0, 0.0, self.since + self.period), -1.0)
+        self._write(slice(None), obs, t, pp)
 
-    def _write(self, r) -> None:
-        core, o, nw = self.core, self.off, len(WAVE_SRC)
-        sim = core.sim
-        out = core.obs[r]
+    def _write(self, r, obs, t, pp) -> None:
+        o, nw = self.off, len(WAVE_SRC)
+        out = obs[r]
         with np.errstate(invalid="ignore", divide="ignore"):
             out[:, o : o + nw] = np.log10(np.sqrt(self.ms[r]) + 1e-4) / 4.0
-        t = sim.k[r] * sim.dt
         prev = self._prev[r]
-        _preview(np.ascontiguousarray(sim.pp[r]), t, self.horizons, float(core.vessel.length),
-                 float(core.vessel.u_design), prev)  # fmt: skip
+        _preview(np.ascontiguousarray(pp[r]), np.ascontiguousarray(t[r], dtype=np.float64), self.horizons,
+                 self.length, self.speed, prev)  # fmt: skip
         out[:, o + nw : o + nw + prev.shape[1]] = prev
         s = self.since[r]
         out[:, -1] = np.where(s < 0, -1.0, np.minimum(s / self.t_scale, 1.0))
@@ -476,7 +489,7 @@ class _ExtendedObservation:
         tail[~np.isfinite(tail)] = 0.0
         np.clip(tail, -OBS_CLIP, OBS_CLIP, out=tail)
         out[:, o:] = tail
-        core.obs[r] = out
+        obs[r] = out
 
 
 class _Twin:
@@ -615,7 +628,9 @@ class GainTuningCore(SimulatorLike):
         self.nobs = NOBS_BASE + self.k_act + self.n_extra
         self.reward_baseline = reward_baseline
         if observation == "extended":
-            self._ext = _ExtendedObservation(self)
+            self._ext = ExtendedObservation(
+                n, self.vessel, self.action_period, self.n_steps * self.action_period, NOBS_BASE + self.k_act
+            )
         self.twin: _Twin | None = None
         if reward_baseline == "twin":
             twin_ctrl = _make_base_controller(base_controller, self.vessel, overrides, self.base_gains)
@@ -652,7 +667,9 @@ class GainTuningCore(SimulatorLike):
         self.code[i] = 0
         self._observe(np.array([i]))
         if self.n_extra:
-            self._ext.reset_row(i)
+            sim = self.sim
+            epos = measured_position_error(sim.meas, sim.ref)
+            self._ext.reset_rows(np.array([i]), self.obs, epos, sim.k * sim.dt, sim.pp)
 
     def draw_noise(self, i: int, rng: np.random.Generator) -> None:  # pragma: no cover - env_draws_noise is False
         """Nothing: the core draws its own sensor noise in :meth:`step`."""
@@ -694,7 +711,8 @@ class GainTuningCore(SimulatorLike):
         self.sat_frac[:] = sat / m
         self._observe(None)
         if self.n_extra:
-            self._ext.update()
+            sim = self.sim
+            self._ext.update(self.obs, measured_position_error(sim.meas, sim.ref), sim.k * sim.dt, sim.pp)
 
     def _observe(self, rows) -> None:
         r = slice(None) if rows is None else rows
@@ -722,6 +740,10 @@ class GainTuningCore(SimulatorLike):
         if self.twin is not None:
             info["baseline_iae"] = self.twin.iae.copy()
         return info
+
+
+# the keywords of GainTuningCore itself; every other env keyword is a scenario field
+CORE_KEYWORDS = frozenset(inspect.signature(GainTuningCore.__init__).parameters) - {"self", "n", "scenario_overrides"}
 
 
 def _spaces(core: GainTuningCore):

@@ -1384,15 +1384,20 @@ def policy_record(env_kwargs) -> dict:
     """What a trained gain-tuning policy depends on beyond its network: the env keywords it was trained with,
     its base controller and the gain names it outputs multipliers for (resolved: ``None`` means all of the
     base controller's set). Stored in run.json at train time and copied into metadata.json by agents.ship."""
-    from .gain_tuning import _gain_sets
+    from .gain_tuning import _gain_sets, _resolve_base_gains
 
     env = thaw(env_kwargs)
     base = env.get("base_controller", "aismc-ndo")
     names = env.get("gain_names")
+    try:  # the residual's base gains as values (a base_gains file may be re-tuned after training)
+        base_gains = _resolve_base_gains(env.get("base_gains"), base) or None
+    except ValueError as exc:
+        raise ConfigError(f"env_kwargs.base_gains: {exc}") from None
     return {
         "env_kwargs": env,
         "base_controller": base,
         "gain_names": list(names) if names is not None else list(_gain_sets()[base]),
+        "base_gains": base_gains,
     }
 
 

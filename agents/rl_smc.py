@@ -21,7 +21,19 @@ import numpy as np
 from usv_gym.closed_loop import DecisionController
 from usv_gym.vessels import VesselParams, get_vessel
 
-from .gain_tuning import GainSchedule, gain_observation
+from .gain_tuning import (
+    CORE_KEYWORDS,
+    N_EXTENDED,
+    NOBS_BASE,
+    ExtendedObservation,
+    GainSchedule,
+    _bandwidth_ratio,
+    _check_base_gains_feasible,
+    _make_base_controller,
+    _resolve_base_gains,
+    gain_observation,
+    measured_position_error,
+)
 from .ppo import ConfigError, check_gain_env_kwargs, load_policy
 
 __all__ = ["RLSMC", "PRETRAINED", "pretrained_available"]
@@ -84,7 +96,7 @@ def _check_recorded(record: dict, env: dict, where: Path, against: Path | None =
 def _check_policy_matches(model, env: dict, where: str) -> tuple[str, ...]:
     """The policy's observation and action sizes must be those of the gain set the description names; returns
     the gain names. (Two gain sets of the same size cannot be told apart from the model alone.)"""
-    from .gain_tuning import NOBS_BASE, _gain_sets
+    from .gain_tuning import _gain_sets
 
     base = env.get("base_controller", "aismc-ndo")
     table = _gain_sets()[base]
@@ -94,10 +106,11 @@ def _check_policy_matches(model, env: dict, where: str) -> tuple[str, ...]:
         raise ConfigError(f"{where}: gain_names {unknown} are not tunable for {base}; valid: {list(table)}")
     k = len(names)
     act, obs = tuple(model.action_space.shape or ()), tuple(model.observation_space.shape or ())
-    if act != (k,) or obs != (NOBS_BASE + k,):
+    nobs = NOBS_BASE + k + (N_EXTENDED if env.get("observation", "default") == "extended" else 0)
+    if act != (k,) or obs != (nobs,):
         raise ConfigError(
             f"{where} does not match the model: base_controller {base!r} with {k} gains {list(names)} needs actions "
-            f"of shape ({k},) and observations ({NOBS_BASE + k},), the model has {act} and {obs}"
+            f"of shape ({k},) and observations ({nobs},), the model has {act} and {obs}"
         )
     return names
 
@@ -114,34 +127,44 @@ class RLSMC(DecisionController):
     def __init__(
         self, vessel: VesselParams | str = "paper", policy_dir: str | Path = PRETRAINED, model: str | Path | None = None
     ):
-        import controllers
-
         self.vessel = get_vessel(vessel)
         policy_dir = Path(policy_dir)
         self.meta, env, source = _policy_env_kwargs(policy_dir)
         if env.get("mode", "gains") != "gains":
             raise ConfigError("RLSMC deploys gain-mode policies only (mode='gains')")
-        for key, default in (("base_gains", None), ("observation", "default")):
-            if env.get(key, default) != default:  # it would run on other gains / build another observation
-                raise ConfigError(f"{source}: RLSMC does not deploy policies trained with {key}={env[key]!r} (yet)")
         model_path = Path(model) if model is not None else policy_dir / "model.zip"
         # model.zip ↔ vecnormalize.pkl, best_model.zip ↔ best_vecnormalize.pkl, model_N_steps ↔ vecnormalize_N_steps
         stats = model_path.with_name(model_path.stem.replace("model", "vecnormalize") + ".pkl")
         self.model, self.normalize = load_policy(model_path, stats if stats.exists() else None)
+        self.extended = env.get("observation", "default") == "extended"
         _check_policy_matches(self.model, env, str(source))
         self.base = env.get("base_controller", "aismc-ndo")
+        overrides = dict(env.get("controller_gains") or {})
         try:
-            self.inner = controllers.make(self.base, self.vessel, **env.get("controller_gains", {}))
+            # the base gains the policy was trained on: the values recorded when it was shipped (a later
+            # re-tuning of agents/pretrained/tuned_gains.json must not move them), else resolved as training did
+            recorded = self.meta.get("base_gains") if isinstance(self.meta.get("base_gains"), dict) else None
+            self.base_gains = dict(recorded) if recorded else _resolve_base_gains(env.get("base_gains"), self.base)
+            self.inner = _make_base_controller(self.base, self.vessel, overrides, self.base_gains)
+            ratio = float(env.get("bandwidth_ratio_max", 1.34))
+            if self.base_gains:  # the cap stays that of the default gains (as GainTuningCore sets it)
+                ratio = _bandwidth_ratio(self.base, self.vessel, overrides, self.inner, ratio)
         except (ValueError, TypeError, KeyError) as exc:
-            raise ConfigError(f"{source}: controller_gains: {exc}") from None
+            raise ConfigError(f"{source}: {exc}") from None
         self.action_period = self.decision_period = float(env.get("action_period", 1.0))
-        self._sched_args = (
-            self.base,
-            env.get("gain_names"),
-            env.get("c", math.log(2.0)),
-            env.get("max_log_rate"),
-            env.get("bandwidth_ratio_max", 1.34),
-        )
+        c, rate = env.get("c", math.log(2.0)), env.get("max_log_rate")
+        self._sched_args = (self.base, env.get("gain_names"), c, rate, ratio)
+        # the time-since-convergence scale of the extended observation: half the *training* episode's horizon
+        from usv_gym.scenarios import make_scenario
+
+        scen = {k: v for k, v in env.items() if k not in CORE_KEYWORDS}
+        try:
+            sc = make_scenario(env.get("scenario", "random"), **scen)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{source}: scenario: {exc}") from None
+        sub = max(1, int(round(self.action_period / sc.dt)))
+        self._horizon = math.ceil(sc.n_steps / sub) * sub * sc.dt  # [s] as GainTuningCore counts it
+        self.ext: ExtendedObservation | None = None
         self.schedule: GainSchedule | None = None
         self.reset(1)
 
@@ -152,7 +175,12 @@ class RLSMC(DecisionController):
     def start(self, dt: float) -> None:
         self.schedule = GainSchedule(self.inner, *self._sched_args, dt)
         self.schedule.resize(self.n)
+        if self.base_gains:
+            _check_base_gains_feasible(self.schedule)
         self.schedule.apply()
+        if self.extended:
+            k = len(self.schedule.names)
+            self.ext = ExtendedObservation(self.n, self.vessel, self.action_period, self._horizon, NOBS_BASE + k)
 
     def decide(self, meas: np.ndarray, ref: np.ndarray, sat_frac: np.ndarray, dt: float) -> None:
         """The tuner's observation (:func:`agents.gain_tuning.gain_observation`) → deterministic policy action →
@@ -160,6 +188,21 @@ class RLSMC(DecisionController):
         obs = gain_observation(
             meas, ref, self.inner.sig, self.inner.SIGNALS, sat_frac, self.schedule.log / self.schedule.c, self.vessel
         )
+        if self.ext is not None:
+            if self.path is None or self.path.shape[0] != self.n:
+                raise RuntimeError(
+                    "this RL-SMC policy observes the reference ahead (observation='extended'): run it through "
+                    "usv_gym.closed_loop.ClosedLoop or usv_gym.rollout, or call bind_path(sim.pp) with the plant's "
+                    f"path parameters for its {self.n} rows"
+                )
+            full = np.zeros((self.n, obs.shape[1] + N_EXTENDED))
+            full[:, : obs.shape[1]] = obs
+            epos, t = measured_position_error(meas, ref), np.full(self.n, self.count * dt)
+            if self.count == 0:  # the episode's first decision: the env's reset observation
+                self.ext.reset_rows(np.arange(self.n), full, epos, t, self.path)
+            else:
+                self.ext.update(full, epos, t, self.path)
+            obs = full
         action, _ = self.model.predict(self.normalize(obs.astype(np.float32)), deterministic=True)
         self.schedule.update(np.asarray(action, dtype=np.float64).reshape(self.n, -1))
 

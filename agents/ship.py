@@ -90,6 +90,9 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
         "env_kwargs": run["env_kwargs"],
         "base_controller": run["base_controller"],
         "gain_names": run["gain_names"],
+        # the base gains θ0 the residual acts on, as values (base_gains "tuned" names a file that may be re-tuned
+        # later; RL-SMC deploys these). None: the controller's defaults
+        "base_gains": run["base_gains"] if "base_gains" in run else _resolved_base_gains(run["env_kwargs"]),
         "config": entry,
         "hyperparameters": {
             k: v for k, v in entry.items() if k not in ("env_kwargs", "eval_env_kwargs", "n_timesteps")
@@ -116,6 +119,19 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     return meta
 
 
+def _resolved_base_gains(env_kwargs: dict) -> dict | None:
+    """The base gains of a residual policy's env keywords as {name: value} (None without base_gains); run.json's
+    the file they name is read now (ship right after training, before a re-tuning)."""
+    from .gain_tuning import _resolve_base_gains
+
+    if env_kwargs.get("base_gains") is None:
+        return None
+    try:
+        return _resolve_base_gains(env_kwargs["base_gains"], env_kwargs.get("base_controller", "aismc-ndo")) or None
+    except ValueError as exc:
+        raise ConfigError(f"base_gains: {exc}") from None
+
+
 SEED_SPLIT = (
     f"usv_gym.seeds: training envs: generators seeded seed + i (i < n_envs, seeds {TRAINING.start}-"
     f"{TRAINING.stop - 1}) and continued (a resumed run restores their state from the checkpoint); in-training "
@@ -127,6 +143,7 @@ METADATA_KEYS = (
     "env_kwargs",
     "base_controller",
     "gain_names",
+    "base_gains",
     "config",
     "hyperparameters",
     "command",

@@ -297,19 +297,110 @@ def test_vector_env_with_the_options_equals_single_envs_across_autoreset():
             assert vr[i] == r
 
 
-@pytest.mark.parametrize("extra", [{"base_gains": "tuned"}, {"observation": "extended"}])
-def test_rl_smc_refuses_policies_it_cannot_deploy_faithfully(tmp_path, extra):
-    """Deploying a residual policy on the default gains / observation would be silently wrong: refused."""
+def _residual_policy(tmp_path, env_kwargs, meta_extra=None):
+    """A non-trivial deterministic policy of the residual env's sizes with real VecNormalize statistics (from
+    a few random steps), saved as a run directory RLSMC reads (metadata.json, model.zip, vecnormalize.pkl)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.manual_seed(0)
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("USVGainTuning-v0", **env_kwargs)]), norm_reward=False)
+    model = PPO("MlpPolicy", venv, seed=3, device="cpu", policy_kwargs=dict(net_arch=[16], log_std_init=-1.0))
+    with torch.no_grad():  # a policy that really moves the gains
+        for p in model.policy.parameters():
+            p.add_(0.5 * torch.randn_like(p))
+    venv.seed(7)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(30):  # statistics that are not the identity
+        venv.step(rng.uniform(-1, 1, (1, venv.action_space.shape[0])).astype(np.float32))
+    venv.training = False
+    model.save(tmp_path / "model.zip")
+    venv.save(tmp_path / "vecnormalize.pkl")
+    meta = {"env_kwargs": dict(env_kwargs), **(meta_extra or {})}
+    (tmp_path / "metadata.json").write_text(json.dumps(meta))
+    return model, venv
+
+
+RESIDUAL_DEPLOY = dict(scenario="random", horizon=40.0, gain_names=["k", "C", "k_psi", "k2"], **RESIDUAL)
+
+
+def _training_env_episode(model, venv, kw, seed):
+    """States at each decision of the training env (USVGainTuning-v0) driven by the normalised policy."""
+    env = gym.make("USVGainTuning-v0", **kw)
+    obs, info = env.reset(seed=seed)
+    states, gains = [info["state"]], []
+    while True:
+        a, _ = model.predict(venv.normalize_obs(obs[None].astype(np.float32)), deterministic=True)
+        obs, _, term, trunc, info = env.step(a[0])
+        states.append(info["state"])
+        gains.append(info["gains"])
+        if term or trunc:
+            return np.array(states), np.array(gains)
+
+
+@pytest.mark.parametrize("seed", [5, 100003])
+def test_deployed_residual_rl_smc_equals_the_training_env_with_vecnormalize(tmp_path, seed):
+    """RLSMC with a residual policy (tuned base gains, extended observation, twin reward, VecNormalize) on
+    USVPathTracking-v0 reproduces USVGainTuning-v0 bitwise: per step (usv_gym.rollout) and fused (ClosedLoop)."""
+    import usv_gym
+    from agents.rl_smc import RLSMC
+
+    model, venv = _residual_policy(tmp_path, RESIDUAL_DEPLOY)
+    states, gains = _training_env_episode(model, venv, RESIDUAL_DEPLOY, seed)
+    assert np.ptp(gains, axis=0).max() > 0  # the policy moved the gains away from the tuned ones
+    scen = dict(scenario="random", horizon=40.0)
+    traj = usv_gym.rollout(gym.make("USVPathTracking-v0", **scen), RLSMC("paper", policy_dir=tmp_path), seed=seed)
+    np.testing.assert_array_equal(traj.state[::20][: len(states)], states)
+    # the fused closed loop (what evaluate.py runs)
+    sim = Simulator(make_scenario(**scen), 1)
+    rng = seeding.np_random(seed)[0]
+    sim.reset_row(0, rng)
+    ctrl = RLSMC("paper", policy_dir=tmp_path)
+    ctrl.reset(1)
+    loop = ClosedLoop(sim, ctrl, rngs=[rng])
+    for j in range(1, len(states)):
+        loop.run(20)
+        np.testing.assert_array_equal(sim.state[0], states[j])
+
+
+def test_residual_rl_smc_uses_the_base_gains_it_was_shipped_with(tmp_path):
+    """metadata.json's recorded base gains (agents.ship writes them) win over today's tuned_gains.json: a later
+    re-tuning must not move the base a shipped policy acts on. Without a record, tuned_gains.json is read."""
+    from agents.rl_smc import RLSMC
+
+    tuned = load_tuned()["gains"]
+    _residual_policy(tmp_path, RESIDUAL_DEPLOY)
+    assert RLSMC("paper", policy_dir=tmp_path).base_gains == tuned
+    other = {k: v * (0.9 if k == "k" else 1.0) for k, v in tuned.items()}
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    (tmp_path / "metadata.json").write_text(json.dumps({**meta, "base_gains": other}))
+    ctrl = RLSMC("paper", policy_dir=tmp_path)
+    assert ctrl.base_gains == other
+    ctrl.reset(1)
+    ctrl.begin(0.05)
+    assert ctrl.inner.gains.k == pytest.approx(other["k"])
+
+
+def test_extended_rl_smc_without_the_path_is_a_clear_error(tmp_path):
+    """Stepped by hand without a bound path, an extended-observation policy cannot preview the reference."""
+    from agents.rl_smc import RLSMC
+
+    _residual_policy(tmp_path, RESIDUAL_DEPLOY)
+    ctrl = RLSMC("paper", policy_dir=tmp_path)
+    ctrl.reset(1)
+    with pytest.raises(RuntimeError, match="bind_path"):
+        ctrl(np.zeros(6), np.zeros(6), 0.05)
+
+
+def test_rl_smc_refuses_residual_torque_policies(tmp_path):
     from agents.ppo import ConfigError
     from agents.rl_smc import RLSMC
 
-    meta = {"env_kwargs": {"base_controller": "aismc-ndo", "action_period": 1.0, "mode": "gains", **extra}}
+    meta = {"env_kwargs": {"base_controller": "aismc-ndo", "action_period": 1.0, "mode": "residual"}}
     (tmp_path / "metadata.json").write_text(json.dumps(meta))
-    from stable_baselines3 import PPO
-
-    # a real policy of the default sizes: without the check, a base_gains one would load and run on default gains
-    PPO("MlpPolicy", gym.make("USVGainTuning-v0", **FAST), policy_kwargs=dict(net_arch=[8])).save(tmp_path / "model")
-    with pytest.raises(ConfigError, match=f"{next(iter(extra))}="):
+    with pytest.raises(ConfigError, match="mode='gains'"):
         RLSMC("paper", policy_dir=tmp_path)
 
 

@@ -345,6 +345,14 @@ class DecisionController:
     def decide(self, meas: np.ndarray, ref: np.ndarray, sat_frac: np.ndarray, dt: float) -> None:  # pragma: no cover
         raise NotImplementedError
 
+    path: np.ndarray | None = None  # the plant rows' path parameters, bound by the loop (None: not bound)
+
+    def bind_path(self, pp: np.ndarray) -> None:
+        """The path parameters of the plant rows this controller steers ((n, P), a view the plant keeps current as
+        it resets rows), for decisions that look at the reference ahead. :class:`ClosedLoop` and
+        :func:`usv_gym.rollout` bind them; a caller stepping the controller itself may call this."""
+        self.path = pp
+
     def decision_signals(self) -> dict[str, np.ndarray]:
         """Signals set by the decisions (name → (n,)), reported with the inner controller's."""
         return {}
@@ -413,6 +421,8 @@ class ClosedLoop:
         self.tau_max = np.array(sim.vessel.tau_max, dtype=float)
         self.length = float(sim.vessel.length)
         self.decider = isinstance(ctrl, DecisionController)
+        if self.decider:
+            ctrl.bind_path(sim.pp[self.rows])
         self.law = compiled_law(ctrl.inner if self.decider else ctrl)
         self.fused = self.law is not None and fused is not False
         self.k = 0  # control steps completed through this loop (per step in the Python form)

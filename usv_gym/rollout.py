@@ -88,6 +88,9 @@ def rollout(
     ctrl = is_controller(policy)
     if ctrl:
         policy.reset(1)
+        bind = getattr(policy, "bind_path", None)  # a DecisionController that looks at the reference ahead
+        if callable(bind) and hasattr(base.sim, "pp"):
+            bind(base.sim.pp)
     K = n + 1
     t = np.empty(K)
     state, meas, ref = np.empty((K, 6)), np.empty((K, 6)), np.empty((K, 6))

@@ -19,7 +19,7 @@ import numpy as np
 from usv_gym.scenarios import PAPER_SCENARIOS, make_scenario
 from usv_gym.vessels import DJP_MONOHULL
 
-from .stats import paired, ratio_ci, scenario_means
+from .stats import RL_TARGETS, ROUGH_MIN, paired, ratio_ci, scenario_means, target_met
 from .style import label
 from .tables import write_output
 from .units import fmt, quantity, unit_for
@@ -430,14 +430,24 @@ def comparison_text(rows: Sequence[dict], summary: Sequence[dict], results) -> s
             )
             L.append("| quantity | ratio RL-SMC / reference | 95 % CI | target | met |")
             L.append("|---|---|---|---|---|")
-            checks = [("iae", "aismc-ndo", "≤ 0.80 (IAE −20 %)", 0.8)]
-            if "aismc-ndo-tuned" in res.names:
-                checks.append(("iae", "aismc-ndo-tuned", "≤ 1.00 (no worse than tuned)", 1.0))
-            checks += [(m, "aismc-ndo", "≤ 1.2", 1.2) for m in ("rmse_ss", "chattering_u", "chattering_r")]
-            for metric, ref, target, limit in checks:
-                ratio, lo, hi = ratio_ci(*paired(rows, sc, "rl-smc", ref, metric))
-                met = "yes" if math.isfinite(ratio) and ratio <= limit else "**no**"
-                L.append(f"| {metric} vs {label(ref)} | {ratio:.3f} | [{lo:.3f}, {hi:.3f}] | {target} | {met} |")
+            names = {"tuned": "aismc-ndo-tuned", "default": "aismc-ndo"}
+            for metric, subset, ref, limit in RL_TARGETS:
+                if names[ref] not in res.names:
+                    continue
+                x, y = paired(rows, sc, "rl-smc", names[ref], metric)
+                where = f"{metric} vs {label(names[ref])}"
+                if subset == "rough":
+                    sea = {r["seed"]: r.get("sea_state") for r in rows if r["scenario"] == sc}
+                    common = sorted(
+                        {r["seed"] for r in rows if r["scenario"] == sc and r["controller"] == "rl-smc"}
+                        & {r["seed"] for r in rows if r["scenario"] == sc and r["controller"] == names[ref]}
+                    )
+                    keep = np.array([sea[k] not in (None, "") and float(sea[k]) >= ROUGH_MIN for k in common])
+                    x, y, where = x[keep], y[keep], f"{where}, sea state ≥ {ROUGH_MIN} ({int(keep.sum())} episodes)"
+                ratio, lo, hi = ratio_ci(x, y)
+                met = "yes" if target_met(metric, ref, limit, ratio, hi) else "**no**"
+                extra = " and CI < 1" if (metric, ref) == ("iae", "tuned") else ""
+                L.append(f"| {where} | {ratio:.3f} | [{lo:.3f}, {hi:.3f}] | ≤ {limit:.2f}{extra} | {met} |")
             L.append("")
     return "\n".join(L)
 

@@ -80,6 +80,25 @@ def summary_rows(rows: Sequence[dict]) -> list[dict]:
     return out
 
 
+# RL-SMC's targets on held-out episodes (metric, episodes, reference, largest ratio RL-SMC / reference):
+# "all" or "rough" (sea state ≥ ROUGH_MIN); reference "tuned" (the fixed gains the residual acts on) or "default".
+# For the IAE against the tuned gains the 95 % interval's upper end must also be below 1.
+ROUGH_MIN = 3
+RL_TARGETS = (
+    ("iae", "all", "tuned", 0.97),
+    ("rmse_ss", "rough", "tuned", 0.90),
+    ("chattering_r", "all", "tuned", 1.10),
+    ("chattering_u", "all", "tuned", 1.10),
+    ("iae", "all", "default", 0.80),
+)
+
+
+def target_met(metric: str, ref: str, limit: float, ratio: float, hi: float) -> bool:
+    """Whether a ratio (with its interval's upper end ``hi``) meets its RL-SMC target (:data:`RL_TARGETS`)."""
+    ok = math.isfinite(ratio) and ratio <= limit
+    return ok and (hi < 1.0 if (metric, ref) == ("iae", "tuned") else True)
+
+
 def paired(rows: Sequence[dict], sc: str, a: str, b: str, metric: str) -> tuple[np.ndarray, np.ndarray]:
     """Per-seed values of ``metric`` for controllers ``a`` and ``b`` on the same episodes of scenario ``sc``
     (the seeds both ran, in increasing order)."""

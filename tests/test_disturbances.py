@@ -17,11 +17,12 @@ from usv_gym.disturbances import (
     jonswap,
     make_disturbance,
 )
-from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
+from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL, OTTER
 
 from .conftest import run_actions
 
 REST = np.zeros(6)
+RHO_SEA, G_ACC = 1025.0, 9.81  # kg/m³, m/s²
 
 
 def test_paper_sinusoid_closed_form():
@@ -157,34 +158,44 @@ def test_make_disturbance_names_and_errors():
 
 
 def _wave_force_direct(dp, vessel, t, x, y, psi):
-    """The first-order wave force written out again from the box-hull formulas (docs/models.md / the kernel's
-    docstring), every phase from libm: the reference for the kernel's rotated phases."""
+    """The first-order wave force written out again from the hull formulas (docs/physics.md §5 / the kernel's
+    comments: n boxes of one hull's beam b at y = ±s, scaled by C_b = ∇/(n L b T)), every phase from libm: the
+    reference for the kernel's rotated phases."""
     from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
 
     w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
     P, om, k, beta, ph, qd = w[:, 0], w[:, 1], w[:, 2], w[:, 3], w[:, 4], w[:, 5]
-    L, B = vessel.length, vessel.beam
+    L, B, n, s = vessel.length, vessel.hull_beam, vessel.hulls, 0.5 * vessel.hull_spacing
+    cb = (vessel.m11_rb / RHO_SEA) / (n * L * B * vessel.draft)
     mu = beta - psi
     hx, hy = 0.5 * k * np.cos(mu) * L, 0.5 * k * np.sin(mu) * B
     sinc = np.sinc(np.array([hx, hy]) / math.pi)  # numpy's sinc is sin(πx)/(πx)
     dsinc = (np.array([hx, hy]) * np.cos([hx, hy]) - np.sin([hx, hy])) / np.array([hx, hy]) ** 2
-    ax = -2 * P * B * np.sin(hx) * sinc[1]
-    ay = -2 * P * L * np.sin(hy) * sinc[0]
-    an = P * (B * B * np.sin(hx) * dsinc[1] - L * L * np.sin(hy) * dsinc[0])
     th = om * t - k * (x * np.cos(beta) + y * np.sin(beta)) + ph
-    drift = (np.sum(qd * B * np.cos(mu) * np.abs(np.cos(mu))), np.sum(qd * L * np.sin(mu) * np.abs(np.sin(mu))))
-    return np.array([ax @ np.sin(th) + drift[0], ay @ np.sin(th) + drift[1], an @ np.cos(th)])
+    X = Y = N = 0.0
+    for yc in (-s, s) if n == 2 else (0.0,):  # each hull's box centred at y = yc sees the phase θ − k_y yc
+        thc = th - k * np.sin(mu) * yc
+        ax = -2 * P * B * np.sin(hx) * sinc[1]
+        X = X + ax @ np.sin(thc)
+        Y = Y + (-2 * P * L * np.sin(hy) * sinc[0]) @ np.sin(thc)
+        N = (
+            N
+            + (P * (B * B * np.sin(hx) * dsinc[1] - L * L * np.sin(hy) * dsinc[0])) @ np.cos(thc)
+            - yc * (ax @ np.sin(thc))
+        )
+    drift = (np.sum(qd * n * B * np.cos(mu) * np.abs(np.cos(mu))), np.sum(qd * L * np.sin(mu) * np.abs(np.sin(mu))))
+    return np.array([cb * X + drift[0], cb * Y + drift[1], cb * N])
 
 
+@pytest.mark.parametrize("vessel", [DJP_MONOHULL, OTTER], ids=lambda v: v.name)
 @pytest.mark.parametrize("h", [0.025, 0.5, 4.0])  # 4 s: phase increments beyond 1 rad take the libm branch
-def test_wave_phases_rotated_across_rk4_stages_equal_direct_evaluation(h):
+def test_wave_phases_rotated_across_rk4_stages_equal_direct_evaluation(h, vessel):
     """Inside a step the kernel rotates the wave phases and heading-dependent angles stored at the step's
     start by each stage's increments (no libm call); the force must equal evaluating everything afresh
     at the stage's own time, position and heading."""
     from usv_gym.disturbances._kernel import ENV_SCRATCH, env_forces_at, prepare_step
     from usv_gym.dynamics import pack_vessel
 
-    vessel = DJP_MONOHULL
     dp = Waves(hs=2.0, tp=6.0, direction=0.4, spreading=0.5).sample(np.random.default_rng(5), vessel)
     vp, sc = pack_vessel(vessel)[None, :], np.zeros((1, ENV_SCRATCH))
     t0, x0, y0, psi = 123.4, 17.0, -8.0, 0.7
@@ -230,3 +241,107 @@ def test_sinc_pair_matches_its_taylor_series_near_zero():
         got = _sinc_dsinc(z, math.sin(z), math.cos(z))
         assert got[0] == pytest.approx(sinc, rel=1e-13)
         assert got[1] == pytest.approx(dsinc, rel=1e-9)  # (z cos z − sin z)/z² loses digits to cancellation
+
+
+# ---- Froude–Krylov limits on the real hulls (issue 14) ----------------------------------------------------
+# Independent of the kernel's formulas: in linear waves the Froude–Krylov force is −∮ p n dS = −∫_V ∇p dV =
+# ρ ∫_V ∂u/∂t dV (Gauss; Faltinsen 1990, §3), so for waves much longer than the hull it tends to ρ ∇ times the
+# water-particle acceleration at the hull, of amplitude ω² a at the surface (deep water), ∇ = m/ρ the displaced
+# volume (Archimedes). A box L × B × T that is not the hull drives the vessel with the wrong mass of water.
+def _one_wave(vessel, a, omega, beta, phase=0.0):
+    """A wave vector with a single component (amplitude a [m], ω [rad/s], direction β [rad]) and no drift."""
+    from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
+
+    dp = Waves(hs=1.0, tp=8.0, spreading=0.0, direction=beta).sample(np.random.default_rng(0), vessel)
+    k = omega**2 / G_ACC
+    w = np.tile([0.0, omega, k, beta, phase, 0.0, k * math.cos(beta), k * math.sin(beta)], (NW, 1))
+    w[0, 0] = RHO_SEA * G_ACC * a * (1 - math.exp(-k * vessel.draft)) / k  # depth-integrated pressure amplitude
+    dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW] = w.ravel()
+    return dp
+
+
+def _force_amplitude(vessel, a, omega, beta, psi=0.0):
+    """Amplitude and value at θ = π/2 (sin θ = 1 at the origin) of the wave force (X, Y, N) on a vessel at rest."""
+    from usv_gym.disturbances import Realisation
+
+    real = Realisation(_one_wave(vessel, a, omega, beta), vessel)
+    period = 2.0 * math.pi / omega
+    f0 = real.force(0.0, (0.0, 0.0, psi, 0.0, 0.0, 0.0))  # θ = 0
+    f1 = real.force(0.25 * period, (0.0, 0.0, psi, 0.0, 0.0, 0.0))  # θ = π/2
+    return np.hypot(f0, f1), f1
+
+
+@pytest.mark.parametrize("name", ["djp-monohull", "cybership2", "otter"])
+def test_froude_krylov_long_wave_limit_is_displacement_times_particle_acceleration(name):
+    from usv_gym.vessels import get_vessel
+
+    vessel = get_vessel(name)
+    L = vessel.length
+    k = 1e-3 / L  # kL = 0.001: the hull sees a uniform acceleration field
+    omega = math.sqrt(G_ACC * k)
+    a = 0.1 * vessel.scale
+    ref = RHO_SEA * (vessel.m11_rb / RHO_SEA) * omega**2 * a  # ρ ∇ ω² a
+    for beta, axis in ((0.0, 0), (math.pi, 0), (0.5 * math.pi, 1), (-0.5 * math.pi, 1)):
+        amp, at_crest = _force_amplitude(vessel, a, omega, beta)
+        assert amp[axis] / ref == pytest.approx(1.0, abs=2e-3), (beta, axis)
+        assert amp[1 - axis] < 1e-9 * ref  # head/following seas: no sway; beam seas: no surge (symmetry)
+        # the force follows the particle acceleration ∂u/∂t = −ω² a sin θ along the waves (u = ω a cos θ)
+        assert at_crest[axis] == pytest.approx(-ref * (math.cos(beta) if axis == 0 else math.sin(beta)), rel=2e-3)
+    # oblique: the two components are the projections of one acceleration vector
+    amp, _ = _force_amplitude(vessel, a, omega, 0.6)
+    np.testing.assert_allclose(amp[:2] / ref, [math.cos(0.6), math.sin(0.6)], rtol=2e-3)
+
+
+def test_head_and_following_seas_mirror_each_other():
+    # a fore-aft symmetric box: reversing the waves reverses the surge force and the yaw moment's sign pattern
+    # cannot favour either end: |X| equal, Y = 0, for every wavelength
+    from usv_gym.vessels import get_vessel
+
+    for name in ("djp-monohull", "cybership2", "otter"):
+        v = get_vessel(name)
+        for kl in (0.3, 2.0, 5.0):
+            omega = math.sqrt(G_ACC * kl / v.length)
+            head, _ = _force_amplitude(v, 0.1 * v.scale, omega, math.pi)
+            follow, _ = _force_amplitude(v, 0.1 * v.scale, omega, 0.0)
+            assert head[0] == pytest.approx(follow[0], rel=1e-12) and head[0] > 0
+            assert head[1] < 1e-9 * head[0] and follow[1] < 1e-9 * head[0]
+
+
+def test_short_head_waves_cancel_along_the_length():
+    # a uniform-section hull in head seas with an integer number of wavelengths along it: the accelerations
+    # along the hull integrate to zero (λ = L/j), while half a wavelength more gives the largest force
+    from usv_gym.vessels import get_vessel
+
+    for name in ("djp-monohull", "cybership2", "otter"):
+        v = get_vessel(name)
+        a = 0.1 * v.scale
+        for j in (1, 2):
+            omega = math.sqrt(G_ACC * 2.0 * math.pi * j / v.length)
+            amp, _ = _force_amplitude(v, a, omega, 0.0)
+            peak, _ = _force_amplitude(v, a, math.sqrt(G_ACC * 2.0 * math.pi * (j + 0.5) / v.length), 0.0)
+            assert amp[0] < 1e-9 * peak[0]
+
+
+def test_catamaran_hulls_cancel_in_beam_seas_of_twice_their_spacing():
+    # two identical hulls at y = ±s in beam seas of wavelength 2·(2s) = 2 × spacing: the crest is on one hull while
+    # the trough is on the other, so their sway forces cancel exactly (independent of the hull shape); at a
+    # wavelength equal to the spacing they add in phase
+    from usv_gym.vessels import OTTER
+
+    sep = OTTER.hull_spacing
+    assert OTTER.hulls == 2 and sep == pytest.approx(2 * 0.395)  # otter.py: pontoon centre lines at y = ±0.395 m
+    a = 0.05
+    cancel, _ = _force_amplitude(OTTER, a, math.sqrt(G_ACC * math.pi / sep), 0.5 * math.pi)
+    add, _ = _force_amplitude(OTTER, a, math.sqrt(G_ACC * 2.0 * math.pi / sep), 0.5 * math.pi)
+    assert cancel[1] < 1e-9 * add[1] and add[1] > 0
+
+
+def test_otter_is_driven_by_its_displacement_not_by_its_overall_beam():
+    # the regression of issue 14: the overall-beam box 2 m × 1.08 m × 0.195 m holds 5.4 × the Otter's 80 kg of water
+    from usv_gym.vessels import OTTER
+
+    box = OTTER.length * OTTER.beam * OTTER.draft
+    assert box / OTTER.displacement > 5.0
+    omega = math.sqrt(G_ACC * 0.07)  # sea state 2's peak (T_p = 7.5 s): λ = 90 m
+    amp, _ = _force_amplitude(OTTER, 0.1, omega, 0.5 * math.pi)
+    assert amp[1] / (RHO_SEA * OTTER.displacement * omega**2 * 0.1) == pytest.approx(1.0, abs=0.02)

@@ -132,10 +132,17 @@ def test_wave_frequency_motion_is_the_mass_damper_response_above_the_cut():
         coverage.wave_frequency_motion([1.0, np.nan, 0.0, 1.0], dt, m, d, 0.1)
 
 
-def test_otter_sea_state_2_wave_motion_exceeds_the_convergence_band():
-    # beam seas: the sway part alone (no sway actuator can cancel it) is above L/32 most of the time
+def test_otter_sea_state_2_wave_motion_is_the_froude_krylov_share_of_the_particle_motion():
+    # beam seas (encounter frequency = wave frequency): Froude–Krylov alone drives the hull with ρ∇ = m times the
+    # particle acceleration against the sway inertia m − Y_v̇, so its sway motion is at most m/(m − Y_v̇) of the
+    # particle motion, whose RMS is H_s/4 at the surface (damping, spreading and the cut-off only reduce it)
+    v = get_vessel("otter")
     fl = coverage.wave_motion_floor("otter", 2, 0.5 * math.pi, periods=150)
-    assert fl["sway_std"] > fl["L_over_32"] and fl["fraction_above"] > 0.5
+    bound = v.m11_rb / float(v.M[1, 1]) * fl["hs"] / 4.0
+    assert 0.5 * bound < fl["sway_std"] <= bound
+    # head or following seas: the surge motion, which the thrusters can counter, is above L/32 part of the time
+    follow = coverage.wave_motion_floor("otter", 2, 0.0, periods=150)
+    assert follow["surge_std"] > 5 * follow["sway_std"] and follow["p99"] > follow["L_over_32"]
     # CyberShip II in Froude-scaled sea state 3: the first-order motion is a few millimetres, far inside L/32
     cs2 = coverage.wave_motion_floor("cybership2", 3, 0.5 * math.pi, periods=150)
     assert cs2["p99"] < 0.25 * cs2["L_over_32"]

@@ -59,6 +59,9 @@ def test_every_field_is_packed_at_its_generated_index():
     assert p[layout.VP_M23] == v.m23_rb - 0.5 * (v.Y_rdot + v.N_vdot)
     seen |= set(range(layout.VP_MINV, layout.VP_MINV + 9)) | {layout.VP_M11, layout.VP_M22, layout.VP_M23}
     seen.add(layout.VP_M32)
+    # C_b = ∇/(n L b T) with ∇ = m/ρ
+    assert p[layout.VP_CB] == pytest.approx(v.m11_rb / 1025.0 / (v.hulls * v.length * v.hull_beam * v.draft), rel=1e-14)
+    seen.add(layout.VP_CB)
     assert seen == set(range(layout.NVP))  # no gap, no overlap
 
 
@@ -69,7 +72,7 @@ def test_named_indices_read_their_fields():
     by_upper = {name.upper(): name for name, _ in NUMERIC_FIELDS}
     aliases = {"TAUMAX_U": ("tau_max", 0), "TAUMAX_R": ("tau_max", 1), "AFW": ("area_frontal", 0)}
     aliases["ALW"] = ("area_lateral", 0)
-    names = [n for n in vars(layout) if n.startswith("VP_") and n[3:] not in ("MINV", "M11", "M22", "M23", "M32")]
+    names = [n for n in vars(layout) if n.startswith("VP_") and n[3:] not in ("MINV", "M11", "M22", "M23", "M32", "CB")]
     assert len(names) >= 21
     for n in names:
         key = n[3:]

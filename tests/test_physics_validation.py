@@ -13,7 +13,7 @@ from scipy import integrate, special
 from usv_gym.disturbances import SEA_STATE_TABLE, Current, SeaState, Waves, Wind, jonswap
 from usv_gym.disturbances._kernel import DP_CUR, DP_WAVE, DP_WIND, ENV_SCRATCH, NC, NG, NW, WAVE_FIELDS, env_forces
 from usv_gym.dynamics import pack_vessel, rk4_batch, state_derivative
-from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
+from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL, OTTER
 
 VESSELS = [DJP_MONOHULL, CYBERSHIP2]
 G, RHO_W, RHO_A = 9.81, 1025.0, 1.226
@@ -261,10 +261,14 @@ def _single_component(vessel, a, omega, beta, phase):
 
 
 def _froude_krylov_by_quadrature(vessel, a, omega, beta, phase, t, x, y, psi, n=48):
-    """−∮ p n dS over the four vertical faces of the L × B × T box, p = ρ g a e^{kz} cos θ the undisturbed
-    linear wave pressure (Airy), by Gauss–Legendre quadrature; body axes x forward, y starboard."""
+    """−∮ p n dS over the four vertical faces of each hull's box L × b × T (b the beam of one hull; two hulls at
+    y = ±spacing/2 for a catamaran), p = ρ g a e^{kz} cos θ the undisturbed linear wave pressure (Airy), by
+    Gauss–Legendre quadrature, times C_b = ∇/(n L b T) with ∇ = m/ρ (the model's hull: boxes holding the
+    displaced volume); body axes x forward, y starboard."""
     k = omega**2 / G
-    L, B, T = vessel.length, vessel.beam, vessel.draft
+    L, T = vessel.length, vessel.draft
+    b = vessel.hull_beam if vessel.hulls == 2 else vessel.beam
+    centres = (-0.5 * vessel.hull_spacing, 0.5 * vessel.hull_spacing) if vessel.hulls == 2 else (0.0,)
     gx, gw = np.polynomial.legendre.leggauss(n)
     z = -T / 2 * (gx + 1)  # depth nodes on [−T, 0]
     wz = T / 2 * gw
@@ -277,28 +281,32 @@ def _froude_krylov_by_quadrature(vessel, a, omega, beta, phase, t, x, y, psi, n=
         return RHO_W * G * a * np.exp(k * z)[None, :] * np.cos(th)[:, None]
 
     X = Y = N = 0.0
-    for side in (1.0, -1.0):
-        yb = B / 2 * gx  # bow (side = +1, normal +x) and stern faces
-        f = -side * (pressure(np.full(n, side * L / 2), yb) * wz[None, :]).sum(1) * (B / 2 * gw)
-        X += f.sum()
-        N += -(yb * f).sum()  # N = x F_y − y F_x
-        xb = L / 2 * gx  # starboard (side = +1, normal +y) and port faces
-        f = -side * (pressure(xb, np.full(n, side * B / 2)) * wz[None, :]).sum(1) * (L / 2 * gw)
-        Y += f.sum()
-        N += (xb * f).sum()
-    return np.array([X, Y, N])
+    for yc in centres:
+        for side in (1.0, -1.0):
+            yb = yc + b / 2 * gx  # bow (side = +1, normal +x) and stern faces
+            f = -side * (pressure(np.full(n, side * L / 2), yb) * wz[None, :]).sum(1) * (b / 2 * gw)
+            X += f.sum()
+            N += -(yb * f).sum()  # N = x F_y − y F_x
+            xb = L / 2 * gx  # starboard (side = +1, normal +y) and port faces
+            f = -side * (pressure(xb, np.full(n, yc + side * b / 2)) * wz[None, :]).sum(1) * (L / 2 * gw)
+            Y += f.sum()
+            N += (xb * f).sum()
+    cb = (vessel.m11_rb / RHO_W) / (len(centres) * L * b * T)
+    return cb * np.array([X, Y, N])
 
 
-@pytest.mark.parametrize("vessel", VESSELS, ids=lambda v: v.name)
+@pytest.mark.parametrize("vessel", [*VESSELS, OTTER], ids=lambda v: v.name)
 def test_froude_krylov_force_equals_pressure_integration(vessel):
-    """The box-hull Froude–Krylov force and moment (kernel) equal a direct quadrature of the incident
-    wave pressure over the hull (Faltinsen 1990, §3: the Froude–Krylov force is −∫ p n dS)."""
+    """The hull Froude–Krylov force and moment (kernel) equal a direct quadrature of the incident
+    wave pressure over the hulls (Faltinsen 1990, §3: the Froude–Krylov force is −∫ p n dS)."""
     rng = np.random.default_rng(21)
     sc = math.sqrt(vessel.scale)
     vp = pack_vessel(vessel)[None, :]
     scratch = np.zeros((1, ENV_SCRATCH))
     for _ in range(20):
         a, omega = 0.5 * vessel.scale, rng.uniform(0.4, 1.6) / sc
+        if vessel.hulls == 2:  # a small craft: waves as short as 1.3 L, where the hulls' interference matters
+            omega = rng.uniform(0.4, 5.0)
         beta, phase, psi = rng.uniform(-math.pi, math.pi, 3)
         t, x, y = rng.uniform(0, 100) * sc, *rng.normal(0, 20 * vessel.length, 2)
         dp = _single_component(vessel, a, omega, beta, phase)
@@ -309,15 +317,16 @@ def test_froude_krylov_force_equals_pressure_integration(vessel):
         np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-9 * scale * vessel.length)
 
 
-@pytest.mark.parametrize("vessel", VESSELS, ids=lambda v: v.name)
+@pytest.mark.parametrize("vessel", [*VESSELS, OTTER], ids=lambda v: v.name)
 def test_froude_krylov_near_head_and_beam_seas(vessel):
-    """As above where one of the hull's half wavenumber products ½ k L cos μ, ½ k B sin μ is tiny (the
+    """As above where one of the hull's half wavenumber products ½ k L cos μ, ½ k b sin μ is tiny (the
     kernel's series branch of sin z / z): waves from 0°, 180°, 90° and just off them."""
     sc = math.sqrt(vessel.scale)
     vp, scratch = pack_vessel(vessel)[None, :], np.zeros((1, ENV_SCRATCH))
     a, omega, psi = 0.5 * vessel.scale, 1.1 / sc, 0.3
     k = omega**2 / G
-    off_head = math.asin(2 * 5e-4 / (k * vessel.beam))  # ½ k B sin μ = 5e-4
+    b = vessel.hull_beam if vessel.hulls == 2 else vessel.beam
+    off_head = math.asin(2 * 5e-4 / (k * b))  # ½ k b sin μ = 5e-4
     off_beam = math.acos(2 * 5e-4 / (k * vessel.length))  # ½ k L cos μ = 5e-4
     for mu in (0.0, math.pi, math.pi / 2, off_head, -off_head, off_beam, math.pi - off_beam):
         dp = _single_component(vessel, a, omega, psi + mu, 0.7)

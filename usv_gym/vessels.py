@@ -34,7 +34,9 @@ import numpy as np
 from ._numba import python_body
 from .forces import coriolis_force, damping_force, damping_matrix
 
-__all__ = ["VesselParams", "get_vessel", "VESSELS", "DJP_MONOHULL", "CYBERSHIP2", "NUMERIC_FIELDS"]
+__all__ = ["VesselParams", "get_vessel", "VESSELS", "DJP_MONOHULL", "CYBERSHIP2", "NUMERIC_FIELDS", "RHO_WATER"]
+
+RHO_WATER = 1025.0  # kg/m³, sea water: the wave loads and the displacement ∇ = m/ρ of every hull
 
 
 def _check_finite(name: str, value: float) -> None:
@@ -102,6 +104,11 @@ class VesselParams:
     length: float = 1.0  # m, length overall L_oa
     beam: float = 0.3  # m, B
     draft: float = 0.1  # m, T
+    # --- hull form (wave loads): ``hulls`` identical hulls of beam ``hull_beam`` whose centre lines are
+    # ``hull_spacing`` apart (a catamaran: 2); a monohull (1) has hull_beam = B (None) and spacing 0 ---
+    hulls: int = 1  # -, 1 (monohull) or 2 (catamaran)
+    hull_beam: float | None = None  # m, beam of one hull; None = B for a monohull
+    hull_spacing: float = 0.0  # m, distance between the two hulls' centre lines (0 for a monohull)
     area_frontal: float = 0.01  # m², projected frontal windage area A_FW
     area_lateral: float = 0.05  # m², projected lateral windage area A_LW
     u_design: float = 1.0  # m/s, cruise speed the paths are scaled to
@@ -125,6 +132,7 @@ class VesselParams:
         ):
             _check_positive(f"VesselParams.{f}", getattr(self, f))
         _check_finite("VesselParams.m23_rb", self.m23_rb)
+        self._check_hull_form()
         if self.m11_rb != self.m22_rb:
             raise ValueError(
                 f"VesselParams.m22_rb must equal m11_rb (a rigid body has one mass m; put the rest of a "
@@ -161,6 +169,46 @@ class VesselParams:
         M = self.M
         if np.any(np.diag(M) <= 0.0) or np.linalg.cond(M) > 1e12 or np.linalg.det(M) <= 0.0:
             raise ValueError(f"VesselParams {self.name!r}: mass matrix M = M_RB + M_A is not positive definite:\n{M}")
+
+    def _check_hull_form(self) -> None:
+        n = self.hulls
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or int(n) not in (1, 2):
+            raise ValueError(f"VesselParams.hulls must be 1 (monohull) or 2 (catamaran), got {n!r}")
+        object.__setattr__(self, "hulls", int(n))
+        if self.hull_beam is None:
+            if n == 2:
+                raise ValueError(
+                    "VesselParams.hull_beam (beam of one hull [m]) must be given for a catamaran (hulls=2)"
+                )
+            object.__setattr__(self, "hull_beam", float(self.beam))
+        _check_positive("VesselParams.hull_beam", self.hull_beam)
+        _check_finite("VesselParams.hull_spacing", self.hull_spacing)
+        b, s, B = float(self.hull_beam), float(self.hull_spacing), self.beam
+        if n == 1 and (s != 0.0 or b > B):
+            raise ValueError(
+                f"a monohull (hulls=1) has VesselParams.hull_spacing = 0 and hull_beam <= beam = {B!r} m, "
+                f"got hull_spacing={s!r}, hull_beam={b!r}"
+            )
+        if n == 2 and not (b <= s and s + b <= B * (1.0 + 1e-12)):
+            raise ValueError(
+                f"VesselParams.hull_spacing of a catamaran must lie in [hull_beam, beam - hull_beam] = "
+                f"[{b!r}, {B - b!r}] m (hulls apart, inside the overall beam), got {s!r}"
+            )
+        object.__setattr__(self, "hull_beam", b)
+        object.__setattr__(self, "hull_spacing", s)
+
+    @property
+    def displacement(self) -> float:
+        """Displaced volume ∇ = m/ρ [m³] of the floating hull (Archimedes; m = m11_rb, ρ = :data:`RHO_WATER`)."""
+        return self.m11_rb / RHO_WATER
+
+    @property
+    def block_coefficient(self) -> float:
+        """C_b = ∇ / (n L b T): the share of the hulls' boxes (n × L × hull_beam × T) that is displaced volume.
+
+        The wave kernel integrates the Froude–Krylov pressure over these boxes and scales it by C_b, so that in
+        long waves the force is ρ ∇ times the water-particle acceleration, whatever the box (docs/physics.md §5)."""
+        return self.displacement / (self.hulls * self.length * self.hull_beam * self.draft)
 
     # ------------------------------------------------------------------ matrices
     @property
@@ -235,7 +283,10 @@ class VesselParams:
         return sgn * brentq(lambda x: self.surge_damping_force(sgn * x) * sgn - abs(tau_u), 0.0, hi, xtol=1e-14)
 
     def replace(self, **changes) -> VesselParams:
-        """A copy with fields changed (validated again)."""
+        """A copy with fields changed (validated again). A monohull whose hull beam is its beam keeps it so when
+        only ``beam`` changes."""
+        if self.hulls == 1 and "beam" in changes and "hull_beam" not in changes and self.hull_beam == self.beam:
+            changes["hull_beam"] = None
         return dataclasses.replace(self, **changes)
 
     def perturbed(self, mass_factor: float, damping_factor: float, name: str | None = None) -> VesselParams:
@@ -343,7 +394,7 @@ VESSELS: dict[str, VesselParams] = {"djp-monohull": DJP_MONOHULL, "paper": DJP_M
 # ---- Otter USV (Maritime Robotics), 3-DOF reduction of T. I. Fossen's model in PythonVehicleSimulator
 # (vehicles/otter.py, MIT) and Fossen (2021), Handbook, §§3, 6, 12. Derivation and sources: docs/otter.md.
 def _otter() -> VesselParams:
-    g, rho = 9.81, 1025.0  # m/s², kg/m³ (otter.py)
+    g, rho = 9.81, RHO_WATER  # m/s², kg/m³ (otter.py: 1025)
     L, B = 2.0, 1.08  # m, length and beam (otter.py; Maritime Robotics data sheet)
     m_hull, m_pay = 55.0, 25.0  # kg, hull and payload (otter.py)
     xg_hull, xp = 0.2, 0.05  # m, longitudinal CG of the hull and of the payload (otter.py)
@@ -368,8 +419,10 @@ def _otter() -> VesselParams:
     bt = b_pont / (2.0 * draft)
     cd = float(np.interp(bt, [0.4933, 0.5585, 0.6464, 0.8336], [1.2108, 1.0836, 0.9986, 0.8796]))
     c = 0.5 * 1026.0 * draft * cd  # kg/m² (otter.py uses ρ = 1026 here)
+    # the two pontoons' centre lines (waterline centroids) at y = ±0.395 m (otter.py), which is also the propeller arm
+    y_pont = 0.395  # m
     # propellers: ±0.395 m from the centre line; per propeller thrust in [−13.6/2, 24.4/2] kgf (otter.py bollard data)
-    arm, t_fwd, t_rev = 0.395, 0.5 * 24.4 * g, 0.5 * 13.6 * g
+    arm, t_fwd, t_rev = y_pont, 0.5 * 24.4 * g, 0.5 * 13.6 * g
     # the largest symmetric box |τu| ≤ a, |τr| ≤ b inside the twin-propeller set {T1 + T2, arm (T2 − T1)}: the
     # reverse corners bind, a + b/arm ≤ 2 t_rev, so b = arm (2 t_rev − a). Design point from the speed need: the
     # paths cruise at u_design = 0.8 m/s (−X_u u = 62 N); a = 100 N gives a top speed of 1.29 m/s (1.6 u_design:
@@ -398,6 +451,9 @@ def _otter() -> VesselParams:
         length=L,
         beam=B,
         draft=draft,
+        hulls=2,  # catamaran: the wave loads act on two pontoons, not on the 1.08 m overall-beam box
+        hull_beam=b_pont,
+        hull_spacing=2.0 * y_pont,
         area_frontal=0.3,  # m² (assumed: beam × 0.28 m of hull and sensor mast above water)
         area_lateral=0.6,  # m² (assumed: length × 0.3 m)
         u_design=0.8,  # m/s (≈ 1.6 kn survey speed; 0.62 of the top speed inside the τ box)

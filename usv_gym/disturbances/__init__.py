@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..layout import pack_vessel
-from ..vessels import VesselParams
+from ..vessels import RHO_WATER, VesselParams
 from ._kernel import (
     DP_CUR,
     DP_CUR_ON,
@@ -58,7 +58,6 @@ __all__ = [
 ]
 
 G = 9.81  # m/s²
-RHO_WATER = 1025.0  # kg/m³
 RHO_AIR = 1.226  # kg/m³ (Fossen 2021, §10.1)
 
 
@@ -313,7 +312,8 @@ class Waves(Disturbance):
 
     NW components at jittered frequencies over [0.6 ω_p, 3 ω_p], amplitudes √(2 S Δω) rescaled so the
     realisation has exactly 4√m0 = H_s, random phases, directions spread normally by ``spreading``
-    about the mean. Deep water (k = ω²/g). Forces: Froude–Krylov on a box hull (see the kernel).
+    about the mean. Deep water (k = ω²/g). Forces: Froude–Krylov on the vessel's hulls (boxes of one hull's beam,
+    scaled to the displaced volume; two pontoons for a catamaran) and mean drift (see the kernel).
     """
 
     hs: float = 1.0  # m, significant wave height

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from .._numba import called_row, inline_row
-from ..layout import VP_AFW, VP_ALW, VP_BEAM, VP_LENGTH
+from ..layout import VP_AFW, VP_ALW, VP_CB, VP_HULL_BEAM, VP_HULL_SPACING, VP_HULLS, VP_LENGTH
 
 # flags
 DP_SIN_ON, DP_CUR_ON, DP_WIND_ON, DP_WAVE_ON = 0, 1, 2, 3
@@ -103,7 +103,7 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi):
     """The wave quantities at the start of a step (heading ψ_k, time t, position (x, y)), which each RK4
     stage then rotates to its own heading, time and position in :func:`env_forces_at` (so that the
     step stays fourth-order) without calling libm again."""
-    L, B = vp[i, VP_LENGTH], vp[i, VP_BEAM]
+    L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]  # B: the beam of one hull (a catamaran's pontoon)
     cp, sp = math.cos(psi), math.sin(psi)
     for j in range(NW):
         o = DP_WAVE + WAVE_FIELDS * j
@@ -209,19 +209,29 @@ def _series3(dp, scratch, i, t, h):
 @called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer
 def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
     """(fx, fy, fn) plus the Froude-Krylov and drift forces of the waves (see :func:`env_forces_at`)."""
-    # Froude–Krylov force of each wave component on a box hull (L × B × T). For an incident component
-    # η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, μ = β − ψ, integrating the linear dynamic pressure
-    # ρ g a e^{kz} cos θ over the hull's vertical faces gives (Faltinsen 1990, *Sea Loads on Ships and
-    # Offshore Structures*, §3, Froude–Krylov part only; no diffraction, no radiation):
-    #   X = −2 P B sin(h_x) sinc(h_y) sin θ,   Y = −2 P L sin(h_y) sinc(h_x) sin θ,
-    #   N =  P [B² sin(h_x) sinc′(h_y) − L² sin(h_y) sinc′(h_x)] cos θ,
-    # P = ρ g a (1 − e^{−kT})/k, h_x = ½ k L cos μ, h_y = ½ k B sin μ. Mean drift of a wall-sided hull
-    # (Maruo; Faltinsen 1990, §5): q = ½ ρ g a² R², R² = 1 − e^{−2kT}, on each face's projected length,
-    # X̄ = Σ q B cos μ |cos μ|, Ȳ = Σ q L sin μ |sin μ| (pushing along the wave direction).
+    # Froude–Krylov force of each wave component on the hull, −∮ p n dS = ρ ∫_V ∂u/∂t dV (linear waves; Faltinsen
+    # 1990, *Sea Loads on Ships and Offshore Structures*, §3, Froude–Krylov part only; no diffraction, no
+    # radiation). The integral is taken over each hull's box L × b × T (b the beam of one hull) and scaled by the
+    # block coefficient C_b = ∇/(n L b T), so that in long waves it is ρ ∇ times the water-particle acceleration
+    # (docs/physics.md §5). For an incident component η = a cos θ, θ = ωt − k(x cos β + y sin β) + φ, μ = β − ψ,
+    # one box centred on the body origin gets
+    #   X₁ = −2 P b sin(h_x) sinc(h_y) sin θ,   Y₁ = −2 P L sin(h_y) sinc(h_x) sin θ,
+    #   N₁ =  P [b² sin(h_x) sinc′(h_y) − L² sin(h_y) sinc′(h_x)] cos θ,
+    # P = ρ g a (1 − e^{−kT})/k, h_x = ½ k L cos μ, h_y = ½ k b sin μ. Two hulls at y = ±s see the phases θ ∓ k_y s,
+    # k_y = k sin μ, so their sum is 2 cos(k_y s) (X₁, Y₁, N₁) plus the moment of their opposite surge forces about
+    # the centre line, −4 P b s sin(h_x) sinc(h_y) sin(k_y s) cos θ (n hulls: n cos(k_y s), −2 n P b s ...; s = 0
+    # for a monohull). Mean drift of a wall-sided hull (Maruo; Faltinsen 1990, §5): q = ½ ρ g a² R²,
+    # R² = 1 − e^{−2kT}, on each face's projected length, X̄ = Σ q n b cos μ |cos μ| (the n bows),
+    # Ȳ = Σ q L sin μ |sin μ| (the weather hull's side; the lee hull of a catamaran is taken as sheltered),
+    # pushing along the wave direction.
     # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
     # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
-    L, B = vp[i, VP_LENGTH], vp[i, VP_BEAM]
+    L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
+    nh, s = vp[i, VP_HULLS], 0.5 * vp[i, VP_HULL_SPACING]
     tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
+    xw = 0.0
+    yw = 0.0
+    nw = 0.0
     xd = 0.0
     yd = 0.0
     for j in range(NW):
@@ -244,13 +254,23 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
         sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
         sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
-        fx += -2.0 * P * B * shx * sinc_y * sth
-        fy += -2.0 * P * L * shy * sinc_x * sth
-        fn += P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x) * cth
+        ax = -2.0 * P * B * shx * sinc_y  # X₁ / sin θ
+        ay = -2.0 * P * L * shy * sinc_x  # Y₁ / sin θ
+        an = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)  # N₁ / cos θ
+        if s != 0.0:  # twin hulls: |k_y s| ≤ k s is small for any wave the hull feels (series, no libm)
+            ss, cs = sincos_near(ky * s)
+            an = an * cs + ax * s * ss  # ax s sin(k_y s) = −2 P b s sin(h_x) sinc(h_y) sin(k_y s)
+            ax *= cs
+            ay *= cs
+        xw += ax * sth
+        yw += ay * sth
+        nw += an * cth
         xd += qk * kx * abs(kx)  # q cos μ |cos μ|
         yd += qk * ky * abs(ky)
-    fx += B * xd
-    fy += L * yd
+    cb = nh * vp[i, VP_CB]  # n C_b: n boxes, each holding C_b of its volume
+    fx += cb * xw + nh * B * xd
+    fy += cb * yw + L * yd
+    fn += cb * nw
     return fx, fy, fn
 
 

@@ -345,3 +345,22 @@ def test_otter_is_driven_by_its_displacement_not_by_its_overall_beam():
     omega = math.sqrt(G_ACC * 0.07)  # sea state 2's peak (T_p = 7.5 s): λ = 90 m
     amp, _ = _force_amplitude(OTTER, 0.1, omega, 0.5 * math.pi)
     assert amp[1] / (RHO_SEA * OTTER.displacement * omega**2 * 0.1) == pytest.approx(1.0, abs=0.02)
+
+
+@pytest.mark.parametrize("mu", [0.0, math.pi / 2, 2.4])
+def test_catamaran_drift_acts_on_its_two_bows_and_one_side(mu):
+    # mean drift of deep wall-sided hulls (full reflection, ½ ρ g a² per metre of face across the waves; Faltinsen
+    # 1990, §5): head seas meet the two pontoon bows (2 × 0.25 m, not the 1.08 m overall beam, which is open water
+    # between the hulls); beam seas the weather pontoon's side L, which shelters the lee one
+    from usv_gym.disturbances._kernel import DP_WAVE, ENV_SCRATCH, NW, WAVE_FIELDS, env_forces
+    from usv_gym.dynamics import pack_vessel
+
+    vessel = OTTER.replace(draft=5000.0)  # 2kT ≫ 1 for every component: full reflection
+    hs, psi = 0.3, 0.4
+    dp = Waves(hs=hs, tp=7.5, spreading=0.0, direction=psi + mu).sample(np.random.default_rng(5), vessel)
+    dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS] = 0.0  # P = 0: drift only
+    f = env_forces(dp[None, :], np.zeros((1, ENV_SCRATCH)), pack_vessel(vessel)[None, :], 0, 3.0, 1.0, -2.0, psi, 0, 0)
+    q = RHO_SEA * G_ACC * hs**2 / 16  # Σ ½ ρ g a² with Σ a² = H_s²/8
+    c, s = math.cos(mu), math.sin(mu)
+    want = [q * 2 * 0.25 * c * abs(c), q * OTTER.length * s * abs(s), 0.0]
+    np.testing.assert_allclose(f[:3], want, rtol=1e-9, atol=1e-9 * q * OTTER.length)

@@ -95,3 +95,32 @@ def test_full_scale_sea_state():
 
     assert math.isclose(OTTER.scale, 1.0)
     assert SEA_STATE_TABLE[2]["hs"] == pytest.approx(0.3)
+
+
+def test_hull_form_is_two_pontoons_holding_the_displacement():
+    # otter.py: pontoons of beam 0.25 m and block coefficient 0.4 at y = ±0.395 m; the draft follows from 80 kg
+    assert (OTTER.hulls, OTTER.hull_beam, OTTER.hull_spacing) == (2, 0.25, pytest.approx(0.79))
+    assert OTTER.displacement == pytest.approx(80.0 / 1025.0)
+    assert OTTER.block_coefficient == pytest.approx(0.4, rel=1e-12)
+    assert OTTER.hull_spacing + OTTER.hull_beam <= OTTER.beam  # inside the 1.08 m overall beam
+
+
+def test_hull_form_validation():
+    from usv_gym.vessels import CYBERSHIP2
+
+    with pytest.raises(ValueError, match="hulls must be 1"):
+        OTTER.replace(hulls=3)
+    with pytest.raises(ValueError, match="hulls must be 1"):
+        OTTER.replace(hulls=True)
+    with pytest.raises(ValueError, match="hull_beam .* must be given for a catamaran"):
+        CYBERSHIP2.replace(hulls=2, hull_beam=None)
+    with pytest.raises(ValueError, match=r"hull_spacing of a catamaran must lie in \[0.25, 0.83"):
+        OTTER.replace(hull_spacing=0.9)  # the outer pontoon sides would stick out of the 1.08 m beam
+    with pytest.raises(ValueError, match="hull_spacing of a catamaran"):
+        OTTER.replace(hull_spacing=0.2)  # overlapping pontoons
+    with pytest.raises(ValueError, match="monohull"):
+        CYBERSHIP2.replace(hull_spacing=0.1)
+    with pytest.raises(ValueError, match="hull_beam must be > 0"):
+        OTTER.replace(hull_beam=0.0)
+    # a monohull's hull beam is its beam, also after a change of beam
+    assert CYBERSHIP2.hull_beam == CYBERSHIP2.beam and CYBERSHIP2.replace(beam=0.2).hull_beam == 0.2

@@ -191,8 +191,8 @@ class VesselParams:
             )
         if n == 2 and not (b <= s and s + b <= B * (1.0 + 1e-12)):
             raise ValueError(
-                f"VesselParams.hull_spacing of a catamaran must lie in [hull_beam, beam - hull_beam] = "
-                f"[{b!r}, {B - b!r}] m (hulls apart, inside the overall beam), got {s!r}"
+                f"VesselParams.hull_spacing of a catamaran must lie in [{b:g}, {B - b:g}] m, i.e. [hull_beam, "
+                f"beam - hull_beam] (hulls apart, inside the overall beam), got {s!r}"
             )
         object.__setattr__(self, "hull_beam", b)
         object.__setattr__(self, "hull_spacing", s)

@@ -258,7 +258,7 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
         ay = -2.0 * P * L * shy * sinc_x  # Y₁ / sin θ
         an = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)  # N₁ / cos θ
         if s != 0.0:  # twin hulls: |k_y s| ≤ k s is small for any wave the hull feels (series, no libm)
-            ss, cs = sincos_near(ky * s)
+            ss, cs = sincos_small(ky * s)
             an = an * cs + ax * s * ss  # ax s sin(k_y s) = −2 P b s sin(h_x) sinc(h_y) sin(k_y s)
             ax *= cs
             ay *= cs

@@ -166,7 +166,7 @@ def _wave_force_direct(dp, vessel, t, x, y, psi):
     w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
     P, om, k, beta, ph, qd = w[:, 0], w[:, 1], w[:, 2], w[:, 3], w[:, 4], w[:, 5]
     L, B, n, s = vessel.length, vessel.hull_beam, vessel.hulls, 0.5 * vessel.hull_spacing
-    cb = (vessel.m11_rb / RHO_SEA) / (n * L * B * vessel.draft)
+    cb = vessel.wave_block_coefficient or (vessel.m11_rb / RHO_SEA) / (n * L * B * vessel.draft)
     mu = beta - psi
     hx, hy = 0.5 * k * np.cos(mu) * L, 0.5 * k * np.sin(mu) * B
     sinc = np.sinc(np.array([hx, hy]) / math.pi)  # numpy's sinc is sin(πx)/(πx)
@@ -187,7 +187,7 @@ def _wave_force_direct(dp, vessel, t, x, y, psi):
     return np.array([cb * X + drift[0], cb * Y + drift[1], cb * N])
 
 
-@pytest.mark.parametrize("vessel", [DJP_MONOHULL, OTTER], ids=lambda v: v.name)
+@pytest.mark.parametrize("vessel", [DJP_MONOHULL, CYBERSHIP2, OTTER], ids=lambda v: v.name)
 @pytest.mark.parametrize("h", [0.025, 0.5, 4.0])  # 4 s: phase increments beyond 1 rad take the libm branch
 def test_wave_phases_rotated_across_rk4_stages_equal_direct_evaluation(h, vessel):
     """Inside a step the kernel rotates the wave phases and heading-dependent angles stored at the step's
@@ -271,11 +271,21 @@ def _force_amplitude(vessel, a, omega, beta, psi=0.0):
     return np.hypot(f0, f1), f1
 
 
+def _physical(name):
+    """The preset with its wave loads from its displacement (the paper vessel's preset keeps the legacy full box
+    for the committed results, ``wave_block_coefficient = 1``; see the strict xfail below)."""
+    from usv_gym.vessels import get_vessel
+
+    return get_vessel(name).replace(wave_block_coefficient=0.0)
+
+
 @pytest.mark.parametrize("name", ["djp-monohull", "cybership2", "otter"])
 def test_froude_krylov_long_wave_limit_is_displacement_times_particle_acceleration(name):
     from usv_gym.vessels import get_vessel
 
-    vessel = get_vessel(name)
+    # CyberShip II and the Otter as shipped; the paper vessel with its legacy override removed
+    vessel = _physical(name) if name == "djp-monohull" else get_vessel(name)
+    assert vessel.wave_block_coefficient == 0.0
     L = vessel.length
     k = 1e-3 / L  # kL = 0.001: the hull sees a uniform acceleration field
     omega = math.sqrt(G_ACC * k)
@@ -290,6 +300,20 @@ def test_froude_krylov_long_wave_limit_is_displacement_times_particle_accelerati
     # oblique: the two components are the projections of one acceleration vector
     amp, _ = _force_amplitude(vessel, a, omega, 0.6)
     np.testing.assert_allclose(amp[:2] / ref, [math.cos(0.6), math.sin(0.6)], rtol=2e-3)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the paper vessel's preset keeps the legacy box (1.75 × its displacement) so that "
+    "results/random, results/headroom and the pretrained agents reproduce; wave_block_coefficient=0 fixes it",
+)
+def test_paper_vessel_preset_long_wave_limit():
+    from usv_gym.vessels import DJP_MONOHULL as V
+
+    k = 1e-3 / V.length
+    omega = math.sqrt(G_ACC * k)
+    amp, _ = _force_amplitude(V, 0.1, omega, 0.0)
+    assert amp[0] / (RHO_SEA * V.displacement * omega**2 * 0.1) == pytest.approx(1.0, abs=2e-3)  # is 1.749
 
 
 def test_head_and_following_seas_mirror_each_other():

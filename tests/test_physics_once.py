@@ -59,8 +59,10 @@ def test_every_field_is_packed_at_its_generated_index():
     assert p[layout.VP_M23] == v.m23_rb - 0.5 * (v.Y_rdot + v.N_vdot)
     seen |= set(range(layout.VP_MINV, layout.VP_MINV + 9)) | {layout.VP_M11, layout.VP_M22, layout.VP_M23}
     seen.add(layout.VP_M32)
-    # C_b = ∇/(n L b T) with ∇ = m/ρ
-    assert p[layout.VP_CB] == pytest.approx(v.m11_rb / 1025.0 / (v.hulls * v.length * v.hull_beam * v.draft), rel=1e-14)
+    # the distinct vessel sets wave_block_coefficient > 0, which overrides C_b = ∇/(n L b T), ∇ = m/ρ
+    assert v.wave_block_coefficient > 0 and p[layout.VP_CB] == v.wave_block_coefficient
+    w = CYBERSHIP2  # no override: the physical value
+    assert layout.pack_vessel(w)[layout.VP_CB] == pytest.approx(w.m11_rb / 1025.0 / (w.length * w.beam * w.draft))
     seen.add(layout.VP_CB)
     assert seen == set(range(layout.NVP))  # no gap, no overlap
 

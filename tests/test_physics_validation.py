@@ -264,7 +264,7 @@ def _froude_krylov_by_quadrature(vessel, a, omega, beta, phase, t, x, y, psi, n=
     """−∮ p n dS over the four vertical faces of each hull's box L × b × T (b the beam of one hull; two hulls at
     y = ±spacing/2 for a catamaran), p = ρ g a e^{kz} cos θ the undisturbed linear wave pressure (Airy), by
     Gauss–Legendre quadrature, times C_b = ∇/(n L b T) with ∇ = m/ρ (the model's hull: boxes holding the
-    displaced volume); body axes x forward, y starboard."""
+    displaced volume; or the vessel's declared wave_block_coefficient); body axes x forward, y starboard."""
     k = omega**2 / G
     L, T = vessel.length, vessel.draft
     b = vessel.hull_beam if vessel.hulls == 2 else vessel.beam
@@ -291,11 +291,14 @@ def _froude_krylov_by_quadrature(vessel, a, omega, beta, phase, t, x, y, psi, n=
             f = -side * (pressure(xb, np.full(n, yc + side * b / 2)) * wz[None, :]).sum(1) * (L / 2 * gw)
             Y += f.sum()
             N += (xb * f).sum()
-    cb = (vessel.m11_rb / RHO_W) / (len(centres) * L * b * T)
+    cb = vessel.wave_block_coefficient or (vessel.m11_rb / RHO_W) / (len(centres) * L * b * T)  # a declared override
     return cb * np.array([X, Y, N])
 
 
-@pytest.mark.parametrize("vessel", [*VESSELS, OTTER], ids=lambda v: v.name)
+FK_VESSELS = [*VESSELS, DJP_MONOHULL.replace(name="djp-physical", wave_block_coefficient=0.0), OTTER]
+
+
+@pytest.mark.parametrize("vessel", FK_VESSELS, ids=lambda v: v.name)
 def test_froude_krylov_force_equals_pressure_integration(vessel):
     """The hull Froude–Krylov force and moment (kernel) equal a direct quadrature of the incident
     wave pressure over the hulls (Faltinsen 1990, §3: the Froude–Krylov force is −∫ p n dS)."""
@@ -317,7 +320,7 @@ def test_froude_krylov_force_equals_pressure_integration(vessel):
         np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-9 * scale * vessel.length)
 
 
-@pytest.mark.parametrize("vessel", [*VESSELS, OTTER], ids=lambda v: v.name)
+@pytest.mark.parametrize("vessel", FK_VESSELS, ids=lambda v: v.name)
 def test_froude_krylov_near_head_and_beam_seas(vessel):
     """As above where one of the hull's half wavenumber products ½ k L cos μ, ½ k b sin μ is tiny (the
     kernel's series branch of sin z / z): waves from 0°, 180°, 90° and just off them."""

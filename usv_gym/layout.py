@@ -22,7 +22,8 @@ __all__ = ["DERIVED", "FIELD_INDEX", "NVP", "layout", "pack_vessel"]
 # Derived entries (name, width): M⁻¹ row-major [1/kg, ...]; the lumped M = M_RB + M_A entries M11, M22 [kg],
 # the symmetrised M23 = m x_g − ½(Y_ṙ + N_v̇) [kg·m] used by C(ν_r) (Fossen 2021, eq. 6.55 for C_A) and
 # M32 = m x_g − N_v̇ [kg·m] (row 3 of M) used for M ν̇_c in the reported current force; the block coefficient
-# C_b = ∇/(n L b T) [-] that scales the wave kernel's box-hull Froude–Krylov integral to the displaced volume.
+# C_b = ∇/(n L b T) [-] that scales the wave kernel's box-hull Froude–Krylov integral to the displaced volume
+# (VesselParams.wave_cb: the physical value unless wave_block_coefficient overrides it).
 DERIVED: tuple[tuple[str, int], ...] = (("MINV", 9), ("M11", 1), ("M22", 1), ("M23", 1), ("M32", 1), ("CB", 1))
 
 
@@ -71,7 +72,7 @@ def pack_vessel(vessel: VesselParams) -> np.ndarray:
     p[VP_MINV : VP_MINV + 9] = np.linalg.inv(M).ravel()
     p[VP_M11], p[VP_M22], p[VP_M32] = M[0, 0], M[1, 1], M[2, 1]
     p[VP_M23] = vessel.M23_sym  # symmetrised, as C_A needs
-    p[VP_CB] = vessel.block_coefficient
+    p[VP_CB] = vessel.wave_cb
     for name, width in NUMERIC_FIELDS:
         k = FIELD_INDEX[name]
         p[k : k + width] = getattr(vessel, name)

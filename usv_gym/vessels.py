@@ -109,6 +109,8 @@ class VesselParams:
     hulls: int = 1  # -, 1 (monohull) or 2 (catamaran)
     hull_beam: float | None = None  # m, beam of one hull; None = B for a monohull
     hull_spacing: float = 0.0  # m, distance between the two hulls' centre lines (0 for a monohull)
+    # -, C_b the wave loads use (:attr:`wave_cb`); 0 = the physical ∇/(n L b T) from the displacement m/ρ
+    wave_block_coefficient: float = 0.0
     area_frontal: float = 0.01  # m², projected frontal windage area A_FW
     area_lateral: float = 0.05  # m², projected lateral windage area A_LW
     u_design: float = 1.0  # m/s, cruise speed the paths are scaled to
@@ -196,6 +198,12 @@ class VesselParams:
             )
         object.__setattr__(self, "hull_beam", b)
         object.__setattr__(self, "hull_spacing", s)
+        _check_finite("VesselParams.wave_block_coefficient", self.wave_block_coefficient)
+        if not 0.0 <= self.wave_block_coefficient <= 1.0:
+            raise ValueError(
+                f"VesselParams.wave_block_coefficient must be in [0, 1] (0: from the displacement), "
+                f"got {self.wave_block_coefficient!r}"
+            )
 
     @property
     def displacement(self) -> float:
@@ -209,6 +217,12 @@ class VesselParams:
         The wave kernel integrates the Froude–Krylov pressure over these boxes and scales it by C_b, so that in
         long waves the force is ρ ∇ times the water-particle acceleration, whatever the box (docs/physics.md §5)."""
         return self.displacement / (self.hulls * self.length * self.hull_beam * self.draft)
+
+    @property
+    def wave_cb(self) -> float:
+        """The C_b the wave kernel scales its box integral by: ``wave_block_coefficient`` if set (> 0), else the
+        physical :attr:`block_coefficient`."""
+        return self.wave_block_coefficient if self.wave_block_coefficient > 0.0 else self.block_coefficient
 
     # ------------------------------------------------------------------ matrices
     @property
@@ -341,6 +355,11 @@ DJP_MONOHULL = VesselParams(
     length=32.0,  # m (assumed; not in the source)
     beam=8.0,  # m (assumed)
     draft=0.8,  # m (assumed)
+    # Legacy wave loads: the whole box L × B × T (C_b = 1), which holds 204.8 m³ against the displacement
+    # m/ρ = 117 m³, so the waves drive this hull 1.75 × too hard (docs/physics.md §5). Kept so that the committed
+    # results/random, results/headroom and the pretrained RL-SMC agents (trained on these loads) reproduce;
+    # 0 (the physical C_b = 0.572) is the fix, to be set together with regenerating them.
+    wave_block_coefficient=1.0,
     area_frontal=30.0,  # m² (assumed)
     area_lateral=100.0,  # m² (assumed)
     u_design=10.0,  # m/s: the paper's straight-line speed

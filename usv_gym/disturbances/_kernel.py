@@ -228,16 +228,14 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
     # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
     nh, s = vp[i, VP_HULLS], 0.5 * vp[i, VP_HULL_SPACING]
+    cb = nh * vp[i, VP_CB]  # n C_b: n boxes, each holding C_b of its volume (exactly 1 for a legacy full box)
     tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
-    xw = 0.0
-    yw = 0.0
-    nw = 0.0
     xd = 0.0
     yd = 0.0
     for j in range(NW):
         o = DP_WAVE + WAVE_FIELDS * j
         q = SC_WAVE + SC_WAVE_FIELDS * j
-        P, qk, kcb, ksb = dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
+        P, qk, kcb, ksb = cb * dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
         kx = kcb * cpsi + ksb * spsi  # k cos μ
         ky = ksb * cpsi - kcb * spsi  # k sin μ
         hx, hy = 0.5 * L * kx, 0.5 * B * ky
@@ -262,15 +260,13 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             an = an * cs + ax * s * ss  # ax s sin(k_y s) = −2 P b s sin(h_x) sinc(h_y) sin(k_y s)
             ax *= cs
             ay *= cs
-        xw += ax * sth
-        yw += ay * sth
-        nw += an * cth
+        fx += ax * sth
+        fy += ay * sth
+        fn += an * cth
         xd += qk * kx * abs(kx)  # q cos μ |cos μ|
         yd += qk * ky * abs(ky)
-    cb = nh * vp[i, VP_CB]  # n C_b: n boxes, each holding C_b of its volume
-    fx += cb * xw + nh * B * xd
-    fy += cb * yw + L * yd
-    fn += cb * nw
+    fx += nh * B * xd
+    fy += L * yd
     return fx, fy, fn
 
 

@@ -59,6 +59,11 @@ def test_every_field_is_packed_at_its_generated_index():
     assert p[layout.VP_M23] == v.m23_rb - 0.5 * (v.Y_rdot + v.N_vdot)
     seen |= set(range(layout.VP_MINV, layout.VP_MINV + 9)) | {layout.VP_M11, layout.VP_M22, layout.VP_M23}
     seen.add(layout.VP_M32)
+    # the distinct vessel sets wave_block_coefficient > 0, which overrides C_b = ∇/(n L b T), ∇ = m/ρ
+    assert v.wave_block_coefficient > 0 and p[layout.VP_CB] == v.wave_block_coefficient
+    w = CYBERSHIP2  # no override: the physical value
+    assert layout.pack_vessel(w)[layout.VP_CB] == pytest.approx(w.m11_rb / 1025.0 / (w.length * w.beam * w.draft))
+    seen.add(layout.VP_CB)
     assert seen == set(range(layout.NVP))  # no gap, no overlap
 
 
@@ -69,7 +74,7 @@ def test_named_indices_read_their_fields():
     by_upper = {name.upper(): name for name, _ in NUMERIC_FIELDS}
     aliases = {"TAUMAX_U": ("tau_max", 0), "TAUMAX_R": ("tau_max", 1), "AFW": ("area_frontal", 0)}
     aliases["ALW"] = ("area_lateral", 0)
-    names = [n for n in vars(layout) if n.startswith("VP_") and n[3:] not in ("MINV", "M11", "M22", "M23", "M32")]
+    names = [n for n in vars(layout) if n.startswith("VP_") and n[3:] not in ("MINV", "M11", "M22", "M23", "M32", "CB")]
     assert len(names) >= 21
     for n in names:
         key = n[3:]

@@ -109,6 +109,10 @@ class _Wrapped:
     def reset(self, n=1):
         self.inner.reset(n)
 
+    def bind_path(self, pp):  # a wrapper passes on what its controller needs to see
+        if hasattr(self.inner, "bind_path"):
+            self.inner.bind_path(pp)
+
     def __call__(self, meas, ref, dt):
         return self.inner(meas, ref, dt)
 

@@ -286,7 +286,9 @@ def _break(d: Path, what: str) -> str:
     key, value = edits[what]
     meta["env_kwargs"][key] = value
     (d / "metadata.json").write_text(json.dumps(meta))
-    return key if what not in ("gain-names", "base-controller") else "does not match the model"
+    if what == "gain-names":  # a size mismatch, or caught earlier by ship's record of the names
+        return "but the policy was trained with" if key in meta else "does not match the model"
+    return key  # base-controller: the record, the sizes or the tuned base gains name it
 
 
 BROKEN = [
@@ -795,9 +797,14 @@ def _assert_meta_matches_model(meta: dict, model_zip: Path) -> None:
         assert model.learning_rate == hp["learning_rate"]
     if "clip_range" in hp:
         assert model.clip_range(1.0) == hp["clip_range"]
+    from agents.gain_tuning import N_EXTENDED, NOBS_BASE
+
     k = len(meta["gain_names"])
-    assert model.action_space.shape == (k,) and model.observation_space.shape == (17 + k,)
+    extra = N_EXTENDED if meta["env_kwargs"].get("observation") == "extended" else 0
+    assert model.action_space.shape == (k,) and model.observation_space.shape == (NOBS_BASE + k + extra,)
     assert meta["config"]["env_kwargs"] == meta["env_kwargs"]
+    if meta["env_kwargs"].get("base_gains") is not None:  # the residual's base, as values
+        assert isinstance(meta["base_gains"], dict) and all(v > 0 for v in meta["base_gains"].values())
 
 
 def test_ship_writes_every_metadata_key_and_it_matches_the_model(run, tmp_path):
@@ -835,17 +842,19 @@ def test_training_curve_and_run_record_label_validation_episodes(run):
 
 
 def test_shipped_metadata_matches_its_model():
-    """The shipped policy predates agents.ship writing hyper-parameters: its timesteps and sizes are checked
-    against model.zip, and model.zip's hyper-parameters against the config the metadata names."""
+    """The shipped policy's metadata (written by agents.ship) matches model.zip: timesteps, sizes (with the
+    extended observation), hyper-parameters, env keywords and the recorded base gains."""
     from stable_baselines3 import PPO
 
+    from agents.gain_tuning import N_EXTENDED, NOBS_BASE
     from agents.ppo import load_config, policy_record
 
     meta = json.loads((PRETRAINED / "metadata.json").read_text())
     model = PPO.load(str(PRETRAINED / "model.zip"), device="cpu")
     assert model.num_timesteps == meta["timesteps"]
     k = len(meta.get("gain_names") or policy_record(meta["env_kwargs"])["gain_names"])
-    assert model.action_space.shape == (k,) and model.observation_space.shape == (17 + k,)
+    extra = N_EXTENDED if meta["env_kwargs"].get("observation") == "extended" else 0
+    assert model.action_space.shape == (k,) and model.observation_space.shape == (NOBS_BASE + k + extra,)
     if "hyperparameters" in meta:
         _assert_meta_matches_model(meta, PRETRAINED / "model.zip")
     else:

@@ -164,6 +164,22 @@ def test_shipped_policy_runs_an_episode():
     assert any(k.startswith("mult_") for k in traj.signals)
 
 
+def test_shipped_policy_performance_floor(tmp_path):
+    """The shipped RL-SMC (a residual on the tuned gains) on 6 validation episodes of 'random' (the episodes its
+    seed was selected on, never held-out ones): mean IAE no worse than the tuned gains it acts on and below half
+    the defaults'. Measured when shipped: 1,034 vs 1,081 (tuned) and 2,648 m·s (defaults). A deployment on the
+    wrong base gains, observation or normalisation fails this."""
+    from usv_gym.evaluation import Campaign, run_campaign
+
+    c = Campaign(scenarios=("random",), controllers=("rl-smc", "aismc-ndo-tuned", "aismc-ndo"),
+                 seeds=tuple(range(200000, 200006)), study=False, figures=False)  # fmt: skip
+    res = run_campaign(c, tmp_path / "floor", backend="serial", note=None, progress=False)
+    iae = {n: np.mean([r["iae"] for r in res.rows if r["controller"] == n]) for n in c.controllers}
+    assert not any(r["lost"] for r in res.rows)
+    assert iae["rl-smc"] <= iae["aismc-ndo-tuned"]
+    assert iae["rl-smc"] <= 0.5 * iae["aismc-ndo"]
+
+
 @pytest.mark.parametrize(
     "args, needle",
     [

@@ -421,8 +421,9 @@ class ClosedLoop:
         self.tau_max = np.array(sim.vessel.tau_max, dtype=float)
         self.length = float(sim.vessel.length)
         self.decider = isinstance(ctrl, DecisionController)
-        if self.decider:
-            ctrl.bind_path(sim.pp[self.rows])
+        bind = getattr(ctrl, "bind_path", None)  # a controller that looks at the reference ahead (RL-SMC)
+        if callable(bind):
+            bind(sim.pp[self.rows])
         self.law = compiled_law(ctrl.inner if self.decider else ctrl)
         self.fused = self.law is not None and fused is not False
         self.k = 0  # control steps completed through this loop (per step in the Python form)

@@ -261,9 +261,9 @@ def _env_step_split(venv, n: int, repeat: int, budget: float) -> tuple[float, fl
     inner = sim.step
     spent = [0.0]
 
-    def timed(action):
+    def timed(action, live=None):
         t0 = time.perf_counter()
-        inner(action)
+        inner(action, live)
         spent[0] += time.perf_counter() - t0
 
     venv.action_space.seed(0)

@@ -176,6 +176,16 @@ def test_floor_kernel_equals_the_projects_rk4_on_the_calm_paper_plant():
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
+def test_profile_splits_the_env_step_into_kernel_and_python():
+    # The split wraps Simulator.step, which the vector env calls with (action, live).
+    from benchmarks.profile import _env_step_split, _make_vec
+
+    venv = _make_vec(4, scenario="paper-sine")
+    step_us, kernel_us = _env_step_split(venv, 4, 2, 0.001)
+    venv.close()
+    assert 0.0 < kernel_us < step_us
+
+
 # ---------------------------------------------------------------------------- B8: the clone
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from usv_gym.paths import Circle, RandomPath, WaypointSpline, make_path
-from usv_gym.paths._kernel import nearest, path_eval
+from usv_gym.paths._kernel import NPC, nearest, nearest_cached, path_eval
 from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
 
 
@@ -82,6 +82,38 @@ def test_local_nearest_tracks_a_moving_point_on_sine():
     ts = np.linspace(250, 320, 200001)
     dist = np.min(np.hypot(ts - x, 100 * np.sin(0.03 * ts) - y))
     assert abs(d) == pytest.approx(dist, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["circle", "waypoints", "random", "sine"])
+def test_cached_search_equals_the_plain_search_bit_for_bit(name):
+    # The step's search reuses the last search's final path evaluation; it must return exactly what a
+    # fresh search from the same s returns, along a moving point (and after its cache is emptied).
+    pp = _paths()[name][None, :]
+    cache = np.full((1, 3 + NPC), np.nan)  # the cache starts at column 3
+    s_plain = s_cached = 0.0
+    for j, t in enumerate(np.arange(0.0, 200.0, 0.05)):
+        x, y = path_eval(pp, 0, t)[:2]
+        x, y = x + 3.0 * math.sin(0.1 * t), y - 2.0
+        if j == 2000:
+            cache[0, 3] = np.nan
+        s_plain, d_plain = nearest(pp, 0, x, y, s_plain, 2)
+        s_cached, d_cached = nearest_cached(pp, cache, 3, 0, x, y, s_cached, 2)
+        assert (s_cached, d_cached) == (s_plain, d_plain)
+        assert cache[0, 3] == s_plain and tuple(cache[0, 4:]) == path_eval(pp, 0, s_plain)
+
+
+def test_the_search_cache_is_emptied_when_a_row_gets_a_new_path():
+    from usv_gym.core import SC_PATH, Simulator
+    from usv_gym.scenarios import make_scenario
+
+    sim = Simulator(make_scenario("paper-sine", path="random"), 2)
+    assert np.isnan(sim.scratch[:, SC_PATH]).all()
+    for i in range(2):
+        sim.reset_row(i, np.random.default_rng(i))
+    sim.step(np.zeros((2, 2)))
+    assert np.array_equal(sim.scratch[:, SC_PATH], sim.s_ct)
+    sim.reset_row(0, np.random.default_rng(5))
+    assert np.isnan(sim.scratch[0, SC_PATH]) and sim.scratch[1, SC_PATH] == sim.s_ct[1]
 
 
 def test_random_path_seeded_and_bounded_speed():

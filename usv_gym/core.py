@@ -36,7 +36,7 @@ from .disturbances import NDP, make_disturbance
 from .disturbances._kernel import ENV_SCRATCH
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
 from .paths import NPP, make_path
-from .paths._kernel import nearest, nearest_global, path_eval
+from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
 
 NOBS = 11
@@ -49,6 +49,10 @@ RT_TRACK, RT_EFFORT, RT_SMOOTH, RT_TERM = range(4)
 REWARD_TERMS = ("tracking", "effort", "smoothness", "termination")
 # termination codes
 CODE_OK, CODE_NONFINITE, CODE_LOST = 0, 1, 2
+# Scratch row of the step kernel: the disturbances' per-step scratch, then the cross-track search's cache of
+# the path at its last point (paths._kernel.nearest_cached; emptied when a row's path changes, at reset).
+SC_PATH = ENV_SCRATCH
+SIM_SCRATCH = SC_PATH + NPC
 TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
 
 
@@ -112,7 +116,7 @@ def sim_row(
     ex, ey = state[i, 0] - rr[0], state[i, 1] - rr[1]
     e = math.sqrt(ex * ex + ey * ey)
     epos[i] = e
-    s_new, d = nearest(pp, i, state[i, 0], state[i, 1], s_ct[i], 2)
+    s_new, d = nearest_cached(pp, scratch, SC_PATH, i, state[i, 0], state[i, 1], s_ct[i], 2)
     s_ct[i] = s_new
     xte[i] = d
     terms[i, RT_TRACK] = -cf[i, CF_WT] * min(e / cf[i, CF_L], 10.0)
@@ -300,7 +304,8 @@ class Simulator:
         self.dp = np.zeros((n, NDP))
         self.pp = np.zeros((n, NPP))
         self.noise = np.zeros((n, 6))
-        self.scratch = np.zeros((n, ENV_SCRATCH))
+        self.scratch = np.zeros((n, SIM_SCRATCH))
+        self.scratch[:, SC_PATH] = np.nan  # no path searched yet
         self.obs = np.zeros((n, NOBS))
         self.ref = np.zeros((n, 6))
         self.tau_env = np.zeros((n, 3))
@@ -350,6 +355,7 @@ class Simulator:
             plant = vessel
         self.plant[i] = plant
         self.pp[i] = self.path.sample(rng, vessel)
+        self.scratch[i, SC_PATH] = np.nan  # a new path: the search's cache is stale
         level = (
             sc.sea_state
             if sc.sea_state is not None

@@ -89,16 +89,14 @@ def path_eval(pp, i, t):
     return sx[0], sy[0], sx[1], sy[1], sx[2], sy[2]
 
 
-@compiled
-def nearest(pp, i, px, py, s, iters):
-    """Local nearest point of the geometric path to (px, py), by Newton on the curve parameter s ≥ 0.
+@inline_row
+def _newton(pp, i, px, py, s, iters, r):
+    """Local nearest point by Newton on the curve parameter from ``s``, where r = :func:`path_eval` at s.
 
-    Warm-started from ``s``; each step is limited so it cannot jump to a distant branch. Returns
-    (s*, signed distance [m]); the distance is positive when the point is to the left of the path's
-    direction of travel (so e_ct = −sin θ x + cos θ y on the line of direction θ, docs/control_design.md §5).
-    """
+    Each step is limited so it cannot jump to a distant branch. Returns (s*, signed distance [m], r at s*):
+    every exit leaves r evaluated at the returned s*, so a caller may keep it for the next search from s*."""
     for _ in range(iters):
-        xd, yd, dx, dy, ddx, ddy = path_eval(pp, i, s)
+        xd, yd, dx, dy, ddx, ddy = r
         ex, ey = xd - px, yd - py
         g = ex * dx + ey * dy  # ½ d/ds |r(s) − p|²
         v2 = dx * dx + dy * dy
@@ -109,13 +107,52 @@ def nearest(pp, i, px, py, s, iters):
         lim = (math.sqrt(ex * ex + ey * ey) + 1e-9) / math.sqrt(v2)
         step = min(max(step, -lim), lim)
         s = max(s + step, 0.0)
+        r = path_eval(pp, i, s)
         if abs(step) * math.sqrt(v2) < 1e-10:
             break
-    xd, yd, dx, dy, _, _ = path_eval(pp, i, s)
+    xd, yd, dx, dy = r[0], r[1], r[2], r[3]
     ex, ey = px - xd, py - yd
     d = math.sqrt(ex * ex + ey * ey)
     cross = dx * ey - dy * ex
-    return s, (d if cross >= 0.0 else -d)
+    return s, (d if cross >= 0.0 else -d), r
+
+
+@compiled
+def nearest(pp, i, px, py, s, iters):
+    """Local nearest point of the geometric path to (px, py), by Newton on the curve parameter s ≥ 0.
+
+    Warm-started from ``s``; each step is limited so it cannot jump to a distant branch. Returns
+    (s*, signed distance [m]); the distance is positive when the point is to the left of the path's
+    direction of travel (so e_ct = −sin θ x + cos θ y on the line of direction θ, docs/control_design.md §5).
+    """
+    s, d, _ = _newton(pp, i, px, py, s, iters, path_eval(pp, i, s))
+    return s, d
+
+
+# Columns of a per-row cache of the path at the last searched point (in a caller's array, from column c):
+# the curve parameter s* [s] (NaN: empty), then path_eval at s* (m, m/s, m/s²).
+PC_S = 0
+NPC = 7
+
+
+@called_row  # called, not inlined: it holds three path evaluations
+def nearest_cached(pp, cache, c, i, px, py, s, iters):
+    """:func:`nearest` for a step's search, which starts where the last one ended.
+
+    The last search's final evaluation is path_eval at exactly the s* it returned, kept in
+    ``cache[i, c : c + 7]``; a search from that s reuses it instead of evaluating it again (the same
+    numbers, one path evaluation fewer). The entry is used only when its s equals ``s`` and is
+    overwritten by every search; whoever changes row i's path must empty it (``cache[i, c] = NaN``).
+    Returns (s*, signed distance [m])."""
+    if cache[i, c + PC_S] == s:  # NaN (empty) never equals
+        r = (cache[i, c + 1], cache[i, c + 2], cache[i, c + 3], cache[i, c + 4], cache[i, c + 5], cache[i, c + 6])
+    else:
+        r = path_eval(pp, i, s)
+    s, d, r = _newton(pp, i, px, py, s, iters, r)
+    cache[i, c + PC_S] = s
+    for j in range(6):
+        cache[i, c + 1 + j] = r[j]
+    return s, d
 
 
 @compiled

@@ -39,7 +39,11 @@ SC_WAVE_FIELDS = 9
 SC_T0 = SC_WAVE + SC_WAVE_FIELDS * NW
 SC_SERIES = SC_T0 + 3
 NSERIES = 7
-ENV_SCRATCH = SC_SERIES + 3 * NSERIES
+# Then, per term of the time series (paper sinusoid 3 × NS, current 2 × NC, wind NG), the stage rotation
+# (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept, not recomputed.
+SC_ROT = SC_SERIES + 3 * NSERIES
+ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each series
+ENV_SCRATCH = SC_ROT + 3 * (3 * NS + 2 * NC + NG)
 
 
 # Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, k = 1…8 and 1…9
@@ -147,10 +151,22 @@ def _rotate(s0, c0, sd, cd):
 
 
 @inline_row
-def _sines3(dp, scratch, i, o, n, t, h, col):
+def _rotation(scratch, i, q, z):
+    """:func:`sincos_near` of z, kept in ``scratch[i, q : q + 3]`` as (z, sin z, cos z) and reused while z is the
+    same (the same numbers: sincos_near is a function of z alone). z = 0 is not kept, so that a zeroed scratch
+    row never reads as a kept (0, 0, 0)."""
+    if z == scratch[i, q] and z != 0.0:
+        return scratch[i, q + 1], scratch[i, q + 2]
+    sd, cd = sincos_near(z)
+    scratch[i, q], scratch[i, q + 1], scratch[i, q + 2] = z, sd, cd
+    return sd, cd
+
+
+@inline_row
+def _sines3(dp, scratch, i, o, n, t, h, col, rot):
     """Add Σ_j A_j sin(ω_j τ + φ_j) over the n (A, ω, φ) triples at dp[i, o:] to series column ``col``
     of the three slots τ = t, t + h, t + 2h. One libm sine and cosine per term, at t; the later
-    times rotate them by ω h (:func:`sincos_near`)."""
+    times rotate them by ω h (:func:`sincos_near`, kept per term from rotation slot ``rot`` on)."""
     a0 = 0.0
     a1 = 0.0
     a2 = 0.0
@@ -159,7 +175,7 @@ def _sines3(dp, scratch, i, o, n, t, h, col):
         amp, om = dp[i, q], dp[i, q + 1]
         th = om * t + dp[i, q + 2]
         s0, c0 = math.sin(th), math.cos(th)
-        sd, cd = sincos_near(om * h)
+        sd, cd = _rotation(scratch, i, SC_ROT + 3 * (rot + j), om * h)
         s1, c1 = s0 * cd + c0 * sd, c0 * cd - s0 * sd
         s2 = s1 * cd + c1 * sd
         a0 += amp * s0
@@ -182,14 +198,14 @@ def _series3(dp, scratch, i, t, h):
     if dp[i, DP_SIN_ON] != 0.0:
         # Paper Section 4: τw(t) = A (sin ω1 t + cos ω2 t) per channel, written as Σ A sin(ω t + φ).
         for ch in range(3):
-            _sines3(dp, scratch, i, DP_SIN + 3 * NS * ch, NS, t, h, ch)
+            _sines3(dp, scratch, i, DP_SIN + 3 * NS * ch, NS, t, h, ch, ROT_SIN + NS * ch)
     if dp[i, DP_CUR_ON] != 0.0:
         # Slowly varying current: spectral realisation of a first-order Gauss–Markov process
         # (Fossen 2021, §8.3), V_c kept within [V_min, V_max]; β_c the direction it flows toward.
         # Columns 3 and 4 first receive the sums for V_c and β_c, then hold the velocity.
         o = DP_CUR
-        _sines3(dp, scratch, i, o + 4, NC, t, h, 3)
-        _sines3(dp, scratch, i, o + 4 + 3 * NC, NC, t, h, 4)
+        _sines3(dp, scratch, i, o + 4, NC, t, h, 3, ROT_CUR)
+        _sines3(dp, scratch, i, o + 4 + 3 * NC, NC, t, h, 4, ROT_CUR + NC)
         for k in range(3):
             c = SC_SERIES + NSERIES * k
             vc = min(max(dp[i, o] + scratch[i, c + 3], dp[i, o + 2]), dp[i, o + 3])
@@ -198,7 +214,7 @@ def _series3(dp, scratch, i, t, h):
     if dp[i, DP_WIND_ON] != 0.0:
         # Mean wind plus Harris-spectrum gusts, along the mean direction β̄_w (toward).
         o = DP_WIND
-        _sines3(dp, scratch, i, o + 6, NG, t, h, 5)
+        _sines3(dp, scratch, i, o + 6, NG, t, h, 5, ROT_WIND)
         cb, sb = math.cos(dp[i, o + 1]), math.sin(dp[i, o + 1])
         for k in range(3):
             c = SC_SERIES + NSERIES * k

@@ -1,0 +1,47 @@
+"""Values the step kernel keeps between steps instead of recomputing them: each must be exactly what a
+fresh computation gives (the kernels stay bit for bit what they were)."""
+
+import numpy as np
+import pytest
+
+from usv_gym.disturbances import make_disturbance
+from usv_gym.disturbances._kernel import (
+    ENV_SCRATCH,
+    NSERIES,
+    SC_ROT,
+    SC_SERIES,
+    prepare_step,
+    sincos_near,
+)
+from usv_gym.dynamics import pack_vessel
+from usv_gym.vessels import DJP_MONOHULL
+
+
+@pytest.mark.parametrize("name", ["paper", "current", "wind", "sea-state"])
+def test_kept_stage_rotations_give_the_series_of_a_fresh_scratch(name):
+    # prepare_step keeps each series term's stage rotation sincos_near(ω h); a later step (and a step
+    # after the env's dt changes h) must give exactly the slots a zeroed scratch row gives.
+    vessel = DJP_MONOHULL
+    dp = make_disturbance(name, vessel, sea_state=4).sample(np.random.default_rng(2), vessel)[None, :]
+    vp = pack_vessel(vessel)[None, :]
+    kept = np.zeros((1, ENV_SCRATCH))
+    series = slice(SC_SERIES, SC_SERIES + 3 * NSERIES)
+    for t, h in [(0.0, 0.05), (0.1, 0.05), (7.3, 0.05), (7.4, 0.025), (9.0, 0.0), (9.1, 0.05)]:
+        fresh = np.zeros((1, ENV_SCRATCH))
+        prepare_step(dp, fresh, vp, 0, t, h, 1.0, 2.0, 0.3)
+        prepare_step(dp, kept, vp, 0, t, h, 1.0, 2.0, 0.3)
+        assert kept[0, series].tobytes() == fresh[0, series].tobytes()
+        if h == 0.0:  # three slots at the same time: a zero rotation must be (sin 0, cos 0) = (0, 1)
+            slots = kept[0, series].reshape(3, NSERIES)
+            assert slots[1].tobytes() == slots[0].tobytes() == slots[2].tobytes()
+    assert np.any(kept[0, SC_ROT:] != 0.0)  # something was kept
+
+
+def test_a_kept_rotation_is_sincos_near_of_its_argument():
+    vessel = DJP_MONOHULL
+    dp = make_disturbance("paper", vessel).sample(np.random.default_rng(0), vessel)[None, :]
+    scratch = np.zeros((1, ENV_SCRATCH))
+    prepare_step(dp, scratch, pack_vessel(vessel)[None, :], 0, 3.0, 0.05, 0.0, 0.0, 0.0)
+    rot = scratch[0, SC_ROT : SC_ROT + 18].reshape(6, 3)  # the paper sinusoid's six terms
+    for z, s, c in rot:
+        assert z != 0.0 and (s, c) == sincos_near(z)

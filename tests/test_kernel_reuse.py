@@ -45,3 +45,28 @@ def test_a_kept_rotation_is_sincos_near_of_its_argument():
     rot = scratch[0, SC_ROT : SC_ROT + 18].reshape(6, 3)  # the paper sinusoid's six terms
     for z, s, c in rot:
         assert z != 0.0 and (s, c) == sincos_near(z)
+
+
+def test_the_heading_kept_by_the_observation_is_used_only_for_that_heading():
+    # A step keeps (ψ, sin ψ, cos ψ) of the measured heading for the next step's first RK4 stage; a kept
+    # entry for another heading (or garbage in its sin/cos) must not change a step.
+    import math
+
+    from usv_gym.core import Simulator
+    from usv_gym.disturbances._kernel import SC_PSI
+    from usv_gym.scenarios import make_scenario
+
+    sims = [Simulator(make_scenario("paper-sine"), 3) for _ in range(2)]
+    for sim in sims:
+        for i in range(3):
+            sim.reset_row(i, np.random.default_rng(10 + i))
+    action = np.array([[0.3, -0.2], [1.0, 1.0], [-0.5, 0.1]])
+    for _ in range(5):
+        for sim in sims:
+            sim.step(action)
+        for i in range(3):
+            psi = sims[0].meas[i, 2]
+            assert tuple(sims[0].scratch[i, SC_PSI : SC_PSI + 3]) == (psi, math.sin(psi), math.cos(psi))
+        assert sims[0].state.tobytes() == sims[1].state.tobytes()
+        sims[1].scratch[:, SC_PSI] += 1e-9  # a nearby heading, and wrong values: never read
+        sims[1].scratch[:, SC_PSI + 1 : SC_PSI + 3] = 7.0

@@ -33,7 +33,7 @@ from numba import njit, prange
 from ._numba import called_row, parallel_kernel, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import ENV_SCRATCH
+from .disturbances._kernel import ENV_SCRATCH, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
 from .paths import NPP, make_path
 from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
@@ -64,9 +64,15 @@ def _clip(x, lim):
 @njit(cache=True, error_model="numpy", inline="always")
 def observe_row(meas, ref, tau, vp, cf, obs, i):
     """Fill observation row i from the measurement, reference and applied τ of row i."""
-    x, y, psi, u, v, r = meas[i, 0], meas[i, 1], meas[i, 2], meas[i, 3], meas[i, 4], meas[i, 5]
+    psi = meas[i, 2]
+    observe_row_at(meas, ref, tau, vp, cf, obs, i, math.cos(psi), math.sin(psi))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s):
+    """:func:`observe_row` with the measured heading given as c = cos ψ, s = sin ψ."""
+    x, y, u, v, r = meas[i, 0], meas[i, 1], meas[i, 3], meas[i, 4], meas[i, 5]
     L, U = cf[i, CF_L], cf[i, CF_U]
-    c, s = math.cos(psi), math.sin(psi)
     ex, ey = x - ref[i, 0], y - ref[i, 1]
     vx, vy = ref[i, 2], ref[i, 3]
     obs[i, 0] = _clip((c * ex + s * ey) / L, OBS_CLIP)
@@ -131,7 +137,8 @@ def sim_row(
     code[i] = c
     terms[i, RT_TERM] = -cf[i, CF_WL] if c != CODE_OK else 0.0
     reward[i] = terms[i, RT_TRACK] + terms[i, RT_EFFORT] + terms[i, RT_SMOOTH] + terms[i, RT_TERM]
-    observe_row(meas, ref, tau, vp, cf, obs, i)
+    s, c = kept_sincos(scratch, i, SC_PSI, meas[i, 2])  # the next step's first stage reuses it (no heading noise)
+    observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s)
 
 
 def _sim_step(

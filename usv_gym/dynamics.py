@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from ._numba import called_row, compiled, inline_row
-from .disturbances._kernel import ENV_SCRATCH, NDP, env_forces_at, prepare_step
+from .disturbances._kernel import ENV_SCRATCH, NDP, SC_PSI, env_forces_at, kept_sincos, prepare_step
 from .forces import coriolis_force, damping_force
 from .layout import (
     NVP,
@@ -102,14 +102,14 @@ def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     A single evaluation; inside a step, RK4 calls :func:`derivatives_at` on the prepared step.
     """
     prepare_step(dp, scratch, vp, i, t, 0.0, x, y, psi)
-    return derivatives_at(vp, dp, scratch, i, t, 0, x, y, psi, u, v, r, tau_u, tau_r)
+    return derivatives_at(vp, dp, scratch, i, t, 0, x, y, math.cos(psi), math.sin(psi), u, v, r, tau_u, tau_r)
 
 
 @inline_row
-def derivatives_at(vp, dp, scratch, i, t, slot, x, y, psi, u, v, r, tau_u, tau_r):
+def derivatives_at(vp, dp, scratch, i, t, slot, x, y, c, s, u, v, r, tau_u, tau_r):
     """:func:`derivatives` at a stage of a step prepared by
-    :func:`~usv_gym.disturbances._kernel.prepare_step` (``slot`` 0, 1, 2 = t0, t0 + h, t0 + 2h)."""
-    c, s = math.cos(psi), math.sin(psi)
+    :func:`~usv_gym.disturbances._kernel.prepare_step` (``slot`` 0, 1, 2 = t0, t0 + h, t0 + 2h), with the heading
+    given as c = cos ψ, s = sin ψ."""
     fx_env, fy_env, fn_env, uc, vc = env_forces_at(dp, scratch, vp, i, t, slot, x, y, c, s, u, v)
     ur, vr_ = u - uc, v - vc  # ν_r (r_r = r: the current is irrotational)
     # M ν̇_r = τ + τ_env − C(ν_r)ν_r − D(ν_r)ν_r (module docstring; Fossen 2021, §10.3)
@@ -160,8 +160,13 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     for j in range(4):
         c = 0.0 if j == 0 else (h2 if j < 3 else dt)
         slot = 0 if j == 0 else (1 if j < 3 else 2)
+        psi = s0 + c * ks
+        if j == 0:  # ψ_k: often evaluated already, by the last step's observation (kept_sincos)
+            sp, cp = kept_sincos(scratch, i, SC_PSI, psi)
+        else:
+            sp, cp = math.sin(psi), math.cos(psi)
         kx, ky, ks, ku, kv, kr, fx, fy, fn = derivatives_at(
-            vp, dp, scratch, i, t + c, slot, x0 + c * kx, y0 + c * ky, s0 + c * ks, u0 + c * ku, v0 + c * kv,
+            vp, dp, scratch, i, t + c, slot, x0 + c * kx, y0 + c * ky, cp, sp, u0 + c * ku, v0 + c * kv,
             r0 + c * kr, tu, tr,
         )  # fmt: skip
         b = 1.0 if j == 0 or j == 3 else 2.0
@@ -181,7 +186,7 @@ def rk4_batch(state, tau, t, dt, vp, dp, out_tau_env):
     """:func:`rk4_row` for every row; returns a bool array, False where the step was not finite."""
     n = state.shape[0]
     ok = np.ones(n, dtype=np.bool_)
-    scratch = np.empty((n, ENV_SCRATCH))
+    scratch = np.zeros((n, ENV_SCRATCH))  # zeroed: its kept entries (SC_ROT, SC_PSI) must not start as garbage
     for i in range(n):
         ok[i] = rk4_row(state, tau, t[i], dt, vp, dp, scratch, out_tau_env, i)
     return ok
@@ -204,7 +209,7 @@ def state_derivative(vessel: VesselParams, state, tau, t: float = 0.0, disturban
     """
     vp = pack_vessel(vessel)
     dp = _as_dp(disturbance_params)
-    scratch = np.empty((1, ENV_SCRATCH))
+    scratch = np.zeros((1, ENV_SCRATCH))
     X = np.asarray(state, dtype=np.float64)
     out = derivatives(vp[None, :], dp[None, :], scratch, 0, float(t), *X, float(tau[0]), float(tau[1]))
     return np.array(out[:6])

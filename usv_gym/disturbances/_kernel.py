@@ -43,7 +43,12 @@ NSERIES = 7
 # (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept, not recomputed.
 SC_ROT = SC_SERIES + 3 * NSERIES
 ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each series
-ENV_SCRATCH = SC_ROT + 3 * (3 * NS + 2 * NC + NG)
+# Then the heading last evaluated (ψ [rad], sin ψ, cos ψ): a step's observation and the next step's first RK4
+# stage evaluate the same ψ when the heading is measured without noise (:func:`kept_sincos`).
+# A scratch row must start zeroed (np.zeros): the kept entries are keyed by their argument, and garbage could
+# match one.
+SC_PSI = SC_ROT + 3 * (3 * NS + 2 * NC + NG)
+ENV_SCRATCH = SC_PSI + 3
 
 
 # Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, k = 1…8 and 1…9
@@ -160,6 +165,17 @@ def _rotation(scratch, i, q, z):
     sd, cd = sincos_near(z)
     scratch[i, q], scratch[i, q + 1], scratch[i, q + 2] = z, sd, cd
     return sd, cd
+
+
+@inline_row
+def kept_sincos(scratch, i, q, a):
+    """(sin a, cos a) by libm, kept in ``scratch[i, q : q + 3]`` as (a, sin a, cos a) and reused while a is the
+    same (the same numbers). a = 0 is not kept, so that a zeroed scratch row never reads as a kept value."""
+    if a == scratch[i, q] and a != 0.0:
+        return scratch[i, q + 1], scratch[i, q + 2]
+    sa, ca = math.sin(a), math.cos(a)
+    scratch[i, q], scratch[i, q + 1], scratch[i, q + 2] = a, sa, ca
+    return sa, ca
 
 
 @inline_row

@@ -48,6 +48,31 @@ def test_vector_info_layout():
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
 
 
+@pytest.mark.parametrize("noise", [None, (0.5, 0.5, 0.01, 0.05, 0.05, 0.001)])
+def test_vector_info_has_the_single_envs_keys_and_values_with_masks(noise):
+    kwargs = dict(scenario="random", sensor_noise=noise)
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=3, **kwargs)
+    single = gym.make("USVPathTracking-v0", **kwargs)
+    venv.reset(seed=7)
+    single.reset(seed=8)  # sub-env 1
+    a = np.array([[0.2, -0.1], [0.7, 0.3], [-1.0, 1.0]])
+    for _ in range(3):
+        *_, vinfo = venv.step(a)
+        *_, info = single.step(a[1])
+    assert set(vinfo) == set(info) | {"_" + k for k in info}
+    for k, v in info.items():
+        assert vinfo["_" + k].tolist() == [True] * 3
+        if k == "reward_terms":
+            assert set(vinfo[k]) == set(v) | {"_" + t for t in v}
+            assert all(vinfo[k][t][1] == v[t] for t in v)
+        else:
+            np.testing.assert_array_equal(vinfo[k][1], v)
+    before = vinfo["state"].copy(), vinfo["reward_terms"]["tracking"].copy(), vinfo["t"].copy()
+    venv.step(a)  # the info's arrays are its own: the next step does not change them
+    assert np.array_equal(before[0], vinfo["state"]) and np.array_equal(before[1], vinfo["reward_terms"]["tracking"])
+    assert np.array_equal(before[2], vinfo["t"])
+
+
 def test_same_step_autoreset_reports_final_obs():
     venv = gym.make_vec("USVPathTracking-v0", num_envs=2, horizon=1.0, autoreset_mode="SameStep")
     venv.reset(seed=0)

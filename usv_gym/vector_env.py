@@ -9,26 +9,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import REWARD_TERMS, TERMINATION_REASONS, Simulator, SimulatorLike
+from .core import TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import action_space, check_action, check_seed, clear_nonfinite_force, observation_space
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingVectorEnv"]
-
-_INFO_KEYS = (
-    "t",
-    "state",
-    "measurement",
-    "reference",
-    "tau",
-    "tau_env",
-    "position_error",
-    "cross_track_error",
-    "reward_terms",
-    "sea_state",
-)
-_INFO_MASKS = tuple("_" + k for k in _INFO_KEYS)
-_TERM_MASKS = tuple("_" + k for k in REWARD_TERMS)
 
 
 def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
@@ -168,8 +153,9 @@ class USVPathTrackingVectorEnv(VectorEnv):
         mode = self.autoreset_mode
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.
+        # (np.count_nonzero rather than .any(): a third of the time on these small arrays.)
         pending = self._needs_reset if mode is AutoresetMode.NEXT_STEP else None
-        if pending is not None and not pending.any():
+        if pending is not None and not np.count_nonzero(pending):
             pending = None
         self._advance(a, None if pending is None else ~pending)
         self._steps += 1
@@ -186,14 +172,14 @@ class USVPathTrackingVectorEnv(VectorEnv):
             terminated[rows] = False
             truncated[rows] = False
         # Read the termination codes now: a SAME_STEP autoreset below clears them.
-        reasons = self._reasons(terminated)
+        reasons = self._reasons(terminated) if np.count_nonzero(terminated) else None
         if reasons is not None:
             clear_nonfinite_force(sim, np.flatnonzero(terminated))
         info = self._info(self._mask, reasons)
         done = terminated | truncated
         if mode is AutoresetMode.NEXT_STEP:
             self._needs_reset = done  # a fresh array, not returned
-        elif mode is AutoresetMode.SAME_STEP and done.any():
+        elif mode is AutoresetMode.SAME_STEP and np.count_nonzero(done):
             rows = np.flatnonzero(done)
             final_obs = np.full(n, None, dtype=object)
             for i in rows:
@@ -216,7 +202,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def _reasons(self, terminated: np.ndarray) -> np.ndarray | None:
         """``termination_reason`` per row ("" where not terminated), None if no row terminated."""
-        if not terminated.any():
+        if not np.count_nonzero(terminated):
             return None
         reasons = np.full(self.num_envs, "", dtype=object)
         for i in np.flatnonzero(terminated):
@@ -224,29 +210,44 @@ class USVPathTrackingVectorEnv(VectorEnv):
         return reasons
 
     def _info(self, mask: np.ndarray, reasons: np.ndarray | None = None) -> dict:
+        # Written out as literals (a third of the time of building the same dicts from key tuples); every
+        # array is the caller's own (a copy), every mask the same read-only-by-convention array.
         sim = self.sim
-        columns = sim.terms.T.copy()  # one copy; each term is a contiguous row of it
-        terms = dict(zip(REWARD_TERMS, columns))
-        terms.update(dict.fromkeys(_TERM_MASKS, mask))
-        info = dict(
-            zip(
-                _INFO_KEYS,
-                (
-                    sim.t,
-                    sim.state.copy(),
-                    sim.meas.copy(),
-                    sim.ref.copy(),
-                    sim.tau.copy(),
-                    sim.tau_env.copy(),
-                    sim.epos.copy(),
-                    sim.xte.copy(),
-                    terms,
-                    sim.sea_state.copy(),
-                ),
-            )
-        )
-        info.update(dict.fromkeys(_INFO_MASKS, mask))
-        return _with_reasons(info, reasons)
+        track, effort, smooth, term = sim.terms.T.copy()  # one copy; each term a contiguous row of it
+        info = {
+            "t": sim.k * sim.dt,
+            "state": sim.state.copy(),
+            "measurement": sim.meas.copy(),
+            "reference": sim.ref.copy(),
+            "tau": sim.tau.copy(),
+            "tau_env": sim.tau_env.copy(),
+            "position_error": sim.epos.copy(),
+            "cross_track_error": sim.xte.copy(),
+            "reward_terms": {
+                "tracking": track,
+                "effort": effort,
+                "smoothness": smooth,
+                "termination": term,
+                "_tracking": mask,
+                "_effort": mask,
+                "_smoothness": mask,
+                "_termination": mask,
+            },
+            "sea_state": sim.sea_state.copy(),
+            "_t": mask,
+            "_state": mask,
+            "_measurement": mask,
+            "_reference": mask,
+            "_tau": mask,
+            "_tau_env": mask,
+            "_position_error": mask,
+            "_cross_track_error": mask,
+            "_reward_terms": mask,
+            "_sea_state": mask,
+        }
+        if reasons is not None:
+            info["termination_reason"], info["_termination_reason"] = reasons, reasons != ""
+        return info
 
     def close_extras(self, **kwargs):
         pass

@@ -206,24 +206,61 @@ def _uses(node: ast.AST, names: set[str], factories: set[tuple[str, str]], mod, 
     return False
 
 
+def _calls_in(body: list[ast.AST], names: set[str], mod, modules) -> tuple[bool, set]:
+    """For the calls in ``body`` (nested ones included): whether any of them names a compiler in ``names``
+    anywhere in it, and the (module, name) pairs their callees resolve to. :func:`_uses` on each call, read
+    once: each node under a call is visited once (under its outermost call)."""
+    under: list[ast.AST] = []
+    stack = list(body)
+    while stack:
+        n = stack.pop()
+        if isinstance(n, ast.Call):
+            under.extend(ast.walk(n))
+        else:
+            stack.extend(ast.iter_child_nodes(n))
+    compiler = False
+    callees: set = set()
+    for n in under:
+        target = n.func if isinstance(n, ast.Call) else n if isinstance(n, (ast.Name, ast.Attribute)) else None
+        if target is None:
+            continue
+        last = target.id if isinstance(target, ast.Name) else target.attr if isinstance(target, ast.Attribute) else ""
+        if last in names:
+            compiler = True
+        if isinstance(n, ast.Call):
+            for r in _references(target):
+                hit = _resolve(mod, r, modules)
+                if hit is not None:
+                    callees.add(hit)
+    return compiler, callees
+
+
 def _kernel_modules(modules: dict[str, Path], trees: dict[str, ast.Module]) -> set[str]:
     """The modules whose code can end up in a compiled kernel (see the module docstring)."""
     this = Path(__file__).resolve()  # this guard imports numba only for its cache locators
     mods = {m: _Module(m, modules[m], t, modules) for m, t in trees.items() if modules[m].resolve() != this}
-    # kernel factories: top-level functions whose body calls a numba compiler or another factory
+    # kernel factories: top-level functions whose body calls a numba compiler or another factory (in :func:`_uses`'
+    # terms: some call in the body names a compiler, or calls a factory). What each function's calls name is
+    # read once; the factories are then the least fixed point over those sets (a factory makes its callers ones).
+    candidates: list[tuple[tuple[str, str], set]] = []
     factories: set[tuple[str, str]] = set()
+    for m, mod in mods.items():
+        jn = _jit_names(mod)
+        for node in mod.body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                # the body, not the decorators: a function compiled itself is a kernel, not a factory
+                compiler, callees = _calls_in(node.body, jn, mod, modules)
+                if compiler:
+                    factories.add((m, node.name))
+                else:
+                    candidates.append(((m, node.name), callees))
     grown = True
     while grown:
         grown = False
-        for m, mod in mods.items():
-            jn = _jit_names(mod)
-            for node in mod.body:
-                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and (m, node.name) not in factories:
-                    # the body, not the decorators: a function compiled itself is a kernel, not a factory
-                    calls = [c for b in node.body for c in ast.walk(b) if isinstance(c, ast.Call)]
-                    if any(_uses(c, jn, factories, mod, modules) for c in calls):
-                        factories.add((m, node.name))
-                        grown = True
+        for key, callees in candidates:
+            if key not in factories and not callees.isdisjoint(factories):
+                factories.add(key)
+                grown = True
     # roots: what numba compiles. A function decorated with a compiler (at any depth), the arguments of a call
     # to a compiler or a factory (and the local functions they name), the factories themselves (their bodies
     # build the kernels and their closures are frozen in), and, in a module that imports a factory without a
@@ -232,13 +269,13 @@ def _kernel_modules(modules: dict[str, Path], trees: dict[str, ast.Module]) -> s
     roots: list[tuple[str, ast.AST]] = []
     for m, mod in mods.items():
         jn = _jit_names(mod)
-        tree = trees[m]
+        nodes = list(ast.walk(trees[m]))  # walked once, read twice
         local_defs: dict[str, list[ast.AST]] = {}
-        for n in ast.walk(tree):
+        for n in nodes:
             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 local_defs.setdefault(n.name, []).append(n)
         imports_factory = any(v in factories for v in mod.imports.values())
-        for n in ast.walk(tree):
+        for n in nodes:
             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 if (m, n.name) in factories and n in mod.body:
                     roots.append((m, n))

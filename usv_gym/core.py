@@ -33,7 +33,7 @@ from numba import njit, prange
 from ._numba import called_row, parallel_kernel, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import ENV_SCRATCH, SC_PSI, kept_sincos
+from .disturbances._kernel import ENV_SCRATCH, NHOST, SC_HOST, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
 from .paths import NPP, make_path
 from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
@@ -49,10 +49,13 @@ RT_TRACK, RT_EFFORT, RT_SMOOTH, RT_TERM = range(4)
 REWARD_TERMS = ("tracking", "effort", "smoothness", "termination")
 # termination codes
 CODE_OK, CODE_NONFINITE, CODE_LOST = 0, 1, 2
-# Scratch row of the step kernel: the disturbances' per-step scratch, then the cross-track search's cache of
-# the path at its last point (paths._kernel.nearest_cached; emptied when a row's path changes, at reset).
-SC_PATH = ENV_SCRATCH
-SIM_SCRATCH = SC_PATH + NPC
+# Scratch row of the step kernel: the disturbances' per-step scratch, with the cross-track search's cache of
+# the path at its last point (paths._kernel.nearest_cached; emptied when a row's path changes, at reset) in the
+# entries it keeps for its host, beside what every step reads.
+SC_PATH = SC_HOST
+SIM_SCRATCH = ENV_SCRATCH
+if NPC > NHOST:
+    raise ImportError(f"the path search's cache ({NPC} entries) does not fit the scratch's {NHOST} host entries")
 TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
 
 

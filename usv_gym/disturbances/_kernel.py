@@ -29,26 +29,31 @@ WAVE_FIELDS = 8
 NW = 16
 DP_WAVE = DP_WIND + 6 + 3 * NG
 NDP = DP_WAVE + WAVE_FIELDS * NW
-# per-step scratch, filled by :func:`prepare_step` at the start of each step: per wave component j
-# (SC_WAVE + 9 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the step's heading ψ_k,
-# their (sin, cos), (sin θ_j, cos θ_j) of the wave phase at the step's start and q_drift/k²; then that start
-# (t [s], x [m], y [m]), and the time-only parts at the three RK4 stage times (slots 0, 1, 2 = t, t + h,
-# t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]).
-SC_WAVE = 0
-SC_WAVE_FIELDS = 9
-SC_T0 = SC_WAVE + SC_WAVE_FIELDS * NW
+# Per-row scratch, ordered so that what every step reads and writes comes first, in a few cache lines (a
+# 4096-vessel batch is bound by memory traffic). A scratch row must start zeroed (np.zeros): the kept entries
+# are keyed by their argument, and garbage could match one.
+# * filled by :func:`prepare_step` at the start of each step: that start (t [s], x [m], y [m]), then the
+#   time-only parts at the three RK4 stage times (slots 0, 1, 2 = t, t + h, t + 2h), each (X [N], Y [N],
+#   N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]);
+# * the heading last evaluated (ψ [rad], sin ψ, cos ψ): a step's observation and the next step's first RK4
+#   stage evaluate the same ψ when the heading is measured without noise (:func:`kept_sincos`);
+# * NHOST entries the step kernel keeps beside them (``usv_gym.core.SC_PATH``: the cross-track search's cache);
+# * per term of the time series (paper sinusoid 3 × NS, current 2 × NC, wind NG), the stage rotation
+#   (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept (:func:`_rotation`);
+# * per wave component j (SC_WAVE + 9 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the
+#   step's heading ψ_k, their (sin, cos), (sin θ_j, cos θ_j) of the wave phase at the step's start and
+#   q_drift/k²; then padding to whole 64-byte lines per row.
+SC_T0 = 0
 SC_SERIES = SC_T0 + 3
 NSERIES = 7
-# Then, per term of the time series (paper sinusoid 3 × NS, current 2 × NC, wind NG), the stage rotation
-# (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept, not recomputed.
-SC_ROT = SC_SERIES + 3 * NSERIES
+SC_PSI = SC_SERIES + 3 * NSERIES
+SC_HOST = SC_PSI + 3
+NHOST = 7
+SC_ROT = SC_HOST + NHOST
 ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each series
-# Then the heading last evaluated (ψ [rad], sin ψ, cos ψ): a step's observation and the next step's first RK4
-# stage evaluate the same ψ when the heading is measured without noise (:func:`kept_sincos`).
-# A scratch row must start zeroed (np.zeros): the kept entries are keyed by their argument, and garbage could
-# match one.
-SC_PSI = SC_ROT + 3 * (3 * NS + 2 * NC + NG)
-ENV_SCRATCH = SC_PSI + 3
+SC_WAVE = SC_ROT + 3 * (3 * NS + 2 * NC + NG)
+SC_WAVE_FIELDS = 9
+ENV_SCRATCH = -(-(SC_WAVE + SC_WAVE_FIELDS * NW) // 8) * 8
 
 
 # Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, k = 1…8 and 1…9

@@ -10,8 +10,8 @@ of calls, each part timed in isolation as far as the code exposes it:
   sim step is) with no disturbance.
 * **+ <disturbance>**: the same with each disturbance switched on in turn (sea state 4); the row
   shows the extra cost over the calm plant.
-* **path + cross-track**: the reference ``path_eval`` and the warm-started ``nearest`` search
-  (2 Newton iterations, as in a step) on the paper-sine path.
+* **path + cross-track**: the reference ``path_eval`` and the warm-started search ``nearest_cached``
+  (2 Newton iterations from the last point found, as in a step) on the paper-sine path.
 * **observation**: ``observe_row``.
 * **sim step**: the whole compiled step (``Simulator.step``) per disturbance, serial build and as the
   env calls it (the build chooser: threaded from 64 rows).
@@ -132,7 +132,7 @@ def _path_obs_kernels():
     try:
         from usv_gym.core import observe_row
         from usv_gym.dynamics import rk4_row
-        from usv_gym.paths._kernel import nearest, path_eval
+        from usv_gym.paths._kernel import nearest_cached, path_eval
     except ImportError as exc:
         raise NotExposed(f"row kernels not importable: {exc}") from None
 
@@ -143,10 +143,11 @@ def _path_obs_kernels():
             rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i)
 
     @njit(error_model="numpy")
-    def path_part(pp, state, s_ct, t, out):
-        for i in range(state.shape[0]):
+    def path_part(pp, state, s_ct, t, out, cache):
+        for i in range(state.shape[0]):  # as a step: the reference, then the search from the last s* (cached)
             rr = path_eval(pp, i, t)
-            s, d = nearest(pp, i, state[i, 0], state[i, 1], s_ct[i], 2)
+            s, d = nearest_cached(pp, cache, 0, i, state[i, 0], state[i, 1], s_ct[i], 2)
+            s_ct[i] = s
             out[i] = rr[0] + s + d
 
     @njit(error_model="numpy")
@@ -225,7 +226,10 @@ def _measure_n(n, put, rows, m, d, parts, repeat, budget, log) -> None:
     if parts is not None:
         out = np.zeros(n)
         s_ct = sim.s_ct.copy()
-        path = _per_vessel_us(lambda: path_part(sim.pp, sim.state, s_ct, 1.0, out), n, repeat, budget)
+        from usv_gym.paths._kernel import NPC
+
+        cache = np.full((n, NPC), np.nan)  # the search's cache, empty
+        path = _per_vessel_us(lambda: path_part(sim.pp, sim.state, s_ct, 1.0, out, cache), n, repeat, budget)
         put("path + cross-track search", n, path)
         obs = _per_vessel_us(lambda: obs_part(sim.meas, sim.ref, sim.tau, sim.vp, sim.cf, sim.obs), n, repeat, budget)
         put("observation", n, obs)

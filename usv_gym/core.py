@@ -33,10 +33,10 @@ from numba import njit, prange
 from ._numba import called_row, parallel_kernel, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import ENV_SCRATCH
+from .disturbances._kernel import ENV_SCRATCH, NHOST, SC_HOST, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
 from .paths import NPP, make_path
-from .paths._kernel import nearest, nearest_global, path_eval
+from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
 
 NOBS = 11
@@ -49,6 +49,13 @@ RT_TRACK, RT_EFFORT, RT_SMOOTH, RT_TERM = range(4)
 REWARD_TERMS = ("tracking", "effort", "smoothness", "termination")
 # termination codes
 CODE_OK, CODE_NONFINITE, CODE_LOST = 0, 1, 2
+# Scratch row of the step kernel: the disturbances' per-step scratch, with the cross-track search's cache of
+# the path at its last point (paths._kernel.nearest_cached; emptied when a row's path changes, at reset) in the
+# entries it keeps for its host, beside what every step reads.
+SC_PATH = SC_HOST
+SIM_SCRATCH = ENV_SCRATCH
+if NPC > NHOST:
+    raise ImportError(f"the path search's cache ({NPC} entries) does not fit the scratch's {NHOST} host entries")
 TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
 
 
@@ -60,9 +67,15 @@ def _clip(x, lim):
 @njit(cache=True, error_model="numpy", inline="always")
 def observe_row(meas, ref, tau, vp, cf, obs, i):
     """Fill observation row i from the measurement, reference and applied τ of row i."""
-    x, y, psi, u, v, r = meas[i, 0], meas[i, 1], meas[i, 2], meas[i, 3], meas[i, 4], meas[i, 5]
+    psi = meas[i, 2]
+    observe_row_at(meas, ref, tau, vp, cf, obs, i, math.cos(psi), math.sin(psi))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s):
+    """:func:`observe_row` with the measured heading given as c = cos ψ, s = sin ψ."""
+    x, y, u, v, r = meas[i, 0], meas[i, 1], meas[i, 3], meas[i, 4], meas[i, 5]
     L, U = cf[i, CF_L], cf[i, CF_U]
-    c, s = math.cos(psi), math.sin(psi)
     ex, ey = x - ref[i, 0], y - ref[i, 1]
     vx, vy = ref[i, 2], ref[i, 3]
     obs[i, 0] = _clip((c * ex + s * ey) / L, OBS_CLIP)
@@ -112,7 +125,7 @@ def sim_row(
     ex, ey = state[i, 0] - rr[0], state[i, 1] - rr[1]
     e = math.sqrt(ex * ex + ey * ey)
     epos[i] = e
-    s_new, d = nearest(pp, i, state[i, 0], state[i, 1], s_ct[i], 2)
+    s_new, d = nearest_cached(pp, scratch, SC_PATH, i, state[i, 0], state[i, 1], s_ct[i], 2)
     s_ct[i] = s_new
     xte[i] = d
     terms[i, RT_TRACK] = -cf[i, CF_WT] * min(e / cf[i, CF_L], 10.0)
@@ -127,7 +140,8 @@ def sim_row(
     code[i] = c
     terms[i, RT_TERM] = -cf[i, CF_WL] if c != CODE_OK else 0.0
     reward[i] = terms[i, RT_TRACK] + terms[i, RT_EFFORT] + terms[i, RT_SMOOTH] + terms[i, RT_TERM]
-    observe_row(meas, ref, tau, vp, cf, obs, i)
+    s, c = kept_sincos(scratch, i, SC_PSI, meas[i, 2])  # the next step's first stage reuses it (no heading noise)
+    observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s)
 
 
 def _sim_step(
@@ -300,7 +314,8 @@ class Simulator:
         self.dp = np.zeros((n, NDP))
         self.pp = np.zeros((n, NPP))
         self.noise = np.zeros((n, 6))
-        self.scratch = np.zeros((n, ENV_SCRATCH))
+        self.scratch = np.zeros((n, SIM_SCRATCH))
+        self.scratch[:, SC_PATH] = np.nan  # no path searched yet
         self.obs = np.zeros((n, NOBS))
         self.ref = np.zeros((n, 6))
         self.tau_env = np.zeros((n, 3))
@@ -350,6 +365,7 @@ class Simulator:
             plant = vessel
         self.plant[i] = plant
         self.pp[i] = self.path.sample(rng, vessel)
+        self.scratch[i, SC_PATH] = np.nan  # a new path: the search's cache is stale
         level = (
             sc.sea_state
             if sc.sea_state is not None

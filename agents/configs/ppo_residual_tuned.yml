@@ -5,10 +5,10 @@
 # (wave-frequency level, reference curvature/speed ahead, time since convergence) and is rewarded against the
 # baseline twin (reward = tuned controller's cost − agent's cost on the same episode: 0 for a = 0).
 # Default gain bounds (multipliers 0.5–2, bandwidth cap 1.34 × the default k/√C).
-# Measured against the ROUND-1 tuned gains (DE, box ×0.5–2), before the CMA-ES wide-box gains replaced them:
-# one seed (0), 1e6 steps, 753 s on the shared 2-core machine; validation seeds 200000-200049: IAE 0.738× those
-# tuned gains [0.712, 0.771]; but the constant a = (1, 0, 0, 0) (k ×2 from them) gave 0.682×: most of that gain
-# was their own suboptimality. Not yet re-run on the new tuned gains. Not shipped.
+# The shipped RL-SMC (agents/pretrained/) is seed 0 of `train.py --config agents/configs/ppo_residual_tuned.yml
+# --seeds 0-4`: 1 M steps, 6.5 min per seed on an idle core. Held-out results over the five seeds
+# (python -m agents.seed_study, results/rl_seeds/): IAE 0.993× the tuned gains [0.987, 1.000], steady RMSE in sea
+# states ≥ 3 0.767×, yaw chattering 0.733×, surge chattering 1.247×.
 USVGainTuning-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

@@ -187,8 +187,18 @@ def _controller_names():
 
 @pytest.fixture(scope="module")
 def all_controllers():
+    """Each controller; one that previews the path ahead (RL-SMC's extended observation) gets a real path."""
+    from usv_gym.core import Simulator
+    from usv_gym.scenarios import make_scenario
+
     make = _registry()
-    return {name: make(name, "paper") for name in _controller_names()}
+    out = {name: make(name, "paper") for name in _controller_names()}
+    sim = Simulator(make_scenario("random"), 1)
+    sim.reset_row(0, np.random.default_rng(0))
+    for ctrl in out.values():
+        if hasattr(ctrl, "bind_path"):
+            ctrl.bind_path(sim.pp)
+    return out
 
 
 def _ref_box(vessel):

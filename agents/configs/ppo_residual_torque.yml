@@ -2,7 +2,8 @@
 # stay fixed and the agent adds τ_res = residual_bound · a · τ_max (a ∈ [-1, 1]², bound 0.2) to the controller's
 # command (the sum saturated at τ_max), seeing the extended observation and rewarded against the baseline twin
 # (a = 0 earns 0). Same PPO settings as ppo_residual_tuned.yml. One seed, compared on validation episodes only
-# (the held-out set is not opened for it); result: see README, "Residual torque".
+# (the held-out set is not opened for it). Result (seed 0, 1 M steps, 428 s): best validation return −2.74, worse
+# than the tuned controller (0) and than every gain-residual seed (+1.33 to +6.19); results/rl_seeds/runs/torque-seed0/.
 USVGainTuning-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

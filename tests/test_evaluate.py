@@ -454,3 +454,24 @@ def test_sigkill_mid_evaluation_then_resume(tmp_path):
     assert evaluate.main([*args, "--out", str(tmp_path / "full")]) == 0
     for name in ("summary.csv", "metrics.csv"):
         assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "full" / name).read_bytes()
+
+
+def test_committed_paper_report_states_what_its_numbers_say_about_rl_smc():
+    """results/paper/report.md's RL-SMC sentence is generated from metrics.csv: a scenario where the shipped
+    policy's t_c is ∞ is named as not converged, and every other scenario is not."""
+    import csv
+    import math
+
+    rows = list(csv.DictReader((ROOT / "results" / "paper" / "metrics.csv").open()))
+    rl = {r["scenario"]: float(r["t_conv"]) for r in rows if r["controller"] == "rl-smc"}
+    if not rl:
+        pytest.skip("no RL-SMC rows in results/paper")
+    text = (ROOT / "results" / "paper" / "report.md").read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("- **RL-SMC (the shipped policy)"))
+    never = [sc for sc, t in rl.items() if not math.isfinite(t)]
+    head = line.split("**")[1]
+    if never:
+        assert all(sc in head for sc in never) and "does not converge" in head
+        assert not any(sc in head for sc in rl if sc not in never)
+    else:
+        assert "converges on every paper scenario" in head

@@ -311,6 +311,24 @@ def _verdict(rows: Sequence[dict], results, facts: dict) -> str:
             f"- **The printed law (eqs. 18–19) {head}** ({txt}): its yaw moment is computed from the sway channel "
             "(m22, d22, ve), which τr does not actuate (error E1)."
         )
+    if "rl-smc" in names:  # the learned controller against the analytic one it schedules, scenario by scenario
+        parts, lost = [], []
+        for sc in scen:
+            r, a = scenario_means(rows, sc, "rl-smc"), scenario_means(rows, sc, "aismc-ndo")
+            if not (r and a):
+                continue
+            parts.append(
+                f"{sc}: RMSE_ss {quantity(r['rmse_ss'], 'm')} vs AISMC-NDO {quantity(a['rmse_ss'], 'm')}, t_c "
+                f"{fmt(r['t_conv'])} s"
+            )
+            if not math.isfinite(r["t_conv"]):
+                lost.append(sc)
+        if parts:
+            head = f"does not converge on {', '.join(lost)}" if lost else "converges on every paper scenario"
+            out.append(
+                f"- **RL-SMC (the shipped policy) {head}** ({'; '.join(parts)}). It schedules the gains of AISMC-NDO "
+                "around the base gains it was trained on, on the `random` scenario (README, RL-SMC)."
+            )
     out.append(
         "- **Why the design differs from the paper**: the printed equations cannot be implemented as they stand "
         '(docs/control_design.md §2: E1 yaw law on the sway channel, E2 missing Coriolis term, E5 the "NDO" is not an '

@@ -340,7 +340,7 @@ def _training_env_episode(model, venv, kw, seed):
             return np.array(states), np.array(gains)
 
 
-@pytest.mark.parametrize("seed", [5, 100003])
+@pytest.mark.parametrize("seed", [5, 200003])
 def test_deployed_residual_rl_smc_equals_the_training_env_with_vecnormalize(tmp_path, seed):
     """RLSMC with a residual policy (tuned base gains, extended observation, twin reward, VecNormalize) on
     USVPathTracking-v0 reproduces USVGainTuning-v0 bitwise: per step (usv_gym.rollout) and fused (ClosedLoop)."""

@@ -408,6 +408,26 @@ def _check_base_gains_feasible(schedule: GainSchedule) -> None:
         )
 
 
+def base_controller_of(base_controller: str, vessel, overrides: dict, base_gains):
+    """The controller a schedule acts on, written once for the env and the deployed RL-SMC: (controller, the
+    resolved base gains {name: value}, empty for its defaults). ``base_gains`` as in :func:`_resolve_base_gains`."""
+    gains = _resolve_base_gains(base_gains, base_controller)
+    ctrl = _make_base_controller(base_controller, vessel, overrides, gains)
+    return ctrl, gains
+
+
+def base_ratio(base_controller: str, vessel, overrides: dict, ctrl, gains: dict, ratio_max: float) -> float:
+    """The bandwidth-cap ratio of a schedule on ``ctrl`` with base gains ``gains``: the cap stays ``ratio_max`` ×
+    the *default* k/√C (§3.9, a physical limit of the guidance, not of the base vector); no base gains: ratio_max."""
+    return _bandwidth_ratio(base_controller, vessel, overrides, ctrl, ratio_max) if gains else ratio_max
+
+
+def decision_grid(dt: float, n_steps: int, action_period: float) -> tuple[int, int]:
+    """(control steps per decision, decisions per episode) of a ``n_steps``-step episode at ``dt`` [s]."""
+    substeps = max(1, int(round(action_period / dt)))
+    return substeps, int(math.ceil(n_steps / substeps))
+
+
 # Extended observation (``observation="extended"``): entries after the tail, see the module docstring.
 WAVE_SRC = (9, 10, 14, 13)  # base entries d̂_u/τu_max, d̂_r/τr_max, r·L/U, v/U whose wave-frequency level is tracked
 WAVE_TAU = 20.0  # [s] time constant of the slow mean (high-pass) and of the mean square
@@ -603,19 +623,14 @@ class GainTuningCore(SimulatorLike):
         self.n = n
         self.vessel = self.sim.vessel
         self.dt = self.sim.dt
-        self.substeps = max(1, int(round(action_period / self.dt)))
+        self.substeps, self.n_steps = decision_grid(self.dt, self.sim.n_steps, action_period)
         self.action_period = self.substeps * self.dt
-        self.n_steps = int(math.ceil(self.sim.n_steps / self.substeps))
         self.mode = mode
         self.base_controller = base_controller
-        self.base_gains = _resolve_base_gains(base_gains, base_controller)
         overrides = dict(controller_gains or {})
-        self.ctrl = _make_base_controller(base_controller, self.vessel, overrides, self.base_gains)
+        self.ctrl, self.base_gains = base_controller_of(base_controller, self.vessel, overrides, base_gains)
         self.ctrl.reset(n)
-        if self.base_gains:  # the stability cap stays that of the controller without them (§3.9), not theirs
-            ratio = _bandwidth_ratio(base_controller, self.vessel, overrides, self.ctrl, bandwidth_ratio_max)
-        else:
-            ratio = bandwidth_ratio_max
+        ratio = base_ratio(base_controller, self.vessel, overrides, self.ctrl, self.base_gains, bandwidth_ratio_max)
         sched_args = (base_controller, gain_names, c, max_log_rate, ratio, self.dt)
         self.schedule = GainSchedule(self.ctrl, *sched_args)
         if self.base_gains:

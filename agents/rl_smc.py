@@ -27,10 +27,10 @@ from .gain_tuning import (
     NOBS_BASE,
     ExtendedObservation,
     GainSchedule,
-    _bandwidth_ratio,
     _check_base_gains_feasible,
-    _make_base_controller,
-    _resolve_base_gains,
+    base_controller_of,
+    base_ratio,
+    decision_grid,
     gain_observation,
     measured_position_error,
 )
@@ -144,11 +144,10 @@ class RLSMC(DecisionController):
             # the base gains the policy was trained on: the values recorded when it was shipped (a later
             # re-tuning of agents/pretrained/tuned_gains.json must not move them), else resolved as training did
             recorded = self.meta.get("base_gains") if isinstance(self.meta.get("base_gains"), dict) else None
-            self.base_gains = dict(recorded) if recorded else _resolve_base_gains(env.get("base_gains"), self.base)
-            self.inner = _make_base_controller(self.base, self.vessel, overrides, self.base_gains)
-            ratio = float(env.get("bandwidth_ratio_max", 1.34))
-            if self.base_gains:  # the cap stays that of the default gains (as GainTuningCore sets it)
-                ratio = _bandwidth_ratio(self.base, self.vessel, overrides, self.inner, ratio)
+            spec = dict(recorded) if recorded else env.get("base_gains")
+            self.inner, self.base_gains = base_controller_of(self.base, self.vessel, overrides, spec)
+            ratio_max = float(env.get("bandwidth_ratio_max", 1.34))
+            ratio = base_ratio(self.base, self.vessel, overrides, self.inner, self.base_gains, ratio_max)
         except (ValueError, TypeError, KeyError) as exc:
             raise ConfigError(f"{source}: {exc}") from None
         self.action_period = self.decision_period = float(env.get("action_period", 1.0))
@@ -162,8 +161,8 @@ class RLSMC(DecisionController):
             sc = make_scenario(env.get("scenario", "random"), **scen)
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"{source}: scenario: {exc}") from None
-        sub = max(1, int(round(self.action_period / sc.dt)))
-        self._horizon = math.ceil(sc.n_steps / sub) * sub * sc.dt  # [s] as GainTuningCore counts it
+        sub, n_decisions = decision_grid(sc.dt, sc.n_steps, self.action_period)
+        self._horizon = n_decisions * sub * sc.dt  # [s] as GainTuningCore counts it
         self.ext: ExtendedObservation | None = None
         self.schedule: GainSchedule | None = None
         self.reset(1)

@@ -178,6 +178,8 @@ def aggregate(rows: dict[str, list[dict]], episodes: list[int]) -> dict:
         y_mean = y[ok].mean()
         mean_ratio = stratified_bootstrap(x[:, ok], lambda b, ym=y_mean: b.mean(axis=(1, 2)) / ym)
         agg[f"{metric}_{subset}_vs_{ref}"] = {
+            "metric": metric,
+            "reference": ref,
             "target": target,
             "iqm_ratio": stratified_bootstrap(score, iqm),
             "ratio_of_means": mean_ratio,
@@ -284,8 +286,7 @@ def write_report(study: dict, rows: dict[str, list[dict]], group: Path, out: Pat
         "|---|---|---|---|---|",
     ]
     for key, a in study["aggregate"].items():
-        metric, ref = key.split("_all_")[0] if "_all_" in key else key.split("_rough_")[0], key.rsplit("_vs_")[-1]
-        met = target_met(metric, ref, a["target"], a["ratio_of_means"][0], a["ratio_of_means"][2])
+        met = target_met(a["metric"], a["reference"], a["target"], a["ratio_of_means"][0], a["ratio_of_means"][2])
         lines.append(
             f"| {_label(key)} | ≤ {a['target']:.2f} | {_ci(a['iqm_ratio'])} | {_ci(a['ratio_of_means'])} | "
             f"{'yes' if met else 'no'} |"

@@ -23,7 +23,7 @@ from usv_gym.cli import OneLineArgumentParser, one_line
 from usv_gym.io import atomic_save, atomic_write_json
 from usv_gym.seeds import HELD_OUT, TRAINING, VALIDATION
 
-from .ppo import ConfigError, load_config, load_policy
+from .ppo import ConfigError, load_config, load_policy, policy_record
 from .rl_smc import _check_policy_matches
 
 PRETRAINED = Path(__file__).parent / "pretrained"
@@ -92,7 +92,7 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
         "gain_names": run["gain_names"],
         # the base gains θ0 the residual acts on, as values (base_gains "tuned" names a file that may be re-tuned
         # later; RL-SMC deploys these). None: the controller's defaults
-        "base_gains": run["base_gains"] if "base_gains" in run else _resolved_base_gains(run["env_kwargs"]),
+        "base_gains": run["base_gains"] if "base_gains" in run else policy_record(run["env_kwargs"])["base_gains"],
         "config": entry,
         "hyperparameters": {
             k: v for k, v in entry.items() if k not in ("env_kwargs", "eval_env_kwargs", "n_timesteps")
@@ -117,19 +117,6 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     except OSError as exc:
         raise ConfigError(f"--dest {dest} is not writable: {exc.strerror or exc}") from None
     return meta
-
-
-def _resolved_base_gains(env_kwargs: dict) -> dict | None:
-    """The base gains of a residual policy's env keywords as {name: value} (None without base_gains); run.json's
-    the file they name is read now (ship right after training, before a re-tuning)."""
-    from .gain_tuning import _resolve_base_gains
-
-    if env_kwargs.get("base_gains") is None:
-        return None
-    try:
-        return _resolve_base_gains(env_kwargs["base_gains"], env_kwargs.get("base_controller", "aismc-ndo")) or None
-    except ValueError as exc:
-        raise ConfigError(f"base_gains: {exc}") from None
 
 
 SEED_SPLIT = (
@@ -206,8 +193,6 @@ def _read_run_json(path: Path) -> dict:
 def _check_record(run: dict, cfg, where: Path) -> None:
     """run.json's record of what the policy was trained on must be config.yml's (an edited config.yml would
     ship the policy with the wrong base controller or gain names)."""
-    from .ppo import policy_record
-
     now = policy_record(cfg.env_kwargs)
     for key in ("base_controller", "gain_names", "env_kwargs"):
         if run[key] != now[key]:

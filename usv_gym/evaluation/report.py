@@ -19,7 +19,7 @@ import numpy as np
 from usv_gym.scenarios import PAPER_SCENARIOS, make_scenario
 from usv_gym.vessels import DJP_MONOHULL
 
-from .stats import RL_TARGETS, ROUGH_MIN, paired, ratio_ci, scenario_means, target_met
+from .stats import RL_TARGETS, ROUGH_MIN, common_seeds, paired, ratio_ci, scenario_means, target_met
 from .style import label
 from .tables import write_output
 from .units import fmt, quantity, unit_for
@@ -456,10 +456,7 @@ def comparison_text(rows: Sequence[dict], summary: Sequence[dict], results) -> s
                 where = f"{metric} vs {label(names[ref])}"
                 if subset == "rough":
                     sea = {r["seed"]: r.get("sea_state") for r in rows if r["scenario"] == sc}
-                    common = sorted(
-                        {r["seed"] for r in rows if r["scenario"] == sc and r["controller"] == "rl-smc"}
-                        & {r["seed"] for r in rows if r["scenario"] == sc and r["controller"] == names[ref]}
-                    )
+                    common = common_seeds(rows, sc, "rl-smc", names[ref])
                     keep = np.array([sea[k] not in (None, "") and float(sea[k]) >= ROUGH_MIN for k in common])
                     x, y, where = x[keep], y[keep], f"{where}, sea state ≥ {ROUGH_MIN} ({int(keep.sum())} episodes)"
                 ratio, lo, hi = ratio_ci(x, y)

@@ -104,8 +104,15 @@ def paired(rows: Sequence[dict], sc: str, a: str, b: str, metric: str) -> tuple[
     (the seeds both ran, in increasing order)."""
     va = {r["seed"]: r[metric] for r in rows if r["scenario"] == sc and r["controller"] == a}
     vb = {r["seed"]: r[metric] for r in rows if r["scenario"] == sc and r["controller"] == b}
-    seeds = sorted(set(va) & set(vb))
+    seeds = common_seeds(rows, sc, a, b)
     return np.array([va[s] for s in seeds], dtype=float), np.array([vb[s] for s in seeds], dtype=float)
+
+
+def common_seeds(rows: Sequence[dict], sc: str, a: str, b: str) -> list:
+    """The episode seeds of scenario ``sc`` that controllers ``a`` and ``b`` both ran, in increasing order (the
+    order of :func:`paired`)."""
+    ran = [{r["seed"] for r in rows if r["scenario"] == sc and r["controller"] == c} for c in (a, b)]
+    return sorted(ran[0] & ran[1])
 
 
 def ratio_ci(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:

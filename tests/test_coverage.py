@@ -18,11 +18,6 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 
 # (vessel, path, controller or "*", condition or "*") whose criteria are not met (see docs/controllers.md)
 NOT_MET = {
-    # paper vessel, PID in sea state 3 (sine: seed 1; circle: seed 2): a late wave excursion lifts the error
-    # above L/32 = 1 m (RMSE ≤ 0.035 L); SMC and AISMC-NDO meet every paper-vessel cell on the new physics. With the
-    # wave loads from its displacement (wave_block_coefficient=0, 1/1.75 of the legacy box) both pass every seed.
-    ("djp-monohull", "paper-sine", "pid", "rough"),
-    ("djp-monohull", "circle", "pid", "rough"),
     # CyberShip II, steered by yaw moment alone: its heading→course response has a right-half-plane zero
     # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, ≈ 0.15 rad/s in a 10 L turn), which bounds the course
     # bandwidth (docs/controllers.md). Calm line and circle pass. The scaled paper sine (0.35 L radius at
@@ -52,8 +47,6 @@ NOT_MET = {
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The two
 # CyberShip II cells get below L/32 on seed 0 only in the last 6–14 s of the 392 s run (docs/controllers.md).
 FAIL_ON_LATER_SEEDS = {
-    ("djp-monohull", "paper-sine", "pid", "rough"),
-    ("djp-monohull", "circle", "pid", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
     ("cybership2", "circle", "smc", "rough"),
     ("otter", "paper-sine", "pid", "rough"),

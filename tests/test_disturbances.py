@@ -271,20 +271,11 @@ def _force_amplitude(vessel, a, omega, beta, psi=0.0):
     return np.hypot(f0, f1), f1
 
 
-def _physical(name):
-    """The preset with its wave loads from its displacement (the paper vessel's preset keeps the legacy full box
-    for the committed results, ``wave_block_coefficient = 1``; see the strict xfail below)."""
-    from usv_gym.vessels import get_vessel
-
-    return get_vessel(name).replace(wave_block_coefficient=0.0)
-
-
 @pytest.mark.parametrize("name", ["djp-monohull", "cybership2", "otter"])
 def test_froude_krylov_long_wave_limit_is_displacement_times_particle_acceleration(name):
     from usv_gym.vessels import get_vessel
 
-    # CyberShip II and the Otter as shipped; the paper vessel with its legacy override removed
-    vessel = _physical(name) if name == "djp-monohull" else get_vessel(name)
+    vessel = get_vessel(name)  # every preset as shipped: no override of the displacement's C_b
     assert vessel.wave_block_coefficient == 0.0
     L = vessel.length
     k = 1e-3 / L  # kL = 0.001: the hull sees a uniform acceleration field
@@ -302,18 +293,14 @@ def test_froude_krylov_long_wave_limit_is_displacement_times_particle_accelerati
     np.testing.assert_allclose(amp[:2] / ref, [math.cos(0.6), math.sin(0.6)], rtol=2e-3)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the paper vessel's preset keeps the legacy box (1.75 × its displacement) so that "
-    "results/random, results/headroom and the pretrained agents reproduce; wave_block_coefficient=0 fixes it",
-)
 def test_paper_vessel_preset_long_wave_limit():
+    # the former full-box preset (C_b = 1) gave 1.749
     from usv_gym.vessels import DJP_MONOHULL as V
 
     k = 1e-3 / V.length
     omega = math.sqrt(G_ACC * k)
     amp, _ = _force_amplitude(V, 0.1, omega, 0.0)
-    assert amp[0] / (RHO_SEA * V.displacement * omega**2 * 0.1) == pytest.approx(1.0, abs=2e-3)  # is 1.749
+    assert amp[0] / (RHO_SEA * V.displacement * omega**2 * 0.1) == pytest.approx(1.0, abs=2e-3)
 
 
 def test_head_and_following_seas_mirror_each_other():

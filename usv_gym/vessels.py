@@ -355,11 +355,8 @@ DJP_MONOHULL = VesselParams(
     length=32.0,  # m (assumed; not in the source)
     beam=8.0,  # m (assumed)
     draft=0.8,  # m (assumed)
-    # Legacy wave loads: the whole box L × B × T (C_b = 1), which holds 204.8 m³ against the displacement
-    # m/ρ = 117 m³, so the waves drive this hull 1.75 × too hard (docs/physics.md §5). Kept so that the committed
-    # results/random, results/headroom and the pretrained RL-SMC agents (trained on these loads) reproduce;
-    # 0 (the physical C_b = 0.572) is the fix, to be set together with regenerating them.
-    wave_block_coefficient=1.0,
+    # Wave loads from the displacement (wave_block_coefficient = 0: C_b = ∇/(L B T) = 0.572, ∇ = m/ρ = 117 m³).
+    # The former legacy full box (C_b = 1) drove this hull 1.75 × too hard (docs/physics.md §5, CHANGELOG).
     area_frontal=30.0,  # m² (assumed)
     area_lateral=100.0,  # m² (assumed)
     u_design=10.0,  # m/s: the paper's straight-line speed

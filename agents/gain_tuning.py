@@ -58,8 +58,10 @@ base gains that violate a constraint are refused. ``gain_names`` picks the subse
 
 Reward per decision (weights are keyword arguments, reported in ``info["reward_terms"]``):
 ``tracking`` = −w_track · mean(e_p / L) over the period (its episode sum is −w·IAE/(L·T_a)),
-``precision`` = −w_prec · mean(log(1 + e_p / (1e-3 L))), ``chattering`` = −w_chat · Σ|Δτ|/τ_max per
-second (the chattering index), ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``gain_rate`` = −w_rate ·
+``precision`` = −w_prec · mean(log(1 + e_p / (1e-3 L))), ``chattering`` = −w_chat · (w_u |Δτu|/τu_max +
+|Δτr|/τr_max) per second (the chattering index; ``chattering_surge_weight`` w_u = 1 by default: the plain sum;
+a larger w_u weighs the smaller surge channel as much as the yaw channel),
+``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``gain_rate`` = −w_rate ·
 mean|Δ log θ|/c per decision (default weight 0; the shipped config sets it, for smooth gain schedules),
 ``termination`` = −w_lost.
 
@@ -173,10 +175,12 @@ GAIN_SETS = ("aismc-ndo", "smc", "pid")
 # ×0.5), and a fixed k ×6 with the bandwidth cap at its default beat it by 38 % (issue 15). So the closing
 # speed k and the yaw boundary layer φ2 get ×1/32–32 and every other gain ×1/8–8: CMA-ES with ×1/4–4 on the
 # others put kψ and k2 near ×1/4, and with ×1/8–8 put φ2 at ×7.7 (from 0.005 rad/s: the chattering term
-# favours a wider yaw boundary layer). The stability constraints apply after scaling either way: the
-# bandwidth cap raises C where k needs it (far above C's own box), L·dt ≤ 0.5 caps the observer gains.
+# favours a wider yaw boundary layer). With the paper-scenario constraint of agents.tune_fixed CMA-ES put φ2 at
+# ×29 of ×32 and the surge adaptation rate γρ1 at ×1/8 (both on the bound), so both get ×1/256–256. The stability
+# constraints apply after scaling either way: the bandwidth cap raises C where k needs it (far above C's own box),
+# L·dt ≤ 0.5 caps the observer gains.
 DEFAULT_LOG_RANGE = math.log(2.0)
-WIDE_LOG_RANGE = {"k": math.log(32.0), "phi2": math.log(32.0)}
+WIDE_LOG_RANGE = {"k": math.log(32.0), "phi2": math.log(256.0), "gamma_rho1": math.log(256.0)}
 WIDE_LOG_RANGE_OTHER = math.log(8.0)
 GAIN_BOUNDS = ("default", "wide")
 
@@ -582,6 +586,7 @@ class GainTuningCore(SimulatorLike):
         reward_tracking: float = 1.0,
         reward_precision: float = 0.02,
         reward_chattering: float = 0.5,
+        chattering_surge_weight: float = 1.0,
         reward_effort: float = 0.05,
         reward_gain_rate: float = 0.0,
         reward_lost: float = 100.0,
@@ -618,6 +623,10 @@ class GainTuningCore(SimulatorLike):
         ):
             if not (_is_num(val) and 0 <= val <= MAX_WEIGHT):
                 raise ValueError(f"{name} must be a number in [0, {MAX_WEIGHT:g}], got {val!r}")
+        if not (_is_num(chattering_surge_weight) and 0 < chattering_surge_weight <= MAX_WEIGHT):
+            raise ValueError(
+                f"chattering_surge_weight must be a number in (0, {MAX_WEIGHT:g}], got {chattering_surge_weight!r}"
+            )
         self.scenario = make_scenario(scenario, **scenario_overrides)
         self.sim = Simulator(self.scenario, n)
         self.n = n
@@ -665,6 +674,11 @@ class GainTuningCore(SimulatorLike):
         self.iae = np.zeros(n)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self.loop = ClosedLoop(self.sim, self.ctrl, rngs=self._rngs)
+        # the chattering term: w |Δτu|/τu_max + |Δτr|/τr_max per step (w = 1: the plain sum)
+        self.chattering_surge_weight = float(chattering_surge_weight)
+        for loop in (self.loop, None if self.twin is None else self.twin.loop):
+            if loop is not None:
+                loop.set_chattering_weights(self.chattering_surge_weight)
 
     # ------------------------------------------------------------------ SimulatorLike
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:

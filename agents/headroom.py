@@ -45,14 +45,14 @@ from usv_gym.cli import OneLineArgumentParser, UsageError, one_line
 from usv_gym.io import atomic_write_text
 
 from .gain_tuning import GainTuningCore
-from .tune_fixed import DEFAULT_OUT, TUNED_PATH
+from .tune_fixed import TUNED_PATH
 
 __all__ = ["candidates", "episode_matrix", "headroom", "oracle_table", "sensitivity", "main"]
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_RESULTS = ROOT / "results" / "headroom"  # the committed tables: written only with --update-results
 DEFAULT_SCRATCH = ROOT / "runs" / "headroom"  # any other run without --out
-DEFAULT_RUN = DEFAULT_OUT / "aismc-ndo-wide-e64-s0"
+DEFAULT_RUN = DEFAULT_RESULTS / "tuner"  # the shipped tuned gains' CMA-ES run (history.json, committed)
 CALM_MAX = 2  # sea states 0–2 are "calm", 3+ "rough"
 
 

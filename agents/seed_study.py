@@ -325,6 +325,11 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--episodes", type=int, default=100, help="number of episodes (consecutive seeds of the split)")
     p.add_argument(
+        "--skip", type=int, default=0,
+        help="start that many seeds into the split (a fresh held-out slice for a new protocol: e.g. --skip 100 "
+        "opens 100100+ when 100000-100099 were opened before)",
+    )  # fmt: skip
+    p.add_argument(
         "--out", type=Path, default=None,
         help="output directory (default: runs/seed_study/<group name>/<split>/; results/rl_seeds/ with "
         "--update-results)",
@@ -339,15 +344,18 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         split = seedlib.VALIDATION if args.split == "validation" else seedlib.HELD_OUT
-        if not 2 <= args.episodes <= len(split):
-            raise UsageError(f"--episodes must be in [2, {len(split)}], got {args.episodes}")
+        if not 0 <= args.skip <= len(split) - 2:
+            raise UsageError(f"--skip must be in [0, {len(split) - 2}], got {args.skip}")
+        if not 2 <= args.episodes <= len(split) - args.skip:
+            raise UsageError(f"--episodes must be in [2, {len(split) - args.skip}], got {args.episodes}")
         if args.update_results and (args.out is not None or args.split != "held-out"):
             raise UsageError("--update-results writes results/rl_seeds/ from held-out episodes: not with --out or "
                              "--split validation")  # fmt: skip
         out = args.out
         if out is None:
             out = DEFAULT_RESULTS if args.update_results else DEFAULT_SCRATCH / args.group.name / args.split
-        episodes = list(range(split.start, split.start + args.episodes))
+        first = split.start + args.skip
+        episodes = list(range(first, first + args.episodes))
         seed_runs(args.group)
         rows = evaluate_group(args.group, episodes, out, args.backend, args.workers)
         study = aggregate(rows, episodes)

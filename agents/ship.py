@@ -3,11 +3,13 @@
     python -m agents.ship runs/ppo_gain_tuning-seed0            # best model (by validation evaluation)
     python -m agents.ship runs/ppo_gain_tuning-seed0 --final    # the last model instead
     python -m agents.ship runs/ppo_gain_tuning                  # a --seeds run: the seed best on validation
+                                                                # among those keeping the paper's set-ups
 
 Writes ``model.zip``, ``vecnormalize.pkl``, ``training_curve.png`` and ``metadata.json`` atomically. Every key of
 ``metadata.json`` is written here (:data:`METADATA_KEYS`): the env id and keywords the policy was trained with, its
 base controller and gain names, the training config and PPO hyper-parameters, the seed, the timesteps, how it was
-selected (on validation episodes, :mod:`usv_gym.seeds`), the command, wall time and versions.
+selected (on validation episodes, :mod:`usv_gym.seeds`, and the paper-scenario check of every seed:
+``paper_check``), the command, wall time and versions.
 """
 
 from __future__ import annotations
@@ -29,9 +31,45 @@ from .rl_smc import _check_policy_matches
 PRETRAINED = Path(__file__).parent / "pretrained"
 
 
-def choose_seed(group: Path) -> tuple[Path, dict[int, float]]:
+def paper_rmse_of(model_zip: Path) -> dict[str, dict[str, float]]:
+    """Steady-window RMSE [m] of a policy (deterministic, as RL-SMC) and of the default AISMC-NDO on each of the
+    paper's own scenarios (:data:`agents.tune_fixed.PAPER_CHECK`; deterministic, one episode each):
+    ``{scenario: {"policy": m, "default": m}}``, ∞ for a lost episode."""
+    from usv_gym.evaluation.registry import ControllerRegistry
+    from usv_gym.evaluation.runner import run_scenario
+    from usv_gym.metrics import rmse, steady_mask
+    from usv_gym.scenarios import make_scenario
+
+    from .tune_fixed import PAPER_CHECK
+
+    registry = ControllerRegistry(model=str(model_zip))
+    out = {}
+    for name in PAPER_CHECK:
+        sc = make_scenario(name)
+        run = run_scenario(sc, ["aismc-ndo", "rl-smc"], [0], make=registry)
+        m = steady_mask(run.t, sc.steady_from_s)
+        e = [run.epos[m, run.row(ci, 0)] for ci in range(2)]
+        out[name] = {
+            key: float(rmse(x)) if np.all(np.isfinite(x)) and not run.terminated[run.row(ci, 0)] else float("inf")
+            for ci, (key, x) in enumerate(zip(("default", "policy"), e))
+        }
+    return out
+
+
+def paper_passes(check: dict[str, dict[str, float]], factor: float) -> bool:
+    """The tuner's paper constraint for a policy: steady RMSE ≤ ``factor`` × the default gains' on every scenario."""
+    return all(v["policy"] <= factor * v["default"] for v in check.values())
+
+
+def choose_seed(group: Path, paper_factor: float | None = None) -> tuple[Path, dict[int, float], dict]:
     """The seed run of a ``train.py --seeds`` directory (``seed<k>/``) with the best mean validation return
-    (``eval_mean_reward_best`` of its run.json, every seed on the same validation episodes)."""
+    (``eval_mean_reward_best`` of its run.json, every seed on the same validation episodes) among the seeds whose
+    best model keeps the paper's two set-ups (:func:`paper_passes` with the tuner's factor,
+    :data:`agents.tune_fixed.PAPER_FACTOR`); if none does, the best overall, and the gate says so. Returns
+    (run directory, scores, gate record)."""
+    from .tune_fixed import PAPER_FACTOR
+
+    factor = PAPER_FACTOR if paper_factor is None else paper_factor
     scores: dict[int, float] = {}
     for d in sorted(group.glob("seed*")):
         if d.name[4:].isdigit() and (d / "run.json").is_file():
@@ -40,8 +78,11 @@ def choose_seed(group: Path) -> tuple[Path, dict[int, float]]:
                 scores[int(d.name[4:])] = float(best)
     if not scores:
         raise ConfigError(f"{group} is neither a finished train.py run (no run.json) nor holds seed<k>/ runs")
-    k = max(scores, key=scores.get)
-    return group / f"seed{k}", scores
+    checks = {k: paper_rmse_of(group / f"seed{k}" / "best_model.zip") for k in sorted(scores)}
+    passed = [k for k in sorted(scores) if paper_passes(checks[k], factor)]
+    k = max(passed or scores, key=scores.get)
+    gate = {"factor": factor, "passed": passed, "rmse_m": {str(j): c for j, c in checks.items()}}
+    return group / f"seed{k}", scores, gate
 
 
 def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
@@ -49,9 +90,9 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     checked first (:class:`ConfigError`, one line). ``run_dir`` may also be a ``--seeds`` directory: the seed
     with the best validation score is shipped. The model files are pickles: ship only runs you trust."""
     run_dir = Path(run_dir)
-    seed_scores = None
+    seed_scores = gate = None
     if not (run_dir / "run.json").exists() and run_dir.is_dir():
-        run_dir, seed_scores = choose_seed(run_dir)
+        run_dir, seed_scores, gate = choose_seed(run_dir)
     meta_path = run_dir / "run.json"
     if not meta_path.exists():
         raise ConfigError(f"{run_dir} is not a finished train.py run (no run.json)")
@@ -83,7 +124,14 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
     entry = cfg.to_zoo()[cfg.env_id]
     selected = "final model" if final else "best deterministic validation evaluation during training"
     if seed_scores is not None:
-        selected += f"; seed {run.get('seed')} of {sorted(seed_scores)}, best mean validation return"
+        among = "among those that keep the paper's set-ups" if gate["passed"] else "(no seed keeps the paper's set-ups)"
+        selected += f"; seed {run.get('seed')} of {sorted(seed_scores)}, best mean validation return {among}"
+    else:  # a single run: the check is recorded, nothing is chosen by it
+        from .tune_fixed import PAPER_FACTOR
+
+        check = paper_rmse_of(run_dir / model)
+        gate = {"factor": PAPER_FACTOR, "passed": [run.get("seed")] if paper_passes(check, PAPER_FACTOR) else [],
+                "rmse_m": {str(run.get("seed")): check}}  # fmt: skip
     meta = {
         "env_id": cfg.env_id,
         # recorded by train.py when the policy was trained (and checked against config.yml above)
@@ -103,6 +151,8 @@ def ship(run_dir: Path, final: bool = False, dest: Path = PRETRAINED) -> dict:
         "timesteps": int(ev_steps[j]),
         "selected": selected,
         "seed_scores": {str(k): v for k, v in seed_scores.items()} if seed_scores else None,
+        # steady RMSE on the paper's own scenarios (policy vs default gains) of every seed considered
+        "paper_check": gate,
         "eval_mean_return": float(means[j]),
         "eval_episodes": int(results.shape[1]),
         "eval_seeds": [VALIDATION.start, VALIDATION.start + int(results.shape[1]) - 1],
@@ -139,6 +189,7 @@ METADATA_KEYS = (
     "timesteps",
     "selected",
     "seed_scores",
+    "paper_check",
     "eval_mean_return",
     "eval_episodes",
     "eval_seeds",

@@ -4,8 +4,8 @@ This is the comparison a control engineer makes before trusting RL: the same gai
 constraints (k/√C cap at its default, L·dt ≤ 0.5), the same objective (the episode return of
 ``USVGainTuning-v0`` with its default weights: −IAE/(L·T_a) tracking plus the precision, chattering, effort
 and loss terms) and the same kind of episodes, but one constant gain vector for every episode, on the wide
-gain box (``c="wide"``, :data:`agents.gain_tuning.WIDE_LOG_RANGE`: k ×1/32–32, the others ×1/8–8) so the
-optimum is interior.
+gain box (``c="wide"``, :data:`agents.gain_tuning.WIDE_LOG_RANGE`: k ×1/32–32, φ2 and γρ1 ×1/256–256, the
+others ×1/8–8) so the optimum is interior.
 Each generation evaluates the whole population at once on the native batch (population × episodes
 vessels) with common random numbers: every member sees the same tuner episodes (:data:`usv_gym.seeds.TUNER`).
 
@@ -38,7 +38,7 @@ from usv_gym import seeds as seedlib
 from usv_gym.cli import OneLineArgumentParser, UsageError, one_line
 from usv_gym.io import atomic_save, atomic_write_json
 
-from .gain_tuning import GAIN_BOUNDS, GainTuningCore
+from .gain_tuning import CORE_KEYWORDS, GAIN_BOUNDS, GainTuningCore
 from .tuned import TUNED_PATH, load_tuned
 
 __all__ = [
@@ -50,6 +50,10 @@ __all__ = [
     "TUNED_PATH",
     "DEFAULT_OUT",
     "DEFAULT_ENV",
+    "PAPER_CHECK",
+    "PAPER_FACTOR",
+    "paper_steady_rmse",
+    "paper_penalty",
 ]
 
 DEFAULT_OUT = Path("runs") / "tune_fixed"
@@ -85,6 +89,47 @@ def episode_metrics(actions, seeds, env_kwargs, batch: int = 1024) -> tuple[np.n
     per = max(1, batch // max(1, len(seeds)))
     parts = [episode_returns(actions[i : i + per], seeds, env_kwargs, True) for i in range(0, len(actions), per)]
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+PAPER_CHECK = ("paper-line", "paper-sine")  # the paper's own scenarios, which the tuned gains must still track
+PAPER_FACTOR = 2.0  # default bound: steady RMSE on each ≤ this × the default gains' (0: no constraint)
+PAPER_PENALTY = 100.0  # objective units (mean return ~ -100) per unit of log(RMSE / bound) above the bound
+
+
+def paper_steady_rmse(actions, env_kwargs: dict | None = None) -> np.ndarray:
+    """Steady-window RMSE [m] of fixed multipliers on each of :data:`PAPER_CHECK` → (m, 2).
+
+    Each scenario is the paper's own (its vessel, path, initial state and sinusoidal disturbance; deterministic),
+    with the gain box and base controller of ``env_kwargs`` (its scenario fields are the tuner scenario's and are
+    not passed on). The error is sampled at the decisions (every ``action_period``) after ``steady_from``."""
+    actions = np.atleast_2d(np.asarray(actions, dtype=float))
+    kw = {k: v for k, v in (env_kwargs or {}).items() if k in CORE_KEYWORDS or k == "vessel"}
+    kw.pop("scenario", None)
+    m = actions.shape[0]
+    out = np.empty((m, len(PAPER_CHECK)))
+    for j, name in enumerate(PAPER_CHECK):
+        core = GainTuningCore(m, scenario=name, **kw)
+        for i in range(m):
+            core.reset_row(i, seeding.np_random(0)[0])
+        core.schedule.set_fixed(actions)
+        t0, sq, cnt = core.scenario.steady_from_s, np.zeros(m), 0
+        for step in range(core.n_steps):
+            core.step(actions)
+            if (step + 1) * core.action_period > t0:
+                e = np.where(np.isfinite(core.sim.epos), core.sim.epos, 1e6)  # a lost row counts as far off
+                sq += e * e
+                cnt += 1
+        out[:, j] = np.sqrt(sq / max(cnt, 1))
+    return out
+
+
+def paper_penalty(rmse: np.ndarray, rmse_default: np.ndarray, factor: float) -> np.ndarray:
+    """The constraint's cost (m,): :data:`PAPER_PENALTY` × Σ max(0, log(RMSE / (factor × default RMSE))) over the
+    paper scenarios; 0 when every one is within its bound or ``factor`` is 0 (no constraint)."""
+    if factor == 0:
+        return np.zeros(len(rmse))
+    excess = np.log(np.asarray(rmse) / (factor * np.asarray(rmse_default)))
+    return PAPER_PENALTY * np.maximum(excess, 0.0).sum(axis=1)
 
 
 def paired_ratio(x: np.ndarray, y: np.ndarray, n_boot: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
@@ -134,10 +179,15 @@ def tune(
     resume: bool = False,
     progress: bool = True,
     command: str = "",
+    paper_factor: float = PAPER_FACTOR,
 ) -> dict:
     """CMA-ES over a ∈ [-1, 1]^k maximising the mean return on ``n_episodes`` tuner episodes, from a = 0 (the
     defaults) or from the gains of an earlier result ``start`` (a ``tuned_gains.json``, mapped into this box);
-    writes ``run_dir`` after every generation and returns the result (also ``tuned_gains.json``)."""
+    writes ``run_dir`` after every generation and returns the result (also ``tuned_gains.json``).
+
+    Constraint: on each of the paper's own scenarios (:data:`PAPER_CHECK`) the steady RMSE must stay within
+    ``paper_factor`` × the default gains' (:func:`paper_penalty` is subtracted from the objective; 0: none), so that
+    gains tuned on random episodes do not lose the paper's set-ups."""
     import cma
     from tqdm import tqdm
 
@@ -151,10 +201,11 @@ def tune(
             state = pickle.loads(ckpt_path.read_bytes())
             es, history, wall = state["es"], state["history"], state["wall_time_s"]
             es.opts.set({"maxiter": generations})  # a resumed run may be asked for more generations
-            if state["env_kwargs"] != env_kwargs or state["n_episodes"] != n_episodes or state["seed"] != seed:
+            same = (state["env_kwargs"], state["n_episodes"], state["seed"], state.get("paper_factor", 0.0))
+            if same != (env_kwargs, n_episodes, seed, paper_factor):
                 raise UsageError(
                     f"--resume: {ckpt_path} was run with env {state['env_kwargs']}, {state['n_episodes']} episodes, "
-                    f"seed {state['seed']}; pass the same settings"
+                    f"seed {state['seed']}, paper factor {state.get('paper_factor', 0.0)}; pass the same settings"
                 )
         except (OSError, pickle.UnpicklingError, KeyError, EOFError, AttributeError, TypeError) as exc:
             raise UsageError(f"--resume: {ckpt_path} is corrupt: {one_line(exc)}") from None
@@ -175,6 +226,9 @@ def tune(
         # generation 0: the defaults (a = 0), the reference every later number is compared with
         r0, i0 = episode_metrics(np.zeros((1, k)), tuner_eps, env_kwargs)
         history = {"gain_names": names, "default": {"return": float(r0.mean()), "iae": float(i0.mean())}, "gens": []}
+        if paper_factor:
+            history["default"]["paper_rmse"] = paper_steady_rmse(np.zeros((1, k)), env_kwargs)[0].tolist()
+            history["paper"] = {"scenarios": list(PAPER_CHECK), "factor": paper_factor}
     run_dir.mkdir(parents=True, exist_ok=True)
     done = len(history["gens"])
     bar = tqdm(total=generations, initial=done, desc="CMA-ES generations", disable=not progress)
@@ -182,9 +236,15 @@ def tune(
     while len(history["gens"]) < generations and not es.stop():
         X = np.asarray(es.ask())
         r, iae = episode_metrics(X, tuner_eps, env_kwargs)
-        f = -r.mean(axis=1)
+        gen = {"x": X.tolist(), "return": r.mean(axis=1).tolist(), "iae": iae.mean(axis=1).tolist()}
+        pen = np.zeros(len(X))
+        if paper_factor:
+            pr = paper_steady_rmse(X, env_kwargs)
+            pen = paper_penalty(pr, history["default"]["paper_rmse"], paper_factor)
+            gen.update(paper_rmse=pr.tolist(), penalty=pen.tolist())
+        f = -r.mean(axis=1) + pen
         es.tell(list(X), f.tolist())
-        history["gens"].append({"x": X.tolist(), "return": (-f).tolist(), "iae": iae.mean(axis=1).tolist()})
+        history["gens"].append(gen)
         state = {
             "es": es,
             "history": history,
@@ -192,10 +252,11 @@ def tune(
             "env_kwargs": env_kwargs,
             "n_episodes": n_episodes,
             "seed": seed,
+            "paper_factor": paper_factor,
         }
         atomic_save(ckpt_path, lambda p, s=state: Path(p).write_bytes(pickle.dumps(s)))
         atomic_write_json(run_dir / "history.json", history, allow_nan=False)
-        best = max(max(g["return"]) for g in history["gens"])
+        best = max(max(np.subtract(g["return"], g.get("penalty", 0.0))) for g in history["gens"])
         bar.set_postfix(best=f"{best:.2f}", default=f"{history['default']['return']:.2f}")
         bar.update(1)
     bar.close()
@@ -220,7 +281,8 @@ def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall,
     X = np.concatenate([np.asarray(g["x"]) for g in history["gens"]])
     R = np.concatenate([np.asarray(g["return"]) for g in history["gens"]])
     I = np.concatenate([np.asarray(g["iae"]) for g in history["gens"]])
-    j = int(np.argmax(R))
+    P = np.concatenate([np.asarray(g.get("penalty", np.zeros(len(g["x"])))) for g in history["gens"]])
+    j = int(np.argmax(R - P))  # the best member of the constrained objective
     best = np.clip(X[j], -1, 1)
     probe = GainTuningCore(1, **env_kwargs)
     interior = interior_report(best, names, probe)
@@ -234,8 +296,10 @@ def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall,
         "action": best.tolist(),
         "multipliers": mult,
         "gains": gains,
-        "objective": "mean episode return of USVGainTuning-v0 (default reward weights; tracking term = -IAE/(L*T_a))",
+        "objective": "mean episode return of USVGainTuning-v0 (default reward weights; tracking term = -IAE/(L*T_a))"
+        + (", minus the paper-scenario penalty" if "paper" in history else ""),
         "objective_mean_return": float(R[j]),
+        "objective_penalty": float(P[j]),
         "objective_mean_iae": float(I[j]),
         "default_mean_return": history["default"]["return"],
         "default_mean_iae": history["default"]["iae"],
@@ -250,6 +314,15 @@ def _result(history, env_kwargs, tuner_eps, validation_episodes, es, seed, wall,
         "wall_time_s": round(wall, 1),
         "command": command,
     }
+    if "paper" in history:  # the constraint and where the result sits against it
+        gen_of = np.concatenate([[g] * len(gg["x"]) for g, gg in enumerate(history["gens"])]).astype(int)
+        at = j - sum(len(gg["x"]) for gg in history["gens"][: gen_of[j]])
+        result["paper_constraint"] = {
+            **history["paper"],
+            "rmse_default_m": history["default"]["paper_rmse"],
+            "rmse_tuned_m": history["gens"][gen_of[j]]["paper_rmse"][at],
+            "rule": "steady RMSE on each paper scenario <= factor x the default gains' (penalty in the objective)",
+        }
     if validation_episodes:
         val = seedlib.validation_seeds(validation_episodes)
         r, iae = episode_metrics(np.stack([np.zeros(len(names)), best]), val, env_kwargs)
@@ -302,6 +375,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TUNED_JSON",
         help="start CMA-ES from the gains of an earlier tuned_gains.json (mapped into this box) instead of a = 0",
     )
+    p.add_argument(
+        "--paper-factor",
+        type=float,
+        default=PAPER_FACTOR,
+        help="constraint: the tuned gains' steady RMSE on paper-line and paper-sine (the paper's own set-ups) must "
+        "stay within this factor of the default gains' (a penalty in the objective); 0 disables it",
+    )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="directory holding tuner runs")
     p.add_argument("--name", default=None, help="run directory (default <controller>-<bounds>-e<episodes>-s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in <out>/<name>/ from its last generation")
@@ -325,6 +405,8 @@ def main(argv=None) -> int:
             raise UsageError(f"--popsize must be >= 2, got {args.popsize}")
         if not (math.isfinite(args.sigma0) and 0 < args.sigma0 <= 2):
             raise UsageError(f"--sigma0 must be in (0, 2], got {args.sigma0}")
+        if not (math.isfinite(args.paper_factor) and (args.paper_factor == 0 or args.paper_factor >= 1)):
+            raise UsageError(f"--paper-factor must be 0 (no constraint) or >= 1, got {args.paper_factor}")
         if args.episodes > len(seedlib.TUNER) or args.validation_episodes > len(seedlib.VALIDATION):
             raise UsageError(f"--episodes and --validation-episodes must be <= {len(seedlib.TUNER)}")
         env = {"scenario": args.scenario, "base_controller": args.base_controller, "c": args.bounds}
@@ -358,6 +440,7 @@ def main(argv=None) -> int:
             resume=args.resume,
             progress=not args.no_progress,
             command=command.strip(),
+            paper_factor=args.paper_factor,
         )
         if args.install:
             install(run_dir / "tuned_gains.json", TUNED_PATH)

@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 import controllers
 import usv_gym
 from agents.gain_tuning import GainTuningCore
-from usv_gym.closed_loop import ACC_PREC, ClosedLoop, DecisionController, compiled_law
+from usv_gym.closed_loop import ACC_CHAT, ACC_PREC, ClosedLoop, DecisionController, compiled_law
 from usv_gym.core import Simulator, SimulatorLike
 from usv_gym.evaluation.runner import EpisodeFault, run_scenario
 from usv_gym.scenarios import make_scenario
@@ -75,6 +75,30 @@ def test_fused_loop_equals_the_python_loop_for_each_compiled_controller(name):
     np.testing.assert_array_equal(recs[0].state[-1], sim.state[0])
     np.testing.assert_array_equal(recs[0].sig[-1], fused[1].sig[0])
     assert np.ptp(recs[0].epos, axis=0).min() > 0  # the vessels really moved
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_chattering_sum_weighs_each_channel_of_the_recorded_commands(fused):
+    # ACC_CHAT = Σ_steps w_u |Δτu|/τu_max + w_r |Δτr|/τr_max, recomputed here from the recorded τ series
+    sums = {}
+    for w in (1.0, 3.0):
+        sim, rngs = _sim(3)
+        c = controllers.make("aismc-ndo", sim.vessel)
+        c.reset(3)
+        lp = ClosedLoop(sim, c, rngs=rngs, fused=fused)
+        lp.set_chattering_weights(w, 0.5)
+        tau0 = sim.tau.copy()
+        rec = lp.record(25)
+        lp.steps(25, record=rec)
+        d = np.abs(np.diff(np.concatenate([tau0[None], rec.tau]), axis=0)).sum(axis=0) / sim.vessel.tau_max
+        np.testing.assert_allclose(lp.acc[:, ACC_CHAT], w * d[:, 0] + 0.5 * d[:, 1], rtol=1e-12)
+        assert d.min() > 0  # both channels really moved
+        sums[w] = lp.acc[:, ACC_CHAT].copy()
+    assert np.all(sums[3.0] > sums[1.0])
+    with pytest.raises(ValueError, match="chattering weight surge"):
+        lp.set_chattering_weights(0.0)
+    with pytest.raises(ValueError, match="chattering weight yaw"):
+        lp.set_chattering_weights(1.0, float("nan"))
 
 
 def test_a_loop_on_some_rows_leaves_the_other_rows_alone():

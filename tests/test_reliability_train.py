@@ -819,7 +819,7 @@ def test_ship_writes_every_metadata_key_and_it_matches_the_model(run, tmp_path):
     assert on_disk["eval_seeds"][0] == 200_000  # selection on validation episodes, not held-out ones
 
 
-def test_ship_chooses_the_seed_best_on_validation(run, tmp_path):
+def test_ship_chooses_the_seed_best_on_validation(run, tmp_path, monkeypatch):
     from agents import ship
 
     group = tmp_path / "group"
@@ -832,6 +832,26 @@ def test_ship_chooses_the_seed_best_on_validation(run, tmp_path):
     meta = ship.ship(group, dest=tmp_path / "out")
     assert meta["seed"] == 7 and meta["source_run"] == str(group / "seed7")
     assert meta["seed_scores"] == {str(k): v for k, v in scores.items()} and "seed 7 of [3, 7, 9]" in meta["selected"]
+    # the paper check ran the real policy of every seed against the default gains on the paper's two scenarios
+    gate = meta["paper_check"]
+    assert sorted(gate["rmse_m"]) == ["3", "7", "9"] and gate["factor"] == 2.0
+    for check in gate["rmse_m"].values():
+        assert sorted(check) == ["paper-line", "paper-sine"]
+        assert all(0 < v["default"] < 0.05 for v in check.values())  # the defaults track both (far below L/32)
+    # the gate: a seed that loses a paper scenario is passed over for the best one that keeps both
+    fake = {"7": 9.0, "9": 0.01, "3": 0.01}  # policy steady RMSE [m] on paper-sine per seed; default 0.02
+
+    def check(model_zip):
+        seed = Path(model_zip).parent.name[4:]
+        return {"paper-line": {"default": 0.01, "policy": 0.01}, "paper-sine": {"default": 0.02, "policy": fake[seed]}}
+
+    monkeypatch.setattr(ship, "paper_rmse_of", check)
+    meta = ship.ship(group, dest=tmp_path / "out2")
+    assert meta["seed"] == 9 and meta["paper_check"]["passed"] == [3, 9]
+    assert "among those that keep the paper's set-ups" in meta["selected"]
+    fake.update({"3": 1.0, "9": 1.0})  # none keeps them: the best overall, and the record says so
+    meta = ship.ship(group, dest=tmp_path / "out3")
+    assert meta["seed"] == 7 and meta["paper_check"]["passed"] == [] and "no seed keeps" in meta["selected"]
 
 
 def test_training_curve_and_run_record_label_validation_episodes(run):

@@ -121,6 +121,10 @@ def test_seed_study_smoke_over_a_real_two_seed_group(group, tmp_path):
     before = (out / "seeds.csv").read_text()
     assert st.main([str(group), "--episodes", "3", "--out", str(out), "--backend", "serial"]) == 0
     assert (out / "seeds.csv").read_text() == before
+    # --skip opens a later slice of the split (a fresh held-out slice for a new protocol)
+    later = tmp_path / "later"
+    assert st.main([str(group), "--episodes", "2", "--skip", "5", "--out", str(later), "--backend", "serial"]) == 0
+    assert json.loads((later / "study.json").read_text())["episodes"] == [200005, 200006]
 
 
 def test_seed_study_bad_input(tmp_path, capsys):
@@ -128,5 +132,9 @@ def test_seed_study_bad_input(tmp_path, capsys):
     assert "no finished train.py --seeds runs" in capsys.readouterr().err
     assert st.main([str(tmp_path), "--episodes", "1"]) == 2
     assert "--episodes must be in [2," in capsys.readouterr().err
+    assert st.main([str(tmp_path), "--skip", "-1"]) == 2
+    assert "--skip must be in [0, 99998]" in capsys.readouterr().err
+    assert st.main([str(tmp_path), "--skip", "99990", "--episodes", "20"]) == 2
+    assert "--episodes must be in [2, 10]" in capsys.readouterr().err
     assert st.main([str(tmp_path), "--update-results"]) == 2
     assert "held-out" in capsys.readouterr().err

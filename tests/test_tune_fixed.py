@@ -53,11 +53,16 @@ def test_tuner_smoke_resume_and_result(tmp_path):
                   progress=False)  # fmt: skip
     hist = json.loads((run / "history.json").read_text())
     assert len(hist["gens"]) == 2 and all(len(g["x"]) == 4 for g in hist["gens"])
-    # the result is the best member evaluated, and re-evaluating it on the same episodes gives its return
-    best = max(max(g["return"]) for g in hist["gens"])
-    assert res["objective_mean_return"] == best
+    # the result is the best member of the constrained objective (return − paper penalty), and re-evaluating it on
+    # the same episodes gives its return and its paper-scenario RMSE
+    score = [(r - p, r) for g in hist["gens"] for r, p in zip(g["return"], g["penalty"])]
+    best = max(score)
+    assert res["objective_mean_return"] == best[1] and res["objective_penalty"] == pytest.approx(best[1] - best[0])
     again = tf.episode_returns(np.array([res["action"]]), tf.seedlib.tuner_seeds(4), ENV)[0].mean()
-    assert again == pytest.approx(best, rel=1e-12)
+    assert again == pytest.approx(best[1], rel=1e-12)
+    pc = res["paper_constraint"]
+    assert pc["scenarios"] == ["paper-line", "paper-sine"] and pc["factor"] == tf.PAPER_FACTOR
+    np.testing.assert_allclose(tf.paper_steady_rmse([res["action"]], ENV)[0], pc["rmse_tuned_m"], rtol=1e-12)
     # gains = θ0·exp(c·a) after the constraints
     core = GainTuningCore(1, **ENV)
     raw = core.schedule.theta0 * np.exp(core.schedule.c * np.asarray(res["action"]))
@@ -78,6 +83,26 @@ def test_tuner_smoke_resume_and_result(tmp_path):
         tf.tune(run, n_episodes=4, generations=1, env_kwargs=ENV, progress=False)
     with pytest.raises(tf.UsageError, match="same settings"):
         tf.tune(run, n_episodes=5, generations=4, popsize=4, seed=1, env_kwargs=ENV, resume=True, progress=False)
+
+
+def test_paper_constraint_catches_gains_that_lose_the_paper_sine():
+    """The default gains track both of the paper's set-ups (steady RMSE far below L/32 = 1 m); a closing speed
+    k × 6 at the bandwidth cap drives the paper sine's heading loop into a saturated limit cycle (metres of error).
+    The penalty is 0 inside the bound and PAPER_PENALTY per unit of log-excess above it."""
+    core = GainTuningCore(1, **tf.DEFAULT_ENV)
+    names = list(core.gain_names)
+    a = np.zeros((2, len(names)))
+    a[1, names.index("k")] = math.log(6.0) / core.schedule.c[names.index("k")]
+    a[1, names.index("C")] = 1.0  # C as high as the box allows: the cap k/√C binds either way
+    rmse = tf.paper_steady_rmse(a, tf.DEFAULT_ENV)
+    assert rmse.shape == (2, 2) and np.all(rmse[0] < 0.05)
+    assert rmse[1, 1] > 1.0  # paper-sine lost
+    pen = tf.paper_penalty(rmse, rmse[0], 2.0)
+    assert pen[0] == 0.0 and pen[1] >= tf.PAPER_PENALTY * math.log(rmse[1, 1] / (2.0 * rmse[0, 1]))
+    np.testing.assert_allclose(
+        tf.paper_penalty(np.array([[4.0, 1.0]]), np.array([1.0, 1.0]), 2.0), [tf.PAPER_PENALTY * math.log(2.0)]
+    )
+    assert tf.paper_penalty(rmse, rmse[0], 0.0).tolist() == [0.0, 0.0]  # factor 0: no constraint
 
 
 def test_cli_never_touches_the_shipped_gains_without_install(tmp_path, monkeypatch, capsys):

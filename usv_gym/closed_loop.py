@@ -67,7 +67,7 @@ def _no_applied(ob, tau, i):
 
 
 def _fused(
-    substeps, dt, residual_on, residual, tau_max, length, noise_seq, p, cs, ob, out, sig,
+    substeps, dt, residual_on, residual, scale, length, noise_seq, p, cs, ob, out, sig,
     state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
     code, acc, code_out, end_out, r_epos, r_xte, r_tau, r_state, r_ref, r_tau_env, r_sig,
 ):  # fmt: skip
@@ -80,9 +80,11 @@ def _fused(
     the code the row first ended with (0 = still running) and ``end_out`` the step (1-based) it ended on (0); the
     records ``r_*`` (length 0 = not wanted) take step s after it (``r_sig``: the signals computed at its start),
     ``r_epos``/``r_xte`` (substeps, n), ``r_tau`` (substeps, n, 2), first row only ``r_state``/``r_ref`` (substeps,
-    6), ``r_tau_env`` (substeps, 3), ``r_sig`` (substeps, nsig).
+    6), ``r_tau_env`` (substeps, 3), ``r_sig`` (substeps, nsig). ``scale`` = (τu_max, τr_max, the chattering sum's
+    divisors for surge and yaw: τ_max / channel weight).
     """
-    tmu, tmr = tau_max[0], tau_max[1]
+    tmu, tmr = scale[0], scale[1]
+    cdu, cdr = scale[2], scale[3]
     sat_u_lim, sat_r_lim = tmu * (1.0 - SAT_TOL), tmr * (1.0 - SAT_TOL)
     noisy = noise_seq.shape[1] > 0
     rec_err = r_epos.shape[0] > 0
@@ -137,7 +139,7 @@ def _fused(
                 e = epos[i]
                 e_sum += e
                 prec += math.log1p(e / (1e-3 * length))
-                chat += abs(tau[i, 0] - prev_u) / tmu + abs(tau[i, 1] - prev_r) / tmr
+                chat += abs(tau[i, 0] - prev_u) / cdu + abs(tau[i, 1] - prev_r) / cdr
                 a_u, a_r = tau[i, 0] / tmu, tau[i, 1] / tmr
                 eff += a_u * a_u + a_r * a_r
                 if code[i] != 0:
@@ -419,6 +421,8 @@ class ClosedLoop:
         self.rngs = rngs
         self.dt = float(sim.dt)
         self.tau_max = np.array(sim.vessel.tau_max, dtype=float)
+        # (τ_max, chattering divisors τ_max / weight): the sum ACC_CHAT = Σ w_u |Δτu|/τu_max + w_r |Δτr|/τr_max
+        self._scale = np.concatenate([self.tau_max, self.tau_max])
         self.length = float(sim.vessel.length)
         self.decider = isinstance(ctrl, DecisionController)
         bind = getattr(ctrl, "bind_path", None)  # a controller that looks at the reference ahead (RL-SMC)
@@ -480,6 +484,14 @@ class ClosedLoop:
         return self._noise_seq
 
     # ------------------------------------------------------------------ steps
+    def set_chattering_weights(self, surge: float, yaw: float = 1.0) -> None:
+        """Weights of the two channels in the chattering sum ``acc[:, ACC_CHAT]`` (default 1, 1: the plain sum of
+        |Δτ|/τ_max); a weight w divides τ_max, so the default is bitwise the unweighted sum."""
+        for name, w in (("surge", surge), ("yaw", yaw)):
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+                raise ValueError(f"chattering weight {name} must be a finite number > 0, got {w!r}")
+        self._scale[2:] = self.tau_max / np.array([float(surge), float(yaw)])
+
     def steps(
         self,
         m: int,
@@ -497,7 +509,7 @@ class ClosedLoop:
             state, meas, tau, rest = self._views
             self._kernel(
                 m, self.dt, residual is not None, self._no_residual if residual is None else residual,
-                self.tau_max, self.length, self._noise_for(m, live), ctrl.p, ctrl.cs, ctrl.obs, ctrl.out, ctrl.sig,
+                self._scale, self.length, self._noise_for(m, live), ctrl.p, ctrl.cs, ctrl.obs, ctrl.out, ctrl.sig,
                 state, meas, tau, self._action, *rest, self.acc, self.code_out, self.end_out, *rec,
             )  # fmt: skip
             self.k += m
@@ -548,7 +560,7 @@ class ClosedLoop:
             acc[:, ACC_E] += e
             acc[:, ACC_PREC] += np.where(alive, np.log1p(epos / (1e-3 * self.length)), 0.0)
             t = plant._tau
-            chat = np.abs(t[:, 0] - prev[:, 0]) / self.tau_max[0] + np.abs(t[:, 1] - prev[:, 1]) / self.tau_max[1]
+            chat = np.abs(t[:, 0] - prev[:, 0]) / self._scale[2] + np.abs(t[:, 1] - prev[:, 1]) / self._scale[3]
             acc[:, ACC_CHAT] += np.where(alive, chat, 0.0)
             a = t / self.tau_max
             acc[:, ACC_EFF] += np.where(alive, a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1], 0.0)

@@ -1,4 +1,4 @@
-# RL-SMC on the wide gain box (c: wide, agents.gain_tuning.WIDE_LOG_RANGE: k ×1/32–32, the other gains ×1/8–8),
+# RL-SMC on the wide gain box (c: wide, agents.gain_tuning.WIDE_LOG_RANGE: k ×1/32–32, φ2 and γρ1 ×1/256–256, the other gains ×1/8–8),
 # the same box as the fixed-gain baseline (python -m agents.tune_fixed); otherwise ppo_gain_tuning.yml.
 # Protocol: python train.py --config agents/configs/ppo_gain_tuning_wide.yml --seeds 0-4 --backend processes
 # (runs/ppo_gain_tuning_wide/seed<k>/, each selected on 50 validation episodes), then

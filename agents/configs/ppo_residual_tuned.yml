@@ -1,14 +1,15 @@
 # RL-SMC as a residual on the tuned fixed gains (issue 15 item 3; RL Zoo hyperparameter format, env_kwargs are
-# this project's addition). θ = θ_tuned · exp(c·a): a = 0 is the tuned AISMC-NDO (agents/pretrained/tuned_gains.json),
-# each episode starts there. The agent acts on the gains whose ±0.5 log-multiplier steps move the return most on
-# validation episodes (k, C, k_psi, k2; the other six change it by < 0.3 of ~120), sees the extended observation
-# (wave-frequency level, reference curvature/speed ahead, time since convergence) and is rewarded against the
-# baseline twin (reward = tuned controller's cost − agent's cost on the same episode: 0 for a = 0).
+# this project's addition). θ = θ_tuned · exp(c·a): a = 0 is the tuned AISMC-NDO (agents/pretrained/tuned_gains.json,
+# CMA-ES with the paper-scenario constraint), each episode starts there. The agent acts on the gains whose ±0.25
+# action steps move the validation IAE most (results/headroom/sensitivity.csv: k, kψ, k2; C because the bandwidth
+# cap k/√C sets it), sees the extended observation (wave-frequency level, reference curvature/speed ahead, time
+# since convergence) and is rewarded against the baseline twin (reward = tuned controller's cost − agent's cost on
+# the same episode: 0 for a = 0). The chattering term weighs surge 5× (chattering_surge_weight): the tuned gains'
+# yaw chattering is 4.9× their surge chattering on the validation episodes, so each channel's relative change
+# counts the same (the targets bound each channel's ratio; the previous policy traded +25 % surge for −27 % yaw).
 # Default gain bounds (multipliers 0.5–2, bandwidth cap 1.34 × the default k/√C).
-# The shipped RL-SMC (agents/pretrained/) is seed 0 of `train.py --config agents/configs/ppo_residual_tuned.yml
-# --seeds 0-4`: 1 M steps, 6.5 min per seed on an idle core. Held-out results over the five seeds
-# (python -m agents.seed_study, results/rl_seeds/): IAE 0.993× the tuned gains [0.987, 1.000], steady RMSE in sea
-# states ≥ 3 0.767×, yaw chattering 0.733×, surge chattering 1.247×.
+# The shipped RL-SMC (agents/pretrained/) is chosen by `python -m agents.ship` from `train.py --config
+# agents/configs/ppo_residual_tuned.yml --seeds 0-4`; results over the five seeds: results/rl_seeds/.
 USVGainTuning-v0:
   n_envs: 8
   n_timesteps: !!float 1e6
@@ -33,4 +34,5 @@ USVGainTuning-v0:
     gain_names: [k, C, k_psi, k2]
     observation: extended
     reward_baseline: twin
+    chattering_surge_weight: 5.0
     reward_gain_rate: 0.5

@@ -16,6 +16,10 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    capped so that m33·k2·r_top ≤ τr_max; surge gain k1 = 2/T_u, capped likewise with m11·k1·0.5U ≤ τu_max.
    Heading gain kψ = k2/4 (time-scale separation; k2/2 for SMC/AISMC-NDO on a non-minimum-phase hull, which is
    steered mostly by feedforward and needs little heading lag), heading-correction saturation r_sat = r_top/2.
+   SMC's integral sliding surfaces s = e + λ∫e (Slotine & Li 1991 §7.1; controllers/smc.py) take λ = k/5 per
+   channel, λ1 = 0.4/T_u and λ2 = 0.4/T_r (error poles −k and −λ: the integral, which only has to absorb a slowly
+   varying disturbance, is 5 × slower than the reaching law); the same λ is AISMC-NDO's λ⁰ (step 6).
+   The paper's vessel keeps λ = 0, the paper's classical SMC.
 4. **Guidance** (LOS, ``guidance="los"``): course bandwidth ω_χ = min(ω_ψ, 0.7z) with ω_ψ = (k2/4)/3, lookahead
    Δ = max(U/ω_χ, 2L) (Fossen 2021 §12.4 recommends Δ of 1.5–2.5 L; larger where the hull needs it). On a
    non-minimum-phase hull Δ is the straight-leg value and the kernel schedules Δ(t) = clip(U_d/min(ω_ψ, 0.7 z(v_ss)),
@@ -251,11 +255,11 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "gamma_rho2": 0.2 * k2,
         "sigma_rho1": 0.04 * k1,
         "sigma_rho2": 0.04 * k2,
-        "lam1": k1 / 5.0,
+        "lam1": k1 / 5.0,  # also SMC's fixed integral-surface gain λ1 (step 3)
         "lam1_max": k1,
         "gamma_lam1": k1 * k1 / (10.0 * e_u * e_u),
         "e_u": e_u,
-        "lam2": k2 / 5.0,
+        "lam2": k2 / 5.0,  # also SMC's λ2
         "lam2_max": k2,
         "gamma_lam2": k2 * k2 / (10.0 * e_r * e_r),
         "e_r": e_r,

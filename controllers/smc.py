@@ -1,8 +1,16 @@
 """Conventional sliding-mode baseline (docs/control_design.md §4): model-based equivalent control, first-order
-surfaces, fixed switching gains from the paper's Assumption-2 bounds, no integral, no adaptation, no NDO.
+surfaces, fixed switching gains from the paper's Assumption-2 bounds, no adaptation, no NDO.
 
-    s1 = ue ;  τu = m11(α̇u − k1 s1 − ρ1 sw(s1/φ1)) − m22 v r + d11 u
-    s2 = re ;  τr = m33(α̇r − k2 s2 − ρ2 sw(s2/φ2)) − (m11 − m22) u v + d33 r
+    s1 = ue + λ1 ∫ue ;  τu = m11(α̇u − λ1 ue − k1 s1 − ρ1 sw(s1/φ1)) − m22 v r + d11 u
+    s2 = re + λ2 ∫re ;  τr = m33(α̇r − λ2 re − k2 s2 − ρ2 sw(s2/φ2)) − (m11 − m22) u v + d33 r
+
+λ = 0 (the paper's vessel, the paper's comparison) is the classical first-order surface s = ue: under a
+non-vanishing disturbance d (current, wind, mean wave drift) it leaves the boundary-layer offset
+ue = d/(m(k + ρ/φ)), which the guidance turns into a steady position error. λ > 0 is the integral sliding
+surface of Slotine & Li (1991, *Applied Nonlinear Control*, §7.1, s = (d/dt + λ)ⁿ ∫ẽ with n = 1; also
+Utkin & Shi 1996): on s = 0 the error obeys ė = −λ e, and a constant d is absorbed by ∫e (steady e = 0), so
+the reaching dynamics ṡ = −k s (from ṡ = ė + λ e) give the error poles −k and −λ. Other hulls take
+λ = k/5 (controllers/defaults.py). The integrators use conditional integration (frozen while saturated).
 
 ``switching="sat"`` is "SMC (sat)" (same chattering mitigation as AISMC-NDO); ``"sign"`` is the
 classical law ("SMC (sign)"), which chatters. The heading loop (ψe → αr) is shared with AISMC-NDO.
@@ -67,8 +75,11 @@ def yaw_rate_reference(k_psi, r_sat, psi, psid, psid_dot, psid_dd, r):
 
 
 # packed parameters after the guidance block
-Q_KPSI, Q_RSAT, Q_K1, Q_K2, Q_RHO1, Q_RHO2, Q_PHI1, Q_PHI2, Q_SW = range(NPG, NPG + 9)
-NP_SMC = NPG + 9
+Q_KPSI, Q_RSAT, Q_K1, Q_K2, Q_RHO1, Q_RHO2, Q_PHI1, Q_PHI2, Q_SW, Q_LAM1, Q_LAM2 = range(NPG, NPG + 11)
+NP_SMC = NPG + 11
+# controller state after the heading block: the integrals ∫ue [m], ∫re [rad] of the integral surfaces
+S_IU, S_IR = NCSG, NCSG + 1
+NCS_SMC = NCSG + 2
 
 
 @dataclass(frozen=True)
@@ -84,6 +95,9 @@ class SMCGains(GuidanceGains):
     phi1: float = 0.05  # m/s, surge boundary layer (sat/tanh only)
     phi2: float = 0.005  # rad/s, yaw-rate boundary layer (sat/tanh only)
     switching: str = "sat"  # "sat" (boundary layer), "sign" (classical), "tanh"
+    # integral sliding surfaces s = e + λ∫e (0 = the classical surfaces s = e: the paper's SMC)
+    lam1: float = 0.0  # 1/s, surge integral gain λ1
+    lam2: float = 0.0  # 1/s, yaw-rate integral gain λ2
 
     _RANGES: ClassVar = {
         **GuidanceGains._RANGES,
@@ -95,6 +109,8 @@ class SMCGains(GuidanceGains):
         "rho2": (0.0, math.inf, False, False),
         "phi1": (0.0, math.inf, True, False),
         "phi2": (0.0, math.inf, True, False),
+        "lam1": (0.0, math.inf, False, False),
+        "lam2": (0.0, math.inf, False, False),
     }
     _DIMS: ClassVar = {
         **GuidanceGains._DIMS,
@@ -106,6 +122,8 @@ class SMCGains(GuidanceGains):
         "rho2": (0, -2),
         "phi1": (1, -1),
         "phi2": (0, -1),
+        "lam1": (0, -1),
+        "lam2": (0, -1),
     }
     _CHOICES: ClassVar = {**GuidanceGains._CHOICES, "switching": SWITCHING}
 
@@ -115,6 +133,7 @@ def pack_smc(g: SMCGains, vessel: VesselParams, n_total: int):
     p[Q_KPSI], p[Q_RSAT], p[Q_K1], p[Q_K2] = g.k_psi, g.r_sat, g.k1, g.k2
     p[Q_RHO1], p[Q_RHO2], p[Q_PHI1], p[Q_PHI2] = g.rho1, g.rho2, g.phi1, g.phi2
     p[Q_SW] = float(SWITCHING.index(g.switching))
+    p[Q_LAM1], p[Q_LAM2] = g.lam1, g.lam2
     return p
 
 
@@ -147,16 +166,30 @@ def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
     )
     psie, ar, ard = yaw_rate_reference(p[i, Q_KPSI], p[i, Q_RSAT], psi, psid, psid_dot, psid_dd, r)
     m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
-    s1 = u - au  # §4: first-order surfaces
-    s2 = r - ar
+    lam1, lam2 = p[i, Q_LAM1], p[i, Q_LAM2]
+    ue = u - au
+    re = r - ar
+    # surfaces s = e + λ∫e; λ = 0 keeps the classical s = e and its law bit for bit (the paper's SMC)
+    s1, v1 = ue, aud
+    if lam1 != 0.0:
+        s1 = ue + lam1 * cs[i, S_IU]
+        v1 = aud - lam1 * ue  # ṡ = ė + λ e: the equivalent control cancels λ e
+    s2, v2 = re, ard
+    if lam2 != 0.0:
+        s2 = re + lam2 * cs[i, S_IR]
+        v2 = ard - lam2 * re
     # τ = m α̇ + C(ν)ν + D ν − m(k s + ρ sw(s/φ)) on the nominal diagonal model (paper eq. 2)
     cu, cv, cr, du, dv, dr = diagonal_coriolis_damping(m11, m22, d11, p[i, P_D22], d33, u, v, r)
-    tu = m11 * (aud - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) + cu + du
-    tr = m33 * (ard - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW])) + cr + dr
+    tu = m11 * (v1 - p[i, Q_K1] * s1 - p[i, Q_RHO1] * switch(s1 / p[i, Q_PHI1], p[i, Q_SW])) + cu + du
+    tr = m33 * (v2 - p[i, Q_K2] * s2 - p[i, Q_RHO2] * switch(s2 / p[i, Q_PHI2], p[i, Q_SW])) + cr + dr
     tu += model_surge_extra(p, i, u, v, r)  # nonlinear / off-diagonal nominal terms (0 on the paper's vessel)
     tr += model_yaw_extra(p, i, u, v, r)
     out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
-    sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, s1, v - av, s2
+    if lam1 != 0.0 and not sat_u:  # conditional integration (anti-windup), as in AISMC-NDO
+        cs[i, S_IU] += dt * ue
+    if lam2 != 0.0 and not sat_r:
+        cs[i, S_IR] += dt * re
+    sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], sig[i, 4] = s1, s2, ue, v - av, re
     sig[i, 5], sig[i, 6], sig[i, 7], sig[i, 8], sig[i, 9] = psid, psie, au, av, ar
     sig[i, 10], sig[i, 11], sig[i, 12], sig[i, 13] = (
         p[i, Q_RHO1],
@@ -175,7 +208,7 @@ class SMC(Controller):
 
     name = "smc"
     SIGNALS = SMC_SIGNALS
-    NCS = NCSG
+    NCS = NCS_SMC
     _row = staticmethod(_smc_row)
     _kernel = staticmethod(_smc_kernel)
     _kernel_parallel = staticmethod(_smc_kernel_parallel)

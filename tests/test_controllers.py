@@ -391,3 +391,70 @@ def test_ndo_class_estimates_constant_disturbance():
         x, _ = rk4_step(v, x, (tau[0] + d, tau[1]), k * 0.05, 0.05)
     assert est[0] == pytest.approx(d, rel=1e-3)
     assert abs(est[2]) < 1.0
+
+
+# ------------------------------------------------------------------------------ SMC: integral sliding surface
+def _otter_on_line(**override):
+    """One step of SMC on the Otter 0.3 m behind and 0.2 m beside a reference moving along x at 0.8 m/s."""
+    c = controllers.make("smc", "otter", **override)
+    st = np.array([-0.3, 0.2, 0.05, 0.75, 0.01, 0.0])
+    ref = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
+    return c, st, ref
+
+
+def test_smc_integral_surface_adds_its_equivalent_control_and_integrates_only_unsaturated():
+    # s = e + λ∫e (Slotine & Li 1991 §7.1): with ∫e = 0 on the first step the law differs from the classical one
+    # only by the equivalent-control term −m λ e (ṡ = ė + λ e); on the next step s = e + λ·dt·e_prev
+    ves = usv_gym.get_vessel("otter")
+    m11, _, m33, *_ = ves.nominal_diagonal()
+    lam1, lam2, dt = 0.3, 0.2, 0.05
+    c0, st, ref = _otter_on_line(lam1=0.0, lam2=0.0)
+    c1, _, _ = _otter_on_line(lam1=lam1, lam2=lam2)
+    t0, t1 = c0(st, ref, dt), c1(st, ref, dt)
+    ue, re = c1.signals["ue"][0], c1.signals["re"][0]
+    assert abs(ue) > 1e-3 and abs(re) > 1e-3
+    assert c1.signals["sat_u"][0] == 0.0 and c1.signals["sat_r"][0] == 0.0
+    np.testing.assert_allclose(t1 - t0, [-m11 * lam1 * ue, -m33 * lam2 * re], rtol=1e-9, atol=1e-12)
+    assert c0.signals["s1"][0] == c0.signals["ue"][0]  # λ = 0: the classical surface s = e
+    c1(st, ref, dt)
+    assert c1.signals["s1"][0] == pytest.approx(c1.signals["ue"][0] + lam1 * dt * ue, rel=1e-12)
+    assert c1.signals["s2"][0] == pytest.approx(c1.signals["re"][0] + lam2 * dt * re, rel=1e-12)
+    # a saturated channel does not integrate (anti-windup): far behind the reference τu is at its limit
+    cs, st_far, _ = _otter_on_line(lam1=lam1, lam2=lam2)
+    st_far[0] = -50.0
+    for _ in range(5):
+        cs(st_far, ref, dt)
+    assert cs.signals["sat_u"][0] == 1.0 and cs.signals["s1"][0] == cs.signals["ue"][0]
+    # the paper's vessel keeps the paper's classical SMC (its comparison baseline)
+    g = controllers.make("smc", "paper").gains
+    assert g.lam1 == 0.0 and g.lam2 == 0.0
+    with pytest.raises(ValueError, match="lam1"):
+        controllers.make("smc", "otter", lam1=-0.1)
+
+
+def _smc_in_steady_current(path: str, **override):
+    """SMC on the Otter's ``path`` in a steady 0.1 m/s current across the x axis (sea state 2's mean current,
+    no fluctuation), from rest on the path's start: (steady-window RMSE [m], steady-window max error [m], L)."""
+    from usv_gym import coverage
+    from usv_gym.disturbances import Current
+
+    cur = Current(speed=0.1, direction=math.pi / 2, speed_std=0.0, direction_std=0.0)
+    kw = coverage.cell_scenario("otter", path, "calm")
+    kw.update(disturbance=cur, initial_state=(0.0, 0.0, 0.0, 0.8, 0.0, 0.0))
+    env = gym.make("USVPathTracking-v0", **kw)
+    tr = rollout(env, controllers.make("smc", "otter", **override), seed=0)
+    env.close()
+    ss = tr.t >= tr.steady_from
+    return summarize(tr)["rmse_ss"], float(tr.position_error[ss].max()), env.unwrapped.vessel.length
+
+
+def test_smc_converges_in_a_steady_current_on_the_otter():
+    # a non-vanishing disturbance leaves the classical SMC a steady offset (on the line it ends up trapped metres
+    # off); the integral surface absorbs it: the error stays far below L/32 on the line and shrinks on the circle
+    _, emax_i, L = _smc_in_steady_current("paper-line")
+    assert emax_i < 0.1 * L / 32.0
+    rmse_0, _, _ = _smc_in_steady_current("paper-line", lam1=0.0, lam2=0.0)
+    assert rmse_0 > 10.0 * L / 32.0
+    rmse_ci, _, _ = _smc_in_steady_current("circle")
+    rmse_c0, _, _ = _smc_in_steady_current("circle", lam1=0.0, lam2=0.0)
+    assert rmse_ci < 0.05 * L and rmse_ci < 0.5 * rmse_c0

@@ -1,0 +1,87 @@
+"""usv_gym.wave_filter: the zero-phase split of an error into low- and wave-frequency parts.
+
+Expected values are closed forms (sinusoids, an exponential decay, the time share of |A sin ωt| above a level),
+not the code's own output."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from usv_gym import wave_filter
+
+DT = 0.05  # s
+
+
+def _t(duration=600.0):
+    return np.arange(int(duration / DT) + 1) * DT
+
+
+def test_split_separates_a_slow_and_a_wave_sinusoid_without_lag():
+    t = _t()
+    slow = 0.3 * np.sin(0.05 * t + 0.4)  # well below the 0.25 rad/s cut-off
+    wave = 0.05 * np.sin(0.84 * t)  # the Otter's sea-state-2 peak frequency
+    lf, wf = wave_filter.split(slow + wave, DT, 0.25)
+    np.testing.assert_allclose(lf + wf, slow + wave, rtol=0.0, atol=1e-15)  # exact up to rounding
+    inner = (t > 60.0) & (t < t[-1] - 60.0)
+    # zero phase: the slow part comes back without lag (a causal filter of this order would lag it by ≈ 0.6 s,
+    # i.e. an error of 0.3·0.05·0.6 ≈ 9e-3), the wave part is removed to the Butterworth's |H| ≈ (0.25/0.84)^4
+    assert np.max(np.abs(lf - slow)[inner]) < 1e-3
+    assert np.max(np.abs(wf - wave)[inner]) < 1e-3
+    # a constant passes the low-pass unchanged, also at the ends of the record (the padding)
+    lf_c, wf_c = wave_filter.split(np.full((len(t), 2), 0.7), DT, 0.25)
+    np.testing.assert_allclose(lf_c, 0.7, atol=1e-9)
+    np.testing.assert_allclose(wf_c, 0.0, atol=1e-9)
+
+
+def test_decompose_error_closed_forms():
+    # along x a pure wave motion A sin ωt, along y a low-frequency error c0·exp(−t/τ) that decays through the level
+    t = _t()
+    A, w, c0, tau, thr = 0.05, 0.84, 0.2, 20.0, 0.04
+    e = np.column_stack([A * np.sin(w * t), c0 * np.exp(-t / tau)])
+    d = wave_filter.decompose_error(t, e, 0.25, thr, steady_from=300.0)
+    # the share of time |A sin ωt| > thr is 1 − (2/π) asin(thr/A)
+    assert d["frac_wf_above"] == pytest.approx(1.0 - 2.0 / math.pi * math.asin(thr / A), abs=0.01)
+    assert d["rmse_wf_ss"] == pytest.approx(A / math.sqrt(2.0), rel=0.01)
+    # the low-frequency error crosses thr at τ ln(c0/thr) and stays below: it converged, the raw error never does
+    assert d["t_conv_lf"] == pytest.approx(tau * math.log(c0 / thr), abs=1.0)
+    assert math.isinf(d["t_conv"]) or d["t_conv"] > t[-1] - 2.0 * math.pi / w
+    # what of the wave leaks into the low-frequency part: (0.25/0.84)⁴ A ≈ 4e-4 m inside, a few % of A at the
+    # record's end (the mirror padding at a non-zero slope)
+    assert d["max_lf_ss"] < 0.1 * A and d["frac_raw_above"] == pytest.approx(d["frac_wf_above"], abs=0.01)
+    inner = (t > 300.0) & (t < t[-1] - 60.0)
+    lf, _ = wave_filter.split(e, DT, 0.25)
+    assert np.max(np.abs(lf[inner, 0])) < 1e-3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"w_cut": 70.0}, "w_cut"),  # above the Nyquist frequency π/dt = 62.8 rad/s
+        ({"w_cut": 0.0}, "w_cut"),
+        ({"threshold": 0.0}, "threshold"),
+        ({"steady_from": 1e4}, "steady_from"),
+    ],
+)
+def test_decompose_error_rejects_bad_input(kwargs, match):
+    t = _t(100.0)
+    e = np.zeros((len(t), 2))
+    kw = {"w_cut": 0.25, "threshold": 0.1, "steady_from": 50.0, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        wave_filter.decompose_error(t, e, **kw)
+
+
+def test_split_rejects_bad_series():
+    with pytest.raises(ValueError, match="finite"):
+        wave_filter.split(np.array([0.0, np.nan] * 20), DT, 0.25)
+    with pytest.raises(ValueError, match="dt"):
+        wave_filter.split(np.zeros(40), 0.0, 0.25)
+    with pytest.raises(ValueError, match="order"):
+        wave_filter.low_pass(np.zeros(40), DT, 0.25, order=0)
+    t = _t(10.0)
+    with pytest.raises(ValueError, match="uniform"):
+        wave_filter.decompose_error(t**1.1, np.zeros((len(t), 2)), 0.25, 0.1, 0.0)
+    with pytest.raises(ValueError, match=r"\(n, 2\)"):
+        wave_filter.decompose_error(t, np.zeros((len(t), 3)), 0.25, 0.1, 0.0)

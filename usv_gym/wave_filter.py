@@ -1,0 +1,105 @@
+"""Wave filtering of a tracking error: its low-frequency part (the controller's) and its wave-frequency part.
+
+A hull in waves moves at the encounter frequency whatever its controller does (first-order wave motion; the
+position loops of a path-tracking controller are far slower than the waves, and a hull without a sway actuator
+cannot cancel wave sway at all). Marine control practice keeps that motion out of the feedback and out of the
+performance measure with a wave filter (Fossen 2021, *Handbook of Marine Craft Hydrodynamics and Motion
+Control*, 2nd ed., §13.4 "wave filtering"; Balchen et al. 1976). Here the filter is an offline, zero-phase
+analysis tool: it splits a recorded error into
+
+    e = e_lf + e_wf,   e_lf = zero-phase Butterworth low-pass of e below ω_cut,   e_wf = e − e_lf
+
+(forward–backward filtering, so e_lf has no lag and the split is exact by construction). With ω_cut = 0.3 ω_p,
+the cut-off :func:`usv_gym.coverage.wave_motion_floor` uses, e_wf is the first-order wave motion the floor
+estimates and e_lf what the guidance and inner loops are responsible for.
+
+:func:`decompose_error` reports both parts over the steady window, the fraction of steady samples where the
+wave-frequency part alone exceeds a threshold (L/32: the share of time no controller that leaves the waves
+alone can meet the convergence criterion), and the convergence time of the raw and of the low-frequency error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .metrics import convergence_time
+
+__all__ = ["low_pass", "split", "decompose_error"]
+
+
+def _check(x, dt: float, w_cut: float) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim not in (1, 2) or a.shape[0] < 16 or not np.all(np.isfinite(a)):
+        raise ValueError(f"x must be a finite (n,) or (n, k) series with n >= 16 samples, got shape {a.shape}")
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be > 0 [s], got {dt!r}")
+    nyq = math.pi / dt
+    if not (math.isfinite(w_cut) and 0.0 < w_cut < nyq):
+        raise ValueError(f"w_cut must be in (0, π/dt = {nyq:.4g}) [rad/s], got {w_cut!r}")
+    return a
+
+
+def low_pass(x, dt: float, w_cut: float, order: int = 4) -> np.ndarray:
+    """Zero-phase low-pass of ``x`` ((n,) or (n, k), sampled every ``dt`` [s]) below ``w_cut`` [rad/s]: a
+    Butterworth filter of ``order`` run forward and backward (``scipy.signal.sosfiltfilt``; the amplitude response
+    is |H(ω)|² = 1/(1 + (ω/ω_cut)^(2·order)), the phase is 0). Within two cut-off periods of either end the
+    mirror padding lets a few per cent of a wave amplitude into the low-frequency part (tests/test_wave_filter.py)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    a = _check(x, dt, w_cut)
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= 10:
+        raise ValueError(f"order must be an integer in [1, 10], got {order!r}")
+    sos = butter(int(order), w_cut * dt / math.pi, btype="low", output="sos")  # Wn as a fraction of Nyquist
+    # mirror (even) extension over two cut-off periods at each end. The default odd extension about the end value
+    # makes the low-pass end on the last sample whatever its wave phase (the wave motion at the end of a run would
+    # count as low-frequency error, and the end is where convergence is judged); the mirror keeps the local mean
+    pad = min(a.shape[0] - 1, int(math.ceil(4.0 * math.pi / (w_cut * dt))))
+    return sosfiltfilt(sos, a, axis=0, padtype="even", padlen=pad)
+
+
+def split(x, dt: float, w_cut: float, order: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """(low-frequency part, wave-frequency part) of ``x``; they add up to ``x`` exactly."""
+    lf = low_pass(x, dt, w_cut, order)
+    return lf, np.asarray(x, dtype=float) - lf
+
+
+def decompose_error(t, err_xy, w_cut: float, threshold: float, steady_from: float, order: int = 4) -> dict:
+    """Split the horizontal position error ``err_xy`` ((n, 2) [m], earth frame, at times ``t`` [s], uniform step)
+    into its low- and wave-frequency parts (:func:`split`) and measure them against ``threshold`` [m].
+
+    Returns (distances are norms of the 2-D parts, "ss" = the steady window t ≥ ``steady_from``):
+    ``rmse_ss`` (raw), ``rmse_lf_ss``, ``rmse_wf_ss`` [m]; ``max_lf_ss``, ``p99_wf_ss`` [m];
+    ``frac_wf_above`` (share of steady samples with |e_wf| > threshold); ``frac_raw_above``;
+    ``t_conv`` and ``t_conv_lf`` [s] (from when the raw / low-frequency error stays below ``threshold``; inf if
+    never)."""
+    tt = np.asarray(t, dtype=float)
+    e = np.asarray(err_xy, dtype=float)
+    if e.ndim != 2 or e.shape[1] != 2 or tt.shape != (e.shape[0],):
+        raise ValueError(f"err_xy must be (n, 2) and t (n,), got {e.shape} and {tt.shape}")
+    if not (math.isfinite(threshold) and threshold > 0.0):
+        raise ValueError(f"threshold must be > 0 [m], got {threshold!r}")
+    dt = float(np.mean(np.diff(tt))) if len(tt) > 1 else math.nan
+    if not (dt > 0.0 and np.allclose(np.diff(tt), dt, rtol=1e-6, atol=1e-9)):
+        raise ValueError("t must be increasing with a uniform step")
+    lf, wf = split(e, dt, w_cut, order)
+    d, d_lf, d_wf = np.hypot(e[:, 0], e[:, 1]), np.hypot(lf[:, 0], lf[:, 1]), np.hypot(wf[:, 0], wf[:, 1])
+    ss = tt >= steady_from
+    if not np.any(ss):
+        raise ValueError(f"steady_from = {steady_from!r} s leaves no sample (t ends at {tt[-1]:.4g} s)")
+
+    def rms(z):
+        return float(np.sqrt(np.mean(z[ss] ** 2)))
+
+    return {
+        "rmse_ss": rms(d),
+        "rmse_lf_ss": rms(d_lf),
+        "rmse_wf_ss": rms(d_wf),
+        "max_lf_ss": float(d_lf[ss].max()),
+        "p99_wf_ss": float(np.quantile(d_wf[ss], 0.99)),
+        "frac_wf_above": float(np.mean(d_wf[ss] > threshold)),
+        "frac_raw_above": float(np.mean(d[ss] > threshold)),
+        "t_conv": float(convergence_time(tt, d, threshold)),
+        "t_conv_lf": float(convergence_time(tt, d_lf, threshold)),
+    }

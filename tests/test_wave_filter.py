@@ -85,3 +85,21 @@ def test_split_rejects_bad_series():
         wave_filter.decompose_error(t**1.1, np.zeros((len(t), 2)), 0.25, 0.1, 0.0)
     with pytest.raises(ValueError, match=r"\(n, 2\)"):
         wave_filter.decompose_error(t, np.zeros((len(t), 3)), 0.25, 0.1, 0.0)
+
+
+def test_decompose_cells_splits_the_error_the_coverage_matrix_judges():
+    # one Otter cell in sea state 2: the decomposed error is the matrix's own (same RMSE), its parts add up, and
+    # the wave part sits near the first-order motion of a perfectly controlled hull (coverage.wave_motion_floor:
+    # 0.028–0.058 m RMS over the headings), not orders of magnitude away
+    from usv_gym import coverage
+
+    rows = wave_filter.decompose_cells("otter", ["paper-line"], controllers=("aismc-ndo",), seeds=(0,))
+    ref = coverage.run_group("otter", "paper-line", "rough", ["aismc-ndo"], [0])[0]
+    (d,) = rows
+    assert d["rmse_ss_L"] == pytest.approx(ref["rmse_ss_L"], rel=1e-9)
+    assert (d["t_conv"] == ref["t_conv"]) or (math.isinf(d["t_conv"]) and math.isinf(ref["t_conv"]))
+    assert d["rmse_ss"] ** 2 <= d["rmse_lf_ss"] ** 2 + d["rmse_wf_ss"] ** 2 + 2 * d["rmse_lf_ss"] * d["rmse_wf_ss"]
+    assert 0.003 < d["rmse_wf_ss"] < 0.1
+    assert d["t_conv_lf"] <= d["t_conv"]
+    with pytest.raises(ValueError, match="w_cut_ratio"):
+        wave_filter.decompose_cells("otter", ["paper-line"], seeds=(0,), w_cut_ratio=0.0)

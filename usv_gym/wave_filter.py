@@ -26,7 +26,7 @@ import numpy as np
 
 from .metrics import convergence_time
 
-__all__ = ["low_pass", "split", "decompose_error"]
+__all__ = ["low_pass", "split", "decompose_error", "decompose_cells"]
 
 
 def _check(x, dt: float, w_cut: float) -> np.ndarray:
@@ -103,3 +103,60 @@ def decompose_error(t, err_xy, w_cut: float, threshold: float, steady_from: floa
         "t_conv": float(convergence_time(tt, d, threshold)),
         "t_conv_lf": float(convergence_time(tt, d_lf, threshold)),
     }
+
+
+def decompose_cells(
+    vessel: str,
+    paths=None,
+    condition: str = "rough",
+    controllers=("pid", "smc", "aismc-ndo"),
+    seeds=(0, 1, 2),
+    w_cut_ratio: float = 0.3,
+    gains: dict[str, dict] | None = None,
+) -> list[dict]:
+    """:func:`decompose_error` for every coverage-matrix cell of ``vessel`` (:mod:`usv_gym.coverage`: same
+    scenario, random start, steady window and L/32 threshold), one dict per (path, controller, seed).
+
+    The cut-off is ``w_cut_ratio`` × the peak frequency of the sea state the cell draws (0.3 ω_p, as
+    :func:`usv_gym.coverage.wave_motion_floor`). Distances are also given per length L (keys ending ``_L``).
+    Each seed runs alone, since the runner keeps full histories for its first seed only."""
+    import controllers as ctrl_mod  # the library's controllers package (not a dependency of usv_gym's core)
+
+    from . import coverage
+    from .disturbances import SeaState
+    from .evaluation.runner import run_scenario
+    from .scenarios import make_scenario
+    from .vessels import get_vessel
+
+    ves = get_vessel(vessel)
+    # the rough sea state's peak period, also for calm cells (no waves: the same band, so the columns compare)
+    tp = SeaState(coverage.rough_sea_state(vessel)).parts(ves, 0.0)[0].tp
+    if not (math.isfinite(w_cut_ratio) and w_cut_ratio > 0.0):
+        raise ValueError(f"w_cut_ratio must be > 0, got {w_cut_ratio!r}")
+    w_cut = w_cut_ratio * 2.0 * math.pi / tp
+    L = ves.length
+    thr = coverage.CONVERGENCE_FRACTION * L
+    gains = gains or {}
+    names = list(controllers)
+    out = []
+    for path in coverage.PATHS if paths is None else paths:
+        kw = coverage.cell_scenario(vessel, path, condition)
+        sc = make_scenario(kw.pop("scenario"), **kw)
+        for seed in seeds:
+            run = run_scenario(sc, names, [int(seed)], make=lambda nm, v: ctrl_mod.make(nm, v, **gains.get(nm, {})))
+            for ci, name in enumerate(names):
+                m = int(run.end[ci]) + 1  # a lost run is judged on what it ran
+                e = run.state[:m, ci, :2] - run.ref[:m, ci, :2]
+                d = decompose_error(run.t[:m], e, w_cut, thr, sc.steady_from_s)
+                d.update({k + "_L": v / L for k, v in d.items() if k.startswith(("rmse", "max", "p99"))})
+                d.update(
+                    vessel=ves.name,
+                    path=path,
+                    controller=name,
+                    condition=condition,
+                    seed=int(seed),
+                    w_cut=w_cut,
+                    lost=bool(run.terminated[ci]),
+                )
+                out.append(d)
+    return out

@@ -54,6 +54,12 @@ def test_decompose_error_closed_forms():
     inner = (t > 300.0) & (t < t[-1] - 60.0)
     lf, _ = wave_filter.split(e, DT, 0.25)
     assert np.max(np.abs(lf[inner, 0])) < 1e-3
+    # resolved on a path heading along +y, the x wave motion is cross-track (to the right), none of it along
+    p = wave_filter.decompose_error(t, e, 0.25, thr, steady_from=300.0, course=np.full(len(t), math.pi / 2))
+    assert p["rmse_wf_cross_ss"] == pytest.approx(A / math.sqrt(2.0), rel=0.01) and p["rmse_wf_along_ss"] < 1e-3
+    assert p["frac_wf_cross_above"] == pytest.approx(d["frac_wf_above"], abs=0.01)
+    with pytest.raises(ValueError, match="course"):
+        wave_filter.decompose_error(t, e, 0.25, thr, 300.0, course=np.zeros(3))
 
 
 @pytest.mark.parametrize(

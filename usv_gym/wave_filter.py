@@ -65,7 +65,7 @@ def split(x, dt: float, w_cut: float, order: int = 4) -> tuple[np.ndarray, np.nd
     return lf, np.asarray(x, dtype=float) - lf
 
 
-def decompose_error(t, err_xy, w_cut: float, threshold: float, steady_from: float, order: int = 4) -> dict:
+def decompose_error(t, err_xy, w_cut: float, threshold: float, steady_from: float, order: int = 4, course=None) -> dict:
     """Split the horizontal position error ``err_xy`` ((n, 2) [m], earth frame, at times ``t`` [s], uniform step)
     into its low- and wave-frequency parts (:func:`split`) and measure them against ``threshold`` [m].
 
@@ -73,7 +73,10 @@ def decompose_error(t, err_xy, w_cut: float, threshold: float, steady_from: floa
     ``rmse_ss`` (raw), ``rmse_lf_ss``, ``rmse_wf_ss`` [m]; ``max_lf_ss``, ``p99_wf_ss`` [m];
     ``frac_wf_above`` (share of steady samples with |e_wf| > threshold); ``frac_raw_above``;
     ``t_conv`` and ``t_conv_lf`` [s] (from when the raw / low-frequency error stays below ``threshold``; inf if
-    never)."""
+    never). With ``course`` (the path course χ_p(t) [rad], (n,)) the wave part is also resolved along and across
+    the path: ``rmse_wf_along_ss``, ``rmse_wf_cross_ss`` [m] and ``frac_wf_cross_above``, the share of steady
+    samples where the cross-track wave motion alone exceeds ``threshold`` (on a hull steered by a yaw moment
+    alone this is wave sway, which no controller cancels at wave frequency)."""
     tt = np.asarray(t, dtype=float)
     e = np.asarray(err_xy, dtype=float)
     if e.ndim != 2 or e.shape[1] != 2 or tt.shape != (e.shape[0],):
@@ -92,7 +95,19 @@ def decompose_error(t, err_xy, w_cut: float, threshold: float, steady_from: floa
     def rms(z):
         return float(np.sqrt(np.mean(z[ss] ** 2)))
 
-    return {
+    out = {}
+    if course is not None:
+        chi = np.asarray(course, dtype=float)
+        if chi.shape != tt.shape or not np.all(np.isfinite(chi)):
+            raise ValueError(f"course must be a finite (n,) series like t, got shape {chi.shape}")
+        along = wf[:, 0] * np.cos(chi) + wf[:, 1] * np.sin(chi)  # the wave part in the path frame of χ_p
+        cross = -wf[:, 0] * np.sin(chi) + wf[:, 1] * np.cos(chi)
+        out = {
+            "rmse_wf_along_ss": rms(along),
+            "rmse_wf_cross_ss": rms(cross),
+            "frac_wf_cross_above": float(np.mean(np.abs(cross[ss]) > threshold)),
+        }
+    return out | {
         "rmse_ss": rms(d),
         "rmse_lf_ss": rms(d_lf),
         "rmse_wf_ss": rms(d_wf),
@@ -147,7 +162,8 @@ def decompose_cells(
             for ci, name in enumerate(names):
                 m = int(run.end[ci]) + 1  # a lost run is judged on what it ran
                 e = run.state[:m, ci, :2] - run.ref[:m, ci, :2]
-                d = decompose_error(run.t[:m], e, w_cut, thr, sc.steady_from_s)
+                chi = np.arctan2(run.ref[:m, ci, 3], run.ref[:m, ci, 2])  # path course from the reference velocity
+                d = decompose_error(run.t[:m], e, w_cut, thr, sc.steady_from_s, course=chi)
                 d.update({k + "_L": v / L for k, v in d.items() if k.startswith(("rmse", "max", "p99"))})
                 d.update(
                     vessel=ves.name,

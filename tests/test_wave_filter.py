@@ -109,3 +109,20 @@ def test_decompose_cells_splits_the_error_the_coverage_matrix_judges():
     assert d["t_conv_lf"] <= d["t_conv"]
     with pytest.raises(ValueError, match="w_cut_ratio"):
         wave_filter.decompose_cells("otter", ["paper-line"], seeds=(0,), w_cut_ratio=0.0)
+
+
+def test_the_otters_late_crossings_in_sea_state_2_are_wave_motion():
+    # docs/otter.md: on the line PID never stays below L/32 (raw), yet its low-frequency error does; on the circle
+    # (seed 0) AISMC-NDO's excursions above L/32 are wave-frequency and cross-track (wave sway, which a hull
+    # steered by a yaw moment cannot cancel), while its low-frequency error converges
+    line = {
+        r["controller"]: r
+        for r in wave_filter.decompose_cells("otter", ["paper-line"], controllers=("pid",), seeds=(0,))
+    }
+    pid = line["pid"]
+    assert math.isinf(pid["t_conv"]) and math.isfinite(pid["t_conv_lf"])
+    assert pid["max_lf_ss_L"] < 1.0 / 32.0 and pid["frac_wf_above"] > 0.05
+    (a,) = wave_filter.decompose_cells("otter", ["circle"], controllers=("aismc-ndo",), seeds=(0,))
+    assert math.isinf(a["t_conv"]) and math.isfinite(a["t_conv_lf"])
+    assert a["frac_wf_above"] > 0.0 and a["frac_wf_cross_above"] >= 0.8 * a["frac_wf_above"]
+    assert a["rmse_wf_cross_ss"] > 3.0 * a["rmse_wf_along_ss"]

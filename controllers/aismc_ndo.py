@@ -39,6 +39,7 @@ from .guidance import (
     P_M33,
     P_TRMAX,
     P_TUMAX,
+    guidance_preview_row,
     guidance_row,
     model_surge_extra,
     model_yaw_extra,
@@ -298,6 +299,7 @@ class AISMCNDO(Controller):
     SIGNALS = AISMC_SIGNALS
     NCS = NCS_AISMC
     _row = staticmethod(_aismc_row)
+    _preview_row = staticmethod(guidance_preview_row)  # the LOS path preview (controllers.guidance)
     _kernel = staticmethod(_aismc_kernel)
     _kernel_parallel = staticmethod(_aismc_kernel_parallel)
     _applied_row = staticmethod(_aismc_applied_row)

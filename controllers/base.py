@@ -31,7 +31,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from numba import prange
 
-from usv_gym._numba import compiled, inline_row, parallel_kernel, renamed, serial_kernel
+from usv_gym._numba import compiled, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from usv_gym.core import KernelChooser
 from usv_gym.scaling import Scaling
 from usv_gym.vessels import VesselParams, get_vessel
@@ -74,6 +74,23 @@ def compile_pair(row):
     serial = serial_kernel(renamed(_batch, name, _row=row_jit))
     parallel = parallel_kernel(renamed(_batch, name + "_parallel", _row=row_jit))
     return row_jit, serial, parallel
+
+
+def _preview_batch(pp, k, dt, p, cs):
+    """Template of the Python form's path-preview kernel: ``_preview`` (a controller's ``_preview_row``) on each row."""
+    for i in range(p.shape[0]):
+        _preview(pp, k, dt, p, cs, i)  # noqa: F821  (bound by preview_kernel)
+
+
+_PREVIEW_KERNELS: dict[Any, Any] = {}
+
+
+def preview_kernel(row):
+    """The batch build of a path-preview row ``row(pp, k, dt, p, cs, i)`` (compiled once per row function)."""
+    if row not in _PREVIEW_KERNELS:
+        name = "_" + python_body(row).__name__
+        _PREVIEW_KERNELS[row] = serial_kernel(renamed(_preview_batch, name, _preview=row))
+    return _PREVIEW_KERNELS[row]
 
 
 FAULT_SIGNAL = "fault"  # the last signal of every Controller: 1.0 on a step whose internal state was reset
@@ -199,6 +216,9 @@ class Controller:
     _kernel: ClassVar[Any] = None
     _kernel_parallel: ClassVar[Any] = None
     _applied_row: ClassVar[Any] = None  # records the applied τ of row i in ``obs`` (NDO controllers); None: ignored
+    # looks at the plant's path ahead before the control step of row i, ``(pp, k, dt, p, cs, i)`` (the LOS guidance's
+    # path preview); None: no preview. Run by the fused closed loop, and by __call__ once bind_path has been called
+    _preview_row: ClassVar[Any] = None
     _gains_cls: ClassVar[type] = GainsBase
 
     def __init_subclass__(cls, **kwargs):
@@ -215,6 +235,8 @@ class Controller:
         self._gains = gains
         self._p1 = self._full_p()
         self.n = 0
+        self._pp: np.ndarray | None = None  # the plant rows' path parameters (bind_path)
+        self._steps: np.ndarray | None = None  # calls since each row's reset (the reference is at steps·dt)
         self.reset(1)
 
     # ------------------------------------------------------------------ gains
@@ -277,7 +299,20 @@ class Controller:
                 v.flags.writeable = False
                 views[s] = v
             self._signals = views
+            self._pp = self._steps = None  # a binding to another batch size is dropped
         self.reset_rows(slice(None))
+
+    def bind_path(self, pp: np.ndarray) -> None:
+        """The path parameters ``pp`` (n, P) of the plant rows this controller steers (a view the plant keeps current
+        as it resets rows). With a ``_preview_row`` the controller then looks at the path ahead (the LOS path
+        preview), at t = (calls since the row's reset)·dt: the env's clock, which starts every episode at 0.
+        :class:`usv_gym.closed_loop.ClosedLoop` and :func:`usv_gym.rollout` bind it (the fused loop reads the
+        plant's own step counters instead)."""
+        pp = np.asarray(pp, dtype=np.float64)
+        if pp.ndim != 2 or pp.shape[0] != self.n:
+            raise ValueError(f"pp must have shape ({self.n}, P) after reset({self.n}), got {pp.shape}")
+        self._pp = pp
+        self._steps = np.zeros(self.n, dtype=np.int64)
 
     def reset_rows(self, rows) -> None:
         """Reset only ``rows`` (indices, mask or slice) of the batch: their gains back to ``gains``, their
@@ -287,6 +322,8 @@ class Controller:
         self.obs[rows] = 0.0
         self.out[rows] = 0.0
         self.sig[rows] = 0.0
+        if self._steps is not None:
+            self._steps[rows] = 0
 
     def applied(self, tau) -> None:
         """The applied (post-actuator) τ of the step just taken, (2,) or (n, 2). Only controllers with a
@@ -320,7 +357,11 @@ class Controller:
             rf = np.ascontiguousarray(rf)
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 [s], got {dt!r}")
+        if self._pp is not None and self._preview_row is not None:
+            preview_kernel(type(self)._preview_row)(self._pp, self._steps, float(dt), self.p, self.cs)
         self._chooser(st, rf, float(dt), self.p, self.cs, self.obs, self.out, self.sig)
+        if self._steps is not None:
+            self._steps += 1
         return self.out[0].copy() if single else self.out.copy()
 
     def __repr__(self) -> str:

@@ -50,6 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usv_gym.paths.feasibility import course_zero, path_demand
+from usv_gym.paths.feasibility import steady_turn as _steady_turn
 from usv_gym.vessels import VesselParams, get_vessel
 
 __all__ = ["HullLimits", "hull_limits", "design", "steady_turn", "reference_demand", "PAPER_VESSEL"]
@@ -83,86 +85,27 @@ def hull_limits(vessel: VesselParams | str) -> HullLimits:
     dXdu = -v.X_u - 2.0 * v.X_uu * U - 3.0 * v.X_uuu * U * U
     T_u = m11 / dXdu
     T_r = m33 / d33
-    M11 = float(v.M[0, 0])
-    den = M11 * U - v.Y_r - m22 * U
-    z = d22 * U / den if den > 0.0 and d22 > 0.0 else math.inf
-    return HullLimits(U=U, U_top=U_top, r_top=r_top, T_u=T_u, T_r=T_r, z_course=z)
+    return HullLimits(U=U, U_top=U_top, r_top=r_top, T_u=T_u, T_r=T_r, z_course=course_zero(v, U))
 
 
 def steady_turn(vessel: VesselParams | str, U: float, r: float) -> tuple[float, float, float]:
-    """The steady turn of ``vessel`` at ground speed U [m/s] and yaw rate r [rad/s] in calm water:
-    (sideslip β [rad], τu [N], τr [N·m]) with ν = (U cos β, U sin β, r) and ν̇ = 0 for the full plant model
-    (:func:`usv_gym.dynamics.state_derivative`: M, C(ν), D(ν) with every coupling term). A hull steered by
-    yaw moment alone has no sway force, so the sway row fixes β; surge and yaw rows give the forces."""
-    from scipy.optimize import brentq
-
-    from usv_gym.dynamics import state_derivative
-
-    v = get_vessel(vessel)
-    U, r = float(U), float(r)
-    if not (math.isfinite(U) and U > 0.0 and math.isfinite(r)):
-        raise ValueError(f"U must be > 0 [m/s] and r finite [rad/s], got U={U!r}, r={r!r}")
-    M = v.M
-
-    def forces(beta):  # M ν̇ at τ = 0 is −(C(ν)ν + D(ν)ν): the force each row needs for ν̇ = 0
-        nu = (U * math.cos(beta), U * math.sin(beta), r)
-        return -(M @ state_derivative(v, (0.0, 0.0, 0.0, *nu), (0.0, 0.0))[3:])
-
-    def sway(beta):  # sway force needed for ν̇ = 0 (must be 0: no sway actuator)
-        return forces(beta)[1]
-
-    lo, hi = -0.5 * math.pi + 1e-6, 0.5 * math.pi - 1e-6
-    if r == 0.0:
-        beta = 0.0
-    elif sway(lo) * sway(hi) > 0.0:  # no sideslip balances the sway row below 90°
-        beta = math.copysign(0.5 * math.pi, -r)
-        return beta, math.nan, math.nan
-    else:
-        beta = brentq(sway, lo, hi, xtol=1e-12)
-    f = forces(beta)
-    return beta, float(f[0]), float(f[2])
+    """The steady turn of ``vessel`` at ground speed U [m/s] and yaw rate r [rad/s] in calm water: (sideslip β [rad],
+    τu [N], τr [N·m]) (:func:`usv_gym.paths.feasibility.steady_turn`, the one solver)."""
+    return _steady_turn(vessel, U, r)
 
 
 def reference_demand(vessel: VesselParams | str, path, horizon: float, n: int = 400, seed: int = 0) -> dict:
-    """What a reference path asks of ``vessel``: the steady turn (:func:`steady_turn`) at each of ``n`` times in
-    [0, ``horizon``] s of the reference (speed U_p, curvature κ, yaw rate r = κ U_p). ``path`` is a preset name
-    (scaled to the vessel, ``"random"`` drawn with ``seed``) or a packed path vector. Returns the extremes:
-    ``U_min`` [m/s], ``beta_max`` [rad] (|β| = π/2 when no sideslip balances the turn), ``r_max`` [rad/s],
-    ``tau_u_max`` [N], ``tau_r_max`` [N·m] (NaN where no steady turn exists) and ``feasible``: every steady
-    turn exists with |β| ≤ 45° and |τ| within 80 % of the box (headroom for the feedback)."""
-    from usv_gym.paths import make_path, reference_batch
+    """What a reference path asks of ``vessel``: the steady turn at each of ``n`` times in [0, ``horizon``] s
+    (:func:`usv_gym.paths.feasibility.path_demand`: extremes and ``feasible``). ``path`` is a preset name (scaled
+    to the vessel as the env scales it, ``"random"`` drawn with ``seed``) or a packed path vector."""
+    from usv_gym.paths import make_path
 
     v = get_vessel(vessel)
     if isinstance(path, str):
-        p = make_path(path, v)
-        pp = p.sample(np.random.default_rng(seed), v)
+        pp = make_path(path, v).sample(np.random.default_rng(seed), v)
     else:
         pp = np.asarray(path, dtype=float)
-    if not (n >= 2 and math.isfinite(horizon) and horizon > 0.0):
-        raise ValueError(f"n must be >= 2 and horizon > 0 [s], got n={n!r}, horizon={horizon!r}")
-    ref = reference_batch(pp, np.linspace(0.0, horizon, int(n)))
-    vx, vy, ax, ay = ref[:, 2], ref[:, 3], ref[:, 4], ref[:, 5]
-    Up = np.hypot(vx, vy)
-    rr = (vx * ay - vy * ax) / np.maximum(Up, 1e-12) ** 2  # r = κ U_p
-    turns = [steady_turn(v, max(a, 1e-9), b) for a, b in zip(Up, rr, strict=True)]
-    beta = np.array([t[0] for t in turns])
-    tu = np.array([t[1] for t in turns])
-    tr = np.array([t[2] for t in turns])
-    tu_box, tr_box = v.tau_max
-    ok = bool(
-        np.all(np.isfinite(tr))
-        and np.max(np.abs(beta)) <= math.radians(45.0)
-        and np.max(np.abs(tu)) <= 0.8 * tu_box
-        and np.max(np.abs(tr)) <= 0.8 * tr_box
-    )
-    return {
-        "U_min": float(Up.min()),
-        "beta_max": float(np.max(np.abs(beta))),
-        "r_max": float(np.max(np.abs(rr))),
-        "tau_u_max": float(np.nanmax(np.abs(tu))) if np.any(np.isfinite(tu)) else math.nan,
-        "tau_r_max": float(np.nanmax(np.abs(tr))) if np.any(np.isfinite(tr)) else math.nan,
-        "feasible": ok,
-    }
+    return path_demand(v, pp, horizon, n)
 
 
 def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float | str]:
@@ -192,6 +135,9 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     beta_fb = 0.66 / kb_tv if nmp else 1.0
     if kind == "pid" and nmp:  # the PID heading loop is slower: half the measured share
         beta_fb *= 0.5
+    # K_β/τ_v grows as the speed falls (1.48 at 0.3 m/s, 2.1 at 0.15 m/s on CyberShip II), so the guidance schedules
+    # c on the reference's speed and turn to hold the design's loop gain c K_β/τ_v, capped at the design-speed c
+    beta_fb_loop = beta_fb * kb_tv if nmp else 0.0
     # earth-frame drift estimate (guidance_los_row): needed where the measured sideslip is only partly fed back
     # (c < 1); with c = 1 the measured ground sideslip already holds the current's crab angle. The e/s loop
     # ė = −(U/Δ) e + c̃, ĉ̇ = γ_c e is s² + (U/Δ) s + γ_c: γ_c = (U/Δ)²/8 gives damping ratio √2.
@@ -205,6 +151,7 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "beta_comp": True,
         "beta_max": 0.5,
         "beta_fb": beta_fb,
+        "beta_fb_loop": beta_fb_loop,
         "delta": delta,
         "gamma_beta": gamma_beta,  # β̂̇ ≈ γ e: e = Δ would move β̂ by 1 rad in 5 t_χ
         "u_close": u_close,
@@ -218,8 +165,10 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "w_psi": k_psi / 3.0,
         "delta_min": 2.0 * L,
         "beta_rate_ff": 1.0,  # ψ̇d includes the rate of the model sideslip feedforward (no effect where c = 1)
-        # preview of the sideslip feedforward by half the zero's time constant (0 on a minimum-phase hull)
+        # preview of the sideslip feedforward over half the zero's time constant (0 on a minimum-phase hull): the path
+        # ahead where the closed loop binds it (stable inversion of the sway's zero dynamics), else extrapolated
         "t_preview": 0.5 / lim.z_course if nmp else 0.0,
+        "path_preview": nmp,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

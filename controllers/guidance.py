@@ -16,7 +16,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from usv_gym._numba import compiled, inline_row
+from usv_gym._numba import called_row, compiled, inline_row
+from usv_gym.paths._kernel import path_eval
 from usv_gym.vessels import VesselParams
 
 from .base import GainsBase
@@ -31,6 +32,8 @@ __all__ = [
     "model_yaw_extra",
     "wrap",
     "pack_guidance",
+    "course_zero",
+    "guidance_preview_row",
     "NPG",
     "NCSG",
 ]
@@ -52,14 +55,21 @@ P_GC, P_CMAX = 38, 39
 # ω_χ = min(ω_ψ, f_z z(v_ss, r_p)) (f_z = 0: a fixed Δ); ω_ψ = the heading loop's course bandwidth [rad/s]
 P_DMIN, P_WPSI, P_FZ = 40, 41, 42
 P_BDFF = 43  # weight of the model feedforward's rate d/dt[(1 − c) β_ff] in ψ̇d (0 = neglected, 1 = included)
-P_TPREV = 44  # s, preview time τ_p of the sideslip feedforward: β_ff at the extrapolated yaw rate r_p + τ_p ṙ_p
-NPG = 45
+P_TPREV = 44  # s, preview time τ_p of the sideslip feedforward (path preview's weight, or extrapolation r_p + τ_p ṙ_p)
+# measured-sideslip share scheduled on the turn: c = min(c_max, g_c τ_v/K_β(U, r_p)) keeps the sway loop gain at g_c
+P_BFBL = 45
+P_PREV = 46  # 1: the sideslip feedforward from the path preview (guidance_preview_row), where the path is bound
+NPG = 47
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
 CS_BFF = 6  # the last step's model sideslip feedforward (1 − c) β_ff [rad] (for its rate)
 CS_RP = 7  # the last step's path yaw rate r_p = κ U_p [rad/s] (for ṙ_p)
-NCSG = 8
+# the path preview of this step (guidance_preview_row): the previewed yaw rate r̄_p [rad/s] and a flag (1 = fresh)
+CS_RPREV, CS_PREVOK = 8, 9
+NCSG = 10
+PREVIEW_SAMPLES = 24  # samples of the preview integral over [0, PREVIEW_SPAN·τ_p]
+PREVIEW_SPAN = 4.0  # × τ_p: the weight e^{−s/τ_p} has fallen to 1.8 % at the end
 GUIDANCE_MODES = ("cb", "los")
 
 
@@ -94,6 +104,13 @@ class GuidanceGains(GainsBase):
     delta_min: float = 1.0  # m, smallest scheduled lookahead
     beta_rate_ff: float = 0.0  # -, weight of d/dt of the model sideslip feedforward in ψ̇d (0 = neglected)
     t_preview: float = 0.0  # s, preview τ_p of the sideslip feedforward (0 = β_ff at the present curvature)
+    # measured-sideslip share scheduled on the speed and turn of the path: c = min(beta_fb, beta_fb_loop·τ_v/K_β)
+    # with K_β/τ_v = (M11 U − ∂Y/∂r)/(m22 U) at the path's steady turn (see guidance_los_row); 0 = c fixed at beta_fb
+    beta_fb_loop: float = 0.0  # -, sway loop gain c K_β/τ_v the schedule holds (< 1: the sway pole stays stable)
+    # path preview (stable inversion of the sway's zero dynamics, see guidance_preview_row): β_ff at the path's
+    # yaw rate averaged over the next ≈ 4 t_preview s with weight e^{−s/t_preview}; needs the plant's path (bind_path:
+    # ClosedLoop and rollout bind it); unbound, β_ff is taken at the extrapolated r_p + t_preview ṙ_p
+    path_preview: bool = False
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -116,6 +133,7 @@ class GuidanceGains(GainsBase):
         "delta_min": (0.0, math.inf, True, False),
         "beta_rate_ff": (0.0, 1.0, False, False),
         "t_preview": (0.0, math.inf, False, False),
+        "beta_fb_loop": (0.0, 1.0, False, True),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -159,6 +177,8 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_DMIN], p[P_WPSI], p[P_FZ] = g.delta_min, g.w_psi, g.z_frac
     p[P_BDFF] = g.beta_rate_ff
     p[P_TPREV] = g.t_preview
+    p[P_BFBL] = g.beta_fb_loop
+    p[P_PREV] = float(g.path_preview)
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -278,15 +298,58 @@ def scheduled_lookahead(p, i, U, r):
     low (CyberShip II: 0.055 rad/s at 0.3 m/s) and the quadratic damping of the sideslip in a turn raises it
     (≈ 0.15 rad/s in a 10 L turn), so the course loop may be faster in the turn: Δ = U/ω_χ with
     ω_χ = min(ω_ψ, f_z z), clipped to [Δ_min, Δ]."""
+    w = min(p[i, P_WPSI], p[i, P_FZ] * course_zero(p, i, U, r))
+    return clip(U / w, p[i, P_DMIN], p[i, P_DELTA])
+
+
+@compiled
+def course_zero(p, i, U, r):
+    """The zero z [rad/s] of the heading→course response of the nominal hull (steered by yaw moment alone) in a
+    steady turn at speed U [m/s] and yaw rate r [rad/s]: z = d22 U / (M11 U − Y_r' − m22 U) (controllers.defaults,
+    step 2) with the damping derivatives of that turn, d22 = −∂Y/∂v = −(Y_v + 2 Y_|v|v |v| + Y_|r|v |r|) and
+    Y_r' = ∂Y/∂r = Y_r + Y_|v|r |v| + 2 Y_|r|r |r| at v = its steady sway (:func:`steady_sway`); ∞ where the
+    course is minimum phase."""
     v = steady_sway(p, i, U, r)
     av, ar = abs(v), abs(r)
     d22 = -(p[i, P_YV] + 2.0 * p[i, P_YVV] * av + p[i, P_YRV] * ar)
     yr = p[i, P_YR] + p[i, P_YVR] * av + 2.0 * p[i, P_YRR] * ar
     den = p[i, P_SW_M11] * U - yr - p[i, P_M22] * U
-    w = p[i, P_WPSI]
     if den > 0.0 and d22 > 0.0:
-        w = min(w, p[i, P_FZ] * d22 * U / den)
-    return clip(U / w, p[i, P_DMIN], p[i, P_DELTA])
+        return d22 * U / den
+    return math.inf
+
+
+@called_row
+def guidance_preview_row(pp, k, dt, p, cs, i):
+    """The path preview of row i (before its control step; ``pp``/``k`` the plant rows' paths and step counters,
+    the reference is at t = k[i]·dt): the path's yaw rate averaged over the future,
+    r̄_p(t) = ∫ e^{−s/τ_p} r_p(t + s) ds / ∫ e^{−s/τ_p} ds over [0, 4τ_p], into ``cs[i, CS_RPREV]`` (flag
+    CS_PREVOK); the guidance takes the sideslip feedforward β_ff at r̄_p instead of at r_p + τ_p ṙ_p.
+
+    Why: with the course held on χ_d (r = χ̇_d − β̇), the linear sway row m22 U β̇ = −d22 U β − K r
+    (K = M11 U − Y_r) gives β̇ = z β + g χ̇_d with z = d22 U/(K − m22 U) > 0 on a hull whose course answers the
+    wrong way first: the sideslip that keeps the course is unstable forward in time. Its bounded solution (stable
+    inversion, Devasia, Chen & Paden 1996) is non-causal, β(t) = −g ∫_0^∞ e^{−z s} χ̇_d(t + s) ds: the steady
+    sideslip −K r/(d22 U) averaged over the future with weight z e^{−z s}, built before the curvature arrives.
+    The weight's time constant is τ_p (``t_preview``; CyberShip II: 0.5/z at the design speed, see
+    docs/controllers.md for the measured alternatives). No-op unless ``path_preview`` is on with LOS guidance,
+    sideslip compensation and τ_p > 0."""
+    tp = p[i, P_TPREV]
+    if p[i, P_MODE] != 1.0 or p[i, P_PREV] == 0.0 or p[i, P_BETA_ON] == 0.0 or not tp > 0.0:
+        return
+    t = k[i] * dt
+    h = PREVIEW_SPAN * tp / PREVIEW_SAMPLES
+    num, den = 0.0, 0.0
+    for j in range(PREVIEW_SAMPLES):  # midpoint rule
+        sj = (j + 0.5) * h
+        w = math.exp(-sj / tp)
+        _, _, vx, vy, ax, ay = path_eval(pp, i, t + sj)
+        U2 = vx * vx + vy * vy
+        if U2 > 1e-18:
+            num += w * (vx * ay - vy * ax) / U2  # r_p = κ U_p
+        den += w
+    cs[i, CS_RPREV] = num / den
+    cs[i, CS_PREVOK] = 1.0
 
 
 @compiled
@@ -385,22 +448,34 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     bhat = cs[i, CS_BHAT] if init else 0.0
     bff = 0.0
     vss = 0.0
+    rp = chipd
     bhat_dot = 0.0
     if p[i, P_BETA_ON] != 0.0:
         uref = max(Uw, 1e-6)
         # preview: on a non-minimum-phase hull the sideslip must start to change before the curvature does (the
         # zero dynamics are unstable forward in time), so β_ff is taken at the path's yaw rate extrapolated by τ_p
-        rp = chipd
         if p[i, P_TPREV] > 0.0:
             rdot = (chipd - cs[i, CS_RP]) / dt if init else 0.0
             cs[i, CS_RP] = chipd
             rp = chipd + p[i, P_TPREV] * rdot
+        if cs[i, CS_PREVOK] != 0.0:  # the path preview of this step (guidance_preview_row), where the path is bound
+            rp = cs[i, CS_RPREV]
+            cs[i, CS_PREVOK] = 0.0
         vss = steady_sway(p, i, uref, rp)
         bff = clip(math.atan2(vss, uref), -bmax, bmax)
         bhat_dot = p[i, P_GAMMA] * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
         if (bhat >= bmax and bhat_dot > 0.0) or (bhat <= -bmax and bhat_dot < 0.0) or abs(e) > 0.25 * Delta:
             bhat_dot = 0.0  # projection onto |β̂| ≤ β_max; no integration while approaching (anti-windup)
     cfb = p[i, P_BFB]
+    if p[i, P_BFBL] > 0.0 and p[i, P_BETA_ON] != 0.0:
+        # the loop v → ψd → r → v closed by the measured share has gain c K_β/τ_v = c (M11 U − ∂Y/∂r)/(m22 U)
+        # (controllers.defaults, step 2), which grows as the speed falls (CyberShip II: 1.48 at 0.3 m/s, 2.1 at
+        # 0.15 m/s): c is scheduled on the reference's speed and turn so that the gain stays at beta_fb_loop
+        uref = max(Uw, 1e-6)
+        yr = p[i, P_YR] + p[i, P_YVR] * abs(vss) + 2.0 * p[i, P_YRR] * abs(rp)
+        kb_tv = (p[i, P_SW_M11] * uref - yr) / (p[i, P_M22] * uref)
+        if kb_tv > 0.0:
+            cfb = min(cfb, p[i, P_BFBL] / kb_tv)
     if cfb > 0.0 and p[i, P_BETA_ON] != 0.0:  # measured sideslip, partly: c < τ_v/K_β keeps the sway pole stable
         ur, vr = u - ucb, v - vcb  # relative to the estimated drift
         bff_model = (1.0 - cfb) * bff

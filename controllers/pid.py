@@ -19,7 +19,17 @@ from typing import ClassVar
 from usv_gym.vessels import VesselParams
 
 from .base import Controller, compile_pair, guard_row, saturate
-from .guidance import NCSG, NPG, P_TRMAX, P_TUMAX, GuidanceGains, guidance_row, pack_guidance, wrap
+from .guidance import (
+    NCSG,
+    NPG,
+    P_TRMAX,
+    P_TUMAX,
+    GuidanceGains,
+    guidance_preview_row,
+    guidance_row,
+    pack_guidance,
+    wrap,
+)
 
 __all__ = ["PID", "PIDGains"]
 
@@ -116,6 +126,7 @@ class PID(Controller):
     SIGNALS = PID_SIGNALS
     NCS = NCS_PID
     _row = staticmethod(_pid_row)
+    _preview_row = staticmethod(guidance_preview_row)  # the LOS path preview (controllers.guidance)
     _kernel = staticmethod(_pid_kernel)
     _kernel_parallel = staticmethod(_pid_kernel_parallel)
     _gains_cls = PIDGains

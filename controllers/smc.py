@@ -31,6 +31,7 @@ from .guidance import (
     P_TRMAX,
     P_TUMAX,
     GuidanceGains,
+    guidance_preview_row,
     guidance_row,
     model_surge_extra,
     model_yaw_extra,
@@ -177,6 +178,7 @@ class SMC(Controller):
     SIGNALS = SMC_SIGNALS
     NCS = NCSG
     _row = staticmethod(_smc_row)
+    _preview_row = staticmethod(guidance_preview_row)  # the LOS path preview (controllers.guidance)
     _kernel = staticmethod(_smc_kernel)
     _kernel_parallel = staticmethod(_smc_kernel_parallel)
     _gains_cls = SMCGains

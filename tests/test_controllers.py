@@ -132,13 +132,9 @@ def test_aismc_ndo_tracks_cybership2_line():
     assert np.all(np.abs(a.tau) <= np.asarray(v.tau_max) * (1 + 1e-12))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="infeasible reference: the scaled paper sine's crest radius (0.35 L at 0.03 m/s) has no steady turn "
-    "of CyberShip II at any speed (controllers.defaults.reference_demand, docs/controllers.md): "
-    "no controller can follow it",
-)
 def test_aismc_ndo_tracks_cybership2_sine():
+    """Was a strict expected failure: the paper sine scaled by length and speed alone has no steady turn of
+    CyberShip II. The preset is now made feasible for the hull (usv_gym.paths.feasible_sine, docs/controllers.md)."""
     v = usv_gym.get_vessel("cybership2")
     env = gym.make("USVPathTracking-v0", scenario="paper-sine", vessel="cybership2")
     m = summarize(rollout(env, controllers.make("aismc-ndo", v)))

@@ -20,15 +20,19 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 NOT_MET = {
     # CyberShip II, steered by yaw moment alone: its heading→course response has a right-half-plane zero
     # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, ≈ 0.15 rad/s in a 10 L turn), which bounds the course
-    # bandwidth (docs/controllers.md). Calm line and circle pass. The scaled paper sine (0.35 L radius at
-    # 0.03 m/s) has no steady turn at all (controllers.defaults.reference_demand: no sideslip below 90° balances
-    # the sway row). Waypoints (4 L corners, 33° sideslip) and random (curvature reversals within 8 L) come to
-    # 0.03–0.16 L calm. Rough: current fluctuations (36 s time constant, Froude-scaled) and wave drift move the
-    # hull faster than the course loop can follow; the first-order wave motion itself is < 5 mm (L/32 = 39 mm).
+    # bandwidth (docs/controllers.md). Calm line and circle pass, and SMC/AISMC-NDO on the paper sine (the preset
+    # made feasible for the hull: usv_gym.paths.feasible_sine). PID keeps 0.056 L on the sine, 0.06–0.07 L on the
+    # waypoints (4 L corners, 33° sideslip); AISMC-NDO's waypoints stay above L/32 late on one seed of three; random
+    # (curvature reversals within 8 L) comes to 0.05–0.07 L with the path preview. Rough: current fluctuations
+    # (36 s time constant, Froude-scaled) and wave drift move the hull faster than the course loop can follow; the
+    # first-order wave motion itself is < 5 mm (L/32 = 39 mm).
     ("cybership2", "paper-line", "*", "rough"),
-    ("cybership2", "paper-sine", "*", "*"),
+    ("cybership2", "paper-sine", "pid", "calm"),
+    ("cybership2", "paper-sine", "*", "rough"),
     ("cybership2", "circle", "*", "rough"),
-    ("cybership2", "waypoints", "*", "*"),
+    ("cybership2", "waypoints", "pid", "calm"),
+    ("cybership2", "waypoints", "aismc-ndo", "calm"),
+    ("cybership2", "waypoints", "*", "rough"),
     ("cybership2", "random", "*", "*"),
     # Otter in sea state 2 (wave loads on its two pontoons, scaled to its 80 kg displacement; docs/otter.md): the
     # first-order motion of a perfectly controlled hull is 0.03–0.06 m RMS (beam to following seas), its 99th
@@ -44,11 +48,15 @@ NOT_MET = {
     ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
 }
-# cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The two
-# CyberShip II cells get below L/32 on seed 0 only in the last 6–14 s of the 392 s run (docs/controllers.md).
+# cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
+# CyberShip II cells get below L/32 on seed 0 only in the last 3–103 s of the 392 s run (docs/controllers.md).
 FAIL_ON_LATER_SEEDS = {
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
+    ("cybership2", "paper-sine", "aismc-ndo", "rough"),
     ("cybership2", "circle", "smc", "rough"),
+    ("cybership2", "circle", "aismc-ndo", "rough"),
+    ("cybership2", "waypoints", "aismc-ndo", "calm"),
+    ("cybership2", "waypoints", "aismc-ndo", "rough"),
     ("otter", "paper-sine", "pid", "rough"),
     ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),

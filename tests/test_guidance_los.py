@@ -8,14 +8,30 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import controllers
 from controllers.defaults import design, hull_limits, reference_demand, steady_turn
-from controllers.guidance import CS_CX, CS_CY, GuidanceGains, pack_guidance, scheduled_lookahead
+from controllers.guidance import (
+    CS_CX,
+    CS_CY,
+    CS_PREVOK,
+    CS_RPREV,
+    NCSG,
+    NPG,
+    GuidanceGains,
+    guidance_preview_row,
+    pack_guidance,
+    scheduled_lookahead,
+)
 from usv_gym import coverage
 from usv_gym.disturbances import Current
+from usv_gym.evaluation.runner import run_scenario
+from usv_gym.paths import Circle, Line, Sine, feasible_sine, make_path, path_scale
+from usv_gym.rollout import rollout
+from usv_gym.scenarios import make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv
 from usv_gym.vessels import get_vessel
 
@@ -109,13 +125,40 @@ def test_steady_turn_matches_the_linear_diagonal_closed_form():
         steady_turn(v, 0.0, r)
 
 
-def test_scaled_paper_sine_has_no_steady_turn_on_cybership2():
-    # the sine's 0.35 L radius at 0.03 m/s: no sideslip below 90° balances CyberShip II's sway row
-    sine = reference_demand("cybership2", "paper-sine", horizon=392.0, n=120)
+def test_raw_scaled_paper_sine_has_no_steady_turn_on_cybership2():
+    # the paper's sine scaled by length and speed alone (0.35 L crest radius at 0.03 m/s): no sideslip below 90°
+    # balances CyberShip II's sway row, so the preset cannot be that sine
+    raw = Sine(1.0, 100.0, 0.03).scaled(*path_scale(get_vessel("cybership2")))
+    sine = reference_demand("cybership2", raw.sample(), horizon=392.0, n=120)
     assert not sine["feasible"] and sine["beta_max"] == pytest.approx(0.5 * math.pi)
     circle = reference_demand("cybership2", "circle", horizon=392.0, n=40)
     assert circle["feasible"] and circle["beta_max"] < math.radians(25.0)
-    assert reference_demand("paper", "paper-sine", horizon=300.0, n=120)["feasible"]
+
+
+@pytest.mark.parametrize("vessel", coverage.VESSELS)
+def test_the_paper_sine_preset_is_feasible_on_every_vessel(vessel):
+    v = get_vessel(vessel)
+    raw = Sine(1.0, 100.0, 0.03).scaled(*path_scale(v))
+    sine = make_path("paper-sine", v)
+    w = raw.y_terms[0][1]
+    assert sine.y_terms[0][1] == w  # the period (the scenario's time scale) is kept
+    d = reference_demand(v, "paper-sine", horizon=4.0 * math.pi / w, n=1001)  # two periods, finer than the design
+    assert d["feasible"] and d["U_max"] <= v.u_design * (1.0 + 1e-9)
+    # the course zero of the linear sway row (closed form) at the sine's slowest point is at least twice its frequency
+    _, m22, _, _, d22, _ = v.nominal_diagonal()
+    U = sine.vx
+    den = float(v.M[0, 0]) * U - v.Y_r - m22 * U
+    assert den <= 0.0 or d22 * U / den >= 2.0 * w * (1.0 - 1e-6)
+
+
+def test_the_paper_sine_is_unchanged_where_it_is_feasible():
+    paper = get_vessel("paper")
+    assert make_path("paper-sine", paper) == Sine(1.0, 100.0, 0.03)  # bit for bit: results/paper is reproduced
+    cs2 = make_path("paper-sine", get_vessel("cybership2"))
+    raw = Sine(1.0, 100.0, 0.03).scaled(*path_scale(get_vessel("cybership2")))
+    assert cs2.vx > 5.0 * raw.vx and cs2.y_terms[0][0] > raw.y_terms[0][0]  # faster, and the amplitude follows
+    with pytest.raises(ValueError, match="omega > 0"):
+        feasible_sine(paper, 1.0, 100.0, 0.0)
 
 
 def test_wave_frequency_motion_is_the_mass_damper_response_above_the_cut():
@@ -156,7 +199,8 @@ def test_measured_sideslip_share_above_the_sway_stability_bound_breaks_the_circl
     kb_tv = (float(v.M[0, 0]) * U - v.Y_r) / (float(v.M[1, 1]) * U)
     assert design(v)["beta_fb"] * kb_tv < 1.0
     ok = coverage.run_group("cybership2", "circle", "calm", ["smc"], [0])[0]
-    bad = coverage.run_group("cybership2", "circle", "calm", ["smc"], [0], gains={"smc": {"beta_fb": 1.2 / kb_tv}})[0]
+    over = {"beta_fb": 1.2 / kb_tv, "beta_fb_loop": 0.0}  # a fixed share (no schedule) above the bound
+    bad = coverage.run_group("cybership2", "circle", "calm", ["smc"], [0], gains={"smc": over})[0]
     assert coverage.passes(ok) and not coverage.passes(bad)
     assert bad["rmse_ss_L"] > 3.0 * ok["rmse_ss_L"]
     with pytest.raises(ValueError, match="not in controllers"):
@@ -171,3 +215,111 @@ def test_feedforward_preview_cuts_the_waypoint_error_on_cybership2():
     on = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0])[0]
     off = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0], gains={"smc": {"t_preview": 0.0}})[0]
     assert on["rmse_ss_L"] < 0.75 * off["rmse_ss_L"]
+
+
+def test_path_preview_of_a_circle_is_its_yaw_rate_and_runs_only_where_switched_on():
+    # constant curvature: the exponentially weighted future yaw rate is U/R exactly; a line previews 0
+    v = get_vessel("cybership2")
+    g = GuidanceGains(guidance="los", path_preview=True, t_preview=9.0)
+    p = pack_guidance(g, v, NPG)[None, :]
+    pp = np.stack([Circle(radius=12.0, speed=0.2).sample(), Line((0.0, 0.0), (0.3, 0.0)).sample()])
+    p = np.repeat(p, 2, axis=0)
+    cs = np.zeros((2, NCSG))
+    guidance_preview_row(pp, np.array([37, 5]), 0.05, p, cs, 0)
+    guidance_preview_row(pp, np.array([37, 5]), 0.05, p, cs, 1)
+    assert cs[0, CS_RPREV] == pytest.approx(0.2 / 12.0, rel=1e-12) and cs[0, CS_PREVOK] == 1.0
+    assert cs[1, CS_RPREV] == 0.0 and cs[1, CS_PREVOK] == 1.0
+    off = np.zeros((1, NCSG))
+    guidance_preview_row(
+        pp, np.array([37]), 0.05, pack_guidance(g.replace(path_preview=False), v, NPG)[None, :], off, 0
+    )
+    assert off[0, CS_PREVOK] == 0.0
+
+
+def test_path_preview_sees_a_turn_before_it_arrives():
+    # at the sine's inflection (r_p = 0, turning right next) the preview is the weighted future yaw rate, computed
+    # here independently by quadrature of the analytic r_p(t) = U κ(t) with the same weight e^{−s/τ} on [0, 4τ]
+    from scipy.integrate import quad
+
+    v = get_vessel("cybership2")
+    U, A, w, tau, dt = 0.25, 3.0, 0.03, 9.0, 0.05
+    k = int(round(2.0 * math.pi / w / dt))  # one period on: the inflection at ωt = 2π
+    t0 = k * dt
+    pp = Sine(U, A, w).sample()[None, :]
+    p = pack_guidance(GuidanceGains(guidance="los", path_preview=True, t_preview=tau), v, NPG)[None, :]
+    cs = np.zeros((1, NCSG))
+    guidance_preview_row(pp, np.array([k]), dt, p, cs, 0)
+
+    def r_p(t):  # ẋ = U, ẏ = Aω cos ωt, ÿ = −Aω² sin ωt
+        yd, ydd = A * w * math.cos(w * t), -A * w * w * math.sin(w * t)
+        return U * ydd / (U * U + yd * yd)
+
+    num = quad(lambda s: math.exp(-s / tau) * r_p(t0 + s), 0.0, 4.0 * tau)[0]
+    den = quad(lambda s: math.exp(-s / tau), 0.0, 4.0 * tau)[0]
+    assert cs[0, CS_RPREV] < 0.0 and abs(r_p(t0)) < 0.01 * abs(cs[0, CS_RPREV])  # r_p ≈ 0 now, the turn ahead
+    assert cs[0, CS_RPREV] == pytest.approx(num / den, rel=5e-3)  # 24-point midpoint rule
+
+
+def test_path_preview_is_the_same_in_the_fused_loop_the_python_loop_and_rollout():
+    # the one closed loop: the fused kernel reads the plant's step counters, the Python form the controller's own
+    kw = coverage.cell_scenario("cybership2", "random", "calm")
+    kw["horizon"] = 40.0
+    sc = make_scenario(kw.pop("scenario"), **kw)
+    make = {"smc": controllers.make, "wrapped": lambda nm, v: _Wrapped(controllers.make("smc", v))}
+    fused = run_scenario(sc, ["smc"], [3], make=lambda nm, v: make["smc"](nm, v))
+    python = run_scenario(sc, ["wrapped"], [3], make=lambda nm, v: make["wrapped"](nm, v))
+    np.testing.assert_array_equal(fused.epos, python.epos)
+    np.testing.assert_array_equal(fused.state, python.state)
+    env = gym.make("USVPathTracking-v0", scenario=sc)
+    tr = rollout(env, controllers.make("smc", sc.vessel_params), seed=3)
+    np.testing.assert_allclose(tr.position_error[: fused.epos.shape[0]], fused.epos[:, 0], rtol=0, atol=1e-9)
+    # and it is on: without the path the guidance extrapolates, and the run differs
+    unbound = run_scenario(sc, ["nobind"], [3], make=lambda nm, v: _Wrapped(controllers.make("smc", v), bind=False))
+    assert not np.array_equal(unbound.epos, fused.epos)
+
+
+class _Wrapped:
+    """A Python controller (not fused): a compiled controller called through plain Python."""
+
+    def __init__(self, inner, bind=True):
+        self.inner = inner
+        if not bind:
+            self.bind_path = None
+
+    gains = property(lambda self: self.inner.gains)
+    signals = property(lambda self: self.inner.signals)
+
+    def reset(self, n=1):
+        self.inner.reset(n)
+
+    def bind_path(self, pp):
+        self.inner.bind_path(pp)
+
+    def __call__(self, meas, ref, dt):
+        return self.inner(meas, ref, dt)
+
+    def applied(self, tau):
+        self.inner.applied(tau)
+
+
+def test_path_preview_cuts_the_random_path_error_on_cybership2():
+    # the path ahead (stable inversion of the sway's zero dynamics) against the extrapolation of the present yaw rate
+    on = coverage.run_group("cybership2", "random", "calm", ["smc"], [0])[0]
+    off = coverage.run_group("cybership2", "random", "calm", ["smc"], [0], gains={"smc": {"path_preview": False}})[0]
+    assert on["rmse_ss_L"] < 0.8 * off["rmse_ss_L"]
+    assert design("cybership2")["path_preview"] and not design("otter")["path_preview"]
+
+
+def test_sideslip_share_scheduled_on_speed_keeps_a_slow_sine_from_oscillating():
+    # at 0.15 m/s (half the design speed) K_β/τ_v is 2.1: the design-speed share c = 0.45 gives a loop gain of 0.95
+    # and the sway rings; scheduled, c K_β/τ_v stays at the design's 0.66
+    v = get_vessel("cybership2")
+    U, w = 0.15, 0.0229
+    kb_tv = (float(v.M[0, 0]) * U - v.Y_r) / (float(v.M[1, 1]) * U)
+    assert design(v)["beta_fb"] * kb_tv > 0.9
+    slow = Sine(U, U * U / (w * w * 8.0 * v.length), w)  # crest radius 8 L
+    on = coverage.run_group("cybership2", slow, "calm", ["smc"], [0])[0]
+    off = coverage.run_group("cybership2", slow, "calm", ["smc"], [0], gains={"smc": {"beta_fb_loop": 0.0}})[0]
+    assert on["rmse_ss_L"] < 0.7 * off["rmse_ss_L"]
+    with pytest.raises(ValueError, match="beta_fb_loop"):
+        GuidanceGains(beta_fb_loop=1.0)

@@ -66,6 +66,11 @@ def _no_applied(ob, tau, i):
     pass
 
 
+@inline_row
+def _no_preview(pp, k, dt, p, cs, i):
+    pass
+
+
 def _fused(
     substeps, dt, residual_on, residual, tau_max, length, noise_seq, p, cs, ob, out, sig,
     state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
@@ -100,6 +105,7 @@ def _fused(
         sat_r = 0.0
         first = rec_first and i == 0
         for s in range(substeps):
+            _preview_row(pp, k, dt, p, cs, i)  # noqa: F821  (bound per controller: its look at the path ahead)
             _ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound per controller)
             if first:
                 for j in range(sig.shape[1]):
@@ -174,6 +180,7 @@ def fused_kernels(ctrl_cls) -> tuple:
             "_ctrl_row": _called(ctrl_cls._row, "_called"),
             "_sim_row": _SIM_ROW_CALLED,
             "_applied_row": ctrl_cls._applied_row or _no_applied,
+            "_preview_row": getattr(ctrl_cls, "_preview_row", None) or _no_preview,
         }
         name = "_" + ctrl_cls.__name__.lower()
         serial = serial_kernel(renamed(_fused, name, **bind))
@@ -349,9 +356,13 @@ class DecisionController:
 
     def bind_path(self, pp: np.ndarray) -> None:
         """The path parameters of the plant rows this controller steers ((n, P), a view the plant keeps current as
-        it resets rows), for decisions that look at the reference ahead. :class:`ClosedLoop` and
-        :func:`usv_gym.rollout` bind them; a caller stepping the controller itself may call this."""
+        it resets rows), for decisions that look at the reference ahead; passed on to the inner controller (its
+        path preview). :class:`ClosedLoop` and :func:`usv_gym.rollout` bind them; a caller stepping the controller
+        itself may call this."""
         self.path = pp
+        bind = getattr(self.inner, "bind_path", None)
+        if callable(bind):
+            bind(pp)
 
     def decision_signals(self) -> dict[str, np.ndarray]:
         """Signals set by the decisions (name → (n,)), reported with the inner controller's."""
@@ -421,7 +432,7 @@ class ClosedLoop:
         self.tau_max = np.array(sim.vessel.tau_max, dtype=float)
         self.length = float(sim.vessel.length)
         self.decider = isinstance(ctrl, DecisionController)
-        bind = getattr(ctrl, "bind_path", None)  # a controller that looks at the reference ahead (RL-SMC)
+        bind = getattr(ctrl, "bind_path", None)  # a controller that looks at the path ahead (RL-SMC, LOS preview)
         if callable(bind):
             bind(sim.pp[self.rows])
         self.law = compiled_law(ctrl.inner if self.decider else ctrl)

@@ -7,11 +7,14 @@ equations are in :mod:`usv_gym.paths._kernel`, shared with the env.
 Presets scaled to a vessel (:func:`make_path`): the paper's line and sine are written for a reference
 vessel — the paper's (L_p = 32 m, U_p = 10 m/s) unless a scenario names another — and, for another
 vessel, scaled in length by L/L_ref and in speed by U_design/U_ref (so time stretches by the ratio of the
-two), with the scenario's :class:`~usv_gym.scaling.Scaling`.
+two), with the scenario's :class:`~usv_gym.scaling.Scaling`. The scaled sine is then made feasible for the
+hull (:func:`feasible_sine`, :mod:`usv_gym.paths.feasibility`): unchanged where it already is (the paper's
+vessel), faster and flatter on a hull whose course answers the wrong way first (CyberShip II).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -34,6 +37,7 @@ from ._kernel import (
     nearest_global,
     path_eval,
 )
+from .feasibility import TAU_SHARE, course_zero, path_demand
 
 __all__ = [
     "NPP",
@@ -48,7 +52,10 @@ __all__ = [
     "path_scale",
     "PATH_NAMES",
     "reference_batch",
+    "feasible_sine",
 ]
+
+_N_PERIOD = 257  # points per period of the sine in feasible_sine (crests and zero crossings among them)
 
 
 def _num(name, value, lo=None, lo_open=False) -> float:
@@ -260,6 +267,53 @@ class RandomPath(Path):
         raise ValueError("RandomPath has no fixed realisation; call sample(rng, vessel)")
 
 
+@functools.lru_cache(maxsize=64)
+def feasible_sine(vessel: VesselParams, speed: float, amplitude: float, omega: float) -> tuple[float, float]:
+    """(speed [m/s], amplitude [m]) of the sine x_d = speed·t, y_d = amplitude·sin(omega·t) made feasible for
+    ``vessel``, its period 2π/omega (the scenario's time scale) kept:
+
+    1. speed: on a hull with a right-half-plane course zero, raised to the lowest speed U with z(U) ≥ 2·omega
+       (:func:`~usv_gym.paths.feasibility.course_zero`; the bound of :mod:`usv_gym.paths.feasibility`),
+       the wavelength growing with it;
+    2. amplitude: the largest value ≤ amplitude × (new speed / speed) (the sine's shape kept where it is
+       feasible), whose fastest point is at most the hull's cruise speed ``u_design``, at which the reference is
+       feasible over a period (:func:`~usv_gym.paths.feasibility.path_demand`), by
+       bisection.
+
+    The sine comes back unchanged where it is feasible as given (the paper's vessel)."""
+    from scipy.optimize import brentq
+
+    v = get_vessel(vessel)
+    speed, amplitude, omega = float(speed), float(amplitude), float(omega)
+    if not (speed > 0.0 and amplitude >= 0.0 and omega > 0.0):
+        raise ValueError(
+            f"need speed > 0 [m/s], amplitude >= 0 [m], omega > 0 [rad/s]; got {speed!r}, {amplitude!r}, {omega!r}"
+        )
+    period = 2.0 * math.pi / omega
+
+    def ok(U, A):
+        return path_demand(v, Sine(U, A, omega).sample(), period, _N_PERIOD)["feasible"]
+
+    U = speed
+    if course_zero(v, U) < 2.0 * omega:
+        u_box = v.steady_speed(TAU_SHARE * v.tau_max[0])  # the fastest steady speed inside the box
+        if course_zero(v, u_box) < 2.0 * omega:
+            U = u_box
+        else:
+            U = brentq(lambda x: course_zero(v, x) - 2.0 * omega, speed, u_box, xtol=1e-9)
+    # the fastest point (the zero crossings, U √(1 + (A ω/U)²)) at most the hull's cruise speed: the rest of the box,
+    # up to the top speed, is the along-track feedback's (a faster sine left CyberShip II's surge no room to catch up)
+    A_cruise = U * math.sqrt(max((v.u_design / U) ** 2 - 1.0, 0.0)) / omega
+    A_top = min(amplitude if U == speed else amplitude * U / speed, A_cruise)
+    if ok(U, A_top):
+        return U, A_top
+    lo, hi = 0.0, A_top
+    for _ in range(30):  # to 1e-9 of the cap
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(U, mid) else (lo, mid)
+    return U, lo
+
+
 def path_scale(vessel: VesselParams) -> tuple[float, float]:
     """(length, speed) scale factors from the paper's vessel to ``vessel`` (:meth:`Scaling.from_paper`)."""
     sc = Scaling.from_paper(vessel)
@@ -285,8 +339,11 @@ def make_path(spec, vessel: VesselParams, scaling: Scaling | None = None) -> Pat
     L, U = vessel.length, vessel.u_design
     if spec == "paper-line":
         return Line((0.0, 0.0), (10.0, 1.0)).scaled(ls, us)
-    if spec == "paper-sine":
-        return Sine(1.0, 100.0, 0.03).scaled(ls, us)
+    if spec == "paper-sine":  # scaled, then made feasible for the hull (unchanged where it already is)
+        sine = Sine(1.0, 100.0, 0.03).scaled(ls, us)
+        speed, (amp, omega, _) = sine.vx, sine.y_terms[0]
+        speed2, amp2 = feasible_sine(vessel, speed, amp, omega)
+        return sine if (speed2, amp2) == (speed, amp) else Sine(speed2, amp2, omega)
     if spec == "circle":
         return Circle((0.0, 0.0), radius=10.0 * L, speed=0.6 * U, phase=-0.5 * math.pi)
     if spec == "waypoints":

@@ -1,0 +1,120 @@
+"""What a reference path asks of a hull (steady turns along it) and the feasible scaling of the paper's sine.
+
+A hull steered by yaw moment alone (no sway actuator) can hold a turn of yaw rate r at ground speed U only with
+the sideslip β that balances its sway row, and only inside its thrust box (:func:`steady_turn`). A reference is
+*feasible* for the hull (:func:`path_demand`) when every point of it has such a steady turn with
+|β| ≤ :data:`BETA_LIMIT` and forces within :data:`TAU_SHARE` of the box (headroom for the feedback).
+
+On a hull whose heading→course response has a right-half-plane zero z (CyberShip II: the course first turns the
+wrong way, :func:`course_zero`) a second limit applies: the course cannot follow a reference turning at a
+frequency near z. The bound used is ω ≤ z/2, the bandwidth limit of a real RHP zero (Skogestad & Postlethwaite,
+*Multivariable Feedback Control*, 2nd ed., 2005, §5.6: ω_B < z/2).
+
+``usv_gym.paths.feasible_sine`` applies both to the paper's sine scaled to a hull (``make_path("paper-sine", vessel)``):
+the paper's vessel and every hull on which the scaled sine is feasible keep it unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._numba import python_body
+from ..forces import coriolis_force, damping_force
+from ..vessels import VesselParams, get_vessel
+from ._kernel import path_eval
+
+__all__ = ["BETA_LIMIT", "TAU_SHARE", "course_zero", "steady_turn", "path_demand"]
+
+BETA_LIMIT = math.radians(45.0)  # rad, the largest steady sideslip a feasible reference may ask
+TAU_SHARE = 0.8  # -, share of the τ box a feasible reference may ask (the rest is the feedback's)
+
+
+def _row_forces(v: VesselParams):
+    """τ(ν) = C(ν)ν + D(ν)ν [N, N, N·m], the force that holds ν steady (ν̇ = 0) in calm water, from the plant's
+    own Coriolis and damping equations (:mod:`usv_gym.forces`)."""
+    M = v.M
+    m11, m22, m23 = float(M[0, 0]), float(M[1, 1]), v.M23_sym
+    cor, dmp = python_body(coriolis_force), python_body(damping_force)
+    coef = v._damping_coefficients()
+
+    def forces(u, vv, r):
+        c = cor(m11, m22, m23, u, vv, r)
+        d = dmp(*coef, u, vv, r)
+        return c[0] + d[0], c[1] + d[1], c[2] + d[2]
+
+    return forces
+
+
+def steady_turn(vessel: VesselParams | str, U: float, r: float) -> tuple[float, float, float]:
+    """The steady turn of ``vessel`` at ground speed U [m/s] and yaw rate r [rad/s] in calm water:
+    (sideslip β [rad], τu [N], τr [N·m]) with ν = (U cos β, U sin β, r) and ν̇ = 0 for the full plant model
+    (M, C(ν), D(ν) with every coupling term). A hull steered by yaw moment alone has no sway force, so the sway row
+    fixes β; surge and yaw rows give the forces. Where no sideslip below 90° balances the sway row, β = ∓π/2 and
+    the forces are NaN."""
+    from scipy.optimize import brentq
+
+    v = get_vessel(vessel)
+    U, r = float(U), float(r)
+    if not (math.isfinite(U) and U > 0.0 and math.isfinite(r)):
+        raise ValueError(f"U must be > 0 [m/s] and r finite [rad/s], got U={U!r}, r={r!r}")
+    forces = _row_forces(v)
+
+    def sway(beta):  # sway force needed for ν̇ = 0 (must be 0: no sway actuator)
+        return forces(U * math.cos(beta), U * math.sin(beta), r)[1]
+
+    lo, hi = -0.5 * math.pi + 1e-6, 0.5 * math.pi - 1e-6
+    if r == 0.0:
+        beta = 0.0
+    elif sway(lo) * sway(hi) > 0.0:  # no sideslip balances the sway row below 90°
+        return math.copysign(0.5 * math.pi, -r), math.nan, math.nan
+    else:
+        beta = brentq(sway, lo, hi, xtol=1e-12)
+    f = forces(U * math.cos(beta), U * math.sin(beta), r)
+    return beta, float(f[0]), float(f[2])
+
+
+def course_zero(vessel: VesselParams | str, U: float) -> float:
+    """The zero z [rad/s] of the heading→course response χ/ψ of ``vessel`` on a straight leg at speed U [m/s]
+    (linear sway model, pure yaw moment): m22 v̇ = −d22 v − (M11 U − Y_r) r gives
+    χ/ψ = (1 + (τ_v − K_β)s)/(1 + τ_v s) with τ_v = m22/d22, K_β = (M11 U − Y_r)/(d22 U), so for K_β > τ_v the zero
+    z = d22 U / (M11 U − Y_r − m22 U) is in the right half plane; ∞ otherwise (minimum phase)."""
+    v = get_vessel(vessel)
+    _, m22, _, _, d22, _ = v.nominal_diagonal()
+    den = float(v.M[0, 0]) * U - v.Y_r - m22 * U
+    return d22 * U / den if den > 0.0 and d22 > 0.0 else math.inf
+
+
+def path_demand(vessel: VesselParams | str, pp: np.ndarray, horizon: float, n: int = 400) -> dict:
+    """What the packed path ``pp`` asks of ``vessel``: the steady turn (:func:`steady_turn`) at each of ``n`` times
+    in [0, ``horizon``] s of the reference (speed U_p, curvature κ, yaw rate r = κ U_p). Returns the extremes
+    ``U_min``, ``U_max`` [m/s], ``beta_max`` [rad] (π/2 when no sideslip balances a turn), ``r_max`` [rad/s],
+    ``tau_u_max`` [N], ``tau_r_max`` [N·m] (NaN where no steady turn exists) and ``feasible``: every steady turn
+    exists with |β| ≤ BETA_LIMIT and |τ| ≤ TAU_SHARE of the box."""
+    v = get_vessel(vessel)
+    pp2 = np.asarray(pp, dtype=np.float64).reshape(1, -1)
+    if not (n >= 2 and math.isfinite(horizon) and horizon > 0.0):
+        raise ValueError(f"n must be >= 2 and horizon > 0 [s], got n={n!r}, horizon={horizon!r}")
+    ref = np.array([path_eval(pp2, 0, float(t)) for t in np.linspace(0.0, horizon, int(n))])
+    vx, vy, ax, ay = ref[:, 2], ref[:, 3], ref[:, 4], ref[:, 5]
+    Up = np.hypot(vx, vy)
+    rr = (vx * ay - vy * ax) / np.maximum(Up, 1e-12) ** 2  # r = κ U_p
+    turns = np.array([steady_turn(v, max(a, 1e-9), b) for a, b in zip(Up, rr, strict=True)])
+    beta, tu, tr = turns[:, 0], turns[:, 1], turns[:, 2]
+    tu_box, tr_box = v.tau_max
+    ok = bool(
+        np.all(np.isfinite(tr))
+        and np.max(np.abs(beta)) <= BETA_LIMIT
+        and np.max(np.abs(tu)) <= TAU_SHARE * tu_box
+        and np.max(np.abs(tr)) <= TAU_SHARE * tr_box
+    )
+    return {
+        "U_min": float(Up.min()),
+        "U_max": float(Up.max()),
+        "beta_max": float(np.max(np.abs(beta))),
+        "r_max": float(np.max(np.abs(rr))),
+        "tau_u_max": float(np.nanmax(np.abs(tu))) if np.any(np.isfinite(tu)) else math.nan,
+        "tau_r_max": float(np.nanmax(np.abs(tr))) if np.any(np.isfinite(tr)) else math.nan,
+        "feasible": ok,
+    }

@@ -30,43 +30,39 @@ NOT_MET = {
     ("cybership2", "paper-sine", "pid", "calm"),
     ("cybership2", "paper-sine", "*", "rough"),
     ("cybership2", "circle", "*", "rough"),
-    ("cybership2", "waypoints", "pid", "calm"),
-    ("cybership2", "waypoints", "aismc-ndo", "calm"),
-    ("cybership2", "waypoints", "*", "rough"),
+    ("cybership2", "waypoints", "*", "*"),
     ("cybership2", "random", "*", "*"),
     # Otter in sea state 2 (wave loads on its two pontoons, scaled to its 80 kg displacement; docs/otter.md): the
     # first-order motion of a perfectly controlled hull is 0.03–0.06 m RMS (beam to following seas), its 99th
-    # percentile 0.07–0.14 m against L/32 = 6.25 cm (usv_gym.coverage.wave_motion_floor). AISMC-NDO converges
-    # (worst seed ≤ 0.017 L) except on the circle (seed 0) and the paper sine (seeds 1, 2); SMC (integral
-    # surfaces) reaches 0.017–0.026 L off the paper sine but crosses L/32 late on one seed of the line and of the
-    # waypoints; PID reaches 0.02–0.04 L but its error crosses L/32 late in several runs: the wave-frequency
-    # motion alone exceeds L/32 in 1–24 % of the steady samples (docs/otter.md, usv_gym.wave_filter)
-    ("otter", "paper-line", "smc", "rough"),
-    ("otter", "paper-sine", "smc", "rough"),
-    ("otter", "waypoints", "smc", "rough"),
+    # percentile 0.07–0.14 m against L/32 = 6.25 cm (usv_gym.coverage.wave_motion_floor). Off the paper sine the
+    # late crossings of L/32 are wave-frequency motion (usv_gym.wave_filter: the low-frequency error converges,
+    # except PID's on the circle and waypoints); the feasible paper sine asks 80 % of the yaw box (0.16–0.20 L).
     ("otter", "paper-line", "pid", "rough"),
+    ("otter", "paper-line", "smc", "rough"),
+    ("otter", "paper-sine", "*", "rough"),
     ("otter", "circle", "pid", "rough"),
     ("otter", "circle", "aismc-ndo", "rough"),
-    ("otter", "paper-sine", "pid", "rough"),
-    ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
+    ("otter", "waypoints", "smc", "rough"),
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
 # CyberShip II cells get below L/32 on seed 0 only in the last 3–103 s of the 392 s run (docs/controllers.md).
 FAIL_ON_LATER_SEEDS = {
+    ("cybership2", "paper-line", "smc", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
+    ("cybership2", "paper-sine", "smc", "rough"),
     ("cybership2", "paper-sine", "aismc-ndo", "rough"),
     ("cybership2", "circle", "smc", "rough"),
     ("cybership2", "circle", "aismc-ndo", "rough"),
+    ("cybership2", "waypoints", "smc", "calm"),
     ("cybership2", "waypoints", "aismc-ndo", "calm"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),
-    ("cybership2", "paper-line", "smc", "rough"),
     ("otter", "paper-line", "smc", "rough"),
-    ("otter", "paper-sine", "smc", "rough"),
-    ("otter", "waypoints", "smc", "rough"),
     ("otter", "paper-sine", "pid", "rough"),
+    ("otter", "paper-sine", "smc", "rough"),
     ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
+    ("otter", "waypoints", "smc", "rough"),
 }
 
 

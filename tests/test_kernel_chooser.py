@@ -7,6 +7,7 @@ import pytest
 from numba import njit
 
 from usv_gym import core
+from usv_gym._numba import called_row, inline_row, renamed
 from usv_gym.core import KernelChooser, Simulator, is_ready
 from usv_gym.scenarios import make_scenario
 
@@ -113,3 +114,56 @@ def test_prepare_kernels_leaves_the_state_alone_and_builds_agree(scenario, monke
         sims.append(sim)
     for name in ("state", "obs", "reward", "tau_env", "xte"):
         np.testing.assert_array_equal(getattr(sims[0], name), getattr(sims[1], name))
+
+
+# ------------------------------------------------------------------ one signature of the called rows for both builds
+@called_row
+def _probe_leaf(code, i):
+    code[i] += 1
+
+
+@inline_row
+def _probe_sim_row(
+    state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
+    code, i,
+):  # fmt: skip
+    _probe_leaf(code, i)
+
+
+@inline_row
+def _probe_ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i):
+    _probe_leaf(cs[:, 0], i)
+
+
+def _index_types(dispatcher) -> set:
+    return {str(sig[-1]) for sig in dispatcher.signatures}
+
+
+@pytest.mark.skipif(not hasattr(_probe_leaf, "signatures"), reason="numba is disabled (NUMBA_DISABLE_JIT=1)")
+def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
+    """prange's index is unsigned in a threaded build: without the cast to int64 each called row (prepare_step,
+    path_eval, the controllers' rows...) would be compiled a second time for a uint64 index."""
+    from usv_gym import closed_loop
+
+    n = 5
+    code = np.zeros(n, dtype=np.int8)
+    rows = np.zeros((n, 6))
+    args = (rows, *(rows,) * 18, code)  # sim_step's 20 arrays: only state's length and code are read here
+    for build in (njit, njit(parallel=True)):
+        k = build(renamed(core._sim_step, "_probe", sim_row=_probe_sim_row))
+        k(*args)
+    np.testing.assert_array_equal(code, 2)
+    assert _index_types(_probe_leaf) == {"int64"}
+
+    bind = {"_sim_row": _probe_sim_row, "_ctrl_row": _probe_ctrl_row, "_applied_row": closed_loop._no_applied}
+    cs = np.zeros((n, 2))
+    none2, none3 = np.zeros((0, n)), np.zeros((0, n, 2))
+    fused_args = (
+        3, 0.1, False, np.zeros((1, 2)), np.ones(2), 1.0, np.zeros((n, 0, 6)), rows, cs, rows, rows, rows,
+        *(rows,) * 17, np.zeros(n), np.zeros(n), code, np.zeros((n, 6)), code.copy(), np.zeros(n, dtype=np.int64),
+        none2, none2, none3, np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 6)),
+    )  # fmt: skip
+    for build in (njit, njit(parallel=True)):
+        build(renamed(closed_loop._fused, "_probe", **bind))(*fused_args)
+    np.testing.assert_array_equal(cs[:, 0], 2 * 3)  # 3 substeps per call, two calls
+    assert _index_types(_probe_leaf) == {"int64"}

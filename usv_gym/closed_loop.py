@@ -88,7 +88,8 @@ def _fused(
     rec_err = r_epos.shape[0] > 0
     rec_tau = r_tau.shape[0] > 0
     rec_first = r_state.shape[0] > 0
-    for i in prange(state.shape[0]):
+    for j0 in prange(state.shape[0]):
+        i = np.int64(j0)  # the threaded build's prange index is unsigned: the called rows then compile once, not twice
         alive = True
         ended = 0
         end_step = 0

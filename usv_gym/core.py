@@ -148,7 +148,8 @@ def _sim_step(
     state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte, code
 ):
     """Advance every row one control step."""
-    for i in prange(state.shape[0]):
+    for j in prange(state.shape[0]):
+        i = np.int64(j)  # the threaded build's prange index is unsigned: one signature of each called row for both
         sim_row(
             state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos,
             xte, code, i,

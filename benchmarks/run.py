@@ -7,6 +7,7 @@ times each, and compared by their medians, so a burst of load from another proce
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import statistics
@@ -718,6 +719,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.record and (args.quick or args.repeat < 5):
         return _fail("--record refuses --quick and --repeat below 5: such numbers are not the machine's record")
     cfg = Config(repeat=args.repeat, slow_repeat=args.slow_repeat, quick=args.quick)
+    # Steady-state throughput: every threaded build is compiled (or loaded) on its first call, not after the
+    # serial build has run for a while as on a user's first run (B8 measures that, in its own processes).
+    with contextlib.suppress(ImportError):
+        import usv_gym.core
+
+        usv_gym.core.THREADED_COMPILE_AFTER_S = None
     machine = machine_info()
     print(f"{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, numba {machine['numba']}")
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,7 @@ from numba import njit
 from usv_gym import core
 from usv_gym._numba import called_row, inline_row, renamed
 from usv_gym.core import KernelChooser, Simulator, is_ready
+from usv_gym.disturbances._kernel import ENV_SCRATCH, NDP, _series3, _sines3_called
 from usv_gym.scenarios import make_scenario
 
 
@@ -167,3 +168,63 @@ def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
         build(renamed(closed_loop._fused, "_probe", **bind))(*fused_args)
     np.testing.assert_array_equal(cs[:, 0], 2 * 3)  # 3 substeps per call, two calls
     assert _index_types(_probe_leaf) == {"int64"}
+
+
+def _series_probe(dp, scratch, i, t, h):
+    _series3(dp, scratch, i, t, h)
+
+
+@pytest.mark.skipif(not hasattr(_probe_leaf, "signatures"), reason="numba is disabled (NUMBA_DISABLE_JIT=1)")
+def test_the_called_series_sums_compile_once_for_all_their_call_sites():
+    """A called function is compiled once per distinct literal argument: the current's two sums and the wind's
+    pass their ints as run-time values, so one build serves the three call sites."""
+    njit(renamed(_series_probe, "_fresh"))(np.zeros((1, NDP)), np.zeros((1, ENV_SCRATCH)), 0, 0.0, 0.05)
+    assert len(_sines3_called.signatures) == 1
+
+
+def _aismc_loop(n: int = 6):
+    from gymnasium.utils import seeding
+
+    import controllers
+    from usv_gym.closed_loop import ClosedLoop
+
+    sim = Simulator(make_scenario("random", sea_state=4, horizon=12.0), n)
+    rngs = [seeding.np_random(700 + i)[0] for i in range(n)]
+    for i, rng in enumerate(rngs):
+        sim.reset_row(i, rng)
+    c = controllers.make("aismc-ndo", sim.vessel)
+    c.reset(n)
+    return sim, c, ClosedLoop(sim, c, rngs=rngs)
+
+
+def test_closed_loop_defers_its_threaded_fused_build(monkeypatch):
+    """A fused loop of enough rows whose threaded build is not cached runs the serial build only (evaluate.py's
+    studies never run long enough to pay for compiling it)."""
+    monkeypatch.setattr(core, "is_ready", lambda kernel: False)
+    monkeypatch.setattr(core, "THREADED_COMPILE_AFTER_S", 1e9)
+    sim, _, loop = _aismc_loop()
+    assert loop.fused and not loop._kernel.fixed
+    for _ in range(3):
+        loop.steps(5)
+    assert loop._kernel.called == [True, False]
+    assert sim.k.min() == 15
+
+
+def test_the_fused_loops_threaded_build_equals_its_serial_build(monkeypatch):
+    monkeypatch.setattr(core, "THREADED_COMPILE_AFTER_S", None)
+    runs = []
+    for build in (0, 1):
+        sim, c, loop = _aismc_loop()
+        loop._kernel.fixed, loop._kernel.current = build == 0, build  # force one build
+        loop._kernel.countdown = 10**9  # no probing of the other build
+        for _ in range(4):
+            loop.steps(10)
+        assert loop._kernel.called[1] == (build == 1)  # the threaded build ran (or did not)
+        runs.append((sim, c, loop))
+    (sa, ca, la), (sb, cb, lb) = runs
+    for name in ("state", "meas", "tau", "ref", "tau_env", "epos", "xte", "code", "obs", "scratch"):
+        np.testing.assert_array_equal(getattr(sa, name), getattr(sb, name), err_msg=name)
+    for name in ("cs", "obs", "out", "sig"):
+        np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name), err_msg=name)
+    np.testing.assert_array_equal(la.acc, lb.acc)
+    assert np.ptp(sa.state[:, 0]) > 0

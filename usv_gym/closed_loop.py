@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numba import prange
 
+from . import core
 from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .core import KernelChooser, sim_row, sim_step, sim_step_parallel
 from .env import check_action
@@ -448,7 +449,11 @@ class ClosedLoop:
         self._noise_seq = np.zeros((self.n, 0, 6))
         if self.fused:
             serial, parallel = fused_kernels(self.law)
-            self._kernel = KernelChooser(serial, parallel, self.n, FUSED_PARALLEL_MIN_ROWS)
+            # the threaded build is compiled only once the serial one has run long enough to pay for it (as the
+            # simulator's: evaluate.py's studies never get there, and it was ~5 s of a cold run's compile)
+            self._kernel = KernelChooser(
+                serial, parallel, self.n, FUSED_PARALLEL_MIN_ROWS, defer=core.THREADED_COMPILE_AFTER_S
+            )
         else:
             self._plant = _RowsPlant(self)
 

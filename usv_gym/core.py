@@ -165,10 +165,11 @@ def _sim_step(
 sim_step = serial_kernel(_sim_step)
 sim_step_parallel = parallel_kernel(renamed(_sim_step, "_parallel"))
 PARALLEL_MIN_ROWS = 64  # below this the serial build always wins (a threaded call costs a few µs to start)
-# Seconds of serial-build calls before the simulator compiles a threaded build that numba has not cached yet
-# (about 10–30 s the first time on a 2-core machine; it gains at most ~half of the serial time, so a short
-# run never pays for it). A threaded build already in numba's cache is used from the first call. None: no
-# deferral (the threaded build is compiled on the first call, as the other kernels' choosers do).
+# Seconds of serial-build calls before the simulator (and the closed loop's fused kernel) compiles a threaded
+# build that numba has not cached yet (about 5–30 s the first time on a 2-core machine; it gains at most ~half of
+# the serial time, so a short run never pays for it). A threaded build already in numba's cache is used from the
+# first call. None: no deferral (the threaded build is compiled on the first call, as the controllers' own
+# batch kernels' choosers do).
 THREADED_COMPILE_AFTER_S: float | None = 5.0
 
 

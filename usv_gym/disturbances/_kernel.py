@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import math
 
-from .._numba import called_row, inline_row
+import numpy as np
+
+from .._numba import called_row, inline_row, python_body, renamed
 from ..layout import VP_AFW, VP_ALW, VP_CB, VP_HULL_BEAM, VP_HULL_SPACING, VP_HULLS, VP_LENGTH
 
 # flags
@@ -112,7 +114,7 @@ def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     _series3(dp, scratch, i, t, h)
 
 
-@inline_row
+@called_row  # called, not inlined: one call per wave step, and numba need not copy its 16-component loop
 def _start_waves(dp, scratch, vp, i, t, x, y, psi):
     """The wave quantities at the start of a step (heading ψ_k, time t, position (x, y)), which each RK4
     stage then rotates to its own heading, time and position in :func:`env_forces_at` (so that the
@@ -207,6 +209,12 @@ def _sines3(dp, scratch, i, o, n, t, h, col, rot):
     scratch[i, SC_SERIES + 2 * NSERIES + col] += a2
 
 
+# The current's and the wind's sums, called rather than inlined (three IR copies fewer to compile; their
+# scenarios are dominated by other work). The ints are passed as run-time values (np.int64): a called function
+# is compiled once per distinct literal argument.
+_sines3_called = called_row(renamed(python_body(_sines3), "_called"))
+
+
 @inline_row
 def _series3(dp, scratch, i, t, h):
     """The parts of row i's disturbances that depend on time only, into the three series slots.
@@ -225,8 +233,8 @@ def _series3(dp, scratch, i, t, h):
         # (Fossen 2021, §8.3), V_c kept within [V_min, V_max]; β_c the direction it flows toward.
         # Columns 3 and 4 first receive the sums for V_c and β_c, then hold the velocity.
         o = DP_CUR
-        _sines3(dp, scratch, i, o + 4, NC, t, h, 3, ROT_CUR)
-        _sines3(dp, scratch, i, o + 4 + 3 * NC, NC, t, h, 4, ROT_CUR + NC)
+        _sines3_called(dp, scratch, i, o + 4, np.int64(NC), t, h, np.int64(3), np.int64(ROT_CUR))
+        _sines3_called(dp, scratch, i, o + 4 + 3 * NC, np.int64(NC), t, h, np.int64(4), np.int64(ROT_CUR + NC))
         for k in range(3):
             c = SC_SERIES + NSERIES * k
             vc = min(max(dp[i, o] + scratch[i, c + 3], dp[i, o + 2]), dp[i, o + 3])
@@ -235,7 +243,7 @@ def _series3(dp, scratch, i, t, h):
     if dp[i, DP_WIND_ON] != 0.0:
         # Mean wind plus Harris-spectrum gusts, along the mean direction β̄_w (toward).
         o = DP_WIND
-        _sines3(dp, scratch, i, o + 6, NG, t, h, 5, ROT_WIND)
+        _sines3_called(dp, scratch, i, o + 6, np.int64(NG), t, h, np.int64(5), np.int64(ROT_WIND))
         cb, sb = math.cos(dp[i, o + 1]), math.sin(dp[i, o + 1])
         for k in range(3):
             c = SC_SERIES + NSERIES * k

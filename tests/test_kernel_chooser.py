@@ -11,6 +11,7 @@ from usv_gym._numba import called_row, inline_row, renamed
 from usv_gym.core import KernelChooser, Simulator, is_ready
 from usv_gym.disturbances._kernel import ENV_SCRATCH, NDP, _series3, _sines3_called
 from usv_gym.scenarios import make_scenario
+from usv_gym.vessels import DJP_MONOHULL
 
 
 class Fake:
@@ -228,3 +229,19 @@ def test_the_fused_loops_threaded_build_equals_its_serial_build(monkeypatch):
         np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name), err_msg=name)
     np.testing.assert_array_equal(la.acc, lb.acc)
     assert np.ptp(sa.state[:, 0]) > 0
+
+
+def test_the_reset_search_is_the_plain_search_from_the_best_grid_point_without_its_dispatcher():
+    """nearest_global refines with nearest's own Newton iteration written out (a reset then compiles one
+    dispatcher fewer) and gives exactly what nearest gives from the grid's best point."""
+    from usv_gym._numba import python_body
+    from usv_gym.paths import make_path
+    from usv_gym.paths._kernel import nearest, nearest_global, path_eval
+
+    assert "nearest" not in python_body(nearest_global).__code__.co_names
+    pp = make_path("random", DJP_MONOHULL).sample(np.random.default_rng(3), DJP_MONOHULL)[None, :]
+    for x, y in ((3.0, -20.0), (150.0, 40.0), (-30.0, 5.0)):
+        s, d = nearest_global(pp, 0, x, y, 0.0, 300.0, 400)
+        grid = [(path_eval(pp, 0, 300.0 * j / 400)[:2], 300.0 * j / 400) for j in range(401)]
+        best = min(grid, key=lambda g: (g[0][0] - x) ** 2 + (g[0][1] - y) ** 2)[1]
+        assert (s, d) == nearest(pp, 0, x, y, best, 20)

@@ -165,4 +165,7 @@ def nearest_global(pp, i, px, py, t_lo, t_hi, n_grid):
         d2 = (xd - px) ** 2 + (yd - py) ** 2
         if d2 < best_d2:
             best_s, best_d2 = s, d2
-    return nearest(pp, i, px, py, best_s, 20)
+    # :func:`nearest` from best_s, written out: a reset then compiles one dispatcher fewer (``nearest`` itself is
+    # not used by the step, which calls :func:`nearest_cached`)
+    s, d, _ = _newton(pp, i, px, py, best_s, 20, path_eval(pp, i, best_s))
+    return s, d

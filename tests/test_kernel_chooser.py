@@ -7,8 +7,11 @@ import pytest
 from numba import njit
 
 from usv_gym import core
+from usv_gym._numba import called_row, inline_row, renamed
 from usv_gym.core import KernelChooser, Simulator, is_ready
+from usv_gym.disturbances._kernel import ENV_SCRATCH, NDP, _series3, _sines3_called
 from usv_gym.scenarios import make_scenario
+from usv_gym.vessels import DJP_MONOHULL
 
 
 class Fake:
@@ -113,3 +116,132 @@ def test_prepare_kernels_leaves_the_state_alone_and_builds_agree(scenario, monke
         sims.append(sim)
     for name in ("state", "obs", "reward", "tau_env", "xte"):
         np.testing.assert_array_equal(getattr(sims[0], name), getattr(sims[1], name))
+
+
+# ------------------------------------------------------------------ one signature of the called rows for both builds
+@called_row
+def _probe_leaf(code, i):
+    code[i] += 1
+
+
+@inline_row
+def _probe_sim_row(
+    state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
+    code, i,
+):  # fmt: skip
+    _probe_leaf(code, i)
+
+
+@inline_row
+def _probe_ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i):
+    _probe_leaf(cs[:, 0], i)
+
+
+def _index_types(dispatcher) -> set:
+    return {str(sig[-1]) for sig in dispatcher.signatures}
+
+
+@pytest.mark.skipif(not hasattr(_probe_leaf, "signatures"), reason="numba is disabled (NUMBA_DISABLE_JIT=1)")
+def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
+    """prange's index is unsigned in a threaded build: without the cast to int64 each called row (prepare_step,
+    path_eval, the controllers' rows...) would be compiled a second time for a uint64 index."""
+    from usv_gym import closed_loop
+
+    n = 5
+    code = np.zeros(n, dtype=np.int8)
+    rows = np.zeros((n, 6))
+    args = (rows, *(rows,) * 18, code)  # sim_step's 20 arrays: only state's length and code are read here
+    for build in (njit, njit(parallel=True)):
+        k = build(renamed(core._sim_step, "_probe", sim_row=_probe_sim_row))
+        k(*args)
+    np.testing.assert_array_equal(code, 2)
+    assert _index_types(_probe_leaf) == {"int64"}
+
+    bind = {"_sim_row": _probe_sim_row, "_ctrl_row": _probe_ctrl_row, "_applied_row": closed_loop._no_applied}
+    cs = np.zeros((n, 2))
+    none2, none3 = np.zeros((0, n)), np.zeros((0, n, 2))
+    fused_args = (
+        3, 0.1, False, np.zeros((1, 2)), np.ones(2), 1.0, np.zeros((n, 0, 6)), rows, cs, rows, rows, rows,
+        *(rows,) * 17, np.zeros(n), np.zeros(n), code, np.zeros((n, 6)), code.copy(), np.zeros(n, dtype=np.int64),
+        none2, none2, none3, np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 6)),
+    )  # fmt: skip
+    for build in (njit, njit(parallel=True)):
+        build(renamed(closed_loop._fused, "_probe", **bind))(*fused_args)
+    np.testing.assert_array_equal(cs[:, 0], 2 * 3)  # 3 substeps per call, two calls
+    assert _index_types(_probe_leaf) == {"int64"}
+
+
+def _series_probe(dp, scratch, i, t, h):
+    _series3(dp, scratch, i, t, h)
+
+
+@pytest.mark.skipif(not hasattr(_probe_leaf, "signatures"), reason="numba is disabled (NUMBA_DISABLE_JIT=1)")
+def test_the_called_series_sums_compile_once_for_all_their_call_sites():
+    """A called function is compiled once per distinct literal argument: the current's two sums and the wind's
+    pass their ints as run-time values, so one build serves the three call sites."""
+    njit(renamed(_series_probe, "_fresh"))(np.zeros((1, NDP)), np.zeros((1, ENV_SCRATCH)), 0, 0.0, 0.05)
+    assert len(_sines3_called.signatures) == 1
+
+
+def _aismc_loop(n: int = 6):
+    from gymnasium.utils import seeding
+
+    import controllers
+    from usv_gym.closed_loop import ClosedLoop
+
+    sim = Simulator(make_scenario("random", sea_state=4, horizon=12.0), n)
+    rngs = [seeding.np_random(700 + i)[0] for i in range(n)]
+    for i, rng in enumerate(rngs):
+        sim.reset_row(i, rng)
+    c = controllers.make("aismc-ndo", sim.vessel)
+    c.reset(n)
+    return sim, c, ClosedLoop(sim, c, rngs=rngs)
+
+
+def test_closed_loop_defers_its_threaded_fused_build(monkeypatch):
+    """A fused loop of enough rows whose threaded build is not cached runs the serial build only (evaluate.py's
+    studies never run long enough to pay for compiling it)."""
+    monkeypatch.setattr(core, "is_ready", lambda kernel: False)
+    monkeypatch.setattr(core, "THREADED_COMPILE_AFTER_S", 1e9)
+    sim, _, loop = _aismc_loop()
+    assert loop.fused and not loop._kernel.fixed
+    for _ in range(3):
+        loop.steps(5)
+    assert loop._kernel.called == [True, False]
+    assert sim.k.min() == 15
+
+
+def test_the_fused_loops_threaded_build_equals_its_serial_build(monkeypatch):
+    monkeypatch.setattr(core, "THREADED_COMPILE_AFTER_S", None)
+    runs = []
+    for build in (0, 1):
+        sim, c, loop = _aismc_loop()
+        loop._kernel.fixed, loop._kernel.current = build == 0, build  # force one build
+        loop._kernel.countdown = 10**9  # no probing of the other build
+        for _ in range(4):
+            loop.steps(10)
+        assert loop._kernel.called[1] == (build == 1)  # the threaded build ran (or did not)
+        runs.append((sim, c, loop))
+    (sa, ca, la), (sb, cb, lb) = runs
+    for name in ("state", "meas", "tau", "ref", "tau_env", "epos", "xte", "code", "obs", "scratch"):
+        np.testing.assert_array_equal(getattr(sa, name), getattr(sb, name), err_msg=name)
+    for name in ("cs", "obs", "out", "sig"):
+        np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name), err_msg=name)
+    np.testing.assert_array_equal(la.acc, lb.acc)
+    assert np.ptp(sa.state[:, 0]) > 0
+
+
+def test_the_reset_search_is_the_plain_search_from_the_best_grid_point_without_its_dispatcher():
+    """nearest_global refines with nearest's own Newton iteration written out (a reset then compiles one
+    dispatcher fewer) and gives exactly what nearest gives from the grid's best point."""
+    from usv_gym._numba import python_body
+    from usv_gym.paths import make_path
+    from usv_gym.paths._kernel import nearest, nearest_global, path_eval
+
+    assert "nearest" not in python_body(nearest_global).__code__.co_names
+    pp = make_path("random", DJP_MONOHULL).sample(np.random.default_rng(3), DJP_MONOHULL)[None, :]
+    for x, y in ((3.0, -20.0), (150.0, 40.0), (-30.0, 5.0)):
+        s, d = nearest_global(pp, 0, x, y, 0.0, 300.0, 400)
+        grid = [(path_eval(pp, 0, 300.0 * j / 400)[:2], 300.0 * j / 400) for j in range(401)]
+        best = min(grid, key=lambda g: (g[0][0] - x) ** 2 + (g[0][1] - y) ** 2)[1]
+        assert (s, d) == nearest(pp, 0, x, y, best, 20)

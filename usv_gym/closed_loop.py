@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numba import prange
 
+from . import core
 from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .core import KernelChooser, sim_row, sim_step, sim_step_parallel
 from .env import check_action
@@ -95,7 +96,8 @@ def _fused(
     rec_err = r_epos.shape[0] > 0
     rec_tau = r_tau.shape[0] > 0
     rec_first = r_state.shape[0] > 0
-    for i in prange(state.shape[0]):
+    for j0 in prange(state.shape[0]):
+        i = np.int64(j0)  # the threaded build's prange index is unsigned: the called rows then compile once, not twice
         alive = True
         ended = 0
         end_step = 0
@@ -462,7 +464,11 @@ class ClosedLoop:
         self._noise_seq = np.zeros((self.n, 0, 6))
         if self.fused:
             serial, parallel = fused_kernels(self.law)
-            self._kernel = KernelChooser(serial, parallel, self.n, FUSED_PARALLEL_MIN_ROWS)
+            # the threaded build is compiled only once the serial one has run long enough to pay for it (as the
+            # simulator's: evaluate.py's studies never get there, and it was ~5 s of a cold run's compile)
+            self._kernel = KernelChooser(
+                serial, parallel, self.n, FUSED_PARALLEL_MIN_ROWS, defer=core.THREADED_COMPILE_AFTER_S
+            )
         else:
             self._plant = _RowsPlant(self)
 

@@ -59,8 +59,8 @@ base gains that violate a constraint are refused. ``gain_names`` picks the subse
 Reward per decision (weights are keyword arguments, reported in ``info["reward_terms"]``):
 ``tracking`` = −w_track · mean(e_p / L) over the period (its episode sum is −w·IAE/(L·T_a)),
 ``precision`` = −w_prec · mean(log(1 + e_p / (1e-3 L))), ``chattering`` = −w_chat · (w_u |Δτu|/τu_max +
-|Δτr|/τr_max) per second (the chattering index; ``chattering_surge_weight`` w_u = 1 by default: the plain sum;
-a larger w_u weighs the smaller surge channel as much as the yaw channel),
+w_r |Δτr|/τr_max) per second (the chattering index; ``chattering_surge_weight`` w_u and ``chattering_yaw_weight``
+w_r are 1 by default: the plain sum; w_u/w_r > 1 weighs the smaller surge channel up),
 ``effort`` = −w_eff · mean(Σ(τ/τ_max)²), ``gain_rate`` = −w_rate ·
 mean|Δ log θ|/c per decision (default weight 0; the shipped config sets it, for smooth gain schedules),
 ``termination`` = −w_lost.
@@ -587,6 +587,7 @@ class GainTuningCore(SimulatorLike):
         reward_precision: float = 0.02,
         reward_chattering: float = 0.5,
         chattering_surge_weight: float = 1.0,
+        chattering_yaw_weight: float = 1.0,
         reward_effort: float = 0.05,
         reward_gain_rate: float = 0.0,
         reward_lost: float = 100.0,
@@ -623,10 +624,10 @@ class GainTuningCore(SimulatorLike):
         ):
             if not (_is_num(val) and 0 <= val <= MAX_WEIGHT):
                 raise ValueError(f"{name} must be a number in [0, {MAX_WEIGHT:g}], got {val!r}")
-        if not (_is_num(chattering_surge_weight) and 0 < chattering_surge_weight <= MAX_WEIGHT):
-            raise ValueError(
-                f"chattering_surge_weight must be a number in (0, {MAX_WEIGHT:g}], got {chattering_surge_weight!r}"
-            )
+        for name, val in (("chattering_surge_weight", chattering_surge_weight), ("chattering_yaw_weight",
+                          chattering_yaw_weight)):  # fmt: skip
+            if not (_is_num(val) and 0 < val <= MAX_WEIGHT):
+                raise ValueError(f"{name} must be a number in (0, {MAX_WEIGHT:g}], got {val!r}")
         self.scenario = make_scenario(scenario, **scenario_overrides)
         self.sim = Simulator(self.scenario, n)
         self.n = n
@@ -674,11 +675,11 @@ class GainTuningCore(SimulatorLike):
         self.iae = np.zeros(n)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self.loop = ClosedLoop(self.sim, self.ctrl, rngs=self._rngs)
-        # the chattering term: w |Δτu|/τu_max + |Δτr|/τr_max per step (w = 1: the plain sum)
-        self.chattering_surge_weight = float(chattering_surge_weight)
+        # the chattering term: w_u |Δτu|/τu_max + w_r |Δτr|/τr_max per step (1, 1: the plain sum)
+        self.chattering_weights = (float(chattering_surge_weight), float(chattering_yaw_weight))
         for loop in (self.loop, None if self.twin is None else self.twin.loop):
             if loop is not None:
-                loop.set_chattering_weights(self.chattering_surge_weight)
+                loop.set_chattering_weights(*self.chattering_weights)
 
     # ------------------------------------------------------------------ SimulatorLike
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:

@@ -263,6 +263,31 @@ def test_twin_reward_is_the_cost_difference_against_the_base_gains():
     np.testing.assert_array_equal(twin.info_arrays()["baseline_iae"], base.iae)
 
 
+def test_chattering_weights_reach_the_agent_and_its_twin():
+    """With channel weights the twin is weighed like the agent (a = 0 still earns exactly 0), and the chattering
+    term of an action is w_u·(surge part) + w_r·(yaw part): linear in the weights, checked from three cores."""
+    w = dict(chattering_surge_weight=3.0, chattering_yaw_weight=0.6)
+    core = _core(3, **RESIDUAL, **w)
+    for _ in range(6):
+        core.step(np.zeros((3, core.k_act)))
+        assert np.all(core.reward == 0.0)
+    act = np.random.default_rng(9).uniform(-1, 1, (3, 10))
+    chat = {}
+    for wu, wr in ((1.0, 1.0), (2.0, 1.0), (3.0, 0.6)):
+        c = _core(3, base_gains="tuned", chattering_surge_weight=wu, chattering_yaw_weight=wr)
+        chat[wu, wr] = np.zeros(3)
+        for _ in range(8):
+            c.step(act)
+            chat[wu, wr] += c.terms[:, 2]  # the chattering terms of the decisions, summed
+    surge = chat[2.0, 1.0] - chat[1.0, 1.0]  # one more unit of surge weight
+    yaw = chat[1.0, 1.0] - surge
+    assert np.all(surge < 0) and np.all(yaw < 0)  # both channels moved, both cost
+    np.testing.assert_allclose(chat[3.0, 0.6], 3.0 * surge + 0.6 * yaw, rtol=1e-9)
+    for bad in ({"chattering_surge_weight": 0.0}, {"chattering_yaw_weight": float("inf")}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            _core(1, **bad)
+
+
 def test_a_bad_constant_action_gets_a_negative_return():
     seeds = (21, 22, 23, 24)
     core = _core(4, seeds=seeds, **RESIDUAL)

@@ -4,9 +4,11 @@
 # action steps move the validation IAE most (results/headroom/sensitivity.csv: k, kψ, k2; C because the bandwidth
 # cap k/√C sets it), sees the extended observation (wave-frequency level, reference curvature/speed ahead, time
 # since convergence) and is rewarded against the baseline twin (reward = tuned controller's cost − agent's cost on
-# the same episode: 0 for a = 0). The chattering term weighs surge 5× (chattering_surge_weight): the tuned gains'
-# yaw chattering is 4.9× their surge chattering on the validation episodes, so each channel's relative change
-# counts the same (the targets bound each channel's ratio; the previous policy traded +25 % surge for −27 % yaw).
+# the same episode: 0 for a = 0). The chattering term weighs the channels 3 : 0.6 (chattering_surge_weight,
+# chattering_yaw_weight): the tuned gains' yaw chattering is 4.9× their surge chattering on the validation
+# episodes, so each channel's relative change counts the same, and the term's total for the tuned gains is the
+# plain sum's (3 × 0.0356 + 0.6 × 0.176 ≈ 0.0356 + 0.176). Weighing surge up without holding the total
+# (5 : 1, agents/configs/ppo_residual_tuned_w5.yml) made chattering 1.7× heavier against precision.
 # Default gain bounds (multipliers 0.5–2, bandwidth cap 1.34 × the default k/√C).
 # The shipped RL-SMC (agents/pretrained/) is chosen by `python -m agents.ship` from `train.py --config
 # agents/configs/ppo_residual_tuned.yml --seeds 0-4`; results over the five seeds: results/rl_seeds/.
@@ -34,5 +36,6 @@ USVGainTuning-v0:
     gain_names: [k, C, k_psi, k2]
     observation: extended
     reward_baseline: twin
-    chattering_surge_weight: 5.0
+    chattering_surge_weight: 3.0
+    chattering_yaw_weight: 0.6
     reward_gain_rate: 0.5

@@ -158,10 +158,11 @@ def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
     assert _index_types(_probe_leaf) == {"int64"}
 
     bind = {"_sim_row": _probe_sim_row, "_ctrl_row": _probe_ctrl_row, "_applied_row": closed_loop._no_applied}
+    bind["_preview_row"] = closed_loop._no_preview
     cs = np.zeros((n, 2))
     none2, none3 = np.zeros((0, n)), np.zeros((0, n, 2))
     fused_args = (
-        3, 0.1, False, np.zeros((1, 2)), np.ones(2), 1.0, np.zeros((n, 0, 6)), rows, cs, rows, rows, rows,
+        3, 0.1, False, np.zeros((1, 2)), np.ones(4), 1.0, np.zeros((n, 0, 6)), rows, cs, rows, rows, rows,
         *(rows,) * 17, np.zeros(n), np.zeros(n), code, np.zeros((n, 6)), code.copy(), np.zeros(n, dtype=np.int64),
         none2, none2, none3, np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 6)),
     )  # fmt: skip

@@ -3,7 +3,7 @@
 
     python evaluate.py                                   # both paper scenarios × all controllers → results/paper/
     python evaluate.py --scenarios robustness --seeds 0-99 --controllers smc,aismc-ndo   # → runs/evaluate/<slug>/
-    python evaluate.py --scenarios random --seeds 100000-100099 --update-results         # → results/random/
+    python evaluate.py --scenarios random --seeds 100200-100299 --update-results         # → results/random/
 
 A thin command line over :mod:`usv_gym.evaluation` (what is computed and written is documented there). Any run
 but the plain one writes ``runs/evaluate/<slug>/`` or ``--out``, never ``results/`` without ``--update-results``.

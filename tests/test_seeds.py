@@ -18,8 +18,8 @@ def test_ranges_are_disjoint_and_cover_what_the_code_uses():
     for (na, a), (nb, b) in itertools.combinations(seeds.RANGES.items(), 2):
         assert a.stop <= b.start or b.stop <= a.start, (na, nb)
         assert not set(a[:1000]) & set(b[:1000])
-    # the committed held-out results (results/random: 100000-100099) lie in the held-out range
-    assert all(s in seeds.HELD_OUT for s in range(100_000, 100_100))
+    # the committed held-out results (results/random: 100200-100299) lie in the held-out range
+    assert all(s in seeds.HELD_OUT for s in range(100_000, 100_300))  # every slice opened so far
     assert seeds.range_of(5) == "training" and seeds.range_of(200_049) == "validation"
     assert seeds.range_of(300_000) == "tuner" and seeds.range_of(10**7) is None
     assert seeds.validation_seeds(50) == list(range(200_000, 200_050))

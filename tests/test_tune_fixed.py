@@ -179,7 +179,7 @@ def test_default_gain_env_is_unchanged_smoke(tmp_path):
     """Two held-out episodes: AISMC-NDO rows byte for byte; RL-SMC rows to 6 digits (its policy runs as a batch of
     the chunk's episodes, and torch's matmul rounds differently for another batch size: the slow test below
     reproduces the committed chunk exactly)."""
-    got, want = _evaluate_rows(tmp_path, "100000-100001", "rl-smc,aismc-ndo", 2)
+    got, want = _evaluate_rows(tmp_path, "100200-100201", "rl-smc,aismc-ndo", 2)
     for key, line in want.items():
         if key[0] == "aismc-ndo":
             assert got[key] == line
@@ -192,7 +192,7 @@ def test_default_gain_env_is_unchanged_smoke(tmp_path):
 def test_default_gain_env_is_unchanged_rl_smc_rows_reproduce(tmp_path):
     """The shipped policy runs on the default box (c = ln 2, a float): the committed RL-SMC rows of the first
     chunk of results/random (33 seeds: 5 controllers × 6000 steps per chunk) reproduce byte for byte."""
-    got, want = _evaluate_rows(tmp_path, "100000-100032", "rl-smc", 33)
+    got, want = _evaluate_rows(tmp_path, "100200-100232", "rl-smc", 33)
     assert got == want
 
 

@@ -8,8 +8,10 @@ range           seeds                used by
 ==============  ===================  ==================================================================
 ``TRAINING``    0 – 99 999           PPO training (``train.py --seed k``: sub-env i is seeded k + i once
                                      and its generator continues, so k + n_envs ≤ 100 000)
-``HELD_OUT``    100 000 – 199 999    the final tables only (``evaluate.py --scenarios random --seeds
-                                     100000-100099``); never for tuning, selection or headroom
+``HELD_OUT``    100 000 – 199 999    the final tables only, each slice opened once (``evaluate.py
+                                     --scenarios random --seeds 100200-100299``: the shipped RL-SMC's;
+                                     100000–100199 were opened by earlier protocols); never for tuning,
+                                     selection or headroom
 ``VALIDATION``  200 000 – 299 999    selection and diagnosis: PPO's in-training evaluation (the same
                                      first episodes every time), choosing a training seed,
                                      ``agents.headroom``, the tuned-vs-default report of the tuner

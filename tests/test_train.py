@@ -167,7 +167,7 @@ def test_shipped_policy_runs_an_episode():
 def test_shipped_policy_performance_floor(tmp_path):
     """The shipped RL-SMC (a residual on the tuned gains) on 6 validation episodes of 'random' (the episodes its
     seed was selected on, never held-out ones): mean IAE no worse than the tuned gains it acts on and below half
-    the defaults'. Measured when shipped: 1,034 vs 1,081 (tuned) and 2,648 m·s (defaults). A deployment on the
+    the defaults'. Measured when shipped: 987 vs 1,025 (tuned) and 2,569 m·s (defaults). A deployment on the
     wrong base gains, observation or normalisation fails this."""
     from usv_gym.evaluation import Campaign, run_campaign
 
@@ -178,6 +178,18 @@ def test_shipped_policy_performance_floor(tmp_path):
     assert not any(r["lost"] for r in res.rows)
     assert iae["rl-smc"] <= iae["aismc-ndo-tuned"]
     assert iae["rl-smc"] <= 0.5 * iae["aismc-ndo"]
+
+
+def test_shipped_policy_keeps_the_paper_scenarios():
+    """The paper gate agents.ship applied, on the shipped files: the deployed RL-SMC converges on paper-line and
+    paper-sine with a steady RMSE within 2× the default AISMC-NDO's (measured when shipped: 8.1 / 6.1 mm and
+    30.9 / 17.5 mm). Two of the five seeds trained with it lose the sine (6–8 m); shipping one of them fails this."""
+    from agents import ship
+    from agents.tune_fixed import PAPER_FACTOR
+
+    check = ship.paper_rmse_of(ship.PRETRAINED / "model.zip")
+    assert ship.paper_passes(check, PAPER_FACTOR), check
+    assert all(v["default"] < 0.05 for v in check.values())  # the reference itself tracks both (far below L/32)
 
 
 @pytest.mark.parametrize(

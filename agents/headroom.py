@@ -12,7 +12,10 @@ perturbations around it. From the matrix of per-episode metrics (candidates × e
 IAE [m·s] and steady-window RMSE [m] (t ≥ the scenario's ``steady_from``, position error sampled once per
 decision period):
 
-* the single best fixed vector (lowest mean over the episodes),
+* the single best fixed vector (lowest mean over the episodes) among the *admissible* candidates: those that keep
+  the paper's own scenarios as the tuner's constraint requires (``--paper-factor``), since a fixed vector runs
+  there too; the choices below may pick any candidate (a schedule needs an admissible vector only on the paper's
+  scenarios), and the oracle is also given restricted to the admissible ones,
 * the hindsight oracle: the best candidate of each episode (an upper bound on what any schedule that picks a
   fixed vector per episode can reach with these candidates, and optimistic: it is chosen on the same episodes),
 * per-regime tuning (near/far start, calm/rough sea, straight/curved path, split at the median or at sea
@@ -45,7 +48,7 @@ from usv_gym.cli import OneLineArgumentParser, UsageError, one_line
 from usv_gym.io import atomic_write_text
 
 from .gain_tuning import GainTuningCore
-from .tune_fixed import TUNED_PATH
+from .tune_fixed import PAPER_CHECK, PAPER_FACTOR, TUNED_PATH, paper_penalty, paper_steady_rmse
 
 __all__ = ["candidates", "episode_matrix", "headroom", "oracle_table", "sensitivity", "main"]
 
@@ -69,7 +72,8 @@ def candidates(tuned: np.ndarray, history: dict | None, n_history: int, n_random
             rows.append(a)
     if history:
         X = np.concatenate([np.asarray(g["x"]) for g in history["gens"]])
-        R = np.concatenate([np.asarray(g["return"]) for g in history["gens"]])
+        # rank by the tuner's objective (return minus its paper-scenario penalty, when the run had the constraint)
+        R = np.concatenate([np.asarray(g["return"]) - np.asarray(g.get("penalty", 0.0)) for g in history["gens"]])
         taken: list[np.ndarray] = []
         for i in np.argsort(-R):
             if len(taken) >= n_history:
@@ -135,17 +139,27 @@ def _best(M: np.ndarray, cols) -> int:
     return int(np.argmin(M[:, cols].mean(axis=1)))
 
 
-def oracle_table(M: np.ndarray, regimes: dict[str, np.ndarray]) -> list[dict]:
+def oracle_table(M: np.ndarray, regimes: dict[str, np.ndarray], fixed_rows=None) -> list[dict]:
     """Rows: the single best fixed vector, the per-episode oracle and each regime split (in-sample and 2-fold
-    cross-validated), as means over the episodes and ratios to the best fixed vector."""
+    cross-validated), as means over the episodes and ratios to the best fixed vector.
+
+    ``fixed_rows``: the candidates a *fixed* vector may be (the admissible ones; default all). The oracle and the
+    regime choices may pick any candidate (a schedule needs an admissible vector only where the paper's scenarios
+    are); an extra row gives the oracle restricted to ``fixed_rows``."""
     e = M.shape[1]
     allc = np.arange(e)
-    fixed = M[_best(M, allc)].mean()
+    fr = np.arange(len(M)) if fixed_rows is None else np.asarray(fixed_rows)
+    Mf = M[fr]
+    fixed = Mf[_best(Mf, allc)].mean()
     rows = [
         {"split": "single best fixed vector", "value": fixed, "ratio": 1.0, "cv_ratio": 1.0},
         {"split": "per-episode oracle (hindsight)", "value": M.min(axis=0).mean(), "cv_ratio": math.nan},
     ]
     rows[1]["ratio"] = rows[1]["value"] / fixed
+    if fixed_rows is not None:
+        v = Mf.min(axis=0).mean()
+        rows.append({"split": "per-episode oracle, admissible only", "value": v, "ratio": v / fixed})
+        rows[-1]["cv_ratio"] = math.nan
     folds = [allc[allc % 2 == 0], allc[allc % 2 == 1]]
     for name, group in regimes.items():
         val = np.zeros(e)
@@ -154,7 +168,7 @@ def oracle_table(M: np.ndarray, regimes: dict[str, np.ndarray]) -> list[dict]:
             val[cols] = M[_best(M, cols), cols]
         cv_num = cv_den = 0.0
         for fit, score in (folds, folds[::-1]):
-            ref = M[_best(M, fit), score]
+            ref = Mf[_best(Mf, fit), score]
             sched = np.zeros(len(score))
             for g in np.unique(group):
                 fit_g, score_g = fit[group[fit] == g], group[score] == g
@@ -200,8 +214,14 @@ def headroom(
     delta: float = 0.25,
     seed: int = 0,
     progress=None,
+    paper_factor: float = PAPER_FACTOR,
 ) -> dict:
-    """Measure everything :mod:`agents.headroom` reports; returns the numbers (see :func:`write_report`)."""
+    """Measure everything :mod:`agents.headroom` reports; returns the numbers (see :func:`write_report`).
+
+    ``paper_factor``: the tuner's constraint (:func:`agents.tune_fixed.paper_penalty`): a candidate whose steady
+    RMSE on one of the paper's own scenarios exceeds this × the default gains' is not admissible, so the best fixed
+    vector, the oracles and the per-regime choices are taken among the admissible candidates only (the tuned
+    vector is one by construction; 0: every candidate is admissible). The sensitivities use every candidate."""
     tuned_json = json.loads(Path(tuned_path).read_text())
     env_kwargs = dict(tuned_json.get("env_kwargs", {"scenario": "random", "base_controller": "aismc-ndo"}))
     names = list(tuned_json["gain_names"])
@@ -211,11 +231,17 @@ def headroom(
         history = json.loads((Path(run_dir) / "history.json").read_text())
         if history.get("gain_names") != names:
             raise UsageError(f"{run_dir}/history.json is for gains {history.get('gain_names')}, not {names}")
+    if not (math.isfinite(paper_factor) and (paper_factor == 0 or paper_factor >= 1)):
+        raise ValueError(f"paper_factor must be 0 (no constraint) or >= 1, got {paper_factor!r}")
     labels, actions = candidates(tuned, history, n_history, n_random, delta, seed)
     seeds = seedlib.validation_seeds(n_episodes)
     t0 = time.time()
     M = episode_matrix(actions, seeds, env_kwargs)
+    paper = paper_steady_rmse(actions, env_kwargs)  # (m, 2) [m], the same measure as the tuner's constraint
+    admissible = paper_penalty(paper, paper[labels.index("default")][None, :], paper_factor) == 0.0
     wall = time.time() - t0
+    adm = np.flatnonzero(admissible)
+    Ma = {key: M[key][adm] for key in ("iae", "rmse_ss")}  # a fixed vector is one of these rows
     sea = M["sea_state"]
     regimes = {
         "near/far start": _median_split(M["start_error"], "near", "far"),
@@ -223,22 +249,23 @@ def headroom(
         "straight/curved path": _median_split(M["curvature"], "straight", "curved"),
     }
     regimes["all three"] = np.array(["/".join(t) for t in zip(*regimes.values())])
-    iae_rows = oracle_table(M["iae"], regimes)
-    rmse_rows = oracle_table(M["rmse_ss"], regimes)
+    iae_rows = oracle_table(M["iae"], regimes, adm)
+    rmse_rows = oracle_table(M["rmse_ss"], regimes, adm)
     by_sea = []
     i_t = labels.index("tuned")
-    i_best_rmse = _best(M["rmse_ss"], np.arange(n_episodes))
+    i_best_rmse = adm[_best(Ma["rmse_ss"], np.arange(n_episodes))]
     for s in np.unique(sea):
         cols = np.flatnonzero(sea == s)
-        R = M["rmse_ss"][:, cols]
+        R = Ma["rmse_ss"][:, cols]
         by_sea.append(
             {
                 "sea_state": int(s),
                 "episodes": len(cols),
-                "tuned": R[i_t].mean(),
-                "best_fixed_overall": R[i_best_rmse].mean(),
+                "tuned": M["rmse_ss"][i_t, cols].mean(),
+                "best_fixed_overall": M["rmse_ss"][i_best_rmse, cols].mean(),
                 "best_fixed_this_sea_state": R.mean(axis=1).min(),
-                "oracle": R.min(axis=0).mean(),
+                "oracle": M["rmse_ss"][:, cols].min(axis=0).mean(),
+                "oracle_admissible": R.min(axis=0).mean(),
             }
         )
     return {
@@ -253,7 +280,10 @@ def headroom(
         "rmse_ss": rmse_rows,
         "by_sea": by_sea,
         "sensitivity": sensitivity(labels, actions, M, names, tuned),
-        "best_iae_label": labels[_best(M["iae"], np.arange(n_episodes))],
+        "best_iae_label": labels[adm[_best(Ma["iae"], np.arange(n_episodes))]],
+        "paper_rmse": paper,
+        "admissible": admissible,
+        "paper_factor": paper_factor,
         "best_rmse_label": labels[i_best_rmse],
         "delta": delta,
         "wall_time_s": round(wall, 1),
@@ -288,14 +318,57 @@ def _csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+def _adm_oracle(rows: list[dict]) -> float:
+    """The admissible-only oracle's ratio (the oracle's own when every candidate is admissible)."""
+    r = [r for r in rows if r["split"] == "per-episode oracle, admissible only"]
+    return (r or [rows[1]])[0]["ratio"]
+
+
+def _admissible_text(h: dict) -> list[str]:
+    """The paper constraint's paragraph: how many candidates are admissible, which are not."""
+    adm, labels = h["admissible"], h["labels"]
+    if h["paper_factor"] == 0:
+        return ["Every candidate is admissible (`--paper-factor 0`: the paper scenarios are not checked)."]
+    kinds = {"sens:": "one-gain perturbations", "cma:": "CMA-ES members", "rand:": "random perturbations"}
+    out_ = []
+    for pre, kind in kinds.items():
+        rows = [i for i, lb in enumerate(labels) if lb.startswith(pre)]
+        bad = [i for i in rows if not adm[i]]
+        if bad:
+            which = (
+                ""
+                if pre != "sens:"
+                else f" ({', '.join(describe(labels[i], h['gain_names'], h['delta'])[7:] for i in bad)})"
+            )
+            out_.append(f"{len(bad)} of the {len(rows)} {kind}{which}")
+    out_ += [lb for lb in ("tuned", "default") if not adm[labels.index(lb)]]
+    i_d, i_t = labels.index("default"), labels.index("tuned")
+    text = (
+        f"**Admissible candidates: {int(adm.sum())} of {len(labels)}.** As the tuner's constraint "
+        f"(`agents.tune_fixed`, `--paper-factor {h['paper_factor']:g}`), a fixed vector is admissible when its steady "
+        f"RMSE on each of the paper's own scenarios ({', '.join(PAPER_CHECK)}) is at most {h['paper_factor']:g}× the "
+        f"default gains' ({', '.join(f'{x:.4f}' for x in h['paper_rmse'][i_d])} m); the tuned vector's: "
+        f"{', '.join(f'{x:.4f}' for x in h['paper_rmse'][i_t])} m. The single best fixed vector below is the best "
+        "admissible one (a fixed vector also runs the paper's scenarios); the oracle and the per-regime choices may "
+        "pick any candidate (a schedule needs an admissible vector only on the paper's scenarios), and the oracle "
+        "restricted to the admissible candidates is given beside it. CMA-ES members are ranked by the tuner's "
+        "objective (return minus its paper penalty)."
+    )
+    if out_:
+        text += f" Not admissible: {'; '.join(out_)} (`candidates.csv`)."
+    return [text]
+
+
 def write_report(h: dict, out: Path) -> list[Path]:
-    """headroom.md, headroom.csv (the oracle rows of both metrics), headroom_by_sea_state.csv, sensitivity.csv."""
+    """headroom.md, headroom.csv (the oracle rows of both metrics), headroom_by_sea_state.csv, sensitivity.csv,
+    candidates.csv (every candidate: admissible?, its paper-scenario RMSE, mean metrics, actions)."""
     out = Path(out)
     rows = [{"metric": "iae", **r} for r in h["iae"]] + [{"metric": "rmse_ss", **r} for r in h["rmse_ss"]]
     M, n = h["matrix"], len(h["seeds"])
     best_name = describe(h["best_iae_label"], h["gain_names"], h["delta"])
     best_iae, per_ep = h["iae"][0]["value"], h["iae"][1]["ratio"]
-    regime = {r["split"]: r for r in h["iae"][2:]}
+    tuned_iae = float(h["matrix"]["iae"][h["labels"].index("tuned")].mean())
+    regime = {r["split"]: r for r in h["iae"] if r["split"].startswith("per regime:")}
     best_reg = min(regime.values(), key=lambda r: r["ratio"])
     best_cv = min(regime.values(), key=lambda r: r["cv_ratio"])
     sens = sorted(h["sensitivity"], key=lambda r: -r["iae_effect"])
@@ -305,6 +378,11 @@ def write_report(h: dict, out: Path) -> list[Path]:
     rough = [r for r in h["by_sea"] if r["sea_state"] >= 3]
     i_t = h["labels"].index("tuned")
     lost_t = int(M["lost"][i_t].sum())
+
+    def dag(r: dict, sgn: str) -> str:  # † on a sensitivity entry whose perturbed vector is not admissible
+        j = list(h["gain_names"]).index(r["gain"])
+        return "" if h["admissible"][h["labels"].index(f"sens:{j}:{sgn}")] else "†"
+
     lines = [
         "# Headroom of a gain schedule over fixed gains",
         "",
@@ -317,12 +395,17 @@ def write_report(h: dict, out: Path) -> list[Path]:
         f"The tuned vector loses {lost_t} of the episodes. Generated by `python -m agents.headroom` "
         f"from `{Path(h['tuned_path']).name}`.",
         "",
+        *_admissible_text(h),
+        "",
         "## Full-run IAE",
         "",
         f"The single best fixed vector ({best_name}) has a mean IAE of {best_iae:.1f} m·s. Picking the "
-        f"best candidate for each episode in hindsight reaches {per_ep:.3f}× that; the best per-regime tuning "
+        f"best candidate for each episode in hindsight reaches {per_ep:.3f}× that "
+        f"({_adm_oracle(h['iae']):.3f}× among the admissible candidates only); the best per-regime tuning "
         f"({best_reg['split'][12:]}) reaches {best_reg['ratio']:.3f}× in-sample and "
-        f"{best_cv['cv_ratio']:.3f}× cross-validated ({best_cv['split'][12:]}).",
+        f"{best_cv['cv_ratio']:.3f}× cross-validated ({best_cv['split'][12:]}). Against the tuned vector "
+        f"(mean IAE {tuned_iae:.1f} m·s, the RL-SMC's reference) the oracle is {h['iae'][1]['value'] / tuned_iae:.3f}× "
+        f"and the best fixed vector {best_iae / tuned_iae:.3f}×.",
         "",
         "| choice | mean IAE [m·s] | × best fixed | × best fixed, 2-fold CV |",
         "|---|---:|---:|---:|",
@@ -334,25 +417,29 @@ def write_report(h: dict, out: Path) -> list[Path]:
         "|---|---:|---:|---:|",
         *[f"| {r['split']} | {_f(r['value'], 4)} | {_f(r['ratio'])} | {_f(r['cv_ratio'])} |" for r in h["rmse_ss"]],
         "",
-        "By sea state (tuned = the IAE-tuned vector; best overall = the vector best on steady RMSE over all episodes):",
+        "By sea state (tuned = the IAE-tuned vector; best overall = the admissible vector best on steady RMSE over "
+        "all episodes; best for this sea state: among the admissible vectors):",
         "",
         "| sea state | episodes | tuned [m] | best fixed overall [m] | best fixed for this sea state [m] | "
-        "per-episode oracle [m] | oracle / tuned |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "per-episode oracle [m] | oracle / tuned | oracle, admissible only [m] |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
         *[
             f"| {r['sea_state']} | {r['episodes']} | {_f(r['tuned'], 4)} | {_f(r['best_fixed_overall'], 4)} | "
-            f"{_f(r['best_fixed_this_sea_state'], 4)} | {_f(r['oracle'], 4)} | {_f(r['oracle'] / r['tuned'])} |"
+            f"{_f(r['best_fixed_this_sea_state'], 4)} | {_f(r['oracle'], 4)} | {_f(r['oracle'] / r['tuned'])} | "
+            f"{_f(r['oracle_admissible'], 4)} |"
             for r in h["by_sea"]
         ],
         "",
     ]
     if rough:
         o = np.mean([r["oracle"] for r in rough])
+        oa = np.mean([r["oracle_admissible"] for r in rough])
         t = np.mean([r["tuned"] for r in rough])
         b = np.mean([r["best_fixed_this_sea_state"] for r in rough])
         lines += [
             f"In sea states ≥ 3 (mean over the sea states present) the per-episode oracle's steady RMSE is "
-            f"{o / t:.3f}× the tuned vector's, and the best fixed vector for each sea state {b / t:.3f}×.",
+            f"{o / t:.3f}× the tuned vector's ({oa / t:.3f}× among the admissible candidates only), and the best "
+            f"admissible fixed vector for each sea state {b / t:.3f}×.",
             "",
         ]
     lines += [
@@ -364,11 +451,17 @@ def write_report(h: dict, out: Path) -> list[Path]:
         "| gain | a tuned | IAE, a−δ [%] | IAE, a+δ [%] | steady RMSE, a−δ [%] | steady RMSE, a+δ [%] |",
         "|---|---:|---:|---:|---:|---:|",
         *[
-            f"| {r['gain']} | {r['a_tuned']:+.2f} | {_f(r['iae-'], 1)} | {_f(r['iae+'], 1)} | "
-            f"{_f(r['rmse_ss-'], 1)} | {_f(r['rmse_ss+'], 1)} |"
+            f"| {r['gain']} | {r['a_tuned']:+.2f} | {_f(r['iae-'], 1)}{dag(r, '-')} | "
+            f"{_f(r['iae+'], 1)}{dag(r, '+')} | {_f(r['rmse_ss-'], 1)}{dag(r, '-')} | "
+            f"{_f(r['rmse_ss+'], 1)}{dag(r, '+')} |"
             for r in sens
         ],
         "",
+        *(
+            ["† this perturbation is not admissible (it breaks the paper-scenario constraint).", ""]
+            if any(dag(r, sg) for r in sens for sg in "-+")
+            else []
+        ),
         f"Gains whose ±δ change moves mean IAE by at least 1 %: {', '.join(matter) or 'none'}; steady RMSE by at "
         f"least 5 %: {', '.join(matter_r) or 'none'}. An RL action set should hold these; the others barely change "
         "the outcome and would only add exploration noise."
@@ -383,10 +476,25 @@ def write_report(h: dict, out: Path) -> list[Path]:
     ]
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "headroom.md", out / "headroom.csv", out / "headroom_by_sea_state.csv", out / "sensitivity.csv"]
+    paths.append(out / "candidates.csv")
+    cand = [
+        {
+            "label": lb,
+            "candidate": describe(lb, h["gain_names"], h["delta"]),
+            "admissible": bool(h["admissible"][i]),
+            **{f"paper_rmse_{name}": float(h["paper_rmse"][i, j]) for j, name in enumerate(PAPER_CHECK)},
+            "mean_iae": float(M["iae"][i].mean()),
+            "mean_rmse_ss": float(M["rmse_ss"][i].mean()),
+            "lost": int(M["lost"][i].sum()),
+            **{f"a_{g}": float(x) for g, x in zip(h["gain_names"], h["actions"][i])},
+        }
+        for i, lb in enumerate(h["labels"])
+    ]
     atomic_write_text(paths[0], "\n".join(lines))
     atomic_write_text(paths[1], _csv(rows))
     atomic_write_text(paths[2], _csv(h["by_sea"]))
     atomic_write_text(paths[3], _csv(h["sensitivity"]))
+    atomic_write_text(paths[4], _csv(cand))
     return paths
 
 
@@ -407,6 +515,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--random", type=int, default=12, help="random perturbations of the tuned vector (σ = delta)")
     p.add_argument("--delta", type=float, default=0.25, help="perturbation size in action units (a ∈ [-1, 1])")
     p.add_argument("--seed", type=int, default=0, help="seed of the random perturbations")
+    p.add_argument(
+        "--paper-factor", type=float, default=PAPER_FACTOR,
+        help="admissible candidates keep the steady RMSE on each paper scenario within this × the defaults' "
+        "(the tuner's constraint); the best fixed vector and the oracles are chosen among them; 0: no check",
+    )  # fmt: skip
     p.add_argument(
         "--out", type=Path, default=None,
         help="output directory (default: runs/headroom/, untracked; results/headroom/ with --update-results)",
@@ -431,12 +544,17 @@ def main(argv=None) -> int:
             raise UsageError(f"--episodes must be in [2, {len(seedlib.VALIDATION)}], got {args.episodes}")
         if args.history < 0 or args.random < 0:
             raise UsageError("--history and --random must be >= 0")
+        if not (math.isfinite(args.paper_factor) and (args.paper_factor == 0 or args.paper_factor >= 1)):
+            raise UsageError(f"--paper-factor must be 0 (no check) or >= 1, got {args.paper_factor}")
         if not (math.isfinite(args.delta) and 0 < args.delta <= 1):
             raise UsageError(f"--delta must be in (0, 1], got {args.delta}")
         if not args.tuned.is_file():
             raise UsageError(f"--tuned {args.tuned} not found; run python -m agents.tune_fixed first")
         try:
-            h = headroom(args.episodes, args.tuned, args.run, args.history, args.random, args.delta, args.seed)
+            h = headroom(
+                args.episodes, args.tuned, args.run, args.history, args.random, args.delta, args.seed,
+                paper_factor=args.paper_factor,
+            )  # fmt: skip
         except (KeyError, ValueError) as exc:
             raise UsageError(f"{args.tuned}: {one_line(exc)}") from None
         paths = write_report(h, out)

@@ -223,3 +223,44 @@ def test_headroom_writes_the_committed_tables_only_when_asked(tmp_path, monkeypa
         assert hr.main([*extra, "--update-results", *common]) == 2
         assert "--update-results" in capsys.readouterr().err
     assert not (tmp_path / "results").exists()
+
+
+def test_headroom_chooses_only_among_candidates_that_keep_the_paper_scenarios(tmp_path, monkeypatch):
+    """The best fixed vector and the oracle come from the admissible candidates: the unconstrained best vector,
+    made to break the paper scenarios, is excluded, and the report and candidates.csv say so."""
+    tuned = tmp_path / "tuned.json"
+    names = list(GainTuningCore(1, **ENV).gain_names)
+    a = np.zeros(len(names))
+    a[0] = 0.5
+    tuned.write_text(json.dumps({"env_kwargs": ENV, "gain_names": names, "action": a.tolist()}))
+    kw = dict(n_episodes=2, tuned_path=tuned, run_dir=None, n_history=0, n_random=0)
+    free = hr.headroom(**kw, paper_factor=0.0)
+    assert free["admissible"].all()
+    best = free["best_iae_label"]
+    i_best = free["labels"].index(best)
+    real = hr.paper_steady_rmse
+
+    def rigged(actions, env_kwargs=None):  # the real measure, with the free best made 10x the defaults' bound
+        out = real(actions, env_kwargs)
+        out[i_best] = 10.0 * 2.0 * out[free["labels"].index("default")]
+        return out
+
+    monkeypatch.setattr(hr, "paper_steady_rmse", rigged)
+    h = hr.headroom(**kw, paper_factor=2.0)
+    assert not h["admissible"][i_best] and h["best_iae_label"] != best
+    M = h["matrix"]["iae"]
+    adm = np.flatnonzero(h["admissible"])
+    assert h["iae"][0]["value"] == pytest.approx(M[adm].mean(axis=1).min())  # best fixed: among the admissible
+    assert h["iae"][1]["value"] == pytest.approx(M.min(axis=0).mean())  # the oracle may pick any candidate
+    assert h["iae"][2]["split"].endswith("admissible only")
+    assert h["iae"][2]["value"] == pytest.approx(M[adm].min(axis=0).mean())
+    assert h["iae"][0]["value"] > free["iae"][0]["value"] and h["iae"][1]["ratio"] < free["iae"][1]["ratio"]
+    hr.write_report(h, tmp_path / "out")
+    md = (tmp_path / "out" / "headroom.md").read_text()
+    assert f"Admissible candidates: {len(adm)} of {len(h['labels'])}" in md
+    listed = md.split("Not admissible:")[1].split("(`candidates.csv`)")[0]
+    assert (best if best in ("tuned", "default") else hr.describe(best, names, h["delta"])[7:]) in listed
+    rows = list(__import__("csv").DictReader(open(tmp_path / "out" / "candidates.csv")))
+    assert [r["admissible"] == "True" for r in rows] == h["admissible"].tolist()
+    with pytest.raises(ValueError, match="paper_factor"):
+        hr.headroom(**kw, paper_factor=0.5)

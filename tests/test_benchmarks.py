@@ -307,3 +307,23 @@ def test_b8_rows_compare_each_time_with_its_target(monkeypatch):
     assert rows["B8-single"].extra["cpu_s"] == 7.5 and "CPU 7.5 s" in rows["B8-single"].note
     assert "cpu_s" not in rows["B8-vector"].extra  # not measured: not invented
     assert all("uncommitted" in r.note for r in rows.values())  # the dirty caller is said
+
+
+def test_compare_metrics_checks_every_number_to_six_significant_digits(tmp_path, capsys):
+    from benchmarks.compare_metrics import main
+
+    ref = tmp_path / "a.csv"
+    ref.write_text("scenario,rmse,t_conv,error\npaper-line,6.04162,24.95,\npaper-sine,0.00877165,nan,\n")
+    same = tmp_path / "b.csv"
+    same.write_text("scenario,rmse,t_conv,error\npaper-line,6.041620000001,24.95,\npaper-sine,0.00877165,nan,\n")
+    assert main([str(ref), str(same)]) == 0
+    assert "equal to 6 significant digits" in capsys.readouterr().out
+    off = tmp_path / "c.csv"
+    off.write_text("scenario,rmse,t_conv,error\npaper-line,6.04163,24.95,\npaper-sine,0.00877165,nan,\n")
+    assert main([str(ref), str(off)]) == 1
+    assert "line 2, rmse" in capsys.readouterr().out
+    other = tmp_path / "d.csv"
+    other.write_text("scenario,rmse,t_conv,error\npaper-arc,6.04162,24.95,\npaper-sine,0.00877165,nan,\n")
+    assert main([str(ref), str(other)]) == 1
+    assert main([str(ref), str(tmp_path / "missing.csv")]) == 2
+    assert main([str(ref), str(same), "--digits", "0"]) == 2

@@ -173,7 +173,7 @@ def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
 
 
 def _series_probe(dp, scratch, i, t, h):
-    _series3(dp, scratch, i, t, h)
+    _series3(dp, scratch, i, t, h, h > 0.0)  # carry: a run-time bool, as prepare_step passes it
 
 
 @pytest.mark.skipif(not hasattr(_probe_leaf, "signatures"), reason="numba is disabled (NUMBA_DISABLE_JIT=1)")

@@ -6,8 +6,11 @@ import pytest
 
 from usv_gym.disturbances import make_disturbance
 from usv_gym.disturbances._kernel import (
+    ANCHOR_DIRECT,
     ENV_SCRATCH,
     NSERIES,
+    ROT_FIELDS,
+    SC_ANCHOR,
     SC_ROT,
     SC_SERIES,
     prepare_step,
@@ -20,11 +23,14 @@ from usv_gym.vessels import DJP_MONOHULL
 @pytest.mark.parametrize("name", ["paper", "current", "wind", "sea-state"])
 def test_kept_stage_rotations_give_the_series_of_a_fresh_scratch(name):
     # prepare_step keeps each series term's stage rotation sincos_near(ω h); a later step (and a step
-    # after the env's dt changes h) must give exactly the slots a zeroed scratch row gives.
+    # after the env's dt changes h) must give exactly the slots a zeroed scratch row gives. (In the direct mode of
+    # the phase recurrences, so that each step's phases at t are libm's, as a fresh row's first step takes them;
+    # the recurrences themselves are bounded against that mode in test_phase_recurrence.)
     vessel = DJP_MONOHULL
     dp = make_disturbance(name, vessel, sea_state=4).sample(np.random.default_rng(2), vessel)[None, :]
     vp = pack_vessel(vessel)[None, :]
     kept = np.zeros((1, ENV_SCRATCH))
+    kept[0, SC_ANCHOR] = ANCHOR_DIRECT
     series = slice(SC_SERIES, SC_SERIES + 3 * NSERIES)
     for t, h in [(0.0, 0.05), (0.1, 0.05), (7.3, 0.05), (7.4, 0.025), (9.0, 0.0), (9.1, 0.05)]:
         fresh = np.zeros((1, ENV_SCRATCH))
@@ -42,8 +48,8 @@ def test_a_kept_rotation_is_sincos_near_of_its_argument():
     dp = make_disturbance("paper", vessel).sample(np.random.default_rng(0), vessel)[None, :]
     scratch = np.zeros((1, ENV_SCRATCH))
     prepare_step(dp, scratch, pack_vessel(vessel)[None, :], 0, 3.0, 0.05, 0.0, 0.0, 0.0)
-    rot = scratch[0, SC_ROT : SC_ROT + 18].reshape(6, 3)  # the paper sinusoid's six terms
-    for z, s, c in rot:
+    rot = scratch[0, SC_ROT : SC_ROT + 6 * ROT_FIELDS].reshape(6, ROT_FIELDS)  # the paper sinusoid's six terms
+    for z, s, c in rot[:, :3]:
         assert z != 0.0 and (s, c) == sincos_near(z)
 
 

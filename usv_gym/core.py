@@ -33,7 +33,7 @@ from numba import njit, prange
 from ._numba import called_row, parallel_kernel, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import ENV_SCRATCH, NHOST, SC_HOST, SC_PSI, kept_sincos
+from .disturbances._kernel import ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
 from .paths import NPP, make_path
 from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
@@ -368,6 +368,8 @@ class Simulator:
         self.plant[i] = plant
         self.pp[i] = self.path.sample(rng, vessel)
         self.scratch[i, SC_PATH] = np.nan  # a new path: the search's cache is stale
+        if self.scratch[i, SC_ANCHOR] > 0.0:  # a new episode's phases start from libm (the direct mode stays)
+            self.scratch[i, SC_ANCHOR] = 0.0
         level = (
             sc.sea_state
             if sc.sea_state is not None

@@ -31,7 +31,17 @@ import math
 import numpy as np
 
 from ._numba import called_row, compiled, inline_row
-from .disturbances._kernel import ENV_SCRATCH, NDP, SC_PSI, env_forces_at, kept_sincos, prepare_step
+from .disturbances._kernel import (
+    ENV_SCRATCH,
+    NDP,
+    SC_ANCHOR,
+    SC_PSI,
+    _rotate,
+    env_forces_at,
+    kept_sincos,
+    prepare_step,
+    sincos_small,
+)
 from .forces import coriolis_force, damping_force
 from .layout import (
     NVP,
@@ -157,14 +167,20 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     # sums of Σ b_j k_j. Written as a loop, not four copies, so that the compiled body stays small.
     kx = ky = ks = ku = kv = kr = 0.0  # k_{j−1}
     ax = ay = a_s = au = av = ar = ex = ey = en = 0.0  # Σ b_j k_j (state derivative, environmental force)
+    sp0 = cp0 = 0.0
+    direct = scratch[i, SC_ANCHOR] < 0.0  # the direct mode of the phase recurrences: every heading from libm
     for j in range(4):
         c = 0.0 if j == 0 else (h2 if j < 3 else dt)
         slot = 0 if j == 0 else (1 if j < 3 else 2)
         psi = s0 + c * ks
         if j == 0:  # ψ_k: often evaluated already, by the last step's observation (kept_sincos)
             sp, cp = kept_sincos(scratch, i, SC_PSI, psi)
-        else:
+            sp0, cp0 = sp, cp
+        elif direct:
             sp, cp = math.sin(psi), math.cos(psi)
+        else:  # ψ_k + c k_ψ: ψ_k's sin/cos rotated by the stage's small increment (angle addition, no libm)
+            sd, cd = sincos_small(c * ks)
+            sp, cp = _rotate(sp0, cp0, sd, cd)
         kx, ky, ks, ku, kv, kr, fx, fy, fn = derivatives_at(
             vp, dp, scratch, i, t + c, slot, x0 + c * kx, y0 + c * ky, cp, sp, u0 + c * ku, v0 + c * kv,
             r0 + c * kr, tu, tr,

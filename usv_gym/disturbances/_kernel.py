@@ -34,28 +34,41 @@ NDP = DP_WAVE + WAVE_FIELDS * NW
 # Per-row scratch, ordered so that what every step reads and writes comes first, in a few cache lines (a
 # 4096-vessel batch is bound by memory traffic). A scratch row must start zeroed (np.zeros): the kept entries
 # are keyed by their argument, and garbage could match one.
-# * filled by :func:`prepare_step` at the start of each step: that start (t [s], x [m], y [m]), then the
-#   time-only parts at the three RK4 stage times (slots 0, 1, 2 = t, t + h, t + 2h), each (X [N], Y [N],
-#   N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]);
+# * filled by :func:`prepare_step` at the start of each step: that start (t [s], x [m], y [m]), the phase
+#   recurrences' countdown (:data:`ANCHOR_EVERY`; see :func:`_anchor`), then the time-only parts at the three RK4
+#   stage times (slots 0, 1, 2 = t, t + h, t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]);
 # * the heading last evaluated (ψ [rad], sin ψ, cos ψ): a step's observation and the next step's first RK4
 #   stage evaluate the same ψ when the heading is measured without noise (:func:`kept_sincos`);
 # * NHOST entries the step kernel keeps beside them (``usv_gym.core.SC_PATH``: the cross-track search's cache);
 # * per term of the time series (paper sinusoid 3 × NS, current 2 × NC, wind NG), the stage rotation
 #   (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept (:func:`_rotation`);
-# * per wave component j (SC_WAVE + 9 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the
-#   step's heading ψ_k, their (sin, cos), (sin θ_j, cos θ_j) of the wave phase at the step's start and
-#   q_drift/k²; then padding to whole 64-byte lines per row.
+#   then the phase θ of the last step's start, 2z, and (sin, cos) of θ + 2z, the phase at that step's end, from
+#   which the next step's start continues (:func:`_sines3`);
+# * per wave component j (SC_WAVE + 10 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the
+#   step's heading ψ_k, their (sin, cos), (sin θ_j, cos θ_j) of the wave phase at the step's start,
+#   q_drift/k² and θ_j; then padding to whole 64-byte lines per row.
 SC_T0 = 0
-SC_SERIES = SC_T0 + 3
+SC_ANCHOR = SC_T0 + 3
+SC_SERIES = SC_ANCHOR + 1
 NSERIES = 7
 SC_PSI = SC_SERIES + 3 * NSERIES
 SC_HOST = SC_PSI + 3
 NHOST = 7
 SC_ROT = SC_HOST + NHOST
+ROT_FIELDS = 7
 ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each series
-SC_WAVE = SC_ROT + 3 * (3 * NS + 2 * NC + NG)
-SC_WAVE_FIELDS = 9
+SC_WAVE = SC_ROT + ROT_FIELDS * (3 * NS + 2 * NC + NG)
+SC_WAVE_FIELDS = 10
 ENV_SCRATCH = -(-(SC_WAVE + SC_WAVE_FIELDS * NW) // 8) * 8
+# Phase recurrences (exact in real arithmetic; each adds a rounding or two per step): the sin/cos of a phase at a
+# step's start are carried from the last step's instead of calling libm, and taken from libm again ("anchored")
+# every ANCHOR_EVERY steps of a row, at its first step after a reset and after any single evaluation (h = 0). A
+# countdown below zero (ANCHOR_DIRECT) anchors at every step: the direct evaluation, which the tests compare with.
+ANCHOR_EVERY = 64
+ANCHOR_DIRECT = -1.0
+# A series term continues from the last step's end phase only if its phase is that phase to within this [rad]
+# (the same t, ω, φ: it differs by roundings); the first-order rotation by the difference d then errs by d²/2.
+CHAIN_TOL = 1e-9
 
 
 # Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, k = 1…8 and 1…9
@@ -103,24 +116,48 @@ def _sinc_dsinc(z, sz, cz):
     return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
+@inline_row
+def _anchor(scratch, i, h):
+    """Whether the step of row i starting now may carry its phases' sin/cos on from the last step's (True) or
+    takes them from libm (False, "anchored"): every :data:`ANCHOR_EVERY` steps, at a row's first step (a zeroed
+    or reset countdown) and at every step in the direct mode (a negative countdown). A single evaluation (h = 0)
+    is anchored, and so is the next step after it."""
+    n = scratch[i, SC_ANCHOR]
+    if n < 0.0:  # ANCHOR_DIRECT
+        return False
+    if not h > 0.0:
+        scratch[i, SC_ANCHOR] = 0.0
+        return False
+    if n > 0.0:
+        scratch[i, SC_ANCHOR] = n - 1.0
+        return True
+    scratch[i, SC_ANCHOR] = ANCHOR_EVERY - 1.0
+    return False
+
+
 @called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer
 def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     """Start of a step of row i at (t [s], x [m], y [m], ψ [rad]): everything the stages reuse, into ``scratch``.
 
     The wave quantities (:func:`_start_waves`) and the time-only parts at t, t + h, t + 2h
     (:func:`_series3`; RK4 uses h = dt/2; h = 0 for a single evaluation)."""
+    carry = _anchor(scratch, i, h)
     if dp[i, DP_WAVE_ON] != 0.0:
-        _start_waves(dp, scratch, vp, i, t, x, y, psi)
-    _series3(dp, scratch, i, t, h)
+        _start_waves(dp, scratch, vp, i, t, x, y, psi, carry)
+    _series3(dp, scratch, i, t, h, carry)
 
 
 @called_row  # called, not inlined: one call per wave step, and numba need not copy its 16-component loop
-def _start_waves(dp, scratch, vp, i, t, x, y, psi):
+def _start_waves(dp, scratch, vp, i, t, x, y, psi, carry):
     """The wave quantities at the start of a step (heading ψ_k, time t, position (x, y)), which each RK4
     stage then rotates to its own heading, time and position in :func:`env_forces_at` (so that the
-    step stays fourth-order) without calling libm again."""
+    step stays fourth-order) without calling libm again.
+
+    ``carry``: the sin/cos of h_x, h_y and θ are those kept from the last step's start rotated by the change of
+    each angle since then (angle addition, :func:`sincos_small`; the angles themselves are computed afresh, so
+    only the sin/cos carry roundings, a few ulp per step until the next anchor); else libm."""
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]  # B: the beam of one hull (a catamaran's pontoon)
-    cp, sp = math.cos(psi), math.sin(psi)
+    sp, cp = kept_sincos(scratch, i, SC_PSI, psi)  # the first RK4 stage evaluates the same ψ_k
     for j in range(NW):
         o = DP_WAVE + WAVE_FIELDS * j
         kcb, ksb = dp[i, o + 6], dp[i, o + 7]
@@ -128,12 +165,24 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi):
         hy = 0.5 * B * (ksb * cp - kcb * sp)  # ½ k sin μ B
         th = dp[i, o + 1] * t - (kcb * x + ksb * y) + dp[i, o + 4]
         q = SC_WAVE + SC_WAVE_FIELDS * j
+        if carry:
+            sd, cd = sincos_small(hx - scratch[i, q])
+            shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
+            sd, cd = sincos_small(hy - scratch[i, q + 1])
+            shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
+            sd, cd = sincos_small(th - scratch[i, q + 9])
+            sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
+        else:
+            shx, chx = math.sin(hx), math.cos(hx)
+            shy, chy = math.sin(hy), math.cos(hy)
+            sth, cth = math.sin(th), math.cos(th)
         scratch[i, q], scratch[i, q + 1] = hx, hy
-        scratch[i, q + 2], scratch[i, q + 3] = math.sin(hx), math.cos(hx)
-        scratch[i, q + 4], scratch[i, q + 5] = math.sin(hy), math.cos(hy)
-        scratch[i, q + 6], scratch[i, q + 7] = math.sin(th), math.cos(th)
+        scratch[i, q + 2], scratch[i, q + 3] = shx, chx
+        scratch[i, q + 4], scratch[i, q + 5] = shy, chy
+        scratch[i, q + 6], scratch[i, q + 7] = sth, cth
         k = dp[i, o + 2]
         scratch[i, q + 8] = dp[i, o + 5] / (k * k)  # q_drift / k², so that q cos μ|cos μ| = (q/k²) k_x |k_x|
+        scratch[i, q + 9] = th
     scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
 
 
@@ -186,10 +235,12 @@ def kept_sincos(scratch, i, q, a):
 
 
 @inline_row
-def _sines3(dp, scratch, i, o, n, t, h, col, rot):
+def _sines3(dp, scratch, i, o, n, t, h, col, rot, carry):
     """Add Σ_j A_j sin(ω_j τ + φ_j) over the n (A, ω, φ) triples at dp[i, o:] to series column ``col``
-    of the three slots τ = t, t + h, t + 2h. One libm sine and cosine per term, at t; the later
-    times rotate them by ω h (:func:`sincos_near`, kept per term from rotation slot ``rot`` on)."""
+    of the three slots τ = t, t + h, t + 2h. At t the sine and cosine of each term are libm's, or with
+    ``carry`` those of the last step's end phase θ' + 2z' when θ is that phase to within CHAIN_TOL (one
+    first-order rotation by the difference: exact to d²/2); the later times rotate them by ω h
+    (:func:`sincos_near`, kept per term from rotation slot ``rot`` on)."""
     a0 = 0.0
     a1 = 0.0
     a2 = 0.0
@@ -197,10 +248,19 @@ def _sines3(dp, scratch, i, o, n, t, h, col, rot):
         q = o + 3 * j
         amp, om = dp[i, q], dp[i, q + 1]
         th = om * t + dp[i, q + 2]
-        s0, c0 = math.sin(th), math.cos(th)
-        sd, cd = _rotation(scratch, i, SC_ROT + 3 * (rot + j), om * h)
+        r = SC_ROT + ROT_FIELDS * (rot + j)
+        d = (th - scratch[i, r + 3]) - scratch[i, r + 4]
+        if carry and abs(d) <= CHAIN_TOL:
+            se, ce = scratch[i, r + 5], scratch[i, r + 6]
+            s0, c0 = se + ce * d, ce - se * d
+        else:
+            s0, c0 = math.sin(th), math.cos(th)
+        z = om * h
+        sd, cd = _rotation(scratch, i, r, z)
         s1, c1 = s0 * cd + c0 * sd, c0 * cd - s0 * sd
-        s2 = s1 * cd + c1 * sd
+        s2, c2 = s1 * cd + c1 * sd, c1 * cd - s1 * sd
+        if h > 0.0:  # the step's end phase θ + 2z, where the next step's start continues (a single evaluation: not)
+            scratch[i, r + 3], scratch[i, r + 4], scratch[i, r + 5], scratch[i, r + 6] = th, 2.0 * z, s2, c2
         a0 += amp * s0
         a1 += amp * s1
         a2 += amp * s2
@@ -216,7 +276,7 @@ _sines3_called = called_row(renamed(python_body(_sines3), "_called"))
 
 
 @inline_row
-def _series3(dp, scratch, i, t, h):
+def _series3(dp, scratch, i, t, h, carry):
     """The parts of row i's disturbances that depend on time only, into the three series slots.
 
     Per slot: the paper-style sinusoids (X [N], Y [N], N [N·m]), then the current and the wind velocity
@@ -227,14 +287,14 @@ def _series3(dp, scratch, i, t, h):
     if dp[i, DP_SIN_ON] != 0.0:
         # Paper Section 4: τw(t) = A (sin ω1 t + cos ω2 t) per channel, written as Σ A sin(ω t + φ).
         for ch in range(3):
-            _sines3(dp, scratch, i, DP_SIN + 3 * NS * ch, NS, t, h, ch, ROT_SIN + NS * ch)
+            _sines3(dp, scratch, i, DP_SIN + 3 * NS * ch, NS, t, h, ch, ROT_SIN + NS * ch, carry)
     if dp[i, DP_CUR_ON] != 0.0:
         # Slowly varying current: spectral realisation of a first-order Gauss–Markov process
         # (Fossen 2021, §8.3), V_c kept within [V_min, V_max]; β_c the direction it flows toward.
         # Columns 3 and 4 first receive the sums for V_c and β_c, then hold the velocity.
         o = DP_CUR
-        _sines3_called(dp, scratch, i, o + 4, np.int64(NC), t, h, np.int64(3), np.int64(ROT_CUR))
-        _sines3_called(dp, scratch, i, o + 4 + 3 * NC, np.int64(NC), t, h, np.int64(4), np.int64(ROT_CUR + NC))
+        _sines3_called(dp, scratch, i, o + 4, np.int64(NC), t, h, np.int64(3), np.int64(ROT_CUR), carry)
+        _sines3_called(dp, scratch, i, o + 4 + 3 * NC, np.int64(NC), t, h, np.int64(4), np.int64(ROT_CUR + NC), carry)
         for k in range(3):
             c = SC_SERIES + NSERIES * k
             vc = min(max(dp[i, o] + scratch[i, c + 3], dp[i, o + 2]), dp[i, o + 3])
@@ -243,7 +303,7 @@ def _series3(dp, scratch, i, t, h):
     if dp[i, DP_WIND_ON] != 0.0:
         # Mean wind plus Harris-spectrum gusts, along the mean direction β̄_w (toward).
         o = DP_WIND
-        _sines3_called(dp, scratch, i, o + 6, np.int64(NG), t, h, np.int64(5), np.int64(ROT_WIND))
+        _sines3_called(dp, scratch, i, o + 6, np.int64(NG), t, h, np.int64(5), np.int64(ROT_WIND), carry)
         cb, sb = math.cos(dp[i, o + 1]), math.sin(dp[i, o + 1])
         for k in range(3):
             c = SC_SERIES + NSERIES * k

@@ -330,7 +330,8 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
     # Ȳ = Σ q L sin μ |sin μ| (the weather hull's side; the lee hull of a catamaran is taken as sheltered),
     # pushing along the wave direction.
     # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
-    # step's start (slot 0) are rotated by the stage's small increments (sincos_near).
+    # step's start (slot 0) are rotated by the stage's small increments (sincos_small: its series is exact to
+    # half an ulp up to 1/8, and it takes sincos_near beyond).
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
     nh, s = vp[i, VP_HULLS], 0.5 * vp[i, VP_HULL_SPACING]
     cb = nh * vp[i, VP_CB]  # n C_b: n boxes, each holding C_b of its volume (exactly 1 for a legacy full box)
@@ -353,7 +354,7 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
             sd, cd = sincos_small(hy - scratch[i, q + 1])
             shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
-            sd, cd = sincos_near(dp[i, o + 1] * tt - (kcb * dx + ksb * dy))
+            sd, cd = sincos_small(dp[i, o + 1] * tt - (kcb * dx + ksb * dy))  # ≤ 1/8 but for fast waves
             sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
         sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
         sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)

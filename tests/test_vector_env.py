@@ -98,3 +98,28 @@ def test_vector_seed_list_and_errors():
         venv.step(np.full((2, 2), np.nan))
     with pytest.raises(ValueError, match="autoreset_mode"):
         gym.make_vec("USVPathTracking-v0", num_envs=2, autoreset_mode="Sometimes")
+
+
+def test_actions_cast_into_the_reused_buffer_equal_the_general_check():
+    # A float array of shape (n, 2) is cast into one buffer the env reuses; any other form (lists, ints) takes the
+    # general check. Both must step identically, leave the caller's array alone and refuse non-finite entries.
+    envs = [
+        gym.make_vec("USVPathTracking-v0", num_envs=3, vectorization_mode="vector_entry_point", scenario="paper-sine")
+        for _ in range(2)
+    ]
+    for e in envs:
+        e.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        a = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        keep = a.copy()
+        fast = envs[0].step(a)
+        slow = envs[1].step(a.tolist())
+        assert np.array_equal(a, keep)
+        assert fast[0].tobytes() == slow[0].tobytes() and fast[1].tobytes() == slow[1].tobytes()
+    bad = np.zeros((3, 2), dtype=np.float32)
+    bad[1, 0] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        envs[0].step(bad)
+    with pytest.raises(ValueError, match=r"shape \(3, 2\)"):
+        envs[0].step(np.zeros((2, 3)))

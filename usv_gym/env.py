@@ -85,6 +85,20 @@ def check_action_into(a, out: np.ndarray) -> np.ndarray:
     return out
 
 
+def check_actions_into(a, out: np.ndarray) -> np.ndarray:
+    """:func:`check_action` for a batch (n, k), written into ``out`` (n, k) float64 and returned: a float array of
+    exactly that shape is cast into the buffer without allocating (at n = 4096 a fresh array cost ≈ 60 µs of
+    page faults a step); anything else goes through :func:`check_action`. The caller owns ``out`` and may reuse
+    it only once the step that read it is over."""
+    if type(a) is np.ndarray and a.dtype.kind == "f" and a.shape == out.shape:
+        np.copyto(out, a)
+        if not np.isfinite(out.sum()) and not np.isfinite(out).all():
+            raise ValueError(f"action must be finite (no NaN or inf), got {a!r}")
+        return out
+    out[:] = check_action(a, out.shape[0], out.shape[1])
+    return out
+
+
 class USVPathTrackingEnv(gym.Env):
     """Path tracking for an underactuated 3-DOF vessel under wind, waves and current.
 

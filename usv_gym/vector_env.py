@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .core import TERMINATION_REASONS, Simulator, SimulatorLike
-from .env import action_space, check_action, check_seed, clear_nonfinite_force, observation_space
+from .env import action_space, check_actions_into, check_seed, clear_nonfinite_force, observation_space
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingVectorEnv"]
@@ -78,6 +78,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._mask = np.ones(self.num_envs, dtype=bool)
+        self._action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
 
     # ---------------------------------------------------------------- attributes
     @property
@@ -149,7 +150,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def step(self, actions):
         sim, n = self.sim, self.num_envs
-        a = check_action(actions, n, self.single_action_space.shape[0])
+        a = check_actions_into(actions, self._action)  # the kernel reads it during this step only
         mode = self.autoreset_mode
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.

@@ -78,7 +78,6 @@ class USVPathTrackingVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._mask = np.ones(self.num_envs, dtype=bool)
-        self._action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
 
     # ---------------------------------------------------------------- attributes
     @property
@@ -150,7 +149,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def step(self, actions):
         sim, n = self.sim, self.num_envs
-        a = check_actions_into(actions, self._action)  # the kernel reads it during this step only
+        a = check_actions_into(actions, self._action_buffer())  # the kernel reads it during this step only
         mode = self.autoreset_mode
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.
@@ -192,6 +191,15 @@ class USVPathTrackingVectorEnv(VectorEnv):
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
         return sim.obs.astype(np.float32), rewards, terminated, truncated, info
+
+    def _action_buffer(self) -> np.ndarray:
+        """The float64 (N, k) array the actions are cast into, made on first use (subclasses with their own
+        ``__init__`` and action size get theirs too)."""
+        buf = getattr(self, "_action", None)
+        shape = (self.num_envs, self.single_action_space.shape[0])
+        if buf is None or buf.shape != shape:
+            buf = self._action = np.zeros(shape)
+        return buf
 
     def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
         """One step of every row; step noise is drawn for the ``live`` rows (all when None)."""

@@ -48,6 +48,7 @@ __all__ = [
     "train",
     "latest_checkpoint",
     "load_policy",
+    "observation_normalizer",
     "parse_policy_kwargs",
     "format_policy_kwargs",
     "check_gain_env_kwargs",
@@ -1486,18 +1487,26 @@ def load_policy(model_path: str | os.PathLike, vecnormalize_path: str | os.PathL
         raise ConfigError(
             f"statistics file {vecnormalize_path} is not SB3 VecNormalize statistics (it holds a {type(vn).__name__})"
         )
+    return model, observation_normalizer(vn, obs_space.shape, vecnormalize_path, model_path.name)
+
+
+def observation_normalizer(vn, obs_shape: tuple, vecnormalize_path, model_name: str):
+    """``normalize(obs)`` from SB3 ``VecNormalize`` statistics ``vn`` (its ``norm_obs``, ``obs_rms.mean``/``var``,
+    ``epsilon``, ``clip_obs``) for a model taking observations of ``obs_shape``; identity when ``norm_obs`` is off.
+    Raises :class:`ConfigError` for incomplete, mis-sized or non-finite statistics. (The one normalisation of a
+    deployed policy: :func:`load_policy` and :mod:`agents.rl_smc`'s numpy reader both use it.)"""
     if not getattr(vn, "norm_obs", True):
-        return model, lambda obs: obs
+        return lambda obs: obs
     try:
         mean = np.asarray(vn.obs_rms.mean, dtype=np.float64)
         var = np.asarray(vn.obs_rms.var, dtype=np.float64)
         eps, clip = float(vn.epsilon), float(vn.clip_obs)
     except (AttributeError, TypeError, ValueError) as exc:
         raise ConfigError(f"statistics file {vecnormalize_path} is incomplete: {_reason(exc)}") from None
-    if mean.shape != obs_space.shape or var.shape != obs_space.shape:
+    if mean.shape != obs_shape or var.shape != obs_shape:
         raise ConfigError(
             f"statistics file {vecnormalize_path} is for observations of shape {mean.shape}, but model "
-            f"{model_path.name} takes {obs_space.shape}"
+            f"{model_name} takes {obs_shape}"
         )
     if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0) and eps > 0 and clip > 0):
         raise ConfigError(f"statistics file {vecnormalize_path} holds non-finite or negative statistics")
@@ -1505,7 +1514,7 @@ def load_policy(model_path: str | os.PathLike, vecnormalize_path: str | os.PathL
     def normalize(obs):
         return np.clip((obs - mean) / np.sqrt(var + eps), -clip, clip).astype(np.float32)
 
-    return model, normalize
+    return normalize
 
 
 def _reason(exc: BaseException) -> str:

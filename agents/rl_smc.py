@@ -8,12 +8,19 @@ asks the policy (deterministic) for multipliers and applies them through the sam
 :class:`~agents.gain_tuning.GainSchedule`; in between, the inner controller runs at ``dt``. It is a
 :class:`usv_gym.closed_loop.DecisionController`: the closed loop (evaluation) runs each period in between
 as one fused compiled call of the inner controller and the plant, bit-identical to calling it per step.
+The policy is SB3's model, or (``inference="numpy"``) the same weights read from its zip and evaluated with
+numpy (:class:`NumpyPolicy`), which spares the torch import.
 """
 
 from __future__ import annotations
 
+import base64
+import io
 import json
 import math
+import pickle
+import zipfile
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -34,9 +41,9 @@ from .gain_tuning import (
     gain_observation,
     measured_position_error,
 )
-from .ppo import ConfigError, check_gain_env_kwargs, load_policy
+from .ppo import ConfigError, check_gain_env_kwargs, load_policy, observation_normalizer
 
-__all__ = ["RLSMC", "PRETRAINED", "pretrained_available"]
+__all__ = ["RLSMC", "PRETRAINED", "NumpyPolicy", "load_inference_policy", "pretrained_available"]
 
 PRETRAINED = Path(__file__).parent / "pretrained"
 
@@ -115,17 +122,256 @@ def _check_policy_matches(model, env: dict, where: str) -> tuple[str, ...]:
     return names
 
 
+# ---------------------------------------------------------------------------------------------- numpy inference
+# A deterministic action of SB3's MlpPolicy is a few matrix products: evaluating them with numpy spares the
+# torch and SB3 imports and SB3's model construction (≈ 5–6 s of every `python evaluate.py`). The weights are read
+# from the SB3 zip itself (policy.pth, torch's zip format: a pickle whose tensors point into raw little-endian
+# storage files), so SB3's save stays the one source of them. Only what this reader understands is read this way;
+# anything else (another architecture, a custom extractor, gSDE, a corrupt file) is loaded by SB3.
+
+_ACTIVATIONS = {"Tanh": np.tanh, "ReLU": lambda x: np.maximum(x, 0.0)}
+_POLICY_KWARGS = {"net_arch", "activation_fn", "log_std_init", "ortho_init", "share_features_extractor"}
+_POLICY_KWARGS |= {"optimizer_class", "optimizer_kwargs"}  # training only: no effect on a deterministic action
+_STORAGES = {"FloatStorage": "f4", "DoubleStorage": "f8", "HalfStorage": "f2"}
+
+
+class _NotReadable(Exception):
+    """The files are not something :class:`NumpyPolicy` reads (SB3 then loads them, and reports any error)."""
+
+
+class _Ref:
+    """A torch or SB3 name met in a pickle, kept as a name: nothing is imported or called."""
+
+    def __init__(self, module: str, name: str):
+        self.module, self.name = module, name
+
+    def __call__(self, *args, **kwargs):
+        raise _NotReadable(f"{self.module}.{self.name} would have to run")
+
+
+class _Stats:
+    """Stand-in for SB3's ``VecNormalize`` and ``RunningMeanStd``: their pickled attributes, nothing else."""
+
+    def __setstate__(self, state):
+        if not isinstance(state, dict):
+            raise _NotReadable("unexpected statistics state")
+        self.__dict__.update(state)
+
+
+class _VecNormalizeState(_Stats):
+    pass
+
+
+class _RunningMeanStdState(_Stats):
+    pass
+
+
+_STAT_CLASSES = {
+    ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize"): _VecNormalizeState,
+    ("stable_baselines3.common.running_mean_std", "RunningMeanStd"): _RunningMeanStdState,
+}
+
+
+class _Unpickler(pickle.Unpickler):
+    """Resolves numpy, gymnasium's spaces and OrderedDict; torch/SB3 names become :class:`_Ref` (or the two
+    statistics stand-ins); every other global is refused. Tensors are rebuilt as numpy arrays over the zip's
+    storage files (``storages``: key → bytes, ``byteorder``: ``"<"`` or ``">"``)."""
+
+    def __init__(self, data: bytes, storages=None, byteorder: str = "<"):
+        super().__init__(io.BytesIO(data))
+        self.storages, self.byteorder = storages, byteorder
+
+    def find_class(self, module, name):
+        if (module, name) in _STAT_CLASSES:
+            return _STAT_CLASSES[(module, name)]
+        if (module, name) == ("collections", "OrderedDict"):
+            return OrderedDict
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return self._rebuild_tensor
+        if module == "numpy" or module.startswith(("numpy.", "gymnasium.spaces")):
+            return super().find_class(module, name)
+        if module.split(".")[0] in ("torch", "stable_baselines3"):
+            return _Ref(module, name)
+        raise _NotReadable(f"global {module}.{name}")
+
+    def persistent_load(self, pid):
+        # torch's zip format: ('storage', storage type, key, location, number of elements)
+        if self.storages is None or not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
+            raise _NotReadable("unexpected persistent id")
+        kind, key, numel = pid[1], str(pid[2]), int(pid[4])
+        if not isinstance(kind, _Ref) or kind.name not in _STORAGES or key not in self.storages:
+            raise _NotReadable(f"storage {getattr(kind, 'name', kind)!r}")
+        arr = np.frombuffer(self.storages[key], dtype=self.byteorder + _STORAGES[kind.name])
+        if arr.size < numel:
+            raise _NotReadable("truncated storage")
+        return arr[:numel]
+
+    @staticmethod
+    def _rebuild_tensor(storage, offset, size, stride, requires_grad=False, hooks=None, metadata=None):
+        size, stride = tuple(int(n) for n in size), tuple(int(n) for n in stride)
+        end = int(offset) + sum((n - 1) * s for n, s in zip(size, stride)) + 1 if all(size) else int(offset)
+        if not isinstance(storage, np.ndarray) or int(offset) < 0 or end > storage.size:
+            raise _NotReadable("tensor outside its storage")
+        view = np.lib.stride_tricks.as_strided(
+            storage[int(offset) :], size, tuple(s * storage.itemsize for s in stride), writeable=False
+        )
+        return np.array(view, dtype=storage.dtype.newbyteorder("="))
+
+
+def _loads(data: bytes, **kw):
+    try:
+        return _Unpickler(data, **kw).load()
+    except _NotReadable:
+        raise
+    except Exception as exc:  # a truncated or foreign pickle
+        raise _NotReadable(f"{type(exc).__name__}") from None
+
+
+def _read_state_dict(policy_pth: bytes) -> dict[str, np.ndarray]:
+    """The state dict saved by ``torch.save`` (zip format) as numpy arrays, without torch."""
+    with zipfile.ZipFile(io.BytesIO(policy_pth)) as z:
+        names = z.namelist()
+        pkl = [n for n in names if n.endswith("/data.pkl")]
+        if len(pkl) != 1:
+            raise _NotReadable("not torch's zip format")
+        root = pkl[0][: -len("data.pkl")]
+        order = z.read(root + "byteorder").decode().strip() if root + "byteorder" in names else "little"
+        prefix = root + "data/"
+        storages = {n[len(prefix) :]: z.read(n) for n in names if n.startswith(prefix)}
+        state = _loads(z.read(pkl[0]), storages=storages, byteorder="<" if order == "little" else ">")
+    if not isinstance(state, dict) or not all(isinstance(v, np.ndarray) for v in state.values()):
+        raise _NotReadable("policy.pth is not a state dict of tensors")
+    return dict(state)
+
+
+def _serialized(data: dict, key: str):
+    item = data.get(key)
+    if not (isinstance(item, dict) and ":serialized:" in item):
+        raise _NotReadable(f"no {key}")
+    return _loads(base64.b64decode(item[":serialized:"]))
+
+
+class NumpyPolicy:
+    """The deterministic action of a saved SB3 PPO ``MlpPolicy`` (Box observations and actions), with numpy.
+
+    The same layers as SB3's actor (flatten → ``mlp_extractor.policy_net`` → ``action_net`` → the Gaussian's
+    mode, clipped to the action space as ``predict`` does), evaluated in float64 from the float32 weights and
+    returned as float32: equal to SB3's float32 ``predict`` to ≈ 5e-7 (its own results move by as much with the
+    batch size), and the same for a row whatever the batch. ``predict`` has SB3's signature (deterministic only).
+    Build it with :meth:`load` (or :func:`load_inference_policy`)."""
+
+    def __init__(self, layers, action_net, activation: str, observation_space, action_space):
+        self.layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
+        self.action_w, self.action_b = (np.asarray(a, np.float64) for a in action_net)
+        self.activation = activation
+        self._act = _ACTIVATIONS[activation]
+        self.observation_space, self.action_space = observation_space, action_space
+        self._low = np.asarray(action_space.low, np.float32)
+        self._high = np.asarray(action_space.high, np.float32)
+
+    @classmethod
+    def load(cls, model_path: str | Path) -> NumpyPolicy:
+        """Read ``model_path`` (an SB3 PPO zip); :class:`_NotReadable` when it is not a policy this class
+        evaluates exactly as SB3 does."""
+        from gymnasium import spaces
+
+        try:
+            with zipfile.ZipFile(model_path) as z:
+                data, policy_pth = json.loads(z.read("data")), z.read("policy.pth")
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            raise _NotReadable(type(exc).__name__) from None
+        if not isinstance(data, dict):
+            raise _NotReadable("data")
+        pclass = _serialized(data, "policy_class")
+        if not (isinstance(pclass, _Ref) and pclass.name in ("ActorCriticPolicy", "MlpPolicy")):
+            raise _NotReadable(f"policy class {getattr(pclass, 'name', pclass)!r}")
+        kwargs = _serialized(data, "policy_kwargs") if "policy_kwargs" in data else {}
+        if not isinstance(kwargs, dict) or set(kwargs) - _POLICY_KWARGS or data.get("use_sde", False):
+            raise _NotReadable("policy keywords")
+        act = kwargs.get("activation_fn", _Ref("torch.nn.modules.activation", "Tanh"))
+        if not (isinstance(act, _Ref) and act.module.startswith("torch.nn") and act.name in _ACTIVATIONS):
+            raise _NotReadable("activation")
+        obs_space, act_space = _serialized(data, "observation_space"), _serialized(data, "action_space")
+        flat = [isinstance(s, spaces.Box) and len(s.shape) == 1 for s in (obs_space, act_space)]
+        if not all(flat):
+            raise _NotReadable("spaces")
+        sd = _read_state_dict(policy_pth)
+        pi = sorted(
+            int(k.split(".")[2]) for k in sd if k.startswith("mlp_extractor.policy_net.") and k.endswith(".weight")
+        )
+        if pi != list(range(0, 2 * len(pi), 2)):  # Linear, activation, Linear, activation, ...
+            raise _NotReadable("policy_net layout")
+        layers = [(sd[f"mlp_extractor.policy_net.{i}.weight"], sd[f"mlp_extractor.policy_net.{i}.bias"]) for i in pi]
+        head = (sd["action_net.weight"], sd["action_net.bias"]) if "action_net.weight" in sd else None
+        expected = {f"mlp_extractor.policy_net.{i}.{p}" for i in pi for p in ("weight", "bias")}
+        if head is None or not expected <= set(sd):
+            raise _NotReadable("weights")
+        n = obs_space.shape[0]
+        for w, b in [*layers, head]:  # each layer must take the previous one's width
+            if w.ndim != 2 or w.shape[1] != n or b.shape != (w.shape[0],):
+                raise _NotReadable("layer sizes")
+            n = w.shape[0]
+        if n != act_space.shape[0]:
+            raise _NotReadable("action size")
+        return cls(layers, head, act.name, obs_space, act_space)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """(actions, state) as SB3's ``predict(observation, deterministic=True)``: a batch (n, n_obs) gives (n,
+        n_act), one observation (n_obs,) gives (n_act,)."""
+        if not deterministic:
+            raise ValueError("NumpyPolicy gives deterministic actions only (deterministic=True)")
+        x = np.asarray(observation, dtype=np.float32)  # SB3 feeds the policy float32
+        single = x.shape == self.observation_space.shape
+        h = x.reshape(-1, self.observation_space.shape[0]).astype(np.float64)
+        for w, b in self.layers:
+            h = self._act(h @ w.T + b)
+        a = np.clip((h @ self.action_w.T + self.action_b).astype(np.float32), self._low, self._high)
+        return (a[0] if single else a), state
+
+
+def load_inference_policy(model_path: str | Path, stats_path: str | Path | None, inference: str = "sb3"):
+    """``(policy, normalize)`` for deployment: ``inference="sb3"`` is :func:`agents.ppo.load_policy` (SB3's model);
+    ``"numpy"`` reads the same files into a :class:`NumpyPolicy` (no torch) when it can, and else falls back to
+    SB3, which also gives every error for a missing or corrupt file. Both use the same statistics checks
+    (:func:`agents.ppo.observation_normalizer`)."""
+    if inference not in ("sb3", "numpy"):
+        raise ValueError(f"inference must be 'sb3' or 'numpy', got {inference!r}")
+    if inference == "numpy" and Path(model_path).is_file() and (stats_path is None or Path(stats_path).is_file()):
+        try:
+            policy = NumpyPolicy.load(model_path)
+            vn = None
+            if stats_path is not None:
+                vn = _loads(Path(stats_path).read_bytes())
+                if not isinstance(vn, _VecNormalizeState):
+                    raise _NotReadable("statistics")
+        except (_NotReadable, OSError):
+            pass
+        else:
+            if vn is None:
+                return policy, lambda obs: obs
+            return policy, observation_normalizer(vn, policy.observation_space.shape, stats_path, Path(model_path).name)
+    return load_policy(model_path, stats_path)
+
+
 class RLSMC(DecisionController):
     """PPO-scheduled gains on top of an analytic controller (default AISMC-NDO).
 
     A :class:`usv_gym.closed_loop.DecisionController`: every ``decision_period`` (the policy's ``action_period``)
     :meth:`decide` builds the tuner's observation, asks the policy and moves the gains; the closed loop runs the
-    period in between as one fused call of the inner controller, and a per-step caller gets the same order."""
+    period in between as one fused call of the inner controller, and a per-step caller gets the same order.
+
+    ``inference``: ``"sb3"`` (default) asks SB3's loaded model, bitwise what training's ``predict`` gives;
+    ``"numpy"`` evaluates the same weights with :class:`NumpyPolicy` (no torch import; actions within ≈ 5e-7 of
+    SB3's), falling back to SB3 for a policy it does not read. ``evaluate.py`` uses ``"numpy"``."""
 
     name = "rl-smc"
 
     def __init__(
-        self, vessel: VesselParams | str = "paper", policy_dir: str | Path = PRETRAINED, model: str | Path | None = None
+        self,
+        vessel: VesselParams | str = "paper",
+        policy_dir: str | Path = PRETRAINED,
+        model: str | Path | None = None,
+        inference: str = "sb3",
     ):
         self.vessel = get_vessel(vessel)
         policy_dir = Path(policy_dir)
@@ -135,7 +381,7 @@ class RLSMC(DecisionController):
         model_path = Path(model) if model is not None else policy_dir / "model.zip"
         # model.zip ↔ vecnormalize.pkl, best_model.zip ↔ best_vecnormalize.pkl, model_N_steps ↔ vecnormalize_N_steps
         stats = model_path.with_name(model_path.stem.replace("model", "vecnormalize") + ".pkl")
-        self.model, self.normalize = load_policy(model_path, stats if stats.exists() else None)
+        self.model, self.normalize = load_inference_policy(model_path, stats if stats.exists() else None, inference)
         self.extended = env.get("observation", "default") == "extended"
         _check_policy_matches(self.model, env, str(source))
         self.base = env.get("base_controller", "aismc-ndo")

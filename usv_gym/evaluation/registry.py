@@ -6,9 +6,10 @@
 A :class:`ControllerRegistry` knows the library's controllers (read from :data:`controllers.CONTROLLERS`
 when a controller is built, so a factory registered there is found), plus two that come from files:
 
-* ``"rl-smc"``: :class:`agents.rl_smc.RLSMC` from a policy directory (model.zip + metadata.json, or a
-  ``train.py`` run directory) or a model .zip with its metadata beside it; by default the policy shipped in
-  ``agents/pretrained/``. Without a policy (or without the RL extra) the name is simply not offered.
+* ``"rl-smc"``: :class:`agents.rl_smc.RLSMC` (numpy inference, :data:`INFERENCE`) from a policy directory
+  (model.zip + metadata.json, or a ``train.py`` run directory) or a model .zip with its metadata beside it; by
+  default the policy shipped in ``agents/pretrained/``. Without a policy (or without the RL extra) the name is
+  simply not offered.
 * ``"aismc-ndo-tuned"``: the base controller with the fixed gains of a tuned-gains JSON file
   (``agents/pretrained/tuned_gains.json`` by default, written by :mod:`agents.tune_fixed`). A corrupt file
   is an error only when the name is used (:meth:`ControllerRegistry.check`, or building it).
@@ -39,6 +40,9 @@ def _pretrained_dir() -> Path:
 
 PRETRAINED = _pretrained_dir()  # the shipped policy and tuned gains
 RL_SMC, TUNED = "rl-smc", "aismc-ndo-tuned"
+# how an evaluation evaluates the RL-SMC policy: numpy from the SB3 zip's weights (no torch import, ≈ 5 s of every
+# run; actions within ≈ 5e-7 of SB3's predict, metrics.csv unchanged), SB3 itself for a policy numpy does not read
+INFERENCE = "numpy"
 
 
 class ControllerRegistry:
@@ -73,7 +77,7 @@ class ControllerRegistry:
             return (self.pretrained, None) if pretrained_available(self.pretrained) else None
         policy_dir, zip_path = (self.model, None) if self.model.is_dir() else (self.model.parent, self.model)
         try:  # fail now, with a one-line reason, rather than in the middle of a run
-            RLSMC("paper", policy_dir, zip_path)
+            RLSMC("paper", policy_dir, zip_path, inference=INFERENCE)
         except (ConfigError, OSError) as exc:
             raise UsageError(f"RL-SMC policy {self.model}: {one_line(exc)}") from None
         return policy_dir, zip_path
@@ -84,7 +88,7 @@ class ControllerRegistry:
 
         policy_dir, zip_path = self._rl
         try:
-            return RLSMC(vessel, policy_dir, zip_path, **kw)
+            return RLSMC(vessel, policy_dir, zip_path, inference=INFERENCE, **kw)
         except (ConfigError, OSError) as exc:  # e.g. a corrupt shipped policy
             raise UsageError(f"rl-smc policy in {policy_dir}: {one_line(exc)}") from None
 

@@ -226,3 +226,125 @@ def test_matrix_keeps_its_committed_directory_for_its_seeds_only(tmp_path, monke
     committed = root / "results" / "matrix"
     assert evaluate.main(["--matrix", "--seeds", "5", "--out", str(committed), "--quiet"]) == 2
     assert "--update-results" in capsys.readouterr().err and not committed.exists()
+
+
+# ------------------------------------------------------------------------------------------ RL-SMC's numpy inference
+def _pendulum_policy(tmp_path, **policy_kwargs):
+    """A saved PPO policy on Pendulum-v1 (action bound 2, so the clipping shows) with random, non-trivial weights
+    and VecNormalize statistics that are not the identity."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.manual_seed(0)
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), norm_reward=False)
+    model = PPO("MlpPolicy", venv, seed=3, device="cpu", policy_kwargs=policy_kwargs)
+    with torch.no_grad():
+        for p in model.policy.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    venv.obs_rms.mean = np.array([0.3, -0.2, 1.5])
+    venv.obs_rms.var = np.array([0.5, 2.0, 9.0])
+    model.save(tmp_path / "model.zip")
+    venv.save(tmp_path / "vecnormalize.pkl")
+    return tmp_path / "model.zip", tmp_path / "vecnormalize.pkl"
+
+
+@pytest.mark.parametrize("which", ["shipped", "pendulum-relu"])
+def test_numpy_policy_equals_sb3_predict(tmp_path, which):
+    """NumpyPolicy (weights read from the SB3 zip, no torch) gives SB3's deterministic predict to 1e-6 on many
+    observations (clipped ones included), with the same normalisation, and a row's action whatever the batch."""
+    import numpy as np
+
+    from agents.rl_smc import NumpyPolicy, load_inference_policy, pretrained_available
+
+    if which == "shipped":
+        if not pretrained_available():
+            pytest.skip("no shipped RL-SMC policy")
+        files = (ROOT / "agents" / "pretrained" / "model.zip", ROOT / "agents" / "pretrained" / "vecnormalize.pkl")
+    else:
+        import torch
+
+        files = _pendulum_policy(tmp_path, net_arch=[32, 16], activation_fn=torch.nn.ReLU)
+    pol, norm = load_inference_policy(*files, inference="numpy")
+    sb3, norm_sb3 = load_inference_policy(*files, inference="sb3")
+    assert isinstance(pol, NumpyPolicy) and not isinstance(sb3, NumpyPolicy)
+    n_obs = sb3.observation_space.shape[0]
+    obs = (np.random.default_rng(1).standard_normal((4000, n_obs)) * 3.0).astype(np.float32)
+    x = norm(obs)
+    np.testing.assert_array_equal(x, norm_sb3(obs))
+    a, _ = pol.predict(x)
+    b, _ = sb3.predict(x, deterministic=True)
+    assert a.dtype == b.dtype == np.float32 and a.shape == b.shape == (4000, sb3.action_space.shape[0])
+    assert np.abs(a - b).max() <= 1e-6 * max(1.0, np.abs(b).max())  # float32 rounding of SB3's sums
+    hi = sb3.action_space.high
+    assert np.any(np.abs(a) == hi) and np.any(np.abs(a) < hi)  # clipped to the action space, and not
+    single = np.stack([pol.predict(row)[0] for row in x[:200]])
+    np.testing.assert_array_equal(single, a[:200])  # independent of the batch
+    with pytest.raises(ValueError, match="deterministic"):
+        pol.predict(x, deterministic=False)
+
+
+def test_numpy_inference_leaves_to_sb3_what_it_does_not_read(tmp_path):
+    """A policy outside what NumpyPolicy evaluates exactly (here gSDE) is loaded by SB3; a corrupt zip gets SB3's
+    loader's error (agents.ppo.load_policy), and a bad inference name is a ValueError naming it."""
+    from agents.ppo import ConfigError
+    from agents.rl_smc import NumpyPolicy, load_inference_policy
+
+    sde = tmp_path / "sde"
+    sde.mkdir()
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), use_sde=True, device="cpu").save(sde / "model.zip")
+    pol, _ = load_inference_policy(sde / "model.zip", None, inference="numpy")
+    assert not isinstance(pol, NumpyPolicy) and hasattr(pol, "policy")  # SB3's PPO
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes((sde / "model.zip").read_bytes()[:500])
+    for how in ("numpy", "sb3"):
+        with pytest.raises(ConfigError, match="not a loadable SB3 PPO model"):
+            load_inference_policy(bad, None, inference=how)
+    with pytest.raises(ValueError, match="inference must be"):
+        load_inference_policy(bad, None, inference="onnx")
+
+
+def test_an_evaluation_with_rl_smc_does_not_import_torch():
+    """The evaluation's RL-SMC runs on numpy: torch (≈ 3 s to import, more for SB3's model) is never imported."""
+    from agents.rl_smc import pretrained_available
+
+    if not pretrained_available():
+        pytest.skip("no shipped RL-SMC policy")
+    code = (
+        "import sys\n"
+        "from usv_gym.evaluation import ControllerRegistry\n"
+        "from usv_gym.evaluation.runner import run_scenario\n"
+        "from usv_gym.scenarios import make_scenario\n"
+        "run = run_scenario(make_scenario('paper-sine', horizon=5.0), ['rl-smc'], [0], make=ControllerRegistry())\n"
+        "assert run.signals[0], 'no RL-SMC signals'\n"
+        "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "[]"
+
+
+def test_rl_smc_metrics_are_the_same_with_numpy_and_sb3_inference():
+    """The evaluation's numpy RL-SMC and SB3's give the same episode to the 6 digits metrics.csv keeps."""
+    import numpy as np
+
+    from agents.rl_smc import RLSMC, pretrained_available
+    from usv_gym.evaluation.records import run_records
+    from usv_gym.evaluation.runner import run_scenario
+    from usv_gym.scenarios import make_scenario
+
+    if not pretrained_available():
+        pytest.skip("no shipped RL-SMC policy")
+    sc = make_scenario("paper-sine", horizon=40.0, steady_from=20.0)
+    rec = {}
+    for how in ("numpy", "sb3"):
+        run = run_scenario(sc, ["rl-smc"], [0], make=lambda nm, v, how=how: RLSMC(v, inference=how))
+        rec[how] = (run_records(run, 1.0)[0], run.state)
+    np.testing.assert_allclose(rec["numpy"][1], rec["sb3"][1], rtol=0, atol=1e-5)
+    for k in METRIC_NAMES:
+        assert float(rec["numpy"][0][k]) == pytest.approx(float(rec["sb3"][0][k]), rel=1e-6, nan_ok=True), k

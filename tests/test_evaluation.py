@@ -348,3 +348,72 @@ def test_rl_smc_metrics_are_the_same_with_numpy_and_sb3_inference():
     np.testing.assert_allclose(rec["numpy"][1], rec["sb3"][1], rtol=0, atol=1e-5)
     for k in METRIC_NAMES:
         assert float(rec["numpy"][0][k]) == pytest.approx(float(rec["sb3"][0][k]), rel=1e-6, nan_ok=True), k
+
+
+# ------------------------------------------------------------------------------------------ figures in two processes
+def test_figures_drawn_in_two_processes_are_the_bytes_of_one(tmp_path):
+    """make_figures split over a forked helper writes the same files, byte for byte and in the report's order, as
+    drawing them all in this process."""
+    from usv_gym.evaluation import figures
+
+    c = Campaign(
+        scenarios=("paper-line", "paper-sine"), controllers=("pid", "aismc-ndo", "paper-literal"),
+        overrides={"horizon": 12.0, "steady_from": 6.0}, study_distances=(5.0, 10.0), study_headings=(0.0, 90.0),
+    )  # fmt: skip
+    res = run_campaign(c, out=tmp_path / "run", progress=False, note=None)
+    names = {}
+    for k in (1, 2):
+        names[k] = figures.make_figures(res.results, res.study, tmp_path / f"p{k}", res.rows, processes=k)
+    assert names[1] == names[2] == res.files[3:] and len(names[1]) == 14
+    for nm in names[1]:
+        one = (tmp_path / "p1" / nm).read_bytes()
+        assert (tmp_path / "p2" / nm).read_bytes() == one == (tmp_path / "run" / nm).read_bytes(), nm
+
+
+def _pid_jobs(tmp_path, fail_in_child=False):
+    """Figure jobs that also record which process drew them (and, optionally, fail in any process but this)."""
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    parent = os.getpid()
+
+    def draw(k):
+        def go():
+            if fail_in_child and os.getpid() != parent:
+                raise RuntimeError("helper failure")
+            (tmp_path / f"pid{k}").write_text(str(os.getpid()))
+            fig, ax = plt.subplots(figsize=(2, 2))
+            ax.plot([0, 1], [0, k])
+            return fig
+
+        return go
+
+    return [(f"f{k}.png", 1.0, draw(k)) for k in range(6)]
+
+
+def test_figure_helper_draws_a_share_and_a_failed_one_is_drawn_again(tmp_path):
+    from usv_gym.evaluation import figures
+
+    if figures.figure_processes() < 2:
+        pytest.skip("needs fork and two usable cores")
+    (tmp_path / "a").mkdir()
+    figures.render(_pid_jobs(tmp_path / "a"), tmp_path / "a", processes=2)
+    assert len({(tmp_path / "a" / f"pid{k}").read_text() for k in range(6)}) == 2  # two processes drew
+    (tmp_path / "b").mkdir()
+    figures.render(_pid_jobs(tmp_path / "b", fail_in_child=True), tmp_path / "b", processes=2)
+    assert len({(tmp_path / "b" / f"pid{k}").read_text() for k in range(6)}) == 1  # all drawn here in the end
+    for k in range(6):
+        assert (tmp_path / "b" / f"f{k}.png").read_bytes() == (tmp_path / "a" / f"f{k}.png").read_bytes()
+
+
+def test_figure_jobs_are_dealt_to_the_lightest_share_in_order():
+    from usv_gym.evaluation.figures import split_jobs
+
+    jobs = [(n, w, None) for n, w in zip("abcdef", (1, 3, 3, 2, 2, 2))]
+    a, b = split_jobs(jobs, 2)
+    assert [j[0] for j in a] == ["a", "c", "e"] and [j[0] for j in b] == ["b", "d", "f"]
+    assert split_jobs(jobs, 1) == [jobs]

@@ -301,3 +301,62 @@ def test_simulators_implement_the_protocol_explicitly():
     env = gym.make("USVGainTuning-v0", scenario="paper-line", sensor_noise=NOISE).unwrapped
     assert env.sim is env.core and isinstance(env.sim, GainTuningCore)
     assert not hasattr(env.core, "_noise_std")
+
+
+def test_controllers_sharing_one_fused_kernel_give_their_own_kernels_results():
+    """run_scenario runs every compiled controller through one shared fused kernel (one compile of the plant's row
+    instead of one per controller); each controller's rows are bitwise those of its own kernel, run alone."""
+    from usv_gym.closed_loop import fused_kernels_for, shared_laws
+
+    names = ["pid", "smc", "aismc-ndo", "paper-literal"]
+    sc = make_scenario("random", **SC)
+    ctrls = [controllers.make(nm, "paper") for nm in names]
+    laws = shared_laws(ctrls)
+    assert laws == tuple(type(c) for c in ctrls) and len(set(laws)) == 4
+    together = run_scenario(sc, names, [3, 4])
+    for ci, nm in enumerate(names):
+        alone = run_scenario(sc, [nm], [3, 4])
+        sl = slice(2 * ci, 2 * ci + 2)
+        for key in ("epos", "xte", "tau"):  # rows on axis 1
+            np.testing.assert_array_equal(getattr(together, key)[:, sl], getattr(alone, key), err_msg=f"{nm} {key}")
+        np.testing.assert_array_equal(together.end[sl], alone.end)
+        for key in ("state", "ref", "tau_env"):
+            np.testing.assert_array_equal(getattr(together, key)[:, ci], getattr(alone, key)[:, 0], err_msg=key)
+        for key, val in alone.signals[0].items():
+            np.testing.assert_array_equal(together.signals[ci][key], val, err_msg=key)
+    # the loops of a run share the kernel; a loop whose class is not among the laws keeps its own
+    sim, rngs = _sim(4)
+    loops = []
+    for j, c in enumerate(ctrls[:2]):
+        c.reset(2)
+        loops.append(ClosedLoop(sim, c, slice(2 * j, 2 * j + 2), rngs[2 * j : 2 * j + 2], laws=laws))
+    assert loops[0]._kernel.kernels == loops[1]._kernel.kernels == fused_kernels_for(laws)  # the same dispatchers
+    assert (loops[0]._law_index, loops[1]._law_index) == (0, 1)
+    own = ClosedLoop(sim, ctrls[0], slice(0, 2), rngs[:2], laws=laws[1:])
+    assert own._kernel.kernels != loops[0]._kernel.kernels and own._law_index == 0
+    with pytest.raises(ValueError, match="laws must be 1 to 6 distinct"):
+        fused_kernels_for((laws[0], laws[0]))
+
+
+def test_an_evaluation_with_its_study_builds_one_fused_kernel():
+    """evaluate.py's controllers and its fixed-time study use one fused kernel (each kernel links and optimises the
+    plant's row again: ≈ 1.5 s of a cold run per kernel)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import tempfile\n"
+        "from usv_gym import closed_loop\n"
+        "from usv_gym.evaluation import Campaign, run_campaign\n"
+        "c = Campaign(scenarios=('paper-line',), controllers=('pid', 'smc', 'aismc-ndo'), figures=False,\n"
+        "             overrides={'horizon': 6.0, 'steady_from': 3.0}, study_distances=(5.0,), study_headings=(0.0,))\n"
+        "res = run_campaign(c, out=tempfile.mkdtemp(), progress=False, note=None)\n"
+        "assert res.study is not None\n"
+        "keys = [key if isinstance(key, tuple) else (key,) for key in closed_loop._FUSED_KERNELS]\n"
+        "print([[k.__name__ for k in key] for key in keys])\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "[['PID', 'SMC', 'AISMCNDO']]"

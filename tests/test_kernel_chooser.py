@@ -133,7 +133,7 @@ def _probe_sim_row(
 
 
 @inline_row
-def _probe_ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i):
+def _probe_ctrl_row(law, meas, ref, dt, p, cs, ob, out, sig, i):
     _probe_leaf(cs[:, 0], i)
 
 
@@ -162,7 +162,7 @@ def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
     cs = np.zeros((n, 2))
     none2, none3 = np.zeros((0, n)), np.zeros((0, n, 2))
     fused_args = (
-        3, 0.1, False, np.zeros((1, 2)), np.ones(4), 1.0, np.zeros((n, 0, 6)), rows, cs, rows, rows, rows,
+        0, 3, 0.1, False, np.zeros((1, 2)), np.ones(4), 1.0, np.zeros((n, 0, 6)), rows, cs, rows, rows, rows,
         *(rows,) * 17, np.zeros(n), np.zeros(n), code, np.zeros((n, 6)), code.copy(), np.zeros(n, dtype=np.int64),
         none2, none2, none3, np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 3)), np.zeros((0, 6)),
     )  # fmt: skip

@@ -49,7 +49,9 @@ __all__ = [
     "Record",
     "compiled_law",
     "fused_kernels",
+    "fused_kernels_for",
     "python_steps",
+    "shared_laws",
 ]
 
 # per-call sums of each row, over the steps before it first ends (``ClosedLoop.acc`` columns): Σ e_p [m],
@@ -63,24 +65,93 @@ FUSED_PARALLEL_MIN_ROWS = 4
 
 # ---------------------------------------------------------------------------------------------- fused form
 @inline_row
-def _no_applied(ob, tau, i):
+def _no_applied(law, ob, tau, i):
     pass
 
 
 @inline_row
-def _no_preview(pp, k, dt, p, cs, i):
+def _no_preview(law, pp, k, dt, p, cs, i):
     pass
 
 
+# the rows of an empty slot of the switches below (a class without an observer or a path preview)
+@inline_row
+def _skip_applied(ob, tau, i):
+    pass
+
+
+@inline_row
+def _skip_preview(pp, k, dt, p, cs, i):
+    pass
+
+
+@inline_row
+def _skip_ctrl(meas, ref, dt, p, cs, ob, out, sig, i):
+    pass
+
+
+# One fused kernel may serve several controller classes (an evaluation's controllers share one, so the plant's row
+# is compiled into one kernel, not once per controller: ≈ 1.5 s of a cold `evaluate.py` per kernel saved). The
+# switches below pick the class's rows by ``law``, its index in the kernel's tuple of classes; slots beyond the
+# tuple are bound to the ``_skip_*`` rows.
+MAX_SHARED_LAWS = 6
+
+
+def _ctrl_switch(law, meas, ref, dt, p, cs, ob, out, sig, i):
+    if law == 0:
+        _ctrl_0(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound in fused_kernels_for, as the others)
+    elif law == 1:
+        _ctrl_1(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821
+    elif law == 2:
+        _ctrl_2(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821
+    elif law == 3:
+        _ctrl_3(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821
+    elif law == 4:
+        _ctrl_4(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821
+    else:
+        _ctrl_5(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821
+
+
+def _applied_switch(law, ob, tau, i):
+    if law == 0:
+        _applied_0(ob, tau, i)  # noqa: F821
+    elif law == 1:
+        _applied_1(ob, tau, i)  # noqa: F821
+    elif law == 2:
+        _applied_2(ob, tau, i)  # noqa: F821
+    elif law == 3:
+        _applied_3(ob, tau, i)  # noqa: F821
+    elif law == 4:
+        _applied_4(ob, tau, i)  # noqa: F821
+    else:
+        _applied_5(ob, tau, i)  # noqa: F821
+
+
+def _preview_switch(law, pp, k, dt, p, cs, i):
+    if law == 0:
+        _preview_0(pp, k, dt, p, cs, i)  # noqa: F821
+    elif law == 1:
+        _preview_1(pp, k, dt, p, cs, i)  # noqa: F821
+    elif law == 2:
+        _preview_2(pp, k, dt, p, cs, i)  # noqa: F821
+    elif law == 3:
+        _preview_3(pp, k, dt, p, cs, i)  # noqa: F821
+    elif law == 4:
+        _preview_4(pp, k, dt, p, cs, i)  # noqa: F821
+    else:
+        _preview_5(pp, k, dt, p, cs, i)  # noqa: F821
+
+
 def _fused(
-    substeps, dt, residual_on, residual, scale, length, noise_seq, p, cs, ob, out, sig,
+    law, substeps, dt, residual_on, residual, scale, length, noise_seq, p, cs, ob, out, sig,
     state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte,
     code, acc, code_out, end_out, r_epos, r_xte, r_tau, r_state, r_ref, r_tau_env, r_sig,
 ):  # fmt: skip
     """``substeps`` control steps of every row: controller → [residual] → plant → applied τ, fused.
 
-    Template: ``_ctrl_row``, ``_sim_row`` and ``_applied_row`` are bound by :func:`fused_kernels`. Per control
-    step and row this is exactly the controller's own kernel, then :func:`usv_gym.core.sim_row` (the one body of
+    Template: ``_ctrl_row``, ``_sim_row``, ``_applied_row`` and ``_preview_row`` are bound by
+    :func:`fused_kernels_for`; ``law`` picks the controller class among the kernel's (0 for a kernel of one). Per
+    control step and row this is exactly the controller's own kernel, then :func:`usv_gym.core.sim_row` (the one body of
     ``Simulator.step``) with action τ/τ_max, then the applied τ back to the observer. ``noise_seq`` (n, substeps,
     6) holds each step's sensor noise (0 steps: none). Outputs: ``acc`` (n, NACC) the sums ``ACC_*``, ``code_out``
     the code the row first ended with (0 = still running) and ``end_out`` the step (1-based) it ended on (0); the
@@ -109,8 +180,8 @@ def _fused(
         sat_r = 0.0
         first = rec_first and i == 0
         for s in range(substeps):
-            _preview_row(pp, k, dt, p, cs, i)  # noqa: F821  (bound per controller: its look at the path ahead)
-            _ctrl_row(meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound per controller)
+            _preview_row(law, pp, k, dt, p, cs, i)  # noqa: F821  (bound per controller: its look at the path ahead)
+            _ctrl_row(law, meas, ref, dt, p, cs, ob, out, sig, i)  # noqa: F821  (bound per controller)
             if first:
                 for j in range(sig.shape[1]):
                     r_sig[s, j] = sig[0, j]
@@ -131,7 +202,7 @@ def _fused(
                 state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward,
                 epos, xte, code, i,
             )  # fmt: skip
-            _applied_row(ob, tau, i)  # noqa: F821  (bound per controller)
+            _applied_row(law, ob, tau, i)  # noqa: F821  (bound per controller)
             if rec_err:
                 r_epos[s, i] = epos[i]
                 r_xte[s, i] = xte[i]
@@ -160,7 +231,7 @@ def _fused(
         end_out[i] = end_step
 
 
-_FUSED_KERNELS: dict[type, tuple] = {}
+_FUSED_KERNELS: dict[tuple, tuple] = {}
 
 
 def _called(fn, suffix: str):
@@ -172,25 +243,53 @@ _SIM_ROW_CALLED = _called(sim_row, "_called")
 
 
 def fused_kernels(ctrl_cls) -> tuple:
-    """(serial, threaded) builds of the fused loop for one compiled controller class, compiled once per process
-    (and cached on disk by numba under a per-controller name).
+    """(serial, threaded) builds of the fused loop for one compiled controller class (``law`` 0):
+    :func:`fused_kernels_for` of ``(ctrl_cls,)``."""
+    return fused_kernels_for((ctrl_cls,))
+
+
+def fused_kernels_for(laws: tuple) -> tuple:
+    """(serial, threaded) builds of the fused loop for the compiled controller classes ``laws`` (at most
+    :data:`MAX_SHARED_LAWS`; a call passes its class's index as ``law``), compiled once per process (and cached on
+    disk by numba under a name made of the classes').
 
     The plant and control-law rows are bound as separately compiled functions rather than inlined at numba's IR
     level: inlined, the fused body is so large that compiling it took about a minute (serial) to several
     (threaded); called, each piece is compiled once and LLVM still inlines where it pays. No reference counting
-    in the called rows (they allocate nothing)."""
-    if ctrl_cls not in _FUSED_KERNELS:
+    in the called rows (they allocate nothing). One kernel for several classes links the plant's row once (an
+    evaluation's controllers: one compile instead of one per controller); its calls pick the class by a branch
+    per control step, and give bitwise the results of the class's own kernel."""
+    laws = tuple(laws)
+    if not 1 <= len(laws) <= MAX_SHARED_LAWS or len(set(laws)) != len(laws):
+        raise ValueError(f"laws must be 1 to {MAX_SHARED_LAWS} distinct controller classes, got {laws!r}")
+    if laws not in _FUSED_KERNELS:
+        slots: dict = {}
+        for j in range(MAX_SHARED_LAWS):
+            cls = laws[j] if j < len(laws) else None
+            slots[f"_ctrl_{j}"] = _called_row_of(cls) if cls is not None else _skip_ctrl
+            slots[f"_applied_{j}"] = (cls._applied_row if cls is not None else None) or _skip_applied
+            slots[f"_preview_{j}"] = (getattr(cls, "_preview_row", None) if cls is not None else None) or _skip_preview
+        name = "_" + "_".join(c.__name__.lower() for c in laws)
         bind = {
-            "_ctrl_row": _called(ctrl_cls._row, "_called"),
+            "_ctrl_row": inline_row(renamed(_ctrl_switch, name, **slots)),
             "_sim_row": _SIM_ROW_CALLED,
-            "_applied_row": ctrl_cls._applied_row or _no_applied,
-            "_preview_row": getattr(ctrl_cls, "_preview_row", None) or _no_preview,
+            "_applied_row": inline_row(renamed(_applied_switch, name, **slots)),
+            "_preview_row": inline_row(renamed(_preview_switch, name, **slots)),
         }
-        name = "_" + ctrl_cls.__name__.lower()
         serial = serial_kernel(renamed(_fused, name, **bind))
         parallel = parallel_kernel(renamed(_fused, name + "_parallel", **bind))
-        _FUSED_KERNELS[ctrl_cls] = (serial, parallel)
-    return _FUSED_KERNELS[ctrl_cls]
+        _FUSED_KERNELS[laws] = (serial, parallel)
+    return _FUSED_KERNELS[laws]
+
+
+_CALLED_ROWS: dict[type, Any] = {}
+
+
+def _called_row_of(cls):
+    """The called build of a class's row law, one per class (shared by every fused kernel that runs it)."""
+    if cls not in _CALLED_ROWS:
+        _CALLED_ROWS[cls] = _called(cls._row, "_called")
+    return _CALLED_ROWS[cls]
 
 
 def _owner(cls: type, name: str) -> type | None:
@@ -213,6 +312,17 @@ def compiled_law(ctrl) -> type | None:
     if all(_owner(cls, m) in law.__mro__ for m in ("__call__", "applied")):
         return cls
     return None
+
+
+def shared_laws(ctrls) -> tuple:
+    """The distinct compiled row-law classes of ``ctrls`` (a :class:`DecisionController`'s inner's), in order, at
+    most :data:`MAX_SHARED_LAWS` (the first ones): the ``laws`` for their loops to share one fused kernel."""
+    found = []
+    for c in ctrls:
+        law = compiled_law(c.inner if isinstance(c, DecisionController) else c)
+        if law is not None and law not in found:
+            found.append(law)
+    return tuple(found[:MAX_SHARED_LAWS])
 
 
 # ---------------------------------------------------------------------------------------------- Python form
@@ -424,9 +534,20 @@ class ClosedLoop:
     replace entries as it resets rows). The controller must have been ``reset(n)`` for these n rows.
 
     :meth:`steps` runs control steps (one fused call, or the Python loop); :meth:`run` runs an episode segment
-    with the decisions of a :class:`DecisionController`. ``fused=False`` forces the Python form (tests)."""
+    with the decisions of a :class:`DecisionController`. ``fused=False`` forces the Python form (tests).
+    ``laws``: compiled controller classes whose one fused kernel this loop shares when its controller's class is
+    among them (:func:`fused_kernels_for`, e.g. every controller of an evaluation; :func:`shared_laws` gives them);
+    else, and by default, the class's own kernel. The results are bitwise the same either way."""
 
-    def __init__(self, sim, ctrl, rows: slice | None = None, rngs: list | None = None, fused: bool | None = None):
+    def __init__(
+        self,
+        sim,
+        ctrl,
+        rows: slice | None = None,
+        rngs: list | None = None,
+        fused: bool | None = None,
+        laws: tuple | None = None,
+    ):
         self.sim, self.ctrl = sim, ctrl
         lo, hi, _ = (rows or slice(0, sim.n)).indices(sim.n)
         self.rows = slice(lo, hi)
@@ -462,8 +583,14 @@ class ClosedLoop:
         self._no_residual = np.zeros((1, 2))
         self._no_record = Record(0, self.n, 1, False, False, False).window(0, 0)
         self._noise_seq = np.zeros((self.n, 0, 6))
+        self._law_index = 0
         if self.fused:
-            serial, parallel = fused_kernels(self.law)
+            if laws is not None and self.law in laws:
+                laws = tuple(laws)
+                self._law_index = laws.index(self.law)
+                serial, parallel = fused_kernels_for(laws)
+            else:
+                serial, parallel = fused_kernels(self.law)
             # the threaded build is compiled only once the serial one has run long enough to pay for it (as the
             # simulator's: evaluate.py's studies never get there, and it was ~5 s of a cold run's compile)
             self._kernel = KernelChooser(
@@ -525,7 +652,7 @@ class ClosedLoop:
         if self.fused:
             state, meas, tau, rest = self._views
             self._kernel(
-                m, self.dt, residual is not None, self._no_residual if residual is None else residual,
+                self._law_index, m, self.dt, residual is not None, self._no_residual if residual is None else residual,
                 self._scale, self.length, self._noise_for(m, live), ctrl.p, ctrl.cs, ctrl.obs, ctrl.out, ctrl.sig,
                 state, meas, tau, self._action, *rest, self.acc, self.code_out, self.end_out, *rec,
             )  # fmt: skip

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from usv_gym.cli import UsageError
+from usv_gym.closed_loop import shared_laws
 from usv_gym.parallel import CONNECT_TIMEOUT, BackendError, run_tasks
 from usv_gym.scaling import Scaling
 from usv_gym.scenarios import PAPER_SCENARIOS, SCENARIOS, make_scenario
@@ -435,8 +436,10 @@ def run_campaign(
         study = None
         if do_study:
             sc0 = make_scenario("paper-line", **study_over)
+            # the scenarios' shared fused kernel (AISMC-NDO is among its classes): the study compiles nothing more
+            laws = shared_laws([registry(nm, sc0.vessel_params) for nm in names])
             study = fixed_time_study(
-                campaign.study_distances, campaign.study_headings, study_over, campaign.threshold_for(sc0), bar
+                campaign.study_distances, campaign.study_headings, study_over, campaign.threshold_for(sc0), bar, laws
             )
             study["length_scale"] = sc0.scales[0]  # the distances are for the paper vessel, × this for ours
             study["threshold"] = campaign.threshold_for(sc0)

@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 
 import controllers
 from usv_gym.cli import UsageError, one_line
-from usv_gym.closed_loop import ClosedLoop
+from usv_gym.closed_loop import ClosedLoop, shared_laws
 from usv_gym.core import Simulator
 from usv_gym.rollout import Trajectory
 from usv_gym.scenarios import make_scenario
@@ -120,7 +120,8 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     epos[0], xte[0] = sim.epos, sim.xte
     state[0], ref[0] = sim.state[first], sim.ref[first]
     rows = [slice(ci * ns, (ci + 1) * ns) for ci in range(nc)]
-    loops = [ClosedLoop(sim, c, sl, rngs[sl]) for c, sl in zip(ctrls, rows)]
+    laws = shared_laws(ctrls)  # one fused kernel for every compiled controller of the run (one compile, not one each)
+    loops = [ClosedLoop(sim, c, sl, rngs[sl], laws=laws) for c, sl in zip(ctrls, rows)]
     recs = [lp.record(K) for lp in loops]
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)
@@ -177,8 +178,12 @@ def _signal_names(loop: ClosedLoop) -> tuple[str, ...]:
     return tuple((loop.ctrl.inner if loop.decider else loop.ctrl).SIGNALS)
 
 
-def fixed_time_study(distances, headings_deg, overrides: dict, threshold: float, progress=None) -> dict:
-    """Convergence time of AISMC-NDO on the paper line from a grid of initial distances × headings, one batch."""
+def fixed_time_study(
+    distances, headings_deg, overrides: dict, threshold: float, progress=None, laws: tuple | None = None
+) -> dict:
+    """Convergence time of AISMC-NDO on the paper line from a grid of initial distances × headings, one batch.
+    ``laws``: the controller classes whose shared fused kernel to use (those of the scenarios' runs, so the study
+    compiles nothing more; :func:`usv_gym.closed_loop.shared_laws`)."""
     sc = make_scenario(
         "paper-line", **{**overrides, "horizon": float(max(distances)) * 1.0 + 300.0, "lost_distance": 1e3}
     )
@@ -193,7 +198,7 @@ def fixed_time_study(distances, headings_deg, overrides: dict, threshold: float,
     vessel, dt, K = sim.vessel, sim.dt, sim.n_steps
     c = controllers.make("aismc-ndo", vessel)
     c.reset(n)
-    loop = ClosedLoop(sim, c, rngs=rngs)
+    loop = ClosedLoop(sim, c, rngs=rngs, laws=laws)
     rec = loop.record(K, tau=False, first=False)
     e = np.empty((K + 1, n))
     e[0] = sim.epos

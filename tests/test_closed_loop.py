@@ -360,3 +360,55 @@ def test_an_evaluation_with_its_study_builds_one_fused_kernel():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "[['PID', 'SMC', 'AISMCNDO']]"
+
+
+def test_the_rows_compiled_ahead_are_typed_as_the_fused_kernel_calls_them():
+    """compile_ahead's helper compiles each called row for exactly the signature the fused kernel links (else the
+    kernel would compile a second build and the helper's work would be lost)."""
+    from usv_gym.closed_loop import ahead_rows, compile_ahead, shared_laws
+
+    names = ["pid", "aismc-ndo", "paper-literal"]
+    sc = make_scenario("paper-line", horizon=2.0)
+    run_scenario(sc, names, [0])  # the shared kernel and its rows, compiled or loaded
+    sim, rngs = _sim(3)
+    ctrls = [controllers.make(nm, sim.vessel) for nm in names]
+    loops = []
+    for j, c in enumerate(ctrls):
+        c.reset(1)
+        loops.append(ClosedLoop(sim, c, slice(j, j + 1), rngs[j : j + 1], laws=shared_laws(ctrls)))
+    rows = ahead_rows(loops)
+    assert len(rows) == 4 and rows[0][0].__name__ == "sim_row_called"  # the plant's row first
+    if not hasattr(rows[0][0], "signatures"):
+        pytest.skip("numba is disabled (NUMBA_DISABLE_JIT=1)")
+    for dispatcher, sig in rows:
+        assert [tuple(s) for s in dispatcher.signatures] == [sig], dispatcher.__name__
+    assert compile_ahead(loops) is None  # nothing to compile: no helper
+
+
+def _ahead_probe(x, i):
+    x[i] += 1.0
+
+
+def test_a_forked_helper_compiles_into_the_cache_this_process_reads():
+    import multiprocessing
+
+    from numba import typeof
+
+    from usv_gym import core
+    from usv_gym._numba import called_row, renamed
+    from usv_gym.closed_loop import _compile_rows
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("needs fork")
+    d = called_row(renamed(_ahead_probe, "_fresh"))
+    if not hasattr(d, "signatures"):
+        pytest.skip("numba is disabled (NUMBA_DISABLE_JIT=1)")
+    d._cache.flush()  # numba's cache of it emptied (an earlier run of this test filled it)
+    x = np.zeros(3)
+    assert not core.is_ready(d)
+    helper = multiprocessing.get_context("fork").Process(target=_compile_rows, args=([(d, (typeof(x), typeof(1)))],))
+    helper.start()
+    helper.join()
+    assert helper.exitcode == 0 and core.is_ready(d) and not d.overloads  # on disk, not compiled here
+    d(x, 1)
+    assert x[1] == 1.0 and [tuple(s) for s in d.signatures] == [(typeof(x), typeof(1))]

@@ -25,6 +25,7 @@ is an array of length 0. Sensor noise: the rows' generators are consumed exactly
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -47,6 +48,8 @@ __all__ = [
     "DecisionController",
     "EnvPlant",
     "Record",
+    "ahead_rows",
+    "compile_ahead",
     "compiled_law",
     "fused_kernels",
     "fused_kernels_for",
@@ -323,6 +326,71 @@ def shared_laws(ctrls) -> tuple:
         if law is not None and law not in found:
             found.append(law)
     return tuple(found[:MAX_SHARED_LAWS])
+
+
+# A cold fused kernel compiles its called rows one after the other (the controllers' rows in the laws' order, then
+# the plant's, ≈ 15–20 s together). On a second free core a forked helper compiles them ahead, in the opposite
+# order, into numba's on-disk cache; the kernel's own compile loads each row the helper has finished instead of
+# compiling it (numba looks in its cache before compiling a callee), and compiles the rest itself. Results do not
+# change: a row is the same compiled code whichever process built it.
+COMPILE_AHEAD = True
+
+
+def ahead_rows(loops) -> list[tuple]:
+    """(dispatcher, signature) of the called rows the fused kernel of ``loops`` links (the plant's row, then each
+    compiled class's row in reverse order), typed as the kernel will pass them; a loop run in Python adds nothing."""
+    from numba import typeof
+
+    fused = [lp for lp in loops if lp.fused]
+    if not fused:
+        return []
+    lp = fused[0]
+    state, meas, tau, rest = lp._views
+    sim_args = (state, meas, tau, lp._action, *rest)
+    rows = [(_SIM_ROW_CALLED, (*(typeof(a) for a in sim_args), typeof(np.int64(0))))]
+    seen = set()
+    for lp in reversed(fused):
+        c = lp.ctrl.inner if lp.decider else lp.ctrl
+        if lp.law in seen:
+            continue
+        seen.add(lp.law)
+        ref = lp.sim.ref[lp.rows]
+        args = (lp.sim.meas[lp.rows], ref, lp.dt, c.p, c.cs, c.obs, c.out, c.sig, np.int64(0))
+        rows.append((_called_row_of(lp.law), tuple(typeof(a) for a in args)))
+    return rows
+
+
+def compile_ahead(loops):
+    """Fork a helper that compiles :func:`ahead_rows` into numba's cache, when the loops' fused kernel would compile
+    (not cached), :data:`COMPILE_AHEAD` is on, the platform forks (Linux) and two cores are usable; returns the
+    helper (a daemon process: it ends with its list, or with this process) or None."""
+    import multiprocessing
+    import os
+    import sys
+    import warnings
+
+    fused = [lp for lp in loops if lp.fused]
+    if not (COMPILE_AHEAD and fused and sys.platform.startswith("linux")):
+        return None
+    if core.is_ready(fused[0]._kernel.kernels[0]) or len(os.sched_getaffinity(0)) < 2:
+        return None
+    rows = [(d, sig) for d, sig in ahead_rows(fused) if not core.is_ready(d)]
+    if not rows or "fork" not in multiprocessing.get_all_start_methods():
+        return None
+    with warnings.catch_warnings():  # Python >= 3.12 warns about fork() with threads: the helper only compiles
+        warnings.simplefilter("ignore", DeprecationWarning)
+        helper = multiprocessing.get_context("fork").Process(target=_compile_rows, args=(rows,), daemon=True)
+        helper.start()
+    return helper
+
+
+def _compile_rows(rows) -> None:
+    try:
+        for dispatcher, sig in rows:
+            if not core.is_ready(dispatcher):  # the parent may have cached it meanwhile
+                dispatcher.compile(sig)
+    except BaseException:  # the parent compiles whatever is missing itself
+        sys.exit(1)
 
 
 # ---------------------------------------------------------------------------------------------- Python form

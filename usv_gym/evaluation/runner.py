@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 
 import controllers
 from usv_gym.cli import UsageError, one_line
-from usv_gym.closed_loop import ClosedLoop, shared_laws
+from usv_gym.closed_loop import ClosedLoop, compile_ahead, shared_laws
 from usv_gym.core import Simulator
 from usv_gym.rollout import Trajectory
 from usv_gym.scenarios import make_scenario
@@ -122,6 +122,7 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     rows = [slice(ci * ns, (ci + 1) * ns) for ci in range(nc)]
     laws = shared_laws(ctrls)  # one fused kernel for every compiled controller of the run (one compile, not one each)
     loops = [ClosedLoop(sim, c, sl, rngs[sl], laws=laws) for c, sl in zip(ctrls, rows)]
+    compile_ahead(loops)  # a cold kernel: a helper on the second core compiles rows ahead (None when warm)
     recs = [lp.record(K) for lp in loops]
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)

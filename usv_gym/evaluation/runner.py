@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 import controllers
+from usv_gym import closed_loop
 from usv_gym.cli import UsageError, one_line
 from usv_gym.closed_loop import ClosedLoop, compile_ahead, shared_laws
 from usv_gym.core import Simulator
@@ -97,6 +98,23 @@ def _reset(scenario, seeds: list[int], options: list[dict] | None = None) -> tup
     return sim, rngs
 
 
+def _compile_ahead(scenario, names, make) -> None:
+    """Start :func:`usv_gym.closed_loop.compile_ahead` for these controllers' shared kernel before the rows are
+    reset (resetting compiles kernels of its own): loops of one row each on a simulator that is never stepped."""
+    if not closed_loop.COMPILE_AHEAD:
+        return
+    try:
+        sim = Simulator(make_scenario(scenario), len(names))
+        ctrls = [make(nm, sim.vessel) for nm in names]
+        laws = shared_laws(ctrls)
+        for c in ctrls:
+            c.reset(1)
+        loops = [ClosedLoop(sim, c, slice(j, j + 1), laws=laws) for j, c in enumerate(ctrls)]
+    except Exception:  # only a head start: the run itself builds (and reports) the same objects
+        return
+    compile_ahead(loops)
+
+
 def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, make=None) -> Run:
     """A row per (controller, seed) in one simulator; each controller runs on its rows through the closed loop
     (:class:`usv_gym.closed_loop.ClosedLoop`: fused for compiled controllers and RL-SMC, Python for any other).
@@ -105,6 +123,7 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     make = controllers.make if make is None else make
     ns, nc = len(seeds), len(names)
     n = ns * nc
+    _compile_ahead(scenario, names, make)  # a cold kernel: its rows compile on the second core from now on
     sim, rngs = _reset(scenario, [s for _ in names for s in seeds])
     vessel, dt, K = sim.vessel, sim.dt, sim.n_steps
     ctrls = [make(nm, vessel) for nm in names]
@@ -122,7 +141,6 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     rows = [slice(ci * ns, (ci + 1) * ns) for ci in range(nc)]
     laws = shared_laws(ctrls)  # one fused kernel for every compiled controller of the run (one compile, not one each)
     loops = [ClosedLoop(sim, c, sl, rngs[sl], laws=laws) for c, sl in zip(ctrls, rows)]
-    compile_ahead(loops)  # a cold kernel: a helper on the second core compiles rows ahead (None when warm)
     recs = [lp.record(K) for lp in loops]
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)

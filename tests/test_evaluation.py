@@ -417,3 +417,30 @@ def test_figure_jobs_are_dealt_to_the_lightest_share_in_order():
     a, b = split_jobs(jobs, 2)
     assert [j[0] for j in a] == ["a", "c", "e"] and [j[0] for j in b] == ["b", "d", "f"]
     assert split_jobs(jobs, 1) == [jobs]
+
+
+def _render_in_daemon(out, conn):
+    from usv_gym.evaluation import figures
+
+    try:
+        figures.render(_pid_jobs(out), out, processes=2)
+        conn.send((figures.figure_processes(), "ok"))
+    except BaseException as exc:  # reported to the test
+        conn.send((None, repr(exc)))
+
+
+def test_figures_in_a_daemonic_process_are_drawn_there(tmp_path):
+    """A daemonic process (a Dask worker's) may not start children: the figures are then all drawn in it."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("needs fork")
+    ctx = multiprocessing.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_render_in_daemon, args=(tmp_path, send), daemon=True)
+    proc.start()
+    procs, msg = recv.recv()
+    proc.join()
+    assert (procs, msg) == (1, "ok")
+    assert len({(tmp_path / f"pid{k}").read_text() for k in range(6)}) == 1
+    assert all((tmp_path / f"f{k}.png").stat().st_size > 0 for k in range(6))

@@ -374,13 +374,18 @@ def compile_ahead(loops):
         return None
     if core.is_ready(fused[0]._kernel.kernels[0]) or len(os.sched_getaffinity(0)) < 2:
         return None
+    if multiprocessing.current_process().daemon or "fork" not in multiprocessing.get_all_start_methods():
+        return None  # a daemonic process (a Dask worker's) may not start children
     rows = [(d, sig) for d, sig in ahead_rows(fused) if not core.is_ready(d)]
-    if not rows or "fork" not in multiprocessing.get_all_start_methods():
+    if not rows:
         return None
-    with warnings.catch_warnings():  # Python >= 3.12 warns about fork() with threads: the helper only compiles
-        warnings.simplefilter("ignore", DeprecationWarning)
-        helper = multiprocessing.get_context("fork").Process(target=_compile_rows, args=(rows,), daemon=True)
-        helper.start()
+    try:
+        with warnings.catch_warnings():  # Python >= 3.12 warns about fork() with threads: the helper only compiles
+            warnings.simplefilter("ignore", DeprecationWarning)
+            helper = multiprocessing.get_context("fork").Process(target=_compile_rows, args=(rows,), daemon=True)
+            helper.start()
+    except (OSError, AssertionError):  # no process to spare: the kernel compiles everything itself, as before
+        return None
     return helper
 
 

@@ -139,6 +139,8 @@ def figure_processes() -> int:
 
     if not sys.platform.startswith("linux") or "fork" not in multiprocessing.get_all_start_methods():
         return 1
+    if multiprocessing.current_process().daemon:  # a daemonic process (a Dask worker's) may not start children
+        return 1
     return 2 if len(os.sched_getaffinity(0)) >= 2 else 1
 
 
@@ -192,7 +194,11 @@ def render(jobs: Sequence, out: Path, processes: int = 1) -> None:
         # only draws with matplotlib and writes files, and takes no lock those threads hold
         warnings.simplefilter("ignore", DeprecationWarning)
         helper = multiprocessing.get_context("fork").Process(target=_child, args=(shares[1], out), daemon=True)
-        helper.start()
+        try:
+            helper.start()
+        except (OSError, AssertionError):  # no process to spare (or a daemonic caller): draw everything here
+            _draw_share(jobs, out)
+            return
     try:
         _draw_share(shares[0], out)
     finally:

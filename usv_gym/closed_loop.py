@@ -372,8 +372,9 @@ def compile_ahead(loops):
     fused = [lp for lp in loops if lp.fused]
     if not (COMPILE_AHEAD and fused and sys.platform.startswith("linux")):
         return None
-    if core.is_ready(fused[0]._kernel.kernels[0]) or len(os.sched_getaffinity(0)) < 2:
-        return None
+    kernel = fused[0]._kernel.kernels[0]
+    if not hasattr(kernel, "overloads") or core.is_ready(kernel) or len(os.sched_getaffinity(0)) < 2:
+        return None  # numba disabled (NUMBA_DISABLE_JIT=1), the kernel cached, or one core
     if multiprocessing.current_process().daemon or "fork" not in multiprocessing.get_all_start_methods():
         return None  # a daemonic process (a Dask worker's) may not start children
     rows = [(d, sig) for d, sig in ahead_rows(fused) if not core.is_ready(d)]

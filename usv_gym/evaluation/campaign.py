@@ -437,7 +437,10 @@ def run_campaign(
         if do_study:
             sc0 = make_scenario("paper-line", **study_over)
             # the scenarios' shared fused kernel (AISMC-NDO is among its classes): the study compiles nothing more
-            laws = shared_laws([registry(nm, sc0.vessel_params) for nm in names])
+            try:
+                laws = shared_laws([registry(nm, sc0.vessel_params) for nm in names])
+            except Exception:  # a controller that cannot be built here: the study's own kernel (same numbers)
+                laws = None
             study = fixed_time_study(
                 campaign.study_distances, campaign.study_headings, study_over, campaign.threshold_for(sc0), bar, laws
             )

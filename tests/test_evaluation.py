@@ -226,3 +226,221 @@ def test_matrix_keeps_its_committed_directory_for_its_seeds_only(tmp_path, monke
     committed = root / "results" / "matrix"
     assert evaluate.main(["--matrix", "--seeds", "5", "--out", str(committed), "--quiet"]) == 2
     assert "--update-results" in capsys.readouterr().err and not committed.exists()
+
+
+# ------------------------------------------------------------------------------------------ RL-SMC's numpy inference
+def _pendulum_policy(tmp_path, **policy_kwargs):
+    """A saved PPO policy on Pendulum-v1 (action bound 2, so the clipping shows) with random, non-trivial weights
+    and VecNormalize statistics that are not the identity."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.manual_seed(0)
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), norm_reward=False)
+    model = PPO("MlpPolicy", venv, seed=3, device="cpu", policy_kwargs=policy_kwargs)
+    with torch.no_grad():
+        for p in model.policy.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    venv.obs_rms.mean = np.array([0.3, -0.2, 1.5])
+    venv.obs_rms.var = np.array([0.5, 2.0, 9.0])
+    model.save(tmp_path / "model.zip")
+    venv.save(tmp_path / "vecnormalize.pkl")
+    return tmp_path / "model.zip", tmp_path / "vecnormalize.pkl"
+
+
+@pytest.mark.parametrize("which", ["shipped", "pendulum-relu"])
+def test_numpy_policy_equals_sb3_predict(tmp_path, which):
+    """NumpyPolicy (weights read from the SB3 zip, no torch) gives SB3's deterministic predict to 1e-6 on many
+    observations (clipped ones included), with the same normalisation, and a row's action whatever the batch."""
+    import numpy as np
+
+    from agents.rl_smc import NumpyPolicy, load_inference_policy, pretrained_available
+
+    if which == "shipped":
+        if not pretrained_available():
+            pytest.skip("no shipped RL-SMC policy")
+        files = (ROOT / "agents" / "pretrained" / "model.zip", ROOT / "agents" / "pretrained" / "vecnormalize.pkl")
+    else:
+        import torch
+
+        files = _pendulum_policy(tmp_path, net_arch=[32, 16], activation_fn=torch.nn.ReLU)
+    pol, norm = load_inference_policy(*files, inference="numpy")
+    sb3, norm_sb3 = load_inference_policy(*files, inference="sb3")
+    assert isinstance(pol, NumpyPolicy) and not isinstance(sb3, NumpyPolicy)
+    n_obs = sb3.observation_space.shape[0]
+    obs = (np.random.default_rng(1).standard_normal((4000, n_obs)) * 3.0).astype(np.float32)
+    x = norm(obs)
+    np.testing.assert_array_equal(x, norm_sb3(obs))
+    a, _ = pol.predict(x)
+    b, _ = sb3.predict(x, deterministic=True)
+    assert a.dtype == b.dtype == np.float32 and a.shape == b.shape == (4000, sb3.action_space.shape[0])
+    assert np.abs(a - b).max() <= 1e-6 * max(1.0, np.abs(b).max())  # float32 rounding of SB3's sums
+    hi = sb3.action_space.high
+    assert np.any(np.abs(a) == hi) and np.any(np.abs(a) < hi)  # clipped to the action space, and not
+    single = np.stack([pol.predict(row)[0] for row in x[:200]])
+    np.testing.assert_array_equal(single, a[:200])  # independent of the batch
+    with pytest.raises(ValueError, match="deterministic"):
+        pol.predict(x, deterministic=False)
+
+
+def test_numpy_inference_leaves_to_sb3_what_it_does_not_read(tmp_path):
+    """A policy outside what NumpyPolicy evaluates exactly (here gSDE) is loaded by SB3; a corrupt zip gets SB3's
+    loader's error (agents.ppo.load_policy), and a bad inference name is a ValueError naming it."""
+    from agents.ppo import ConfigError
+    from agents.rl_smc import NumpyPolicy, load_inference_policy
+
+    sde = tmp_path / "sde"
+    sde.mkdir()
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), use_sde=True, device="cpu").save(sde / "model.zip")
+    pol, _ = load_inference_policy(sde / "model.zip", None, inference="numpy")
+    assert not isinstance(pol, NumpyPolicy) and hasattr(pol, "policy")  # SB3's PPO
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes((sde / "model.zip").read_bytes()[:500])
+    for how in ("numpy", "sb3"):
+        with pytest.raises(ConfigError, match="not a loadable SB3 PPO model"):
+            load_inference_policy(bad, None, inference=how)
+    with pytest.raises(ValueError, match="inference must be"):
+        load_inference_policy(bad, None, inference="onnx")
+
+
+def test_an_evaluation_with_rl_smc_does_not_import_torch():
+    """The evaluation's RL-SMC runs on numpy: torch (≈ 3 s to import, more for SB3's model) is never imported."""
+    from agents.rl_smc import pretrained_available
+
+    if not pretrained_available():
+        pytest.skip("no shipped RL-SMC policy")
+    code = (
+        "import sys\n"
+        "from usv_gym.evaluation import ControllerRegistry\n"
+        "from usv_gym.evaluation.runner import run_scenario\n"
+        "from usv_gym.scenarios import make_scenario\n"
+        "run = run_scenario(make_scenario('paper-sine', horizon=5.0), ['rl-smc'], [0], make=ControllerRegistry())\n"
+        "assert run.signals[0], 'no RL-SMC signals'\n"
+        "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "[]"
+
+
+def test_rl_smc_metrics_are_the_same_with_numpy_and_sb3_inference():
+    """The evaluation's numpy RL-SMC and SB3's give the same episode to the 6 digits metrics.csv keeps."""
+    import numpy as np
+
+    from agents.rl_smc import RLSMC, pretrained_available
+    from usv_gym.evaluation.records import run_records
+    from usv_gym.evaluation.runner import run_scenario
+    from usv_gym.scenarios import make_scenario
+
+    if not pretrained_available():
+        pytest.skip("no shipped RL-SMC policy")
+    sc = make_scenario("paper-sine", horizon=40.0, steady_from=20.0)
+    rec = {}
+    for how in ("numpy", "sb3"):
+        run = run_scenario(sc, ["rl-smc"], [0], make=lambda nm, v, how=how: RLSMC(v, inference=how))
+        rec[how] = (run_records(run, 1.0)[0], run.state)
+    np.testing.assert_allclose(rec["numpy"][1], rec["sb3"][1], rtol=0, atol=1e-5)
+    for k in METRIC_NAMES:
+        assert float(rec["numpy"][0][k]) == pytest.approx(float(rec["sb3"][0][k]), rel=1e-6, nan_ok=True), k
+
+
+# ------------------------------------------------------------------------------------------ figures in two processes
+def test_figures_drawn_in_two_processes_are_the_bytes_of_one(tmp_path):
+    """make_figures split over a forked helper writes the same files, byte for byte and in the report's order, as
+    drawing them all in this process."""
+    from usv_gym.evaluation import figures
+
+    c = Campaign(
+        scenarios=("paper-line", "paper-sine"), controllers=("pid", "aismc-ndo", "paper-literal"),
+        overrides={"horizon": 12.0, "steady_from": 6.0}, study_distances=(5.0, 10.0), study_headings=(0.0, 90.0),
+    )  # fmt: skip
+    res = run_campaign(c, out=tmp_path / "run", progress=False, note=None)
+    names = {}
+    for k in (1, 2):
+        names[k] = figures.make_figures(res.results, res.study, tmp_path / f"p{k}", res.rows, processes=k)
+    assert names[1] == names[2] == res.files[3:] and len(names[1]) == 14
+    for nm in names[1]:
+        one = (tmp_path / "p1" / nm).read_bytes()
+        assert (tmp_path / "p2" / nm).read_bytes() == one == (tmp_path / "run" / nm).read_bytes(), nm
+
+
+def _pid_jobs(tmp_path, fail_in_child=False):
+    """Figure jobs that also record which process drew them (and, optionally, fail in any process but this)."""
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    parent = os.getpid()
+
+    def draw(k):
+        def go():
+            if fail_in_child and os.getpid() != parent:
+                raise RuntimeError("helper failure")
+            (tmp_path / f"pid{k}").write_text(str(os.getpid()))
+            fig, ax = plt.subplots(figsize=(2, 2))
+            ax.plot([0, 1], [0, k])
+            return fig
+
+        return go
+
+    return [(f"f{k}.png", 1.0, draw(k)) for k in range(6)]
+
+
+def test_figure_helper_draws_a_share_and_a_failed_one_is_drawn_again(tmp_path):
+    from usv_gym.evaluation import figures
+
+    if figures.figure_processes() < 2:
+        pytest.skip("needs fork and two usable cores")
+    (tmp_path / "a").mkdir()
+    figures.render(_pid_jobs(tmp_path / "a"), tmp_path / "a", processes=2)
+    assert len({(tmp_path / "a" / f"pid{k}").read_text() for k in range(6)}) == 2  # two processes drew
+    (tmp_path / "b").mkdir()
+    figures.render(_pid_jobs(tmp_path / "b", fail_in_child=True), tmp_path / "b", processes=2)
+    assert len({(tmp_path / "b" / f"pid{k}").read_text() for k in range(6)}) == 1  # all drawn here in the end
+    for k in range(6):
+        assert (tmp_path / "b" / f"f{k}.png").read_bytes() == (tmp_path / "a" / f"f{k}.png").read_bytes()
+
+
+def test_figure_jobs_are_dealt_to_the_lightest_share_in_order():
+    from usv_gym.evaluation.figures import split_jobs
+
+    jobs = [(n, w, None) for n, w in zip("abcdef", (1, 3, 3, 2, 2, 2))]
+    a, b = split_jobs(jobs, 2)
+    assert [j[0] for j in a] == ["a", "c", "e"] and [j[0] for j in b] == ["b", "d", "f"]
+    assert split_jobs(jobs, 1) == [jobs]
+
+
+def _render_in_daemon(out, conn):
+    from usv_gym.evaluation import figures
+
+    try:
+        figures.render(_pid_jobs(out), out, processes=2)
+        conn.send((figures.figure_processes(), "ok"))
+    except BaseException as exc:  # reported to the test
+        conn.send((None, repr(exc)))
+
+
+def test_figures_in_a_daemonic_process_are_drawn_there(tmp_path):
+    """A daemonic process (a Dask worker's) may not start children: the figures are then all drawn in it."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("needs fork")
+    ctx = multiprocessing.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_render_in_daemon, args=(tmp_path, send), daemon=True)
+    proc.start()
+    procs, msg = recv.recv()
+    proc.join()
+    assert (procs, msg) == (1, "ok")
+    assert len({(tmp_path / f"pid{k}").read_text() for k in range(6)}) == 1
+    assert all((tmp_path / f"f{k}.png").stat().st_size > 0 for k in range(6))

@@ -10,8 +10,9 @@ import numpy as np
 from gymnasium.utils import seeding
 
 import controllers
+from usv_gym import closed_loop
 from usv_gym.cli import UsageError, one_line
-from usv_gym.closed_loop import ClosedLoop
+from usv_gym.closed_loop import ClosedLoop, compile_ahead, shared_laws
 from usv_gym.core import Simulator
 from usv_gym.rollout import Trajectory
 from usv_gym.scenarios import make_scenario
@@ -97,6 +98,23 @@ def _reset(scenario, seeds: list[int], options: list[dict] | None = None) -> tup
     return sim, rngs
 
 
+def _compile_ahead(scenario, names, make) -> None:
+    """Start :func:`usv_gym.closed_loop.compile_ahead` for these controllers' shared kernel before the rows are
+    reset (resetting compiles kernels of its own): loops of one row each on a simulator that is never stepped."""
+    if not closed_loop.COMPILE_AHEAD:
+        return
+    try:
+        sim = Simulator(make_scenario(scenario), len(names))
+        ctrls = [make(nm, sim.vessel) for nm in names]
+        laws = shared_laws(ctrls)
+        for c in ctrls:
+            c.reset(1)
+        loops = [ClosedLoop(sim, c, slice(j, j + 1), laws=laws) for j, c in enumerate(ctrls)]
+    except Exception:  # only a head start: the run itself builds (and reports) the same objects
+        return
+    compile_ahead(loops)
+
+
 def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, make=None) -> Run:
     """A row per (controller, seed) in one simulator; each controller runs on its rows through the closed loop
     (:class:`usv_gym.closed_loop.ClosedLoop`: fused for compiled controllers and RL-SMC, Python for any other).
@@ -105,6 +123,7 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     make = controllers.make if make is None else make
     ns, nc = len(seeds), len(names)
     n = ns * nc
+    _compile_ahead(scenario, names, make)  # a cold kernel: its rows compile on the second core from now on
     sim, rngs = _reset(scenario, [s for _ in names for s in seeds])
     vessel, dt, K = sim.vessel, sim.dt, sim.n_steps
     ctrls = [make(nm, vessel) for nm in names]
@@ -120,7 +139,8 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     epos[0], xte[0] = sim.epos, sim.xte
     state[0], ref[0] = sim.state[first], sim.ref[first]
     rows = [slice(ci * ns, (ci + 1) * ns) for ci in range(nc)]
-    loops = [ClosedLoop(sim, c, sl, rngs[sl]) for c, sl in zip(ctrls, rows)]
+    laws = shared_laws(ctrls)  # one fused kernel for every compiled controller of the run (one compile, not one each)
+    loops = [ClosedLoop(sim, c, sl, rngs[sl], laws=laws) for c, sl in zip(ctrls, rows)]
     recs = [lp.record(K) for lp in loops]
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)
@@ -177,8 +197,12 @@ def _signal_names(loop: ClosedLoop) -> tuple[str, ...]:
     return tuple((loop.ctrl.inner if loop.decider else loop.ctrl).SIGNALS)
 
 
-def fixed_time_study(distances, headings_deg, overrides: dict, threshold: float, progress=None) -> dict:
-    """Convergence time of AISMC-NDO on the paper line from a grid of initial distances × headings, one batch."""
+def fixed_time_study(
+    distances, headings_deg, overrides: dict, threshold: float, progress=None, laws: tuple | None = None
+) -> dict:
+    """Convergence time of AISMC-NDO on the paper line from a grid of initial distances × headings, one batch.
+    ``laws``: the controller classes whose shared fused kernel to use (those of the scenarios' runs, so the study
+    compiles nothing more; :func:`usv_gym.closed_loop.shared_laws`)."""
     sc = make_scenario(
         "paper-line", **{**overrides, "horizon": float(max(distances)) * 1.0 + 300.0, "lost_distance": 1e3}
     )
@@ -193,7 +217,7 @@ def fixed_time_study(distances, headings_deg, overrides: dict, threshold: float,
     vessel, dt, K = sim.vessel, sim.dt, sim.n_steps
     c = controllers.make("aismc-ndo", vessel)
     c.reset(n)
-    loop = ClosedLoop(sim, c, rngs=rngs)
+    loop = ClosedLoop(sim, c, rngs=rngs, laws=laws)
     rec = loop.record(K, tau=False, first=False)
     e = np.empty((K + 1, n))
     e[0] = sim.epos

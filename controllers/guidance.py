@@ -70,6 +70,10 @@ CS_RPREV, CS_PREVOK = 8, 9
 NCSG = 10
 PREVIEW_SAMPLES = 24  # samples of the preview integral over [0, PREVIEW_SPAN·τ_p]
 PREVIEW_SPAN = 4.0  # × τ_p: the weight e^{−s/τ_p} has fallen to 1.8 % at the end
+# the preview's weights e^{−s_j/τ_p} at the midpoints s_j = (j + ½)·h, h = PREVIEW_SPAN·τ_p/PREVIEW_SAMPLES: s_j/τ_p
+# does not depend on τ_p, so the weights are constants (computed once, not per row and step), normalised to sum 1
+_PREVIEW_W = np.exp(-(np.arange(PREVIEW_SAMPLES) + 0.5) * (PREVIEW_SPAN / PREVIEW_SAMPLES))
+PREVIEW_WEIGHTS = _PREVIEW_W / _PREVIEW_W.sum()
 GUIDANCE_MODES = ("cb", "los")
 
 
@@ -339,16 +343,13 @@ def guidance_preview_row(pp, k, dt, p, cs, i):
         return
     t = k[i] * dt
     h = PREVIEW_SPAN * tp / PREVIEW_SAMPLES
-    num, den = 0.0, 0.0
-    for j in range(PREVIEW_SAMPLES):  # midpoint rule
-        sj = (j + 0.5) * h
-        w = math.exp(-sj / tp)
-        _, _, vx, vy, ax, ay = path_eval(pp, i, t + sj)
+    rbar = 0.0
+    for j in range(PREVIEW_SAMPLES):  # midpoint rule, normalised weights (PREVIEW_WEIGHTS)
+        _, _, vx, vy, ax, ay = path_eval(pp, i, t + (j + 0.5) * h)
         U2 = vx * vx + vy * vy
         if U2 > 1e-18:
-            num += w * (vx * ay - vy * ax) / U2  # r_p = κ U_p
-        den += w
-    cs[i, CS_RPREV] = num / den
+            rbar += PREVIEW_WEIGHTS[j] * (vx * ay - vy * ax) / U2  # r_p = κ U_p
+    cs[i, CS_RPREV] = rbar
     cs[i, CS_PREVOK] = 1.0
 
 

@@ -29,9 +29,10 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    pole stable); where c < 1 an earth-frame drift estimate ĉ̇ = γ_c (p − p_d) with γ_c = (U/Δ)²/8 (damping ratio
    √2 of the cross-track loop s² + (U/Δ)s + γ_c) takes the current and mean wave drift the measured sideslip no
    longer holds, |ĉ| ≤ 0.5U; ψ̇d includes the rate of the model sideslip feedforward, and β_ff is taken at the path's
-   yaw rate averaged over the path ahead with weight e^{−s/τ_p}, τ_p = 0.5/z (a preview: the sideslip must lead the
-   curvature on such a hull; extrapolated by τ_p where no path is bound). Below the design speed c is scheduled to
-   hold the loop gain c K_β/τ_v of the design speed (``beta_fb_loop``), which grows as the speed falls.
+   yaw rate averaged over the path ahead with weight e^{−s/τ_p}, τ_p = 0.5/z(U_p) at the path's present speed (a
+   preview: the sideslip must lead the curvature on such a hull; extrapolated by 0.5/z at the design speed where no
+   path is bound). Below the design speed c is scheduled to hold the loop gain c K_β/τ_v of the design speed
+   (``beta_fb_loop``), which grows as the speed falls.
    Along-track closing speed U_a = min(0.5(U_top − U), 0.5U) (the hull must be able to catch up) over Δ_s = U_a/ω_χ
    (the along-track loop at the course bandwidth);
    speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
@@ -175,6 +176,9 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         # ahead where the closed loop binds it (stable inversion of the sway's zero dynamics), else extrapolated
         "t_preview": 0.5 / lim.z_course if nmp else 0.0,
         "path_preview": nmp,
+        # the same rule at the path's present speed, τ_p = 0.5/z(U_p): z falls faster than U (CyberShip II 0.055 rad/s
+        # at 0.3 m/s, 0.022 at 0.15 m/s), so a slow path needs a longer preview (t_preview stays the unbound fallback's)
+        "t_preview_z": 0.5 if nmp else 0.0,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

@@ -59,7 +59,8 @@ P_TPREV = 44  # s, preview time τ_p of the sideslip feedforward (path preview's
 # measured-sideslip share scheduled on the turn: c = min(c_max, g_c τ_v/K_β(U, r_p)) keeps the sway loop gain at g_c
 P_BFBL = 45
 P_PREV = 46  # 1: the sideslip feedforward from the path preview (guidance_preview_row), where the path is bound
-NPG = 47
+P_TPZ = 47  # -, preview time in units of the course zero at the path's speed: τ_p = f/z(U_p) (0: τ_p = t_preview)
+NPG = 48
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
@@ -115,6 +116,9 @@ class GuidanceGains(GainsBase):
     # yaw rate averaged over the next ≈ 4 t_preview s with weight e^{−s/t_preview}; needs the plant's path (bind_path:
     # ClosedLoop and rollout bind it); unbound, β_ff is taken at the extrapolated r_p + t_preview ṙ_p
     path_preview: bool = False
+    # the path preview's τ_p in units of the straight-leg course zero at the path's present speed, τ_p = f/z(U_p)
+    # (z falls faster than U on CyberShip II: 0.055 rad/s at 0.3 m/s, 0.022 at 0.15); 0 = the constant t_preview
+    t_preview_z: float = 0.0
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -138,6 +142,7 @@ class GuidanceGains(GainsBase):
         "beta_rate_ff": (0.0, 1.0, False, False),
         "t_preview": (0.0, math.inf, False, False),
         "beta_fb_loop": (0.0, 1.0, False, True),
+        "t_preview_z": (0.0, math.inf, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -183,6 +188,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_TPREV] = g.t_preview
     p[P_BFBL] = g.beta_fb_loop
     p[P_PREV] = float(g.path_preview)
+    p[P_TPZ] = g.t_preview_z
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -335,13 +341,19 @@ def guidance_preview_row(pp, k, dt, p, cs, i):
     wrong way first: the sideslip that keeps the course is unstable forward in time. Its bounded solution (stable
     inversion, Devasia, Chen & Paden 1996) is non-causal, β(t) = −g ∫_0^∞ e^{−z s} χ̇_d(t + s) ds: the steady
     sideslip −K r/(d22 U) averaged over the future with weight z e^{−z s}, built before the curvature arrives.
-    The weight's time constant is τ_p (``t_preview``; CyberShip II: 0.5/z at the design speed, see
-    docs/controllers.md for the measured alternatives). No-op unless ``path_preview`` is on with LOS guidance,
-    sideslip compensation and τ_p > 0."""
+    The weight's time constant is τ_p: ``t_preview``, or with ``t_preview_z`` = f > 0, f/z(U_p) with z the straight-leg
+    course zero at the path's present speed (CyberShip II: f = 0.5, 9.1 s at 0.3 m/s, 23 s at 0.15 m/s; see
+    docs/controllers.md for the measured alternatives). The weights themselves are constants (PREVIEW_WEIGHTS).
+    No-op unless ``path_preview`` is on with LOS guidance, sideslip compensation and τ_p > 0."""
     tp = p[i, P_TPREV]
     if p[i, P_MODE] != 1.0 or p[i, P_PREV] == 0.0 or p[i, P_BETA_ON] == 0.0 or not tp > 0.0:
         return
     t = k[i] * dt
+    if p[i, P_TPZ] > 0.0:  # τ_p = f/z at the path's present speed (the stable inversion's own time scale, 1/z)
+        _, _, vx, vy, _, _ = path_eval(pp, i, t)
+        z = course_zero(p, i, math.sqrt(vx * vx + vy * vy), 0.0)
+        if z > 0.0 and z < math.inf:
+            tp = p[i, P_TPZ] / z
     h = PREVIEW_SPAN * tp / PREVIEW_SAMPLES
     rbar = 0.0
     for j in range(PREVIEW_SAMPLES):  # midpoint rule, normalised weights (PREVIEW_WEIGHTS)

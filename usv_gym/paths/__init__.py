@@ -9,7 +9,9 @@ vessel — the paper's (L_p = 32 m, U_p = 10 m/s) unless a scenario names anothe
 vessel, scaled in length by L/L_ref and in speed by U_design/U_ref (so time stretches by the ratio of the
 two), with the scenario's :class:`~usv_gym.scaling.Scaling`. The scaled sine is then made feasible for the
 hull (:func:`feasible_sine`, :mod:`usv_gym.paths.feasibility`): unchanged where it already is (the paper's
-vessel), faster and flatter on a hull whose course answers the wrong way first (CyberShip II).
+vessel), faster and flatter on a hull whose course answers the wrong way first (CyberShip II). By the same bound
+(the path's yaw rate below half the course zero, :func:`~usv_gym.paths.feasibility.bandwidth_stretch`) the
+waypoint preset and ``RandomPath`` are enlarged on such a hull (unchanged on the paper's vessel and the Otter).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from ._kernel import (
     nearest_global,
     path_eval,
 )
-from .feasibility import TAU_SHARE, course_zero, path_demand
+from .feasibility import TAU_SHARE, bandwidth_stretch, course_zero, path_demand
 
 __all__ = [
     "NPP",
@@ -232,12 +234,19 @@ class RandomPath(Path):
     From the start (0, 0) along a random initial course, each leg has length ``leg`` (in vessel
     lengths) and turns by a uniform angle within ±``max_turn``; the speed is uniform in
     ``speed_range`` × the vessel's design speed. Enough legs to cover ``duration`` seconds.
+
+    With ``hull_feasible`` (default) the drawn waypoints are enlarged about the start by
+    :func:`~usv_gym.paths.feasibility.bandwidth_stretch` for the vessel it is sampled for: on a hull whose course
+    answers the wrong way first (CyberShip II) the path's yaw rate must stay below half the course zero, as the paper
+    sine's does (:func:`feasible_sine`); on a minimum-phase hull (the paper's vessel, the Otter) nothing changes.
+    The generator draws the same numbers either way.
     """
 
     leg: float = 8.0  # vessel lengths
     max_turn: float = math.radians(50.0)  # rad
     speed_range: tuple[float, float] = (0.5, 1.0)  # × u_design
     duration: float = 400.0  # s at the paper vessel's time scale (scaled by Scaling.from_paper(vessel))
+    hull_feasible: bool = True  # enlarge the legs where the hull's course zero asks (bandwidth_stretch)
     name = "random"
 
     def __post_init__(self):
@@ -261,7 +270,13 @@ class RandomPath(Path):
         for _ in range(n_legs):
             pts.append(pts[-1] + leg * np.array([math.cos(course), math.sin(course)]))
             course += rng.uniform(-self.max_turn, self.max_turn)
-        return _spline_pack(np.array(pts), speed)
+        pts = np.array(pts)
+        pp = _spline_pack(pts, speed)
+        if self.hull_feasible and math.isfinite(course_zero(vessel, speed)):
+            lam = bandwidth_stretch(vessel, pp, float(pp[PP_BREAKS + n_legs]))
+            if lam > 1.0:
+                pp = _spline_pack(pts * lam, speed)
+        return pp
 
     def _pack(self):
         raise ValueError("RandomPath has no fixed realisation; call sample(rng, vessel)")
@@ -314,6 +329,18 @@ def feasible_sine(vessel: VesselParams, speed: float, amplitude: float, omega: f
     return U, lo
 
 
+_WAYPOINTS = ((0, 0), (10, 0), (20, 5), (20, 15), (10, 20), (0, 15), (5, 5), (15, 0))  # × L, the waypoint preset
+
+
+@functools.lru_cache(maxsize=64)
+def _waypoint_stretch(vessel: VesselParams, speed: float) -> float:
+    """λ of :func:`~usv_gym.paths.feasibility.bandwidth_stretch` for the waypoint preset on ``vessel`` at ``speed``."""
+    if not math.isfinite(course_zero(vessel, speed)):
+        return 1.0
+    pp = WaypointSpline(tuple(map(tuple, np.array(_WAYPOINTS, dtype=float) * vessel.length)), speed).sample()
+    return bandwidth_stretch(vessel, pp, float(pp[PP_BREAKS + int(pp[PP_NSEG])]))
+
+
 def path_scale(vessel: VesselParams) -> tuple[float, float]:
     """(length, speed) scale factors from the paper's vessel to ``vessel`` (:meth:`Scaling.from_paper`)."""
     sc = Scaling.from_paper(vessel)
@@ -346,9 +373,10 @@ def make_path(spec, vessel: VesselParams, scaling: Scaling | None = None) -> Pat
         return sine if (speed2, amp2) == (speed, amp) else Sine(speed2, amp2, omega)
     if spec == "circle":
         return Circle((0.0, 0.0), radius=10.0 * L, speed=0.6 * U, phase=-0.5 * math.pi)
-    if spec == "waypoints":
-        pts = np.array([(0, 0), (10, 0), (20, 5), (20, 15), (10, 20), (0, 15), (5, 5), (15, 0)], dtype=float) * L
-        return WaypointSpline(tuple(map(tuple, pts)), speed=0.6 * U)
+    if spec == "waypoints":  # enlarged where the hull's course zero asks (1 on a minimum-phase hull)
+        pts = np.array(_WAYPOINTS, dtype=float) * L
+        lam = _waypoint_stretch(vessel, 0.6 * U)
+        return WaypointSpline(tuple(map(tuple, pts if lam == 1.0 else pts * lam)), speed=0.6 * U)
     if spec == "random":
         return RandomPath()
     raise ValueError(f"path must be a Path instance or one of {PATH_NAMES}, got {spec!r}")

@@ -12,6 +12,11 @@ frequency near z. The bound used is ω ≤ z/2, the bandwidth limit of a real RH
 
 ``usv_gym.paths.feasible_sine`` applies both to the paper's sine scaled to a hull (``make_path("paper-sine", vessel)``):
 the paper's vessel and every hull on which the scaled sine is feasible keep it unchanged.
+
+The same bound for paths whose curvature changes irregularly (the waypoint spline, ``RandomPath``):
+:func:`yaw_rate_frequency` is the mean frequency of the path's yaw rate r_p(t) = κU_p (for the sine of small slope,
+exactly its ω), and :func:`bandwidth_stretch` the factor λ ≥ 1 by which the path's geometry must be enlarged, at its
+own speed, so that this frequency is at most z/2 (λ = 1 on a minimum-phase hull: the paper's vessel, the Otter).
 """
 
 from __future__ import annotations
@@ -25,7 +30,15 @@ from ..forces import coriolis_force, damping_force
 from ..vessels import VesselParams, get_vessel
 from ._kernel import path_eval
 
-__all__ = ["BETA_LIMIT", "TAU_SHARE", "course_zero", "steady_turn", "path_demand"]
+__all__ = [
+    "BETA_LIMIT",
+    "TAU_SHARE",
+    "course_zero",
+    "steady_turn",
+    "path_demand",
+    "yaw_rate_frequency",
+    "bandwidth_stretch",
+]
 
 BETA_LIMIT = math.radians(45.0)  # rad, the largest steady sideslip a feasible reference may ask
 TAU_SHARE = 0.8  # -, share of the τ box a feasible reference may ask (the rest is the feedback's)
@@ -118,3 +131,41 @@ def path_demand(vessel: VesselParams | str, pp: np.ndarray, horizon: float, n: i
         "tau_r_max": float(np.nanmax(np.abs(tr))) if np.any(np.isfinite(tr)) else math.nan,
         "feasible": ok,
     }
+
+
+def _yaw_rate(pp: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(r_p [rad/s], U_p [m/s]) of the packed path at the times t: r_p = (ẋ ÿ − ẏ ẍ)/U_p² = κ U_p."""
+    pp2 = np.asarray(pp, dtype=np.float64).reshape(1, -1)
+    ref = np.array([path_eval(pp2, 0, float(ti)) for ti in t])
+    vx, vy, ax, ay = ref[:, 2], ref[:, 3], ref[:, 4], ref[:, 5]
+    U = np.hypot(vx, vy)
+    return (vx * ay - vy * ax) / np.maximum(U, 1e-12) ** 2, U
+
+
+def yaw_rate_frequency(pp: np.ndarray, t_end: float, n: int = 2001) -> tuple[float, float]:
+    """(ω_r [rad/s], Ū_p [m/s]) of the packed path ``pp`` over [0, ``t_end``] s: the mean (Rice) frequency of its yaw
+    rate, ω_r = √(mean ṙ_p² / mean (r_p − r̄_p)²), and its mean speed. For a sine x = Ut, y = A sin ωt of small slope
+    (Aω ≪ U) r_p = −(Aω²/U) sin ωt, so ω_r = ω, the frequency :func:`usv_gym.paths.feasible_sine` holds below z/2;
+    a circle (constant r_p) gives 0. ṙ_p by central differences on ``n`` points."""
+    if not (int(n) >= 3 and math.isfinite(t_end) and t_end > 0.0):
+        raise ValueError(f"n must be >= 3 and t_end > 0 [s], got n={n!r}, t_end={t_end!r}")
+    t = np.linspace(0.0, float(t_end), int(n))
+    r, U = _yaw_rate(pp, t)
+    var = float(np.mean((r - r.mean()) ** 2))
+    if var <= 1e-12 * max(float(np.mean(r * r)), 1e-300):  # constant yaw rate (a circle, a line)
+        return 0.0, float(U.mean())
+    return math.sqrt(float(np.mean(np.gradient(r, t) ** 2)) / var), float(U.mean())
+
+
+def bandwidth_stretch(vessel: VesselParams | str, pp: np.ndarray, t_end: float) -> float:
+    """The factor λ ≥ 1 by which the geometry of the path ``pp`` (its span [0, ``t_end``] s) must be enlarged, at the
+    same speed, so that its yaw rate's mean frequency (:func:`yaw_rate_frequency`) is at most half the course zero z
+    of ``vessel`` at the path's mean speed (:func:`course_zero`; the bound ω ≤ z/2 of the module docstring):
+    λ = max(1, 2 ω_r / z). Enlarging a path by λ at the same speed stretches its time by λ, so ω_r falls by exactly λ
+    and z is unchanged. 1 on a minimum-phase hull (z = ∞)."""
+    v = get_vessel(vessel)
+    w, U = yaw_rate_frequency(pp, t_end)
+    z = course_zero(v, U) if U > 0.0 else math.inf
+    if not math.isfinite(z) or w == 0.0:
+        return 1.0
+    return max(1.0, 2.0 * w / z)

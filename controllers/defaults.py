@@ -37,8 +37,10 @@ gets gains *derived from its own model* by :func:`design`, in this order:
    (the along-track loop at the course bandwidth);
    speed cap u_cap = 0.9 U_top; ψ̇d clip r_max = 0.8 r_top; ψ̈d clip a_max = τr_max/(2 m33).
 5. **PID**: the same bandwidths by pole placement (ω_u = k1/2, ω_ψ = 2·(k2/4): its heading loop is the whole
-   inner loop), and half the measured-sideslip share c on a non-minimum-phase hull; with ĉ on, no ALOS (its heading
-   integral and ĉ already integrate the course error; a third integrator made the calm line oscillate).
+   inner loop; on a non-minimum-phase hull ω_u = k1, since its along-track loop is held at the slow course bandwidth
+   and a surge lag becomes along-track error), and half the measured-sideslip share c on a non-minimum-phase hull;
+   with ĉ on, no ALOS (its heading integral and ĉ already integrate the course error; a third integrator made the
+   calm line oscillate).
 6. **AISMC-NDO additions**: observer bandwidths L_u = min(10 k1, 0.25/dt), L_r = min(3 k2, 0.25/dt);
    boundary layers φ1 = 0.02 U, φ2 = 0.02 r_top; nominal switching gains 1 % of the actuator authority per
    unit inertia (ρ1⁰ = 0.01 τu_max/m11, ρ2⁰ = 0.01 τr_max/m33) and caps 10× that; integral and adaptation
@@ -194,7 +196,10 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "phi1": 0.02 * U,
         "phi2": 0.02 * lim.r_top,
         # PID
-        "omega_u": 0.5 * k1,
+        # surge: a double pole at k1/2; on a non-minimum-phase hull at k1, SMC's surge pole. There the along-track loop
+        # runs at the course bandwidth ω_χ ≤ 0.7z (Δ_s = U_a/ω_χ), so a surge lag δu leaves s ≈ δu/ω_χ of along-track
+        # error (CyberShip II's sine, PID at k1/2: 0.053 L along-track of 0.056 L; docs/controllers.md)
+        "omega_u": k1 if kind == "pid" and nmp else 0.5 * k1,
         "omega_psi": 2.0 * k_psi if kind == "pid" else k_psi,
     }
     rho1 = 0.01 * tu_max / m11

@@ -19,18 +19,18 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 # (vessel, path, controller or "*", condition or "*") whose criteria are not met (see docs/controllers.md)
 NOT_MET = {
     # CyberShip II, steered by yaw moment alone: its heading→course response has a right-half-plane zero
-    # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, ≈ 0.15 rad/s in a 10 L turn), which bounds the course
-    # bandwidth (docs/controllers.md). Calm line and circle pass, and SMC/AISMC-NDO on the paper sine (the preset
-    # made feasible for the hull: usv_gym.paths.feasible_sine). PID keeps 0.056 L on the sine, 0.06–0.07 L on the
-    # waypoints (4 L corners, 33° sideslip); AISMC-NDO's waypoints stay above L/32 late on one seed of three; random
-    # (curvature reversals within 8 L) comes to 0.05–0.07 L with the path preview. Rough: current fluctuations
-    # (36 s time constant, Froude-scaled) and wave drift move the hull faster than the course loop can follow; the
-    # first-order wave motion itself is < 5 mm (L/32 = 39 mm).
+    # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, 0.022 rad/s at 0.15 m/s), which bounds the course bandwidth
+    # (docs/controllers.md). Every calm cell passes but PID's waypoints (one seed of three ends above L/32) and the
+    # random path (0.026–0.059 L; seed 0 ends in a reversal of curvature above L/32). The presets are feasible for
+    # the hull (usv_gym.paths.feasibility: the sine, the waypoints and the random path turn below z/2). Rough: the
+    # wave-frequency motion is < 1.5 mm RMS (L/32 = 39 mm); the current leaves 0.08 L even on the line (its
+    # fluctuation through a course loop held below z/2), and a steady current or the mean wave drift 0.11–0.14 L on
+    # the curved paths (the drift estimate's slow pole, ≈ 390 s on the circle, against a 392 s run).
     ("cybership2", "paper-line", "*", "rough"),
-    ("cybership2", "paper-sine", "pid", "calm"),
     ("cybership2", "paper-sine", "*", "rough"),
     ("cybership2", "circle", "*", "rough"),
-    ("cybership2", "waypoints", "*", "*"),
+    ("cybership2", "waypoints", "pid", "calm"),
+    ("cybership2", "waypoints", "*", "rough"),
     ("cybership2", "random", "*", "*"),
     # Otter in sea state 2 (wave loads on its two pontoons, scaled to its 80 kg displacement; docs/otter.md): the
     # first-order motion of a perfectly controlled hull is 0.03–0.06 m RMS (beam to following seas), its 99th
@@ -46,7 +46,7 @@ NOT_MET = {
     ("otter", "waypoints", "smc", "rough"),
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
-# CyberShip II cells get below L/32 on seed 0 only in the last 3–103 s of the 392 s run (docs/controllers.md).
+# CyberShip II rough cells get below L/32 on seed 0 only in the last 3–111 s of the 392 s run (docs/controllers.md).
 FAIL_ON_LATER_SEEDS = {
     ("cybership2", "paper-line", "smc", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
@@ -54,8 +54,9 @@ FAIL_ON_LATER_SEEDS = {
     ("cybership2", "paper-sine", "aismc-ndo", "rough"),
     ("cybership2", "circle", "smc", "rough"),
     ("cybership2", "circle", "aismc-ndo", "rough"),
-    ("cybership2", "waypoints", "smc", "calm"),
-    ("cybership2", "waypoints", "aismc-ndo", "calm"),
+    ("cybership2", "waypoints", "pid", "calm"),
+    ("cybership2", "waypoints", "pid", "rough"),
+    ("cybership2", "waypoints", "smc", "rough"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),
     ("otter", "paper-line", "smc", "rough"),
     ("otter", "paper-sine", "pid", "rough"),

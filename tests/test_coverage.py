@@ -132,8 +132,42 @@ def test_write_matrix_outputs(matrix, tmp_path):
     assert len(cells) == 90
     md = open(paths["markdown"]).read()
     assert "✗" in md  # non-converged cells are marked
+    assert "cybership2, rough: the current's fluctuation" in md and "otter, rough" not in md  # the reach note
     with open(paths["figure"], "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_current_error_std_closed_form_and_spectrum():
+    # without the drift estimate: var(e) = σ²/(ω_b(ω_b + a)) for ė = −ω_b e + c, c first-order Gauss–Markov
+    sig, a, wb = 0.0053, 1.0 / 35.9, 0.0385
+    closed = sig / math.sqrt(wb * (wb + a))
+    assert coverage.current_error_std(sig, a, wb, drift_estimate=False) == pytest.approx(closed, rel=1e-9)
+    # with it (e/c = s/(s² + ω_b s + ω_b²/8)): the integral of the process spectrum 2σ²a/(π(a² + ω²)) times |H|²
+    from scipy.integrate import quad
+
+    def integrand(w):
+        h = 1j * w / (-(w * w) + 1j * w * wb + wb * wb / 8.0)
+        return 2.0 * sig * sig * a / (math.pi * (a * a + w * w)) * abs(h) ** 2
+
+    var = quad(integrand, 0.0, math.inf, limit=400)[0]
+    assert coverage.current_error_std(sig, a, wb) == pytest.approx(math.sqrt(var), rel=1e-6)
+    with pytest.raises(ValueError, match="corner"):
+        coverage.current_error_std(sig, 0.0, wb)
+
+
+def test_cybership2_rough_current_is_out_of_reach_of_its_course_bandwidth():
+    from usv_gym.disturbances import SeaState
+    from usv_gym.vessels import get_vessel
+
+    v = get_vessel("cybership2")
+    # the current's time scale is the Froude image of the full-scale one (docs/physics.md §3: 300 s; t ∝ √λ)
+    cur = SeaState(3).parts(v, 0.0)[2]
+    assert cur.time_constant == pytest.approx(300.0 * math.sqrt(v.scale), rel=1e-12)
+    assert cur.speed == pytest.approx(0.2 * math.sqrt(v.scale), rel=1e-12)  # 0.2 m/s full scale (§6 table)
+    r = coverage.current_reach("cybership2")
+    assert r["w_needed"] > 5.0 * r["w_allowed"]  # ≈ 10 ×: no course loop below z/2 rejects it
+    assert 3.0 * r["sigma_e"] > coverage.CONVERGENCE_FRACTION * v.length
+    assert math.isinf(coverage.current_reach("otter", 2)["w_allowed"])  # minimum phase: no such bound
 
 
 def test_bad_condition_rejected():

@@ -181,7 +181,7 @@ def _span(pp):
 def test_waypoint_and_random_presets_turn_below_half_the_course_zero(vessel):
     # the paper sine's bound (course bandwidth below z/2, Skogestad & Postlethwaite §5.6) for paths whose curvature
     # changes irregularly: the yaw rate's mean frequency at most z/2 at the path's mean speed. Scaled by length and
-    # speed alone, CyberShip II's waypoints asked 2.3 × that and its random paths 2.4–3.8 ×.
+    # speed alone, CyberShip II's waypoints asked 2.3 × that and its random paths 3.2–3.7 × (seeds 0–2).
     from usv_gym.paths import RandomPath, WaypointSpline
 
     v = get_vessel(vessel)

@@ -47,6 +47,8 @@ __all__ = [
     "write_matrix",
     "wave_frequency_motion",
     "wave_motion_floor",
+    "current_error_std",
+    "current_reach",
 ]
 
 VESSELS = ("djp-monohull", "cybership2", "otter")
@@ -139,6 +141,82 @@ def wave_motion_floor(vessel: str, sea_state: int, heading: float, periods: floa
         "L_over_32": L32,
         "fraction_above": float(np.mean(d > L32)),
     }
+
+
+def current_error_std(sigma: float, corner: float, w_b: float, drift_estimate: bool = True) -> float:
+    """Stationary std [m] of the cross-track error e of ė = −ω_b e + (c − ĉ) driven by a first-order Gauss–Markov
+    current fluctuation c (std ``sigma`` [m/s], corner ``corner`` = 1/T_c [1/s]; ċ = −a c + w), with the LOS law's
+    drift estimate ĉ̇ = γ_c e at γ_c = ω_b²/8 (``controllers.defaults``: damping ratio √2), i.e.
+    e/c = s/(s² + ω_b s + γ_c), or without it (e/c = 1/(s + ω_b): σ²/(ω_b(ω_b + a)) in closed form). Exact, from the
+    Lyapunov equation of the state (c, e, ĉ)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    if not (sigma >= 0.0 and corner > 0.0 and w_b > 0.0 and math.isfinite(sigma + corner + w_b)):
+        raise ValueError(
+            f"need sigma >= 0 [m/s], corner > 0 [1/s], w_b > 0 [rad/s]; got {sigma!r}, {corner!r}, {w_b!r}"
+        )
+    g = w_b * w_b / 8.0 if drift_estimate else 0.0
+    A = np.array([[-corner, 0.0, 0.0], [1.0, -w_b, -1.0], [0.0, g, 0.0]])
+    if not drift_estimate:
+        A[2, 2] = -1.0  # ĉ ≡ 0 (decoupled, stable)
+        A[1, 2] = 0.0
+    Q = np.zeros((3, 3))
+    Q[0, 0] = 2.0 * corner * sigma * sigma  # white-noise intensity of a process with variance σ²
+    P = solve_continuous_lyapunov(A, -Q)
+    return float(math.sqrt(max(P[1, 1], 0.0)))
+
+
+def current_reach(vessel: str, sea_state: int = 3) -> dict:
+    """How far the rough sea state's current is from what a hull steered by yaw moment alone can reject.
+
+    The current's fluctuation (:class:`usv_gym.disturbances.SeaState` part, Froude-scaled: speed std σ_V, direction
+    std σ_β about the mean V_c, time constant T_c) acts across the path with σ_c = √(σ_V² + (V_c σ_β)²). Through the
+    LOS cross-track loop of the vessel's default design (ω_b = U/Δ at the design speed, with the drift estimate) it
+    leaves ``sigma_e`` (:func:`current_error_std`); ``w_needed`` is the ω_b at which 3σ_e = L/32 (the convergence
+    threshold), ``w_allowed`` = z/2, the bandwidth bound of the course's right-half-plane zero at the design speed
+    (∞ on a minimum-phase hull; :func:`usv_gym.paths.feasibility.course_zero`). Lengths in m, rates in rad/s."""
+    from scipy.optimize import brentq
+
+    from controllers.defaults import design
+
+    from .disturbances import SeaState
+    from .paths.feasibility import course_zero
+
+    ves = get_vessel(vessel)
+    cur = SeaState(sea_state).parts(ves, 0.0)[2]
+    sigma = math.hypot(cur.speed_std, cur.speed * cur.direction_std)
+    a = 1.0 / cur.time_constant
+    U = ves.u_design
+    w_b = U / float(design(ves)["delta"])
+    thr = CONVERGENCE_FRACTION * ves.length
+    se = current_error_std(sigma, a, w_b)
+    need = brentq(lambda w: 3.0 * current_error_std(sigma, a, w) - thr, 1e-4, 1e3) if sigma > 0.0 else 0.0
+    return {
+        "sigma_c": sigma,
+        "time_constant": cur.time_constant,
+        "w_b": w_b,
+        "sigma_e": se,
+        "sigma_e_L": se / ves.length,
+        "w_needed": need,
+        "w_allowed": 0.5 * course_zero(ves, U),
+    }
+
+
+def _notes(vessels) -> list[str]:
+    """Numbers that put a rough column out of reach (hulls with a right-half-plane course zero only)."""
+    out = []
+    for v in vessels:
+        r = current_reach(v, rough_sea_state(v))
+        if math.isfinite(r["w_allowed"]):
+            out.append(
+                f"{get_vessel(v).name}, rough: the current's fluctuation (σ {r['sigma_c']:.4f} m/s, T_c "
+                f"{r['time_constant']:.1f} s) leaves σ_e = {r['sigma_e_L']:.3f} L across the path at the LOS loop's "
+                f"{r['w_b']:.3f} rad/s; 3σ_e ≤ L/32 needs {r['w_needed']:.2f} rad/s, "
+                f"{r['w_needed'] / r['w_allowed']:.0f} × the {r['w_allowed']:.3f} rad/s (z/2) its right-half-plane "
+                "course zero allows "
+                "(usv_gym.coverage.current_reach; docs/controllers.md)."
+            )
+    return out
 
 
 def run_group(
@@ -289,6 +367,10 @@ def _markdown(cells: list[dict]) -> str:
         lines.append(f"| {v} | {p} | " + " | ".join(vals) + " |")
     n_pass = sum(c["passed"] == c["seeds"] for c in cells)
     lines += ["", f"{n_pass} of {len(cells)} cells meet the criteria on every seed."]
+    if any(c["condition"] == "rough" for c in cells):
+        notes = _notes(dict.fromkeys(c["vessel"] for c in cells))
+        if notes:
+            lines += ["", "Notes:", ""] + [f"* {n}" for n in notes]
     return "\n".join(lines) + "\n"
 
 

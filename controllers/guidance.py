@@ -351,7 +351,10 @@ def guidance_preview_row(pp, k, dt, p, cs, i):
     t = k[i] * dt
     if p[i, P_TPZ] > 0.0:  # τ_p = f/z at the path's present speed (the stable inversion's own time scale, 1/z)
         _, _, vx, vy, _, _ = path_eval(pp, i, t)
-        z = course_zero(p, i, math.sqrt(vx * vx + vy * vy), 0.0)
+        U = math.sqrt(vx * vx + vy * vy)
+        # the straight-leg zero (v = 0: linear sway damping d22 = −Y_v), z = d22 U/(M11 U − Y_r − m22 U)
+        den = p[i, P_SW_M11] * U - p[i, P_YR] - p[i, P_M22] * U
+        z = -p[i, P_YV] * U / den if den > 0.0 else math.inf
         if z > 0.0 and z < math.inf:
             tp = p[i, P_TPZ] / z
     h = PREVIEW_SPAN * tp / PREVIEW_SAMPLES

@@ -45,7 +45,7 @@ from .guidance import (
     model_yaw_extra,
     pack_guidance,
 )
-from .observers import NDO, O_TR, O_TU, NDOGains, ndo_update_row
+from .observers import NDO, NWF_P, NWF_S, O_TR, O_TU, NDOGains, ndo_update_row, pack_wave_filter, wave_filter_row
 from .smc import SWITCHING, SMCGains, switch, yaw_rate_reference
 
 __all__ = ["AISMCNDO", "AISMCGains"]
@@ -82,10 +82,12 @@ __all__ = ["AISMCNDO", "AISMCGains"]
     A_ADAPT,
     A_INT,
 ) = range(NPG, NPG + 30)
-NP_AISMC = NPG + 30
+A_WF = NPG + 30  # the wave filter's NWF_P parameters and its three channel switches (as in controllers.smc)
+NP_AISMC = A_WF + NWF_P + 3
 # controller state after the heading block
 C_IU, C_IR, C_LAM1, C_LAM2, C_RHO1, C_RHO2 = range(NCSG, NCSG + 6)
-NCS_AISMC = NCSG + 6
+C_WF = NCSG + 6  # the wave filter's NWF_S state columns
+NCS_AISMC = C_WF + NWF_S
 
 AISMC_SIGNALS = (
     "s1",
@@ -217,16 +219,27 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
     m11, m22, m33, d11, d22, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D22], p[i, P_D33]
     # 2. observer with (ν_{k−1}, τ_{k−1} applied, ν_k)  (§3.5)
     dhu, dhv, dhr = ndo_update_row(ob, i, m11, m22, m33, d11, d22, d33, p[i, A_LU], p[i, A_LV], p[i, A_LR], u, v, r, dt)
-    # 3. guidance and heading reference (§3.2), heading backstepping (§3.4)
-    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    # 3. guidance and heading reference (§3.2), heading backstepping (§3.4), on the wave-filtered measurement where
+    # its channel switch is on (controllers.observers.wave_filter_row; the identity while the filter is off)
+    jw = A_WF + NWF_P
+    xf, yf, pf, uf, vf, rf = wave_filter_row(
+        p, cs, i, A_WF, C_WF, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
     )
-    psie, ar, ard = yaw_rate_reference(p[i, A_KPSI], p[i, A_RSAT], psi, psid, psid_dot, psid_dd, r)
+    if p[i, jw] != 0.0:
+        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
+    else:
+        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
+    hp, hr = (pf, rf) if p[i, jw + 1] != 0.0 else (psi, r)
+    hu = uf if p[i, jw + 2] != 0.0 else u
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, gx, gy, gp, gu, gv, gr, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    psie, ar, ard = yaw_rate_reference(p[i, A_KPSI], p[i, A_RSAT], hp, psid, psid_dot, psid_dd, hr)
     integ = p[i, A_INT] != 0.0
     adapt = p[i, A_ADAPT] != 0.0
     comp = p[i, A_NDO] != 0.0
     # 4a. surge ISMC (§3.3)
-    ue = u - au
+    ue = hu - au
     Iu = cs[i, C_IU] if integ else 0.0
     lam1, rho1 = cs[i, C_LAM1], cs[i, C_RHO1]
     s1 = ue + lam1 * Iu
@@ -245,7 +258,7 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
     tu = m11 * v1 + cu + du - (dhu if comp else 0.0)
     tu += model_surge_extra(p, i, u, v, r)  # nonlinear / off-diagonal nominal terms (0 on the paper's vessel)
     # 4b. yaw-rate ISMC (§3.4)
-    re = r - ar
+    re = hr - ar
     Ir = cs[i, C_IR] if integ else 0.0
     lam2, rho2 = cs[i, C_LAM2], cs[i, C_RHO2]
     s2 = re + lam2 * Ir
@@ -342,6 +355,7 @@ class AISMCNDO(Controller):
         }
         for j, val in vals.items():
             p[j] = val
+        pack_wave_filter(p, A_WF, g)
         return p
 
     def _alloc_extra(self, n: int) -> None:

@@ -60,7 +60,15 @@ from usv_gym.paths.feasibility import course_zero, path_demand
 from usv_gym.paths.feasibility import steady_turn as _steady_turn
 from usv_gym.vessels import VesselParams, get_vessel
 
-__all__ = ["HullLimits", "hull_limits", "design", "steady_turn", "reference_demand", "PAPER_VESSEL"]
+__all__ = [
+    "HullLimits",
+    "hull_limits",
+    "design",
+    "wave_filter_design",
+    "steady_turn",
+    "reference_demand",
+    "PAPER_VESSEL",
+]
 
 PAPER_VESSEL = "djp-monohull"
 _DT = 0.05  # s, the control period the observer bandwidth cap assumes (the scenarios' default dt)
@@ -221,6 +229,42 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     }
     g.update(g_aismc)
     return g
+
+
+# The guidance's feedback through a causal wave filter (controllers.observers.wave_filter_row): designed for the Otter,
+# measured, and not applied by default (docs/otter.md, "A causal wave filter"). The Otter is a full-scale 2 m hull, so
+# its sea-state-2 waves (T_p = 7.5 s, ω_p = 0.84 rad/s) sit between its course loop (ω_χ = U/Δ = 0.17 rad/s) and its
+# yaw loops (k2 = 2 rad/s): only the outer loop can be kept from answering the first-order wave motion; the inner loops
+# are faster than it and keep the raw measurement (filtering ψ and r there costs phase inside the loop and breaks it:
+# 0.05–0.14 L on every rough Otter path). With the guidance filtered the rough circle passes for PID and AISMC-NDO,
+# but the rough waypoints (AISMC-NDO) and random path (PID) then end above L/32 on one seed: 21 of 30 either way.
+WAVE_NOTCH_DEPTH = 0.1  # ζ_z (ζ_z/ζ_p ≈ 0.2 at ω_n: −14 dB; Fossen 2021 §13.4.1 takes ζ_z ≈ 0.1)
+WAVE_PHASE_AT_COURSE = math.radians(10.0)  # rad, the notch's phase lag allowed at the course bandwidth
+
+
+def wave_filter_design(vessel: VesselParams | str, sea_state: int) -> dict[str, float | bool]:
+    """Wave-filter gains for ``vessel`` (pass them to :func:`controllers.make` as overrides): the notch at the peak
+    frequency ω_p of ``sea_state`` (the Otter's rough sea state in the coverage matrix is 2), ζ_z = WAVE_NOTCH_DEPTH,
+    and the widest notch whose phase lag at the course bandwidth ω_χ = U/Δ of :func:`design`, ≈ 2(ζ_p − ζ_z) ω_χ/ω_n
+    for ω_χ ≪ ω_n, is WAVE_PHASE_AT_COURSE: ζ_p = ζ_z + φ ω_n/(2 ω_χ), at most 1 (Otter: ω_n = 0.838 rad/s,
+    ω_χ = 0.167 rad/s, ζ_p = 0.54). Only the guidance sees the filtered state; the inner loops keep the raw one."""
+    from usv_gym.disturbances import SeaState
+
+    v = get_vessel(vessel)
+    if v.name == PAPER_VESSEL:
+        raise ValueError("wave_filter_design: the paper's vessel keeps the paper's controllers (no wave filter)")
+    if isinstance(sea_state, bool) or not isinstance(sea_state, (int, np.integer)) or not 1 <= sea_state <= 6:
+        raise ValueError(f"sea_state must be an integer in [1, 6] (a sea state with waves), got {sea_state!r}")
+    w_n = 2.0 * math.pi / SeaState(int(sea_state)).parts(v, 0.0)[0].tp
+    w_chi = v.u_design / float(design(v)["delta"])  # rad/s, the course loop's bandwidth U/Δ
+    return {
+        "wave_w": w_n,
+        "wave_zeta": WAVE_NOTCH_DEPTH,
+        "wave_zeta_p": min(WAVE_NOTCH_DEPTH + WAVE_PHASE_AT_COURSE * w_n / (2.0 * w_chi), 1.0),
+        "wave_guidance": True,
+        "wave_heading": False,
+        "wave_surge": False,
+    }
 
 
 if __name__ == "__main__":  # pragma: no cover - a printout for docs/controllers.md

@@ -27,7 +27,19 @@ from usv_gym.vessels import VesselParams, get_vessel
 
 from .base import GainsBase
 
-__all__ = ["NDO", "NDOGains", "ndo_update_row", "NDO_COLS"]
+__all__ = [
+    "NDO",
+    "NDOGains",
+    "ndo_update_row",
+    "NDO_COLS",
+    "wave_notch_coefficients",
+    "wave_filter_row",
+    "pack_wave_filter",
+    "NWF_P",
+    "NWF_S",
+    "WAVE_FILTER_RANGES",
+    "WAVE_FILTER_DIMS",
+]
 
 # state columns: estimates, previous ν, previous f, previous applied τ, initialised flag
 O_DU, O_DV, O_DR, O_U, O_V, O_R, O_FU, O_FV, O_FR, O_TU, O_TR, O_INIT = range(12)
@@ -126,3 +138,103 @@ class NDO:
     def estimate(self) -> np.ndarray:
         """Current d̂ (n, 3) view: (d̂u [N], d̂v [N], d̂r [N·m])."""
         return self.state[:, O_DU : O_DR + 1]
+
+
+# ---- causal wave filter of the feedback (Fossen 2021, §13.4.1: notch filtering of the wave-frequency motion) ----
+# packed parameters (3, at offset jp of the controller's p): notch frequency ω_n [rad/s] (0 = off: the measurement
+# passes unchanged), zero damping ζ_z, pole damping ζ_p; state (15 columns at offset js of cs): a transposed
+# direct-form-II biquad (2 states) per channel x − xd, y − yd, ψ − χ_p (unwrapped), u, v, r, the previous wrapped and
+# the unwrapped ψ − χ_p, and an initialised flag
+NWF_P = 3
+NWF_S = 15
+# the gain fields every controller with the filter declares (SMCGains, PIDGains): ranges and SI dimensions
+WAVE_FILTER_RANGES = {
+    "wave_w": (0.0, math.inf, False, False),
+    "wave_zeta": (0.0, 1.0, False, False),
+    "wave_zeta_p": (0.0, math.inf, True, False),
+}
+WAVE_FILTER_DIMS = {"wave_w": (0, -1)}
+
+
+def pack_wave_filter(p, j, g) -> None:
+    """The wave filter's parameters and its channel switches (guidance, heading, surge) of gains ``g`` into
+    p[j : j + NWF_P + 3]."""
+    p[j], p[j + 1], p[j + 2] = g.wave_w, g.wave_zeta, g.wave_zeta_p
+    p[j + NWF_P] = float(g.wave_guidance)
+    p[j + NWF_P + 1] = float(g.wave_heading)
+    p[j + NWF_P + 2] = float(g.wave_surge)
+
+
+_WF_PSI_RAW, _WF_PSI_UNW, _WF_INIT = 12, 13, 14
+
+
+@compiled
+def wave_notch_coefficients(w, zeta_z, zeta_p, dt):
+    """(b0, b1, b2, a1, a2) of the notch h_n(s) = (s² + 2ζ_z ω_n s + ω_n²)/(s² + 2ζ_p ω_n s + ω_n²) (Fossen 2021,
+    eq. 13.57; depth ζ_z/ζ_p at ω_n, unit gain at 0 and ∞) discretised by the bilinear transform prewarped at ω_n
+    (so the notch stays at ω_n for any dt < π/ω_n), normalised to a0 = 1."""
+    K = w / math.tan(0.5 * w * dt)  # s = K (1 − z⁻¹)/(1 + z⁻¹)
+    K2, w2 = K * K, w * w
+    a0 = K2 + 2.0 * zeta_p * w * K + w2
+    b0 = (K2 + 2.0 * zeta_z * w * K + w2) / a0
+    b1 = 2.0 * (w2 - K2) / a0
+    b2 = (K2 - 2.0 * zeta_z * w * K + w2) / a0
+    a2 = (K2 - 2.0 * zeta_p * w * K + w2) / a0
+    return b0, b1, b2, b1, a2  # a1 = b1: the same s⁰ and s² terms above and below
+
+
+@compiled
+def _biquad(cs, i, j, b0, b1, b2, a1, a2, x):
+    """One step of the biquad with state cs[i, j], cs[i, j + 1] (transposed direct form II) on input x."""
+    y = b0 * x + cs[i, j]
+    cs[i, j] = b1 * x - a1 * y + cs[i, j + 1]
+    cs[i, j + 1] = b2 * x - a2 * y
+    return y
+
+
+@compiled
+def _biquad_hold(cs, i, j, b0, b2, a2, x):
+    """Set the biquad's state to its steady state for a constant input x (output x: no start transient)."""
+    cs[i, j] = (1.0 - b0) * x
+    cs[i, j + 1] = (b2 - a2) * x
+
+
+@compiled
+def wave_filter_row(p, cs, i, jp, js, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd):
+    """The wave-filtered measurement (x, y, ψ, u, v, r) of row i, each channel through the notch at ω_n = p[i, jp]
+    (:func:`wave_notch_coefficients`, ζ_z = p[i, jp + 1], ζ_p = p[i, jp + 2]), state in cs[i, js : js + NWF_S].
+
+    A causal wave filter keeps the first-order (wave-frequency) motion out of the feedback, so the control does not
+    spend thrust and yaw moment answering it (Fossen 2021, §13.4 "wave filtering"; Balchen et al. 1976 by a Kalman
+    filter, here the notch form). A notch passes a constant unchanged but lags a ramp by 2(ζ_p − ζ_z)/ω_n × its slope
+    (0.76 m at 0.8 m/s with ω_n = 0.84 rad/s, ζ_p = 0.5, ζ_z = 0.1), so the channels that ramp are filtered as
+    deviations from the reference, which ramps with them: the position as p − p_d (the reference (xd, yd) at the same
+    instant), the heading as ψ − χ_p (unwrapped; χ_p = atan2(ẏd, ẋd), the path course); the velocities as they are.
+    The first call after a reset starts each filter at its steady state for the present value. ω_n = 0: the
+    measurement unchanged (bit for bit) and the state untouched."""
+    w = p[i, jp]
+    if not w > 0.0:
+        return x, y, psi, u, v, r
+    b0, b1, b2, a1, a2 = wave_notch_coefficients(w, p[i, jp + 1], p[i, jp + 2], dt)
+    chip = math.atan2(vyd, vxd)
+    d = psi - chip
+    d -= 2.0 * math.pi * math.floor((d + math.pi) / (2.0 * math.pi))  # ψ − χ_p in [−π, π)
+    if cs[i, js + _WF_INIT] == 0.0:
+        cs[i, js + _WF_PSI_RAW] = d
+        cs[i, js + _WF_PSI_UNW] = d
+        for c, val in enumerate((x - xd, y - yd, d, u, v, r)):
+            _biquad_hold(cs, i, js + 2 * c, b0, b2, a2, val)
+        cs[i, js + _WF_INIT] = 1.0
+    dd = d - cs[i, js + _WF_PSI_RAW]  # unwrap ψ − χ_p: its step taken the short way round
+    dd -= 2.0 * math.pi * math.floor((dd + math.pi) / (2.0 * math.pi))
+    du = cs[i, js + _WF_PSI_UNW] + dd
+    cs[i, js + _WF_PSI_RAW] = d
+    cs[i, js + _WF_PSI_UNW] = du
+    xf = xd + _biquad(cs, i, js, b0, b1, b2, a1, a2, x - xd)
+    yf = yd + _biquad(cs, i, js + 2, b0, b1, b2, a1, a2, y - yd)
+    pf = chip + _biquad(cs, i, js + 4, b0, b1, b2, a1, a2, du)
+    uf = _biquad(cs, i, js + 6, b0, b1, b2, a1, a2, u)
+    vf = _biquad(cs, i, js + 8, b0, b1, b2, a1, a2, v)
+    rf = _biquad(cs, i, js + 10, b0, b1, b2, a1, a2, r)
+    pf -= 2.0 * math.pi * math.floor((pf + math.pi) / (2.0 * math.pi))
+    return xf, yf, pf, uf, vf, rf

@@ -30,13 +30,16 @@ from .guidance import (
     pack_guidance,
     wrap,
 )
+from .observers import NWF_P, NWF_S, WAVE_FILTER_DIMS, WAVE_FILTER_RANGES, pack_wave_filter, wave_filter_row
 
 __all__ = ["PID", "PIDGains"]
 
 B_KPU, B_KIU, B_KDU, B_KPP, B_KIP, B_KDP = range(NPG, NPG + 6)
-NP_PID = NPG + 6
+B_WF = NPG + 6  # the wave filter's NWF_P parameters and its three channel switches (as in controllers.smc)
+NP_PID = B_WF + NWF_P + 3
 D_IU, D_IP, D_UEPREV, D_INIT = range(NCSG, NCSG + 4)
-NCS_PID = NCSG + 4
+D_WF = NCSG + 4  # the wave filter's NWF_S state columns
+NCS_PID = D_WF + NWF_S
 
 PID_SIGNALS = (
     "ue",
@@ -62,14 +65,22 @@ class PIDGains(GuidanceGains):
     omega_u: float = 0.5  # rad/s, surge closed-loop double pole
     omega_psi: float = 0.3  # rad/s, heading closed-loop triple pole (≥ 0.5 oscillates on the paper's curve)
     kd_u: float = 0.0  # kg (N per m/s²), surge derivative gain on u̇e (off by default)
+    # causal wave filter of the feedback (controllers.observers.wave_filter_row; 0 = off), as in SMCGains
+    wave_w: float = 0.0  # rad/s, notch frequency ω_n
+    wave_zeta: float = 0.1  # -, notch zero damping ζ_z
+    wave_zeta_p: float = 0.5  # -, notch pole damping ζ_p
+    wave_guidance: bool = True  # the guidance sees the filtered (x, y, ψ, u, v, r)
+    wave_heading: bool = True  # the heading PID sees the filtered ψ, r
+    wave_surge: bool = False  # the surge PI sees the filtered u
 
     _RANGES: ClassVar = {
         **GuidanceGains._RANGES,
+        **WAVE_FILTER_RANGES,
         "omega_u": (0.0, math.inf, True, False),
         "omega_psi": (0.0, math.inf, True, False),
         "kd_u": (0.0, math.inf, False, False),
     }
-    _DIMS: ClassVar = {**GuidanceGains._DIMS, "omega_u": (0, -1), "omega_psi": (0, -1)}
+    _DIMS: ClassVar = {**GuidanceGains._DIMS, **WAVE_FILTER_DIMS, "omega_u": (0, -1), "omega_psi": (0, -1)}
 
     def si(self, vessel: VesselParams) -> dict[str, float]:
         """SI gains for the nominal model of ``vessel``: Kp_u [N·s/m], Ki_u [N/m], Kd_u [kg],
@@ -89,15 +100,26 @@ class PIDGains(GuidanceGains):
 def _pid_row(state, ref, dt, p, cs, ob, out, sig, i):
     guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
     x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    # wave-filtered measurement where its channel switch is on (the identity while the filter is off)
+    jw = B_WF + NWF_P
+    xf, yf, pf, uf, vf, rf = wave_filter_row(
+        p, cs, i, B_WF, D_WF, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
     )
-    ue = u - au
-    psie = wrap(psi - psid)
+    if p[i, jw] != 0.0:
+        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
+    else:
+        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
+    hp, hr = (pf, rf) if p[i, jw + 1] != 0.0 else (psi, r)
+    hu = uf if p[i, jw + 2] != 0.0 else u
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, gx, gy, gp, gu, gv, gr, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    ue = hu - au
+    psie = wrap(hp - psid)
     Iu, Ip = cs[i, D_IU], cs[i, D_IP]
     ue_dot = (ue - cs[i, D_UEPREV]) / dt if cs[i, D_INIT] != 0.0 else 0.0
     tu = -p[i, B_KPU] * ue - p[i, B_KIU] * Iu - p[i, B_KDU] * ue_dot
-    tr = -p[i, B_KPP] * psie - p[i, B_KIP] * Ip - p[i, B_KDP] * (r - psid_dot)
+    tr = -p[i, B_KPP] * psie - p[i, B_KIP] * Ip - p[i, B_KDP] * (hr - psid_dot)
     out[i, 0], out[i, 1], sat_u, sat_r = saturate(tu, tr, p[i, P_TUMAX], p[i, P_TRMAX])
     if not sat_u:  # conditional integration
         cs[i, D_IU] = Iu + dt * ue
@@ -136,4 +158,5 @@ class PID(Controller):
         si = self._gains.si(self.vessel)
         p[B_KPU], p[B_KIU], p[B_KDU] = si["Kp_u"], si["Ki_u"], si["Kd_u"]
         p[B_KPP], p[B_KIP], p[B_KDP] = si["Kp_psi"], si["Ki_psi"], si["Kd_psi"]
+        pack_wave_filter(p, B_WF, self._gains)
         return p

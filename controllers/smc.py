@@ -46,6 +46,7 @@ from .guidance import (
     pack_guidance,
     wrap,
 )
+from .observers import NWF_P, NWF_S, WAVE_FILTER_DIMS, WAVE_FILTER_RANGES, pack_wave_filter, wave_filter_row
 
 __all__ = ["SMC", "SMCGains", "switch", "yaw_rate_reference", "SWITCHING"]
 
@@ -77,10 +78,13 @@ def yaw_rate_reference(k_psi, r_sat, psi, psid, psid_dot, psid_dd, r):
 
 # packed parameters after the guidance block
 Q_KPSI, Q_RSAT, Q_K1, Q_K2, Q_RHO1, Q_RHO2, Q_PHI1, Q_PHI2, Q_SW, Q_LAM1, Q_LAM2 = range(NPG, NPG + 11)
-NP_SMC = NPG + 11
+Q_WF = NPG + 11  # the wave filter's NWF_P parameters (controllers.observers.wave_filter_row)
+Q_WFG, Q_WFH, Q_WFS = Q_WF + NWF_P, Q_WF + NWF_P + 1, Q_WF + NWF_P + 2  # filtered: guidance, heading, surge
+NP_SMC = Q_WFS + 1
 # controller state after the heading block: the integrals ∫ue [m], ∫re [rad] of the integral surfaces
 S_IU, S_IR = NCSG, NCSG + 1
-NCS_SMC = NCSG + 2
+S_WF = NCSG + 2  # the wave filter's NWF_S state columns
+NCS_SMC = S_WF + NWF_S
 
 
 @dataclass(frozen=True)
@@ -99,9 +103,17 @@ class SMCGains(GuidanceGains):
     # integral sliding surfaces s = e + λ∫e (0 = the classical surfaces s = e: the paper's SMC)
     lam1: float = 0.0  # 1/s, surge integral gain λ1
     lam2: float = 0.0  # 1/s, yaw-rate integral gain λ2
+    # causal wave filter of the feedback (controllers.observers.wave_filter_row; 0 = off, the paper's SMC)
+    wave_w: float = 0.0  # rad/s, notch frequency ω_n (the wave peak frequency of the hull's sea state)
+    wave_zeta: float = 0.1  # -, notch zero damping ζ_z (depth ζ_z/ζ_p at ω_n)
+    wave_zeta_p: float = 0.5  # -, notch pole damping ζ_p (width)
+    wave_guidance: bool = True  # the guidance sees the filtered (x, y, ψ, u, v, r)
+    wave_heading: bool = True  # the heading backstepping and the yaw-rate error see the filtered ψ, r
+    wave_surge: bool = False  # the surge error sees the filtered u
 
     _RANGES: ClassVar = {
         **GuidanceGains._RANGES,
+        **WAVE_FILTER_RANGES,
         "k_psi": (0.0, math.inf, True, False),
         "r_sat": (0.0, math.inf, True, False),
         "k1": (0.0, math.inf, False, False),
@@ -115,6 +127,7 @@ class SMCGains(GuidanceGains):
     }
     _DIMS: ClassVar = {
         **GuidanceGains._DIMS,
+        **WAVE_FILTER_DIMS,
         "k_psi": (0, -1),
         "r_sat": (0, -1),
         "k1": (0, -1),
@@ -135,6 +148,7 @@ def pack_smc(g: SMCGains, vessel: VesselParams, n_total: int):
     p[Q_RHO1], p[Q_RHO2], p[Q_PHI1], p[Q_PHI2] = g.rho1, g.rho2, g.phi1, g.phi2
     p[Q_SW] = float(SWITCHING.index(g.switching))
     p[Q_LAM1], p[Q_LAM2] = g.lam1, g.lam2
+    pack_wave_filter(p, Q_WF, g)
     return p
 
 
@@ -162,14 +176,24 @@ SMC_SIGNALS = (
 def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
     guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
     x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
-    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
-        p, cs, i, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    # wave-filtered measurement (the identity while the filter is off); each channel switch picks raw or filtered
+    xf, yf, pf, uf, vf, rf = wave_filter_row(
+        p, cs, i, Q_WF, S_WF, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
     )
-    psie, ar, ard = yaw_rate_reference(p[i, Q_KPSI], p[i, Q_RSAT], psi, psid, psid_dot, psid_dd, r)
+    if p[i, Q_WFG] != 0.0:
+        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
+    else:
+        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
+    hp, hr = (pf, rf) if p[i, Q_WFH] != 0.0 else (psi, r)
+    hu = uf if p[i, Q_WFS] != 0.0 else u
+    xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
+        p, cs, i, dt, gx, gy, gp, gu, gv, gr, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
+    )
+    psie, ar, ard = yaw_rate_reference(p[i, Q_KPSI], p[i, Q_RSAT], hp, psid, psid_dot, psid_dd, hr)
     m11, m22, m33, d11, d33 = p[i, P_M11], p[i, P_M22], p[i, P_M33], p[i, P_D11], p[i, P_D33]
     lam1, lam2 = p[i, Q_LAM1], p[i, Q_LAM2]
-    ue = u - au
-    re = r - ar
+    ue = hu - au
+    re = hr - ar
     # surfaces s = e + λ∫e; λ = 0 keeps the classical s = e and its law bit for bit (the paper's SMC)
     s1, v1 = ue, aud
     if lam1 != 0.0:

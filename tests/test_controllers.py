@@ -454,3 +454,106 @@ def test_smc_converges_in_a_steady_current_on_the_otter():
     rmse_ci, _, _ = _smc_in_steady_current("circle")
     rmse_c0, _, _ = _smc_in_steady_current("circle", lam1=0.0, lam2=0.0)
     assert rmse_ci < 0.05 * L and rmse_ci < 0.5 * rmse_c0
+
+
+# ---- causal wave filter of the feedback (controllers.observers.wave_filter_row) -----------------------------------
+def _notch_run(sig_x, dt, w, zz, zp, ref_x=None, psi=None):
+    """Filter the x channel (and ψ) of a recorded series through wave_filter_row; the reference moves along x."""
+    from controllers.observers import NWF_S, wave_filter_row
+
+    n = len(sig_x)
+    p = np.array([[w, zz, zp]])
+    cs = np.zeros((1, NWF_S))
+    ref_x = np.zeros(n) if ref_x is None else ref_x
+    psi = np.zeros(n) if psi is None else psi
+    out = np.empty((n, 2))
+    for k in range(n):
+        st = (sig_x[k], 0.0, psi[k], 0.0, 0.0, 0.0)
+        xf, _, pf, _, _, _ = wave_filter_row(p, cs, 0, 0, 0, dt, *st, ref_x[k], 0.0, 1.0, 0.0)
+        out[k] = xf, pf
+    return out
+
+
+def test_wave_notch_cuts_the_peak_frequency_and_passes_the_course_band():
+    # h_n(s) = (s² + 2ζ_z ω s + ω²)/(s² + 2ζ_p ω s + ω²): |h_n(iω_n)| = ζ_z/ζ_p; far below ω_n |h_n| → 1
+    dt, w, zz, zp = 0.05, 0.84, 0.1, 0.5
+    t = np.arange(int(400.0 / dt)) * dt
+    last = t > 200.0  # after the transient
+    at_peak = _notch_run(np.sin(w * t), dt, w, zz, zp)[:, 0]
+    assert np.ptp(at_peak[last]) / 2.0 == pytest.approx(zz / zp, rel=0.02)
+    slow = 0.05 * w  # a course-loop frequency
+    low = _notch_run(np.sin(slow * t), dt, w, zz, zp)[:, 0]
+    H = complex(w * w - slow**2, 2 * zz * w * slow) / complex(w * w - slow**2, 2 * zp * w * slow)
+    assert np.ptp(low[last]) / 2.0 == pytest.approx(abs(H), rel=0.01)
+    assert abs(H) > 0.99
+
+
+def test_wave_filter_has_no_lag_on_a_moving_reference_and_unwraps_the_heading():
+    # the position is filtered as p − p_d: a hull 0.3 m off a reference moving at 0.8 m/s comes out exactly there
+    # (a notch on the raw ramp would lag it by 2(ζ_p − ζ_z)/ω_n · 0.8 m/s = 0.76 m)
+    dt = 0.05
+    t = np.arange(2000) * dt
+    xd = 0.8 * t
+    out = _notch_run(xd + 0.3, dt, 0.84, 0.1, 0.5, ref_x=xd)
+    np.testing.assert_allclose(out[:, 0] - xd, 0.3, atol=1e-9)
+    # a heading turning steadily through ±π (the path course χ_p = 0 here): no jump of 2π in the filtered heading
+    psi = np.arctan2(np.sin(0.3 * t), np.cos(0.3 * t))
+    pf = _notch_run(np.zeros_like(t), dt, 0.84, 0.1, 0.5, psi=psi)[:, 1]
+    step = np.angle(np.exp(1j * np.diff(pf)))
+    assert np.max(np.abs(step)) < 0.3 * dt * 1.5  # never more than the true rate allows
+    assert np.max(np.abs(np.diff(pf))) > 6.0  # it does wrap (returned in [−π, π))
+
+
+def test_wave_filter_off_is_the_identity_and_off_by_default():
+    from controllers.observers import NWF_S, wave_filter_row
+
+    cs = np.zeros((1, NWF_S))
+    vals = (1.234, -5.6, 3.1, 0.8, -0.02, 0.11)
+    assert wave_filter_row(np.zeros((1, 3)), cs, 0, 0, 0, 0.05, *vals, 1.0, 2.0, 0.3, 0.4) == vals
+    assert not cs.any()  # the state is untouched
+    for vessel in ("djp-monohull", "cybership2", "otter"):
+        for name in ("pid", "smc", "aismc-ndo"):
+            assert controllers.make(name, vessel).gains.wave_w == 0.0
+
+
+def test_wave_filter_design_for_the_otter():
+    from controllers.defaults import wave_filter_design
+
+    g = wave_filter_design("otter", 2)
+    assert g["wave_w"] == pytest.approx(2.0 * math.pi / 7.5)  # sea state 2, T_p = 7.5 s (Bales 1983)
+    # the notch's phase lag at the course bandwidth U/Δ: arg h_n(iω_χ) ≈ −10°
+    w, zz, zp = g["wave_w"], g["wave_zeta"], g["wave_zeta_p"]
+    wc = usv_gym.get_vessel("otter").u_design / controllers.make("smc", "otter").gains.delta
+    H = complex(w * w - wc**2, 2 * zz * w * wc) / complex(w * w - wc**2, 2 * zp * w * wc)
+    assert math.degrees(np.angle(H)) == pytest.approx(-10.0, abs=1.0)
+    assert g["wave_guidance"] and not g["wave_heading"] and not g["wave_surge"]
+    with pytest.raises(ValueError, match="sea_state"):
+        wave_filter_design("otter", sea_state=0)
+    with pytest.raises(ValueError, match="paper"):
+        wave_filter_design("djp-monohull", 2)
+    with pytest.raises(ValueError, match="wave_zeta"):
+        controllers.make("smc", "otter", wave_zeta=1.5)
+
+
+def test_wave_filter_keeps_the_wave_motion_out_of_the_otter_heading_command():
+    # Otter, sea state 2, line, seed 0: with the guidance on the wave-filtered state the heading command ψd carries
+    # far less wave-frequency motion (above 0.3 ω_p) and PID spends less yaw moment at wave frequency
+    from controllers.defaults import wave_filter_design
+    from usv_gym import coverage
+    from usv_gym.evaluation.runner import run_scenario
+    from usv_gym.scenarios import make_scenario
+    from usv_gym.wave_filter import split
+
+    kw = coverage.cell_scenario("otter", "paper-line", "rough")
+    sc = make_scenario(kw.pop("scenario"), **kw)
+    res = []
+    for g in ({}, wave_filter_design("otter", 2)):
+        run = run_scenario(sc, ["pid"], [0], make=lambda n, v, g=g: controllers.make(n, v, **g))
+        ss = run.t[1:] >= sc.steady_from_s
+        w_cut = 0.3 * 2.0 * math.pi / 7.5
+        psid_wf = split(np.unwrap(run.signals[0]["psi_d"]), run.dt, w_cut)[1]
+        tr_wf = split(run.tau[:, 0, 1], run.dt, w_cut)[1]
+        res.append((psid_wf[ss].std(), tr_wf[ss].std()))
+    (p0, t0), (p1, t1) = res
+    assert p1 < 0.7 * p0  # measured 0.55
+    assert t1 < 0.85 * t0  # measured 0.76

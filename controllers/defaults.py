@@ -86,6 +86,27 @@ class HullLimits:
     z_course: float  # rad/s, course zero (inf if minimum phase)
 
 
+# Otter (a full-scale 2 m hull): its sea-state-2 waves (T_p = 7.5 s, ω_p = 0.84 rad/s) move it 0.014–0.027 L RMS at
+# wave frequency along a perfectly tracked reference, mostly in surge, above L/32 until 208–234 s of every 234 s
+# episode (usv_gym.wave_filter.floor_along_reference; docs/otter.md). The sway part, which no yaw moment cancels,
+# settles below L/32 by 231 s on every episode; the surge part needs a thrust loop that rejects the wave band: the
+# SMC/AISMC-NDO velocity loop u̇e = −k1 ue leaves |S(iω)| = ω/√(ω² + k1²) of a surge disturbance at ω, so
+# |S(iω_p)| ≤ 1/3 asks k1 ≥ √8 ω_p (2.37 1/s; 2/T_u = 1.81 leaves 0.42), within the thrust authority
+# τu_max/(m11·0.5U) = 2.92 1/s. The sea state it is designed against is the hull's rough condition of
+# usv_gym.coverage.ROUGH_SEA_STATE (tests/test_otter.py checks they agree). PID keeps ω_u = (2/T_u)/2: with
+# ω_u = √8 ω_p/2 its rough line, circle and waypoints still fail (0.024/0.037/0.024 L; its heading loop is its limit,
+# docs/otter.md). Other hulls: no such term (CyberShip II's Froude-scaled waves move it < 2 mm).
+WAVE_SURGE_SEA_STATE = {"otter": 2}
+WAVE_SURGE_GAIN = math.sqrt(8.0)  # k1 / ω_p for |S(iω_p)| = 1/3
+
+
+def _peak_frequency(v: VesselParams, sea_state: int) -> float:
+    """ω_p = 2π/T_p [rad/s] of ``sea_state`` for hull ``v`` (Froude-scaled by the hull's scale, as the env does)."""
+    from usv_gym.disturbances import SeaState
+
+    return 2.0 * math.pi / SeaState(int(sea_state)).parts(v, 0.0)[0].tp
+
+
 def hull_limits(vessel: VesselParams | str) -> HullLimits:
     """The limits of :func:`design` step 1–2 for ``vessel``."""
     v = get_vessel(vessel)
@@ -135,7 +156,10 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     tu_max, tr_max = v.tau_max
     U, L = lim.U, v.length
     k2 = min(2.0 / lim.T_r, 2.0 * tr_max / (m33 * lim.r_top))
-    k1 = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
+    k1_hull = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
+    k1 = k1_hull
+    if v.name in WAVE_SURGE_SEA_STATE:  # Otter: the SMC/AISMC surge loop also rejects the wave surge (see above)
+        k1 = min(max(k1, WAVE_SURGE_GAIN * _peak_frequency(v, WAVE_SURGE_SEA_STATE[v.name])), tu_max / (m11 * 0.5 * U))
     k_psi = k2 / 4.0
     w_chi = min(k_psi / 3.0, 0.7 * lim.z_course)
     delta = max(U / w_chi, 2.0 * L)
@@ -198,7 +222,7 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "phi1": 0.02 * U,
         "phi2": 0.02 * lim.r_top,
         # PID
-        "omega_u": 0.5 * k1,
+        "omega_u": 0.5 * k1_hull,  # the hull's 2/T_u rule (PID's rough Otter cells fail on its heading loop either way)
         "omega_psi": 2.0 * k_psi if kind == "pid" else k_psi,
     }
     rho1 = 0.01 * tu_max / m11
@@ -248,14 +272,12 @@ def wave_filter_design(vessel: VesselParams | str, sea_state: int) -> dict[str, 
     and the widest notch whose phase lag at the course bandwidth ω_χ = U/Δ of :func:`design`, ≈ 2(ζ_p − ζ_z) ω_χ/ω_n
     for ω_χ ≪ ω_n, is WAVE_PHASE_AT_COURSE: ζ_p = ζ_z + φ ω_n/(2 ω_χ), at most 1 (Otter: ω_n = 0.838 rad/s,
     ω_χ = 0.167 rad/s, ζ_p = 0.54). Only the guidance sees the filtered state; the inner loops keep the raw one."""
-    from usv_gym.disturbances import SeaState
-
     v = get_vessel(vessel)
     if v.name == PAPER_VESSEL:
         raise ValueError("wave_filter_design: the paper's vessel keeps the paper's controllers (no wave filter)")
     if isinstance(sea_state, bool) or not isinstance(sea_state, (int, np.integer)) or not 1 <= sea_state <= 6:
         raise ValueError(f"sea_state must be an integer in [1, 6] (a sea state with waves), got {sea_state!r}")
-    w_n = 2.0 * math.pi / SeaState(int(sea_state)).parts(v, 0.0)[0].tp
+    w_n = _peak_frequency(v, sea_state)
     w_chi = v.u_design / float(design(v)["delta"])  # rad/s, the course loop's bandwidth U/Δ
     return {
         "wave_w": w_n,

@@ -36,14 +36,14 @@ NOT_MET = {
     # first-order motion of a perfectly controlled hull is 0.03–0.06 m RMS (beam to following seas), its 99th
     # percentile 0.07–0.14 m against L/32 = 6.25 cm (usv_gym.coverage.wave_motion_floor). Off the paper sine the
     # late crossings of L/32 are wave-frequency motion (usv_gym.wave_filter: the low-frequency error converges,
-    # except PID's on the circle and waypoints); the feasible paper sine asks 80 % of the yaw box (0.16–0.20 L).
+    # except PID's on the circle and waypoints); SMC meets the line and waypoints since its surge loop rejects the wave
+    # band (k1 = √8 ω_p, controllers/defaults.py). The paper sine crosses its crests at 0.08 m/s against a 0.1 m/s
+    # current: out of a yaw-steered hull's reach when the current follows (tests/test_otter.py; 0.16–0.19 L).
     ("otter", "paper-line", "pid", "rough"),
-    ("otter", "paper-line", "smc", "rough"),
     ("otter", "paper-sine", "*", "rough"),
     ("otter", "circle", "pid", "rough"),
     ("otter", "circle", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
-    ("otter", "waypoints", "smc", "rough"),
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
 # CyberShip II cells get below L/32 on seed 0 only in the last 3–103 s of the 392 s run (docs/controllers.md).
@@ -57,12 +57,10 @@ FAIL_ON_LATER_SEEDS = {
     ("cybership2", "waypoints", "smc", "calm"),
     ("cybership2", "waypoints", "aismc-ndo", "calm"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),
-    ("otter", "paper-line", "smc", "rough"),
     ("otter", "paper-sine", "pid", "rough"),
     ("otter", "paper-sine", "smc", "rough"),
     ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
-    ("otter", "waypoints", "smc", "rough"),
 }
 
 

@@ -124,3 +124,66 @@ def test_hull_form_validation():
         OTTER.replace(hull_beam=0.0)
     # a monohull's hull beam is its beam, also after a change of beam
     assert CYBERSHIP2.hull_beam == CYBERSHIP2.beam and CYBERSHIP2.replace(beam=0.2).hull_beam == 0.2
+
+
+def test_surge_loop_rejects_the_sea_state_2_wave_band():
+    # controllers/defaults.py: |S(iω_p)| = ω_p/√(ω_p² + k1²) ≤ 1/3 at the peak of the sea state the Otter is rated for
+    # (its rough condition in the coverage matrix), within the thrust authority τu_max/(m11·0.5U)
+    from controllers.defaults import WAVE_SURGE_SEA_STATE
+    from usv_gym import coverage
+
+    assert WAVE_SURGE_SEA_STATE["otter"] == coverage.rough_sea_state("otter") == 2
+    w_p = 2.0 * math.pi / 7.5  # sea state 2, T_p = 7.5 s (Bales 1983), full scale
+    for name in ("smc", "aismc-ndo"):
+        k1 = controllers.make(name, "otter").gains.k1
+        assert w_p / math.hypot(w_p, k1) == pytest.approx(1.0 / 3.0, rel=1e-9)
+        assert k1 <= OTTER.tau_max[0] / (OTTER.M[0, 0] * 0.5 * OTTER.u_design)
+    assert controllers.make("smc", "cybership2").gains.k1 == pytest.approx(2.0 / 8.314, rel=0.01)  # 2/T_u unchanged
+
+
+def test_smc_converges_on_the_line_in_sea_state_2():
+    # seed 1 of the coverage matrix's rough line: with the surge loop at 2/T_u (1.81 1/s) the along-track wave motion
+    # kept the error crossing L/32 to the end of the run; at √8 ω_p it converges, and the share of steady samples where
+    # the wave-frequency error alone exceeds L/32 falls by more than 40 % (measured 0.035 → 0.014)
+    from usv_gym import coverage, wave_filter
+
+    (row,) = coverage.run_group("otter", "paper-line", "rough", ["smc"], [1])
+    assert row["converged"] and coverage.passes(row)
+    hull = {"smc": {"k1": 2.0 / 1.1027, "lam1": 0.4 / 1.1027}}  # 2/T_u, T_u = m11/(−X_u) = 85.5/77.55 s
+    (new,) = wave_filter.decompose_cells("otter", ["paper-line"], controllers=("smc",), seeds=(1,))
+    (old,) = wave_filter.decompose_cells("otter", ["paper-line"], controllers=("smc",), seeds=(1,), gains=hull)
+    assert math.isinf(old["t_conv"])
+    assert new["frac_wf_above"] < 0.6 * old["frac_wf_above"]
+    assert new["rmse_wf_along_ss"] < 0.9 * old["rmse_wf_along_ss"]
+
+
+def test_the_paper_sine_is_out_of_reach_against_a_following_sea_state_2_current():
+    # The Otter's paper sine (x at 0.08 m/s, y = 5.95 sin(0.0384 t) m) crosses its crests at 0.08 m/s, slower than the
+    # sea-state-2 current (0.1 m/s). A hull steered by a yaw moment turns its velocity *through the water*
+    # w = ṗ_d − V_c: with the current 45° off the advance direction (seed 2 of the matrix draws 43°) |w| falls to
+    # 0.009 m/s at a crest and its direction turns at |w × p̈_d|/|w|² ≈ 0.9 rad/s, 7 × the top yaw rate; the steady
+    # turn needs far more yaw moment than the box. Against the current (180°) the same sine is feasible.
+    from usv_gym.disturbances import SeaState
+    from usv_gym.paths import make_path
+    from usv_gym.paths.feasibility import TAU_SHARE, steady_turn
+
+    path = make_path("paper-sine", OTTER)
+    vx, (A, w, _) = path.vx, path.y_terms[0]
+    Vc = SeaState(2).parts(OTTER, 0.0)[2].speed
+    assert vx < Vc == pytest.approx(0.1)
+    r_top = controllers.defaults.hull_limits(OTTER).r_top
+    t = np.linspace(0.0, 2.0 * math.pi / w, 2001)
+
+    def worst(direction):
+        wx = vx - Vc * math.cos(direction)
+        wy = A * w * np.cos(w * t) - Vc * math.sin(direction)
+        ay = -A * w * w * np.sin(w * t)
+        W = np.hypot(wx, wy)
+        r = wx * ay / W**2  # rate of the water-relative course
+        tr = max(abs(steady_turn(OTTER, max(a, 1e-6), b)[2]) for a, b in zip(W[::10], r[::10], strict=True))
+        return W.min(), np.abs(r).max(), tr
+
+    w_min, r_max, tr = worst(math.radians(45.0))
+    assert w_min < 0.015 and r_max > 5.0 * r_top and tr > 10.0 * OTTER.tau_max[1]
+    w_min, r_max, tr = worst(math.pi)
+    assert r_max < r_top and tr < TAU_SHARE * OTTER.tau_max[1]

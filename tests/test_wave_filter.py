@@ -126,3 +126,39 @@ def test_the_otters_late_crossings_in_sea_state_2_are_wave_motion():
     assert math.isinf(a["t_conv"]) and math.isfinite(a["t_conv_lf"])
     assert a["frac_wf_above"] > 0.0 and a["frac_wf_cross_above"] >= 0.8 * a["frac_wf_above"]
     assert a["rmse_wf_cross_ss"] > 3.0 * a["rmse_wf_along_ss"]
+
+
+def _otter_line(condition):
+    from usv_gym import coverage
+    from usv_gym.scenarios import make_scenario
+
+    kw = coverage.cell_scenario("otter", "paper-line", condition)
+    return make_scenario(kw.pop("scenario"), **kw)
+
+
+def test_floor_along_the_reference_is_zero_in_calm_water():
+    f = wave_filter.floor_along_reference(_otter_line("calm"), 0)
+    assert f["rms"] == 0.0 and f["max"] == 0.0 and f["cross_max"] == 0.0
+    assert f["t_conv"] == 0.0 and f["frac_above"] == 0.0
+
+
+def test_floor_along_the_reference_matches_the_straight_run_floor_at_the_episode_heading():
+    # the episode's own waves on the line (course 0) against usv_gym.coverage.wave_motion_floor, an independent
+    # realisation over 300 peak periods at the same heading to the waves: the same sea, so the same statistics
+    # within the sampling spread of a 117 s window (about 15 peak periods)
+    from gymnasium.utils import seeding
+
+    from usv_gym import coverage
+    from usv_gym.core import Simulator
+    from usv_gym.disturbances._kernel import DP_WIND
+
+    sc = _otter_line("rough")
+    for seed in (0, 2):
+        sim = Simulator(sc, 1)
+        sim.reset_row(0, seeding.np_random(seed)[0], None)
+        heading = float(sim.dp[0, DP_WIND + 1])  # waves and wind share the sea state's direction
+        ref = coverage.wave_motion_floor("otter", 2, heading)
+        f = wave_filter.floor_along_reference(sc, seed)
+        assert 0.6 < f["rms"] / ref["rms"] < 1.6
+        assert 0.5 < f["cross_rms"] / ref["sway_std"] < 2.0
+        assert f["max"] >= f["cross_max"] > 0.0

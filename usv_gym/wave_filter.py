@@ -26,7 +26,7 @@ import numpy as np
 
 from .metrics import convergence_time
 
-__all__ = ["low_pass", "split", "decompose_error", "decompose_cells"]
+__all__ = ["low_pass", "split", "decompose_error", "decompose_cells", "floor_along_reference", "floor_cells"]
 
 
 def _check(x, dt: float, w_cut: float) -> np.ndarray:
@@ -175,4 +175,95 @@ def decompose_cells(
                     lost=bool(run.terminated[ci]),
                 )
                 out.append(d)
+    return out
+
+
+def floor_along_reference(scenario, seed: int, w_cut_ratio: float = 0.3, pad: float = 120.0) -> dict:
+    """The first-order wave motion of a hull that tracks the reference of ``scenario`` perfectly at low frequency,
+    in the sea and on the path the episode of ``seed`` draws (the env's own reset: the same waves, wind, current and,
+    for the random preset, the same path as the coverage matrix's episode of that seed).
+
+    Along the reference p_d(t) with the hull's heading on the path course χ_p(t) and its speed U_p(t), the
+    environmental surge and sway forces (:class:`usv_gym.disturbances.Realisation`) above ``w_cut_ratio`` × ω_p
+    drive the rigid-body inertia with added mass and the linear damping (:func:`usv_gym.coverage.wave_frequency_motion`,
+    as :func:`usv_gym.coverage.wave_motion_floor` does on a straight run); everything below is the controller's.
+    That motion is the least raw error any controller steering by thrust and yaw moment alone leaves: its sway part
+    no yaw moment cancels at wave frequency, and its surge part only a thrust loop faster than the waves could. The
+    series runs ``pad`` [s] past the horizon so the periodic (FFT) response does not fold the start into the end,
+    where convergence is judged.
+
+    Returns, over the scenario's steady window: ``rms``, ``along_rms``, ``cross_rms``, ``max`` [m] of the floor; the
+    share of steady samples above L/32 (``frac_above``), the floor's own convergence time ``t_conv`` [s] (inf: a
+    controller that leaves the wave-frequency motion alone ends above L/32 on this episode) and its last time above
+    L/32 (``t_last``); the same for the cross-track (sway) part alone, the hard floor (``cross_max``,
+    ``cross_frac_above``, ``cross_t_conv``, ``cross_t_last``: with ``cross_t_conv`` = inf no controller without a sway
+    force meets the raw convergence criterion on this episode)."""
+    from gymnasium.utils import seeding
+
+    from . import coverage
+    from .core import Simulator
+    from .disturbances import Realisation, SeaState
+    from .metrics import convergence_time
+    from .paths._kernel import path_eval
+
+    sc = scenario
+    sim = Simulator(sc, 1)
+    sim.reset_row(0, seeding.np_random(int(seed))[0], None)
+    ves = sim.vessel
+    L = ves.length
+    thr = coverage.CONVERGENCE_FRACTION * L
+    dt = sim.dt
+    n = sim.n_steps + 1
+    t = np.arange(n + int(math.ceil(pad / dt))) * dt
+    real = Realisation(sim.dp[0].copy(), ves)
+    pp = sim.pp[:1].copy()
+    F = np.zeros((len(t), 2))
+    for k, tk in enumerate(t):
+        xd, yd, vx, vy, _, _ = path_eval(pp, 0, float(tk))
+        F[k] = real.force(float(tk), (xd, yd, math.atan2(vy, vx), math.hypot(vx, vy), 0.0, 0.0))[:2]
+    level = int(sim.sea_state[0]) if getattr(sc, "disturbance", "none") != "none" else 0
+    tp = SeaState(level if level > 0 else 3).parts(ves, 0.0)[0].tp
+    w_cut = w_cut_ratio * 2.0 * math.pi / tp
+    M = ves.M
+    along = coverage.wave_frequency_motion(F[:, 0] - F[:, 0].mean(), dt, float(M[0, 0]), -ves.X_u, w_cut)[:n]
+    cross = coverage.wave_frequency_motion(F[:, 1] - F[:, 1].mean(), dt, float(M[1, 1]), -ves.Y_v, w_cut)[:n]
+    d = np.hypot(along, cross)
+    tt = t[:n]
+    ss = tt >= sc.steady_from_s
+    above = np.nonzero(d > thr)[0]
+    c_above = np.nonzero(np.abs(cross) > thr)[0]
+    return {
+        "cross_max": float(np.abs(cross[ss]).max()),
+        "cross_frac_above": float(np.mean(np.abs(cross[ss]) > thr)),
+        "cross_t_conv": float(convergence_time(tt, np.abs(cross), thr)),
+        "cross_t_last": float(tt[c_above[-1]]) if len(c_above) else 0.0,
+        "rms": float(np.sqrt(np.mean(d[ss] ** 2))),
+        "along_rms": float(np.sqrt(np.mean(along[ss] ** 2))),
+        "cross_rms": float(np.sqrt(np.mean(cross[ss] ** 2))),
+        "max": float(d[ss].max()),
+        "frac_above": float(np.mean(d[ss] > thr)),
+        "t_conv": float(convergence_time(tt, d, thr)),
+        "t_last": float(tt[above[-1]]) if len(above) else 0.0,
+        "w_cut": w_cut,
+    }
+
+
+def floor_cells(vessel: str, paths=None, seeds=(0, 1, 2), condition: str = "rough") -> list[dict]:
+    """:func:`floor_along_reference` for every coverage-matrix path of ``vessel`` and seed (the floor is the same for
+    every controller: it depends on the episode's path and sea, not on the control). One dict per (path, seed), with
+    the distances also per length L (keys ending ``_L``)."""
+    from . import coverage
+    from .scenarios import make_scenario
+    from .vessels import get_vessel
+
+    L = get_vessel(vessel).length
+    out = []
+    for path in coverage.PATHS if paths is None else paths:
+        kw = coverage.cell_scenario(vessel, path, condition)
+        sc = make_scenario(kw.pop("scenario"), **kw)
+        for seed in seeds:
+            f = floor_along_reference(sc, int(seed))
+            f.update({k + "_L": f[k] / L for k in ("rms", "along_rms", "cross_rms", "max", "cross_max")})
+            f.update(vessel=get_vessel(vessel).name, path=path, condition=condition, seed=int(seed))
+            out.append(f)
     return out

@@ -16,6 +16,10 @@ estimates and e_lf what the guidance and inner loops are responsible for.
 :func:`decompose_error` reports both parts over the steady window, the fraction of steady samples where the
 wave-frequency part alone exceeds a threshold (L/32: the share of time no controller that leaves the waves
 alone can meet the convergence criterion), and the convergence time of the raw and of the low-frequency error.
+:func:`floor_along_reference` (per cell: :func:`floor_cells`) gives the other side: the first-order motion a hull
+would have if its low-frequency motion were perfect, in the episode's own sea along its own reference, and whether
+that motion alone (or its sway part, which no yaw moment cancels) ends above the threshold. The causal, in-the-loop
+counterpart of the split is :func:`controllers.observers.wave_filter_row`.
 """
 
 from __future__ import annotations

@@ -63,7 +63,15 @@ from usv_gym.paths.feasibility import course_zero, path_demand
 from usv_gym.paths.feasibility import steady_turn as _steady_turn
 from usv_gym.vessels import VesselParams, get_vessel
 
-__all__ = ["HullLimits", "hull_limits", "design", "steady_turn", "reference_demand", "PAPER_VESSEL"]
+__all__ = [
+    "HullLimits",
+    "hull_limits",
+    "design",
+    "wave_filter_design",
+    "steady_turn",
+    "reference_demand",
+    "PAPER_VESSEL",
+]
 
 PAPER_VESSEL = "djp-monohull"
 _DT = 0.05  # s, the control period the observer bandwidth cap assumes (the scenarios' default dt)
@@ -79,6 +87,27 @@ class HullLimits:
     T_u: float  # s, surge time constant at U
     T_r: float  # s, yaw time constant m33/(−N_r)
     z_course: float  # rad/s, course zero (inf if minimum phase)
+
+
+# Otter (a full-scale 2 m hull): its sea-state-2 waves (T_p = 7.5 s, ω_p = 0.84 rad/s) move it 0.014–0.027 L RMS at
+# wave frequency along a perfectly tracked reference, mostly in surge, above L/32 until 208–234 s of every 234 s
+# episode (usv_gym.wave_filter.floor_along_reference; docs/otter.md). The sway part, which no yaw moment cancels,
+# settles below L/32 by 231 s on every episode; the surge part needs a thrust loop that rejects the wave band: the
+# SMC/AISMC-NDO velocity loop u̇e = −k1 ue leaves |S(iω)| = ω/√(ω² + k1²) of a surge disturbance at ω, so
+# |S(iω_p)| ≤ 1/3 asks k1 ≥ √8 ω_p (2.37 1/s; 2/T_u = 1.81 leaves 0.42), within the thrust authority
+# τu_max/(m11·0.5U) = 2.92 1/s. The sea state it is designed against is the hull's rough condition of
+# usv_gym.coverage.ROUGH_SEA_STATE (tests/test_otter.py checks they agree). PID keeps ω_u = (2/T_u)/2: with
+# ω_u = √8 ω_p/2 its rough line, circle and waypoints still fail (0.024/0.037/0.024 L; its heading loop is its limit,
+# docs/otter.md). Other hulls: no such term (CyberShip II's Froude-scaled waves move it < 2 mm).
+WAVE_SURGE_SEA_STATE = {"otter": 2}
+WAVE_SURGE_GAIN = math.sqrt(8.0)  # k1 / ω_p for |S(iω_p)| = 1/3
+
+
+def _peak_frequency(v: VesselParams, sea_state: int) -> float:
+    """ω_p = 2π/T_p [rad/s] of ``sea_state`` for hull ``v`` (Froude-scaled by the hull's scale, as the env does)."""
+    from usv_gym.disturbances import SeaState
+
+    return 2.0 * math.pi / SeaState(int(sea_state)).parts(v, 0.0)[0].tp
 
 
 def hull_limits(vessel: VesselParams | str) -> HullLimits:
@@ -130,7 +159,10 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     tu_max, tr_max = v.tau_max
     U, L = lim.U, v.length
     k2 = min(2.0 / lim.T_r, 2.0 * tr_max / (m33 * lim.r_top))
-    k1 = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
+    k1_hull = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
+    k1 = k1_hull
+    if v.name in WAVE_SURGE_SEA_STATE:  # Otter: the SMC/AISMC surge loop also rejects the wave surge (see above)
+        k1 = min(max(k1, WAVE_SURGE_GAIN * _peak_frequency(v, WAVE_SURGE_SEA_STATE[v.name])), tu_max / (m11 * 0.5 * U))
     k_psi = k2 / 4.0
     w_chi = min(k_psi / 3.0, 0.7 * lim.z_course)
     delta = max(U / w_chi, 2.0 * L)
@@ -196,10 +228,11 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "phi1": 0.02 * U,
         "phi2": 0.02 * lim.r_top,
         # PID
-        # surge: a double pole at k1/2; on a non-minimum-phase hull at k1, SMC's surge pole. There the along-track loop
-        # runs at the course bandwidth ω_χ ≤ 0.7z (Δ_s = U_a/ω_χ), so a surge lag δu leaves s ≈ δu/ω_χ of along-track
-        # error (CyberShip II's sine, PID at k1/2: 0.053 L along-track of 0.056 L; docs/controllers.md)
-        "omega_u": k1 if kind == "pid" and nmp else 0.5 * k1,
+        # surge: a double pole at k1/2 (the hull's 2/T_u rule: PID's rough Otter cells fail on its heading loop either
+        # way); on a non-minimum-phase hull at k1, SMC's surge pole. There the along-track loop runs at the course
+        # bandwidth ω_χ ≤ 0.7z (Δ_s = U_a/ω_χ), so a surge lag δu leaves s ≈ δu/ω_χ of along-track error (CyberShip
+        # II's sine, PID at k1/2: 0.053 L along-track of 0.056 L; docs/controllers.md)
+        "omega_u": k1_hull if kind == "pid" and nmp else 0.5 * k1_hull,
         "omega_psi": 2.0 * k_psi if kind == "pid" else k_psi,
     }
     rho1 = 0.01 * tu_max / m11
@@ -230,6 +263,40 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     }
     g.update(g_aismc)
     return g
+
+
+# The guidance's feedback through a causal wave filter (controllers.observers.wave_filter_row): designed for the Otter,
+# measured, and not applied by default (docs/otter.md, "A causal wave filter"). The Otter is a full-scale 2 m hull, so
+# its sea-state-2 waves (T_p = 7.5 s, ω_p = 0.84 rad/s) sit between its course loop (ω_χ = U/Δ = 0.17 rad/s) and its
+# yaw loops (k2 = 2 rad/s): only the outer loop can be kept from answering the first-order wave motion; the inner loops
+# are faster than it and keep the raw measurement (filtering ψ and r there costs phase inside the loop and breaks it:
+# 0.05–0.14 L on every rough Otter path). With the guidance filtered the rough circle passes for PID and AISMC-NDO,
+# but the rough waypoints (AISMC-NDO) and random path (PID) then end above L/32 on one seed: 21 of 30 either way.
+WAVE_NOTCH_DEPTH = 0.1  # ζ_z (ζ_z/ζ_p ≈ 0.2 at ω_n: −14 dB; Fossen 2021 §13.4.1 takes ζ_z ≈ 0.1)
+WAVE_PHASE_AT_COURSE = math.radians(10.0)  # rad, the notch's phase lag allowed at the course bandwidth
+
+
+def wave_filter_design(vessel: VesselParams | str, sea_state: int) -> dict[str, float | bool]:
+    """Wave-filter gains for ``vessel`` (pass them to :func:`controllers.make` as overrides): the notch at the peak
+    frequency ω_p of ``sea_state`` (the Otter's rough sea state in the coverage matrix is 2), ζ_z = WAVE_NOTCH_DEPTH,
+    and the widest notch whose phase lag at the course bandwidth ω_χ = U/Δ of :func:`design`, ≈ 2(ζ_p − ζ_z) ω_χ/ω_n
+    for ω_χ ≪ ω_n, is WAVE_PHASE_AT_COURSE: ζ_p = ζ_z + φ ω_n/(2 ω_χ), at most 1 (Otter: ω_n = 0.838 rad/s,
+    ω_χ = 0.167 rad/s, ζ_p = 0.54). Only the guidance sees the filtered state; the inner loops keep the raw one."""
+    v = get_vessel(vessel)
+    if v.name == PAPER_VESSEL:
+        raise ValueError("wave_filter_design: the paper's vessel keeps the paper's controllers (no wave filter)")
+    if isinstance(sea_state, bool) or not isinstance(sea_state, (int, np.integer)) or not 1 <= sea_state <= 6:
+        raise ValueError(f"sea_state must be an integer in [1, 6] (a sea state with waves), got {sea_state!r}")
+    w_n = _peak_frequency(v, sea_state)
+    w_chi = v.u_design / float(design(v)["delta"])  # rad/s, the course loop's bandwidth U/Δ
+    return {
+        "wave_w": w_n,
+        "wave_zeta": WAVE_NOTCH_DEPTH,
+        "wave_zeta_p": min(WAVE_NOTCH_DEPTH + WAVE_PHASE_AT_COURSE * w_n / (2.0 * w_chi), 1.0),
+        "wave_guidance": True,
+        "wave_heading": False,
+        "wave_surge": False,
+    }
 
 
 if __name__ == "__main__":  # pragma: no cover - a printout for docs/controllers.md

@@ -202,3 +202,17 @@ def test_criteria_over_three_seeds():
     ]
     assert not failed
     assert not _listed_cells_that_pass(rows)
+
+
+def test_markdown_marks_each_missed_criterion():
+    # ✗ for convergence, ! for the RMSE limit (not PID's), both when a cell misses both
+    def cell(path, ctrl, x, conv):
+        return {"vessel": "djp-monohull", "path": path, "controller": ctrl, "condition": "rough", "seeds": 1,
+                "rmse_ss_L_max": x, "converged": conv, "passed": 0}  # fmt: skip
+
+    lim = coverage.RMSE_LIMIT["rough"]
+    cells = [cell("a", "smc", 2 * lim, True), cell("b", "smc", 2 * lim, False), cell("c", "smc", lim / 2, False)]
+    cells += [cell("d", "pid", 2 * lim, True)]
+    lines = [ln.split("|") for ln in coverage._markdown(cells).splitlines() if ln.startswith("| djp-monohull |")]
+    rows = {ln[2].strip(): "".join(ln[3:]).strip() for ln in lines}
+    assert rows == {"a": f"{2 * lim:.3f} !", "b": f"{2 * lim:.3f} ✗!", "c": f"{lim / 2:.3f} ✗", "d": f"{2 * lim:.3f}"}

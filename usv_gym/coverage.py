@@ -361,8 +361,8 @@ def _markdown(cells: list[dict]) -> str:
                     continue
                 x = cell["rmse_ss_L_max"]
                 mark = "" if cell["converged"] else " ✗"
-                if cell["converged"] and c != "pid" and x > RMSE_LIMIT[d]:
-                    mark = " !"
+                if c != "pid" and x > RMSE_LIMIT[d]:  # both marks when a cell misses both criteria
+                    mark += " !" if cell["converged"] else "!"
                 vals.append(("lost" if math.isinf(x) else f"{x:.3f}") + mark)
         lines.append(f"| {v} | {p} | " + " | ".join(vals) + " |")
     n_pass = sum(c["passed"] == c["seeds"] for c in cells)

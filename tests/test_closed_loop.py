@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -362,27 +364,70 @@ def test_an_evaluation_with_its_study_builds_one_fused_kernel():
     assert res.stdout.strip() == "[['PID', 'SMC', 'AISMCNDO']]"
 
 
-def test_the_rows_compiled_ahead_are_typed_as_the_fused_kernel_calls_them():
-    """compile_ahead's helper compiles each called row for exactly the signature the fused kernel links (else the
-    kernel would compile a second build and the helper's work would be lost)."""
-    from usv_gym.closed_loop import ahead_rows, compile_ahead, shared_laws
+_AHEAD_CHECK = """
+import sys
+sys.path.insert(0, {root!r})
+import controllers
+from usv_gym import closed_loop
+from usv_gym.closed_loop import ClosedLoop, ahead_rows, compile_ahead, shared_laws
+from usv_gym.evaluation.runner import run_scenario
+from usv_gym.scenarios import make_scenario
+closed_loop.COMPILE_AHEAD = {ahead}
+names = ["pid", "aismc-ndo", "paper-literal"]
+sc = make_scenario("paper-line", horizon=2.0)
+run_scenario(sc, names, [0])  # the shared kernel and its rows: compiled here ({fresh}) or loaded
+from tests.test_closed_loop import _sim
+sim, rngs = _sim(3)
+ctrls = [controllers.make(nm, sim.vessel) for nm in names]
+loops = []
+for j, c in enumerate(ctrls):
+    c.reset(1)
+    loops.append(ClosedLoop(sim, c, slice(j, j + 1), rngs[j : j + 1], laws=shared_laws(ctrls)))
+rows = ahead_rows(loops)
+assert len(rows) == 4 and rows[0][0].__name__ == "sim_row_called", rows  # the plant's row first
+checked = 0
+for dispatcher, sig in rows:
+    got = [tuple(s) for s in dispatcher.signatures]
+    if got or {fresh}:  # a row the kernel linked in this process has exactly the helper's signature
+        assert got == [sig], (dispatcher.__name__, got, sig)
+        checked += 1
+assert compile_ahead(loops) is None  # nothing left to compile: no helper
+print(checked)
+"""
 
-    names = ["pid", "aismc-ndo", "paper-literal"]
-    sc = make_scenario("paper-line", horizon=2.0)
-    run_scenario(sc, names, [0])  # the shared kernel and its rows, compiled or loaded
-    sim, rngs = _sim(3)
-    ctrls = [controllers.make(nm, sim.vessel) for nm in names]
-    loops = []
-    for j, c in enumerate(ctrls):
-        c.reset(1)
-        loops.append(ClosedLoop(sim, c, slice(j, j + 1), rngs[j : j + 1], laws=shared_laws(ctrls)))
-    rows = ahead_rows(loops)
-    assert len(rows) == 4 and rows[0][0].__name__ == "sim_row_called"  # the plant's row first
-    if not hasattr(rows[0][0], "signatures"):
+
+def _ahead_check(tmp_path, fresh: bool) -> int:
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ)
+    if fresh:  # a private, empty numba cache: the fused kernel and every row compile in that process
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
+    code = _AHEAD_CHECK.format(root=root, ahead=not fresh, fresh=fresh)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return int(res.stdout.strip().splitlines()[-1])
+
+
+def test_the_rows_compiled_ahead_are_typed_as_the_fused_kernel_calls_them_smoke(tmp_path):
+    """compile_ahead's helper compiles each called row for exactly the signature the fused kernel links (else the
+    kernel would compile a second build and the helper's work would be lost). With the project's cache the kernel
+    is usually loaded, and its rows with it, so only rows compiled in the process are compared (the slow test
+    compiles all of them)."""
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
         pytest.skip("numba is disabled (NUMBA_DISABLE_JIT=1)")
-    for dispatcher, sig in rows:
-        assert [tuple(s) for s in dispatcher.signatures] == [sig], dispatcher.__name__
-    assert compile_ahead(loops) is None  # nothing to compile: no helper
+    assert _ahead_check(tmp_path, fresh=False) >= 0
+
+
+@pytest.mark.slow
+def test_the_rows_compiled_ahead_are_typed_as_the_fused_kernel_calls_them(tmp_path):
+    """The same from an empty private cache: every row is compiled by the kernel's own compile and compared."""
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        pytest.skip("numba is disabled (NUMBA_DISABLE_JIT=1)")
+    assert _ahead_check(tmp_path, fresh=True) == 4
 
 
 def _ahead_probe(x, i):

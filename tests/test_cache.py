@@ -169,3 +169,42 @@ def test_numba_cache_dir_is_stamped_before_numba_fills_it(tmp_path, monkeypatch)
     for f in fresh:  # numba compiles and caches into NUMBA_CACHE_DIR
         f.write_bytes(b"kernel")
     assert _cache.check([src]) == [] and all(f.exists() for f in fresh)  # second process keeps them
+
+
+def test_a_fresh_cache_is_stamped_without_the_digest_and_checked_against_its_snapshot(tmp_path, monkeypatch):
+    """A fresh clone's first start has nothing cached to check, so it does not parse the sources (~1 s): it stamps
+    a snapshot of them. The first process that finds other bytes digests that snapshot against the sources."""
+    src = _package(tmp_path)
+
+    def no_digest(dirs):
+        raise AssertionError("the first start computed the sources' digest")
+
+    with monkeypatch.context() as m:
+        m.setattr(_cache, "sources_digest", no_digest)
+        assert _cache.check([src]) == []  # first process, empty cache
+    stamp = (src / "__pycache__" / _cache.STAMP).read_text().split()
+    assert stamp == [_cache.PENDING, _cache.bytes_key([src])] and (src / "__pycache__" / _cache.SNAPSHOT).is_file()
+    kept = _cached(src)  # numba compiles from those sources
+    assert _cache.check([src]) == [] and all(f.exists() for f in kept)  # same bytes: nothing parsed
+
+    (src / "dynamics.py").write_text("# a comment\nX = 1\n")  # no code changed since the snapshot
+    assert _cache.check([src]) == [] and all(f.exists() for f in kept)
+    assert (src / "__pycache__" / _cache.STAMP).read_text().split()[0] == _cache.sources_digest([src])
+    assert not (src / "__pycache__" / _cache.SNAPSHOT).exists()  # digested: the snapshot is no longer needed
+
+    (src / "__pycache__" / _cache.STAMP).unlink()
+    for f in kept:
+        f.unlink()
+    _cache.check([src])  # pending again, then numba caches, then a code edit
+    _cached(src)
+    (src / "dynamics.py").write_text("X = 2\n")
+    assert sorted(_cache.check([src])) == sorted(kept)
+
+
+def test_a_pending_stamp_without_its_snapshot_drops_the_cache(tmp_path):
+    src = _package(tmp_path)
+    _cache.check([src])
+    kept = _cached(src)
+    (src / "__pycache__" / _cache.SNAPSHOT).unlink()  # removed by hand: nothing to check the kernels against
+    (src / "dynamics.py").write_text("# a comment\nX = 1\n")
+    assert sorted(_cache.check([src])) == sorted(kept)

@@ -32,11 +32,20 @@ import ast
 import contextlib
 import hashlib
 import importlib.util
+import io
+import json
+import zipfile
 from pathlib import Path
 
-from .io import atomic_write_text
+from .io import atomic_write_bytes, atomic_write_text
 
 STAMP = "usv_gym_kernel_sources.sha256"
+# A cache's first stamp (nothing cached yet) defers the digest: it holds PENDING and the bytes key, beside a
+# snapshot of the sources the kernels will be compiled from; the first process that finds other bytes
+# digests the snapshot and the sources then (a first start spends ~1 s less).
+PENDING = "pending"
+SNAPSHOT = "usv_gym_kernel_sources.zip"
+_SNAPSHOT_INDEX = "__paths__.json"
 KERNEL_PACKAGES = ("usv_gym", "controllers", "agents")  # with their subpackages
 CODEGEN_VARIABLES = (
     "NUMBA_OPT",
@@ -378,7 +387,11 @@ def numba_settings() -> bytes:
 def sources_digest(dirs: list[Path]) -> str:
     """sha256 over the names and code (:func:`code_digest`) of the kernel files (:func:`kernel_files`)."""
     modules = _modules(dirs)
-    sources = {m: f.read_bytes() for m, f in modules.items()}
+    return _digest(modules, {m: f.read_bytes() for m, f in modules.items()})
+
+
+def _digest(modules: dict[str, Path], sources: dict[str, bytes]) -> str:
+    """:func:`sources_digest` of the modules' given sources (the files now, or a :func:`_write_snapshot`)."""
     trees = {m: t for m, src in sources.items() if (t := _parse(src)) is not None}
     h = hashlib.sha256(numba_settings() + b"\0")
     for m in sorted(_kernel_modules(modules, trees), key=lambda m: modules[m]):
@@ -386,6 +399,28 @@ def sources_digest(dirs: list[Path]) -> str:
         h.update(str(f.relative_to(f.parents[1])).encode() + b"\0")
         h.update(code_digest(sources[m], trees.get(m)))
     return h.hexdigest()
+
+
+def _snapshot_blob(dirs: list[Path]) -> bytes:
+    """The sources of every module in ``dirs``, with their paths, as a zip archive (in memory)."""
+    modules = _modules(dirs)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
+        z.writestr(_SNAPSHOT_INDEX, json.dumps({m: str(f) for m, f in modules.items()}))
+        for m, f in modules.items():
+            z.writestr(m, f.read_bytes())
+    return buf.getvalue()
+
+
+def _snapshot_digest(path: Path) -> str | None:
+    """:func:`sources_digest` of the sources a snapshot holds; None if it is missing or unreadable."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            modules = {m: Path(f) for m, f in json.loads(z.read(_SNAPSHOT_INDEX)).items()}
+            sources = {m: z.read(m) for m in modules}
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    return _digest(modules, sources)
 
 
 def bytes_key(dirs: list[Path]) -> str:
@@ -421,13 +456,17 @@ def check(dirs: list[Path] | None = None) -> list[Path]:
     One digest covers all kernel packages (a kernel may inline code from any of them). The stamp beside
     each cache holds that digest and :func:`bytes_key`; when the bytes are unchanged nothing is parsed,
     when only non-code changed (comments, docstrings, files outside :func:`kernel_files`) the stamp is
-    renewed and the cache kept. Unwritable locations are skipped: numba then does not write there either.
+    renewed and the cache kept. A location with no stamp and no cached kernel (a fresh clone) is stamped
+    :data:`PENDING` with a snapshot of the sources instead of their digest: there is nothing to delete yet,
+    and the digest is computed only once the bytes change (of the snapshot, against the sources then).
+    Unwritable locations are skipped: numba then does not write there either.
     """
     dirs = package_dirs() if dirs is None else dirs
     if not dirs:
         return []
     key = bytes_key(dirs)
     digest: str | None = None
+    blob: bytes | None = None
     removed: list[Path] = []
     for src in dirs:
         for j, cache in enumerate(cache_dirs(src)):
@@ -440,16 +479,26 @@ def check(dirs: list[Path] | None = None) -> list[Path]:
                 old = []
             if old[1:2] == [key]:
                 continue
-            if digest is None:
-                digest = sources_digest(dirs)
+            kernels = [*cache.glob("*.nbi"), *cache.glob("*.nbc")]
             try:
+                if not old and not kernels:  # nothing to check against yet: defer the digest
+                    blob = _snapshot_blob(dirs) if blob is None else blob
+                    cache.mkdir(parents=True, exist_ok=True)
+                    atomic_write_bytes(cache / SNAPSHOT, blob)  # before the stamp that refers to it
+                    atomic_write_text(stamp, f"{PENDING} {key}\n")
+                    continue
+                if digest is None:
+                    digest = sources_digest(dirs)
+                was = _snapshot_digest(cache / SNAPSHOT) if old[:1] == [PENDING] else old[0] if old else None
                 cache.mkdir(parents=True, exist_ok=True)
-                if old[:1] != [digest]:
-                    for f in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+                if was != digest:
+                    for f in kernels:
                         with contextlib.suppress(FileNotFoundError):
                             f.unlink()
                             removed.append(f)
                 atomic_write_text(stamp, f"{digest} {key}\n")
+                with contextlib.suppress(FileNotFoundError):
+                    (cache / SNAPSHOT).unlink()
             except OSError:
                 continue
     return removed

@@ -30,11 +30,11 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numba import njit, prange
 
-from ._numba import called_row, parallel_kernel, renamed, serial_kernel
+from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
-from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
+from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
+from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
 from .paths import NPP, make_path
 from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
@@ -164,6 +164,12 @@ def _sim_step(
 # without a reference count, so it never had those operations.
 sim_step = serial_kernel(_sim_step)
 sim_step_parallel = parallel_kernel(renamed(_sim_step, "_parallel"))
+# The calm builds: the same step with the wave code pruned (usv_gym.disturbances._kernel.WAVES), so that a batch
+# without waves (the default paper sine, calm and current/wind-only scenarios) never compiles it; a Simulator
+# runs them until a row with waves is reset, then the full builds (each compiled on first use).
+sim_row_calm = inline_row(renamed(python_body(sim_row), "_calm", rk4_row=rk4_row_calm))
+sim_step_calm = serial_kernel(renamed(_sim_step, "_calm", sim_row=sim_row_calm))
+sim_step_calm_parallel = parallel_kernel(renamed(_sim_step, "_calm_parallel", sim_row=sim_row_calm))
 PARALLEL_MIN_ROWS = 64  # below this the serial build always wins (a threaded call costs a few µs to start)
 # Seconds of serial-build calls before the simulator (and the closed loop's fused kernel) compiles a threaded
 # build that numba has not cached yet (about 5–30 s the first time on a 2-core machine; it gains at most ~half of
@@ -349,7 +355,8 @@ class Simulator:
         self.env_draws_noise = self._noise_std is not None  # SimulatorLike: the env draws step noise for it
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
-        self._kernel = KernelChooser(sim_step, sim_step_parallel, n, defer=THREADED_COMPILE_AFTER_S)
+        self.waves = False  # whether a row has had waves: the calm builds until then (never back)
+        self._kernel = KernelChooser(sim_step_calm, sim_step_calm_parallel, n, defer=THREADED_COMPILE_AFTER_S)
 
     # ------------------------------------------------------------------ reset
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -380,6 +387,9 @@ class Simulator:
             sc.disturbance, vessel, sea_state=level, paper_amplitudes=self._paper_amp, time_scale=self._time_scale
         )
         self.dp[i] = dist.sample(rng, vessel)
+        if not self.waves and self.dp[i, DP_WAVE_ON] != 0.0:  # the calm builds would leave the waves out
+            self.waves = True
+            self._kernel = KernelChooser(sim_step, sim_step_parallel, self.n, defer=THREADED_COMPILE_AFTER_S)
         if "initial_state" in options:
             x0 = np.asarray(options["initial_state"], dtype=np.float64)
             if x0.shape != (6,) or not np.all(np.isfinite(x0)):

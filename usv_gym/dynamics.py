@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from ._numba import called_row, compiled, inline_row
+from ._numba import called_row, compiled, inline_row, python_body, renamed
 from .disturbances._kernel import (
     ENV_SCRATCH,
     NDP,
@@ -38,8 +38,10 @@ from .disturbances._kernel import (
     SC_PSI,
     _rotate,
     env_forces_at,
+    env_forces_at_calm,
     kept_sincos,
     prepare_step,
+    prepare_step_calm,
     sincos_small,
 )
 from .forces import coriolis_force, damping_force
@@ -195,6 +197,13 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
         return False
     state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5] = nx, ny, ns, nu, nv, nr
     return True
+
+
+# The calm builds (no wave code compiled; see usv_gym.disturbances._kernel.WAVES): for rows without waves only.
+derivatives_at_calm = inline_row(renamed(python_body(derivatives_at), "_calm", env_forces_at=env_forces_at_calm))
+rk4_row_calm = inline_row(
+    renamed(python_body(rk4_row), "_calm", prepare_step=prepare_step_calm, derivatives_at=derivatives_at_calm)
+)
 
 
 @compiled

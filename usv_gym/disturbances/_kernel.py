@@ -60,6 +60,10 @@ ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each se
 SC_WAVE = SC_ROT + ROT_FIELDS * (3 * NS + 2 * NC + NG)
 SC_WAVE_FIELDS = 10
 ENV_SCRATCH = -(-(SC_WAVE + SC_WAVE_FIELDS * NW) // 8) * 8
+# False in the calm builds (``*_calm`` below, bound by :func:`~usv_gym._numba.renamed`): numba prunes the
+# wave branches before typing them, so a kernel for scenarios without waves never compiles the wave code
+# (~1.5 s of a cold first step). Rows with waves must run the full builds (``Simulator`` switches to them).
+WAVES = True
 # Phase recurrences (exact in real arithmetic; each adds a rounding or two per step): the sin/cos of a phase at a
 # step's start are carried from the last step's instead of calling libm, and taken from libm again ("anchored")
 # every ANCHOR_EVERY steps of a row, at its first step after a reset and after any single evaluation (h = 0). A
@@ -142,7 +146,7 @@ def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     The wave quantities (:func:`_start_waves`) and the time-only parts at t, t + h, t + 2h
     (:func:`_series3`; RK4 uses h = dt/2; h = 0 for a single evaluation)."""
     carry = _anchor(scratch, i, h)
-    if dp[i, DP_WAVE_ON] != 0.0:
+    if WAVES and dp[i, DP_WAVE_ON] != 0.0:
         _start_waves(dp, scratch, vp, i, t, x, y, psi, carry)
     _series3(dp, scratch, i, t, h, carry)
 
@@ -402,7 +406,7 @@ def env_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, u, v):
         fx += -half_rho * dp[i, o + 2] * vp[i, VP_AFW] * vrel * urw
         fy += -half_rho * dp[i, o + 3] * vp[i, VP_ALW] * vrel * vrw
         fn += -2.0 * half_rho * dp[i, o + 4] * vp[i, VP_ALW] * vp[i, VP_LENGTH] * urw * vrw
-    if dp[i, DP_WAVE_ON] != 0.0:
+    if WAVES and dp[i, DP_WAVE_ON] != 0.0:
         fx, fy, fn = _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn)
     return fx, fy, fn, uc, vc
 
@@ -413,3 +417,8 @@ def env_forces(dp, scratch, vp, i, t, x, y, psi, u, v):
     row i at time t [s] and state (x, y [m], ψ [rad], u, v [m/s]): a single evaluation."""
     prepare_step(dp, scratch, vp, i, t, 0.0, x, y, psi)
     return env_forces_at(dp, scratch, vp, i, t, 0, x, y, math.cos(psi), math.sin(psi), u, v)
+
+
+# The calm builds: the same code with the wave branches pruned (see :data:`WAVES`).
+prepare_step_calm = called_row(renamed(python_body(prepare_step), "_calm", WAVES=False))
+env_forces_at_calm = inline_row(renamed(python_body(env_forces_at), "_calm", WAVES=False))

@@ -64,6 +64,9 @@ def test_the_switch_is_permanent_and_happens_at_the_first_wave_row():
     order = sorted(range(60), key=lambda s: (waves[s], s))[:3] + list(range(60))  # calm draws first
     assert not waves[order[0]] and any(waves)
     sim = Simulator(sc, 1)
+    assert sim.waves and sim._kernel.kernels[0] is core.sim_step  # this scenario can draw waves: full from the start
+    sim.waves = False  # as for a scenario without waves, to test the switch itself
+    sim._kernel = core.KernelChooser(core.sim_step_calm, core.sim_step_calm_parallel, 1, defer=None)
     for seed in order:
         before = sim.waves
         sim.reset_row(0, np.random.default_rng(seed))

@@ -355,8 +355,11 @@ class Simulator:
         self.env_draws_noise = self._noise_std is not None  # SimulatorLike: the env draws step noise for it
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
-        self.waves = False  # whether a row has had waves: the calm builds until then (never back)
-        self._kernel = KernelChooser(sim_step_calm, sim_step_calm_parallel, n, defer=THREADED_COMPILE_AFTER_S)
+        # whether a row may have waves: the calm builds until one is reset (never back); full from the start if a
+        # reset of this scenario can draw waves (a calm first episode would otherwise compile both)
+        self.waves = self._may_draw_waves()
+        builds = (sim_step, sim_step_parallel) if self.waves else (sim_step_calm, sim_step_calm_parallel)
+        self._kernel = KernelChooser(*builds, n, defer=THREADED_COMPILE_AFTER_S)
 
     # ------------------------------------------------------------------ reset
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -426,6 +429,20 @@ class Simulator:
         self.draw_noise(i, rng)
         self.meas[i] = x0 + self.noise[i]
         observe(self.meas, self.ref, self.tau, self.vp, self.cf, self.obs, i)
+
+    def _may_draw_waves(self) -> bool:
+        """Whether the scenario's disturbance has waves at any of its sea states (the flag depends on the level
+        only: a draw from a throwaway generator tells)."""
+        sc = self.scenario
+        lo, hi = (sc.sea_state, sc.sea_state) if sc.sea_state is not None else sc.sea_state_range
+        for level in range(lo, hi + 1):
+            dist = make_disturbance(
+                sc.disturbance, self.vessel, sea_state=level, paper_amplitudes=self._paper_amp,
+                time_scale=self._time_scale,
+            )  # fmt: skip
+            if dist.sample(np.random.default_rng(0), self.vessel)[DP_WAVE_ON] != 0.0:
+                return True
+        return False
 
     def _random_initial_state(self, i: int, rng: np.random.Generator) -> np.ndarray:
         sc, vessel = self.scenario, self.vessel

@@ -30,7 +30,8 @@ def _run(sc, n, steps, kernels=None, seed=0):
 
 
 @pytest.mark.parametrize("disturbance", ["paper", "current", "wind"])
-def test_calm_builds_equal_the_full_builds_bitwise_without_waves(disturbance):
+def test_calm_builds_equal_the_full_builds_bitwise_without_waves(disturbance, monkeypatch):
+    monkeypatch.setattr(core, "is_ready", lambda kernel: False)  # as in a fresh clone: nothing compiled or cached
     kw = {} if disturbance == "paper" else {"disturbance": disturbance}
     sc = make_scenario("random" if disturbance != "paper" else "paper-sine", **kw)
     sim, calm = _run(sc, 8, 150)
@@ -54,7 +55,8 @@ def test_a_row_with_waves_switches_the_simulator_to_the_full_builds():
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(full, forced, strict=True))
 
 
-def test_the_switch_is_permanent_and_happens_at_the_first_wave_row():
+def test_the_switch_is_permanent_and_happens_at_the_first_wave_row(monkeypatch):
+    monkeypatch.setattr(core, "is_ready", lambda kernel: False)
     sc = make_scenario("random", sea_state_range=(0, 5))
     probe = Simulator(sc, 1)
     waves = []
@@ -74,6 +76,16 @@ def test_the_switch_is_permanent_and_happens_at_the_first_wave_row():
         assert sim._kernel.kernels[0] is (core.sim_step if sim.waves else core.sim_step_calm)
         sim.step(np.zeros((1, 2)))
     assert sim.waves
+
+
+def test_a_ready_full_build_is_used_for_calm_scenarios_too(monkeypatch):
+    # once the full builds are compiled or cached (a wave scenario ran before), a calm scenario needs no other compile
+    _run(make_scenario("random", sea_state=4), 1, 1)
+    assert core.is_ready(core.sim_step)
+    sim = Simulator(make_scenario("paper-sine"), 4)
+    assert sim.waves and sim._kernel.kernels[0] is core.sim_step
+    monkeypatch.setattr(core, "is_ready", lambda kernel: False)
+    assert Simulator(make_scenario("paper-sine"), 4)._kernel.kernels[0] is core.sim_step_calm
 
 
 @pytest.mark.slow

@@ -359,9 +359,10 @@ class Simulator:
         self.env_draws_noise = self._noise_std is not None  # SimulatorLike: the env draws step noise for it
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
-        # whether a row may have waves: the calm builds until one is reset (never back); full from the start if a
-        # reset of this scenario can draw waves (a calm first episode would otherwise compile both)
-        self.waves = self._may_draw_waves()
+        # whether the full builds run: from the start if a reset of this scenario can draw waves (a calm first episode
+        # would otherwise compile both) or if they are compiled or cached already (then the calm ones need no
+        # compile); else the calm builds until a row with waves is reset (never back)
+        self.waves = self._may_draw_waves() or is_ready(sim_step)
         builds = (sim_step, sim_step_parallel) if self.waves else (sim_step_calm, sim_step_calm_parallel)
         self._kernel = KernelChooser(*builds, n, defer=THREADED_COMPILE_AFTER_S)
 

@@ -162,36 +162,3 @@ def test_a_series_term_carries_only_a_phase_it_continues():
             assert kept[0, r + 3] == th
             assert abs(kept[0, r + 5] - math.sin(th + 2 * om * h)) < 1e-13
     assert CHAIN_TOL < 1e-6
-
-
-def test_the_paths_carried_phases_stay_at_libm_and_anchor_with_the_disturbances():
-    # The step's path reference and cross-track search carry a harmonic path's term phases between the disturbances'
-    # anchors (paths._kernel.path_eval_kept): the reference must stay within a few ulp of libm's path_eval over a full
-    # episode, be libm's exactly at an anchored step, and the kept (sin, cos) must be libm's of their own phase.
-    from usv_gym.core import SC_PATHK
-    from usv_gym.paths._kernel import NPK, path_eval
-
-    sc = make_scenario("paper-sine")
-    n = 8
-    sim = Simulator(sc, n)
-    for i in range(n):
-        sim.reset_row(i, np.random.default_rng(40 + i))
-    rng = np.random.default_rng(2)
-    worst, carried_steps, anchored_steps = 0.0, 0, 0
-    for _ in range(sc.n_steps):
-        sim.step(rng.uniform(-1.0, 1.0, (n, 2)))
-        ref = np.array([path_eval(sim.pp, i, sim.k[i] * sim.dt) for i in range(n)])
-        dev = np.abs(sim.ref - ref).max() / sim.vessel.length
-        if sim.scratch[0, SC_ANCHOR] == ANCHOR_EVERY - 1:  # this step was anchored: libm's numbers
-            anchored_steps += 1
-            assert dev == 0.0
-        else:
-            carried_steps += 1
-            worst = max(worst, dev)
-    assert anchored_steps >= sc.n_steps // ANCHOR_EVERY and carried_steps > 0
-    assert 0.0 < worst <= 1e-12, worst  # carried (not libm's bit for bit), yet within roundings
-    kept = sim.scratch[:, SC_PATHK : SC_PATHK + NPK].reshape(n, -1, 3)
-    used = kept[:, :, 0] != 0.0  # the paper sine has one term, on y
-    assert used.any()
-    a, s, c = (kept[:, :, k][used] for k in range(3))
-    assert np.abs(s - np.sin(a)).max() < 1e-13 and np.abs(c - np.cos(a)).max() < 1e-13

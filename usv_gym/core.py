@@ -33,10 +33,10 @@ from numba import njit, prange
 from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, carried, kept_sincos
+from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
 from .paths import NPP, make_path
-from .paths._kernel import NPC, NPK, nearest_cached_kept, nearest_global, path_eval, path_eval_kept
+from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
 
 NOBS = 11
@@ -53,12 +53,9 @@ CODE_OK, CODE_NONFINITE, CODE_LOST = 0, 1, 2
 # the path at its last point (paths._kernel.nearest_cached; emptied when a row's path changes, at reset) in the
 # entries it keeps for its host, beside what every step reads.
 SC_PATH = SC_HOST
-SC_PATHK = SC_PATH + NPC  # the path's kept phases (paths._kernel.path_eval_kept)
 SIM_SCRATCH = ENV_SCRATCH
-if NPC + NPK > NHOST:
-    raise ImportError(
-        f"the path's cache and phases ({NPC + NPK} entries) do not fit the scratch's {NHOST} host entries"
-    )
+if NPC > NHOST:
+    raise ImportError(f"the path search's cache ({NPC} entries) does not fit the scratch's {NHOST} host entries")
 TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
 
 
@@ -121,15 +118,14 @@ def sim_row(
     terms[i, RT_SMOOTH] = -cf[i, CF_WS] * 0.5 * du
     finite = rk4_row(state, tau, k[i] * dt, dt, vp, dp, scratch, tau_env, i)
     k[i] += 1
-    carry = carried(scratch, i)  # the path's phases follow the disturbances' anchors
-    rr = path_eval_kept(pp, i, k[i] * dt, scratch, SC_PATHK, carry)
+    rr = path_eval(pp, i, k[i] * dt)
     for j in range(6):
         ref[i, j] = rr[j]
         meas[i, j] = state[i, j] + noise[i, j]
     ex, ey = state[i, 0] - rr[0], state[i, 1] - rr[1]
     e = math.sqrt(ex * ex + ey * ey)
     epos[i] = e
-    s_new, d = nearest_cached_kept(pp, scratch, SC_PATH, i, state[i, 0], state[i, 1], s_ct[i], 2, SC_PATHK, carry)
+    s_new, d = nearest_cached(pp, scratch, SC_PATH, i, state[i, 0], state[i, 1], s_ct[i], 2)
     s_ct[i] = s_new
     xte[i] = d
     terms[i, RT_TRACK] = -cf[i, CF_WT] * min(e / cf[i, CF_L], 10.0)

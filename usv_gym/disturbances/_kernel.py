@@ -39,8 +39,7 @@ NDP = DP_WAVE + WAVE_FIELDS * NW
 #   stage times (slots 0, 1, 2 = t, t + h, t + 2h), each (X [N], Y [N], N [N·m], V_cx, V_cy, V_wx, V_wy [m/s]);
 # * the heading last evaluated (ψ [rad], sin ψ, cos ψ): a step's observation and the next step's first RK4
 #   stage evaluate the same ψ when the heading is measured without noise (:func:`kept_sincos`);
-# * NHOST entries the step kernel keeps beside them (``usv_gym.core.SC_PATH``: the cross-track search's cache, then
-#   the path's kept phases, ``usv_gym.core.SC_PATHK``);
+# * NHOST entries the step kernel keeps beside them (``usv_gym.core.SC_PATH``: the cross-track search's cache);
 # * per term of the time series (paper sinusoid 3 × NS, current 2 × NC, wind NG), the stage rotation
 #   (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept (:func:`_rotation`);
 #   then the phase θ of the last step's start, 2z, and (sin, cos) of θ + 2z, the phase at that step's end, from
@@ -54,7 +53,7 @@ SC_SERIES = SC_ANCHOR + 1
 NSERIES = 7
 SC_PSI = SC_SERIES + 3 * NSERIES
 SC_HOST = SC_PSI + 3
-NHOST = 25  # the path search's cache (7) and the path's kept phases (18)
+NHOST = 7
 SC_ROT = SC_HOST + NHOST
 ROT_FIELDS = 7
 ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each series
@@ -138,14 +137,6 @@ def _anchor(scratch, i, h):
         return True
     scratch[i, SC_ANCHOR] = ANCHOR_EVERY - 1.0
     return False
-
-
-@inline_row
-def carried(scratch, i):
-    """After a step's :func:`prepare_step`: whether that step carried its phases (False if it was anchored, or in
-    the direct mode); the step kernel's path evaluations carry theirs under the same countdown."""
-    n = scratch[i, SC_ANCHOR]
-    return 0.0 <= n < ANCHOR_EVERY - 1.0
 
 
 @called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 
 from .._numba import called_row, compiled, inline_row
-from ..disturbances._kernel import sincos_small
 
 PP_KIND = 0
 KIND_HARMONIC, KIND_SPLINE = 0, 1
@@ -29,41 +28,18 @@ NPP = PP_COEF + NSEG * 2 * 4
 
 
 @inline_row
-def _harmonic_axis(pp, i, o, t, kept, q, carry):
-    """One axis's Σ A sin(ω t + φ) and its first two derivatives. With ``q`` ≥ 0 each term's (sin, cos) is kept in
-    ``kept[i, q + 3 j : q + 3 j + 3]`` (:func:`_kept_sincos`); q < 0: libm, nothing kept."""
+def _harmonic_axis(pp, i, o, t):
     p, dp, ddp = 0.0, 0.0, 0.0
     for j in range(NH):
-        qa = o + 3 * j
-        a, w = pp[i, qa], pp[i, qa + 1]
+        q = o + 3 * j
+        a, w = pp[i, q], pp[i, q + 1]
         if a != 0.0:
-            arg = w * t + pp[i, qa + 2]
-            if q >= 0:
-                sa, ca = _kept_sincos(kept, i, q + 3 * j, arg, carry)
-            else:
-                sa, ca = math.sin(arg), math.cos(arg)
+            arg = w * t + pp[i, q + 2]
+            sa, ca = math.sin(arg), math.cos(arg)
             p += a * sa
             dp += a * w * ca
             ddp -= a * w * w * sa
     return p, dp, ddp
-
-
-@inline_row
-def _kept_sincos(kept, i, q, a, carry):
-    """(sin a, cos a) of a path term's phase, kept in ``kept[i, q : q + 3]`` as (a, sin a, cos a). With ``carry``
-    and the kept phase within 1/8 rad, the kept values rotated by the difference (angle addition, sincos_small
-    exact to half an ulp: a rounding or two per evaluation, exact in real arithmetic) instead of libm; the step
-    kernel carries only between its anchors (usv_gym.disturbances._kernel.carried), so roundings never pile up
-    over more than ANCHOR_EVERY steps. Keyed by the phase itself: any path's kept values are right for their key."""
-    d = a - kept[i, q]
-    if carry and abs(d) <= 0.125:  # NaN (nothing kept) fails
-        sd, cd = sincos_small(d)
-        s0, c0 = kept[i, q + 1], kept[i, q + 2]
-        sa, ca = s0 * cd + c0 * sd, c0 * cd - s0 * sd
-    else:
-        sa, ca = math.sin(a), math.cos(a)
-    kept[i, q], kept[i, q + 1], kept[i, q + 2] = a, sa, ca
-    return sa, ca
 
 
 @inline_row
@@ -94,12 +70,12 @@ def _spline_axis(pp, i, t, axis):
     return p, d, dd
 
 
-@inline_row
-def _path_eval(pp, i, t, kept, q, carry):
-    """:func:`path_eval`, with a harmonic path's phases kept in ``kept`` from column q (q < 0: none)."""
+@called_row  # called, not inlined: inlined into every kernel it made the first compile ~3× longer
+def path_eval(pp, i, t):
+    """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t [s] (m, m/s, m/s²)."""
     if pp[i, PP_KIND] == KIND_HARMONIC:
-        hx = _harmonic_axis(pp, i, PP_H + 4, t, kept, q, carry)
-        hy = _harmonic_axis(pp, i, PP_H + 4 + 3 * NH, t, kept, q + 3 * NH if q >= 0 else -1, carry)
+        hx = _harmonic_axis(pp, i, PP_H + 4, t)
+        hy = _harmonic_axis(pp, i, PP_H + 4 + 3 * NH, t)
         return (
             pp[i, PP_H] + pp[i, PP_H + 1] * t + hx[0],
             pp[i, PP_H + 2] + pp[i, PP_H + 3] * t + hy[0],
@@ -113,21 +89,8 @@ def _path_eval(pp, i, t, kept, q, carry):
     return sx[0], sy[0], sx[1], sy[1], sx[2], sy[2]
 
 
-@called_row  # called, not inlined: inlined into every kernel it made the first compile ~3× longer
-def path_eval(pp, i, t):
-    """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t [s] (m, m/s, m/s²)."""
-    return _path_eval(pp, i, t, pp, -1, False)
-
-
-@called_row
-def path_eval_kept(pp, i, t, kept, q, carry):
-    """:func:`path_eval` for the step kernel: a harmonic path's term phases are kept in ``kept[i, q : q + NPK]``
-    and, with ``carry``, carried from the last evaluation's (:func:`_kept_sincos`)."""
-    return _path_eval(pp, i, t, kept, q, carry)
-
-
 @inline_row
-def _newton(pp, i, px, py, s, iters, r, kept, q, carry):
+def _newton(pp, i, px, py, s, iters, r):
     """Local nearest point by Newton on the curve parameter from ``s``, where r = :func:`path_eval` at s.
 
     Each step is limited so it cannot jump to a distant branch. Returns (s*, signed distance [m], r at s*):
@@ -144,7 +107,7 @@ def _newton(pp, i, px, py, s, iters, r, kept, q, carry):
         lim = (math.sqrt(ex * ex + ey * ey) + 1e-9) / math.sqrt(v2)
         step = min(max(step, -lim), lim)
         s = max(s + step, 0.0)
-        r = path_eval(pp, i, s) if q < 0 else path_eval_kept(pp, i, s, kept, q, carry)
+        r = path_eval(pp, i, s)
         if abs(step) * math.sqrt(v2) < 1e-10:
             break
     xd, yd, dx, dy = r[0], r[1], r[2], r[3]
@@ -162,7 +125,7 @@ def nearest(pp, i, px, py, s, iters):
     (s*, signed distance [m]); the distance is positive when the point is to the left of the path's
     direction of travel (so e_ct = −sin θ x + cos θ y on the line of direction θ, docs/control_design.md §5).
     """
-    s, d, _ = _newton(pp, i, px, py, s, iters, path_eval(pp, i, s), pp, -1, False)
+    s, d, _ = _newton(pp, i, px, py, s, iters, path_eval(pp, i, s))
     return s, d
 
 
@@ -170,8 +133,6 @@ def nearest(pp, i, px, py, s, iters):
 # the curve parameter s* [s] (NaN: empty), then path_eval at s* (m, m/s, m/s²).
 PC_S = 0
 NPC = 7
-# Entries of the step kernel's kept phases of a harmonic path (path_eval_kept): (a, sin a, cos a) per term, x then y.
-NPK = 3 * 2 * NH
 
 
 @called_row  # called, not inlined: it holds three path evaluations
@@ -183,22 +144,11 @@ def nearest_cached(pp, cache, c, i, px, py, s, iters):
     numbers, one path evaluation fewer). The entry is used only when its s equals ``s`` and is
     overwritten by every search; whoever changes row i's path must empty it (``cache[i, c] = NaN``).
     Returns (s*, signed distance [m])."""
-    return _nearest_cached(pp, cache, c, i, px, py, s, iters, -1, False)
-
-
-@called_row
-def nearest_cached_kept(pp, cache, c, i, px, py, s, iters, q, carry):
-    """:func:`nearest_cached` with the path's phases kept in ``cache[i, q : q + NPK]`` (:func:`path_eval_kept`)."""
-    return _nearest_cached(pp, cache, c, i, px, py, s, iters, q, carry)
-
-
-@inline_row
-def _nearest_cached(pp, cache, c, i, px, py, s, iters, q, carry):
     if cache[i, c + PC_S] == s:  # NaN (empty) never equals
         r = (cache[i, c + 1], cache[i, c + 2], cache[i, c + 3], cache[i, c + 4], cache[i, c + 5], cache[i, c + 6])
     else:
-        r = path_eval(pp, i, s) if q < 0 else path_eval_kept(pp, i, s, cache, q, carry)
-    s, d, r = _newton(pp, i, px, py, s, iters, r, cache, q, carry)
+        r = path_eval(pp, i, s)
+    s, d, r = _newton(pp, i, px, py, s, iters, r)
     cache[i, c + PC_S] = s
     for j in range(6):
         cache[i, c + 1 + j] = r[j]
@@ -217,5 +167,5 @@ def nearest_global(pp, i, px, py, t_lo, t_hi, n_grid):
             best_s, best_d2 = s, d2
     # :func:`nearest` from best_s, written out: a reset then compiles one dispatcher fewer (``nearest`` itself is
     # not used by the step, which calls :func:`nearest_cached`)
-    s, d, _ = _newton(pp, i, px, py, best_s, 20, path_eval(pp, i, best_s), pp, -1, False)
+    s, d, _ = _newton(pp, i, px, py, best_s, 20, path_eval(pp, i, best_s))
     return s, d

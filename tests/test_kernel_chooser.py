@@ -1,6 +1,5 @@
 """The build chooser compiles only the builds a batch needs, and which build runs never changes a result."""
 
-import math
 import time
 
 import numpy as np
@@ -247,36 +246,3 @@ def test_the_reset_search_is_the_plain_search_from_the_best_grid_point_without_i
         grid = [(path_eval(pp, 0, 300.0 * j / 400)[:2], 300.0 * j / 400) for j in range(401)]
         best = min(grid, key=lambda g: (g[0][0] - x) ** 2 + (g[0][1] - y) ** 2)[1]
         assert (s, d) == nearest(pp, 0, x, y, best, 20)
-
-
-def test_a_reset_refines_with_the_steps_search_and_gets_nearest_globals_numbers():
-    """Simulator.reset_row takes the grid's best point (nearest_grid) and refines it with nearest_cached, which the
-    step compiles anyway (a cold reset compiles nearest_global no more): the same (s*, d) as nearest_global, the
-    search's cache left at s* with path_eval there, and the same first steps as a reset that used nearest_global."""
-    from usv_gym.core import SC_PATH
-    from usv_gym.paths._kernel import nearest_global, path_eval
-    from usv_gym.scenarios import make_scenario
-
-    assert "nearest_global" not in Simulator.reset_row.__code__.co_names
-    for name in ("random", "paper-sine", "paper-line"):
-        sc = make_scenario(name)
-        sim, ref = Simulator(sc, 6), Simulator(sc, 6)
-        for i in range(6):
-            sim.reset_row(i, np.random.default_rng(70 + i))
-            ref.reset_row(i, np.random.default_rng(70 + i))
-            x0 = sim.state[i]
-            rr = path_eval(sim.pp, i, 0.0)
-            window = 3.0 * (sim.epos[i] + sim.vessel.length) / max(math.hypot(rr[2], rr[3]), 1e-3 * sim.vessel.u_design)
-            s, d = nearest_global(sim.pp, i, x0[0], x0[1], 0.0, window + sim.dt, 400)
-            assert (sim.s_ct[i], sim.xte[i]) == (s, d)
-            assert sim.scratch[i, SC_PATH] == s and tuple(sim.scratch[i, SC_PATH + 1 : SC_PATH + 7]) == path_eval(
-                sim.pp, i, s
-            )
-            ref.scratch[i, SC_PATH] = np.nan  # what a reset by nearest_global left: an empty search cache
-        rng = np.random.default_rng(5)
-        for _ in range(20):
-            a = rng.uniform(-1.0, 1.0, (6, 2))
-            sim.step(a)
-            ref.step(a)
-        for x, y in zip(sim._arrays(a), ref._arrays(a), strict=True):
-            assert np.array_equal(x, y, equal_nan=True)

@@ -36,7 +36,7 @@ from .disturbances import NDP, make_disturbance
 from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
 from .paths import NPP, make_path
-from .paths._kernel import NPC, nearest_cached, nearest_grid, path_eval
+from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
 
 NOBS = 11
@@ -426,10 +426,7 @@ class Simulator:
             )
         ref_speed = max(math.hypot(rr[2], rr[3]), 1e-3 * vessel.u_design)
         window = 3.0 * (self.epos[i] + vessel.length) / ref_speed + self.dt
-        # paths._kernel.nearest_global's grid and refinement, the refinement by the step's own nearest_cached (one
-        # dispatcher fewer to compile at a cold start; its cache, emptied above, is left at s*, the step's start)
-        s0 = nearest_grid(self.pp, i, x0[0], x0[1], 0.0, window, 400)
-        self.s_ct[i], self.xte[i] = nearest_cached(self.pp, self.scratch, SC_PATH, i, x0[0], x0[1], s0, 20)
+        self.s_ct[i], self.xte[i] = nearest_global(self.pp, i, x0[0], x0[1], 0.0, window, 400)
         self.draw_noise(i, rng)
         self.meas[i] = x0 + self.noise[i]
         observe(self.meas, self.ref, self.tau, self.vp, self.cf, self.obs, i)

@@ -156,9 +156,8 @@ def nearest_cached(pp, cache, c, i, px, py, s, iters):
 
 
 @compiled
-def nearest_grid(pp, i, px, py, t_lo, t_hi, n_grid):
-    """The curve parameter s of the grid over [t_lo, t_hi] (n_grid + 1 points) whose path point is nearest to
-    (px, py): the start of :func:`nearest_global`'s refinement."""
+def nearest_global(pp, i, px, py, t_lo, t_hi, n_grid):
+    """Nearest point by a grid search over [t_lo, t_hi] followed by Newton refinement (for resets)."""
     best_s, best_d2 = t_lo, 1e300
     for j in range(n_grid + 1):
         s = t_lo + (t_hi - t_lo) * j / n_grid
@@ -166,15 +165,7 @@ def nearest_grid(pp, i, px, py, t_lo, t_hi, n_grid):
         d2 = (xd - px) ** 2 + (yd - py) ** 2
         if d2 < best_d2:
             best_s, best_d2 = s, d2
-    return best_s
-
-
-@compiled
-def nearest_global(pp, i, px, py, t_lo, t_hi, n_grid):
-    """Nearest point by a grid search over [t_lo, t_hi] followed by Newton refinement (for resets). (A
-    Simulator's reset refines with :func:`nearest_cached` instead, the same numbers, which the step compiles
-    anyway and which leaves its cache filled.)"""
-    best_s = nearest_grid(pp, i, px, py, t_lo, t_hi, n_grid)
-    # :func:`nearest` from best_s, written out (``nearest`` itself is not used by the step)
+    # :func:`nearest` from best_s, written out: a reset then compiles one dispatcher fewer (``nearest`` itself is
+    # not used by the step, which calls :func:`nearest_cached`)
     s, d, _ = _newton(pp, i, px, py, best_s, 20, path_eval(pp, i, best_s))
     return s, d

@@ -30,11 +30,11 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numba import njit, prange
 
-from ._numba import called_row, parallel_kernel, renamed, serial_kernel
+from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
-from .disturbances._kernel import ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
-from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row
+from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
+from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
 from .paths import NPP, make_path
 from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
@@ -164,6 +164,12 @@ def _sim_step(
 # without a reference count, so it never had those operations.
 sim_step = serial_kernel(_sim_step)
 sim_step_parallel = parallel_kernel(renamed(_sim_step, "_parallel"))
+# The calm builds: the same step with the wave code pruned (usv_gym.disturbances._kernel.WAVES), so that a batch
+# without waves (the default paper sine, calm and current/wind-only scenarios) never compiles it; a Simulator
+# runs them until a row with waves is reset, then the full builds (each compiled on first use).
+sim_row_calm = inline_row(renamed(python_body(sim_row), "_calm", rk4_row=rk4_row_calm))
+sim_step_calm = serial_kernel(renamed(_sim_step, "_calm", sim_row=sim_row_calm))
+sim_step_calm_parallel = parallel_kernel(renamed(_sim_step, "_calm_parallel", sim_row=sim_row_calm))
 PARALLEL_MIN_ROWS = 64  # below this the serial build always wins (a threaded call costs a few µs to start)
 # Seconds of serial-build calls before the simulator (and the closed loop's fused kernel) compiles a threaded
 # build that numba has not cached yet (about 5–30 s the first time on a 2-core machine; it gains at most ~half of
@@ -349,7 +355,12 @@ class Simulator:
         self.env_draws_noise = self._noise_std is not None  # SimulatorLike: the env draws step noise for it
         self._paper_amp = sc.scaled_paper_amplitudes()
         self._time_scale = sc.scales[2]
-        self._kernel = KernelChooser(sim_step, sim_step_parallel, n, defer=THREADED_COMPILE_AFTER_S)
+        # whether the full builds run: from the start if a reset of this scenario can draw waves (a calm first episode
+        # would otherwise compile both) or if they are compiled or cached already (then the calm ones need no
+        # compile); else the calm builds until a row with waves is reset (never back)
+        self.waves = self._may_draw_waves() or is_ready(sim_step)
+        builds = (sim_step, sim_step_parallel) if self.waves else (sim_step_calm, sim_step_calm_parallel)
+        self._kernel = KernelChooser(*builds, n, defer=THREADED_COMPILE_AFTER_S)
 
     # ------------------------------------------------------------------ reset
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
@@ -380,6 +391,9 @@ class Simulator:
             sc.disturbance, vessel, sea_state=level, paper_amplitudes=self._paper_amp, time_scale=self._time_scale
         )
         self.dp[i] = dist.sample(rng, vessel)
+        if not self.waves and self.dp[i, DP_WAVE_ON] != 0.0:  # the calm builds would leave the waves out
+            self.waves = True
+            self._kernel = KernelChooser(sim_step, sim_step_parallel, self.n, defer=THREADED_COMPILE_AFTER_S)
         if "initial_state" in options:
             x0 = np.asarray(options["initial_state"], dtype=np.float64)
             if x0.shape != (6,) or not np.all(np.isfinite(x0)):
@@ -416,6 +430,20 @@ class Simulator:
         self.draw_noise(i, rng)
         self.meas[i] = x0 + self.noise[i]
         observe(self.meas, self.ref, self.tau, self.vp, self.cf, self.obs, i)
+
+    def _may_draw_waves(self) -> bool:
+        """Whether the scenario's disturbance has waves at any of its sea states (the flag depends on the level
+        only: a draw from a throwaway generator tells)."""
+        sc = self.scenario
+        lo, hi = (sc.sea_state, sc.sea_state) if sc.sea_state is not None else sc.sea_state_range
+        for level in range(lo, hi + 1):
+            dist = make_disturbance(
+                sc.disturbance, self.vessel, sea_state=level, paper_amplitudes=self._paper_amp,
+                time_scale=self._time_scale,
+            )  # fmt: skip
+            if dist.sample(np.random.default_rng(0), self.vessel)[DP_WAVE_ON] != 0.0:
+                return True
+        return False
 
     def _random_initial_state(self, i: int, rng: np.random.Generator) -> np.ndarray:
         sc, vessel = self.scenario, self.vessel

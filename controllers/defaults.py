@@ -68,6 +68,7 @@ __all__ = [
     "hull_limits",
     "design",
     "wave_filter_design",
+    "pid_wave_bandwidths",
     "steady_turn",
     "reference_demand",
     "PAPER_VESSEL",
@@ -101,6 +102,25 @@ class HullLimits:
 # docs/otter.md). Other hulls: no such term (CyberShip II's Froude-scaled waves move it < 2 mm).
 WAVE_SURGE_SEA_STATE = {"otter": 2}
 WAVE_SURGE_GAIN = math.sqrt(8.0)  # k1 / ω_p for |S(iω_p)| = 1/3
+WAVE_SENSITIVITY = 1.0 / 3.0  # |S(iω_p)|: the share of a wave-band disturbance a loop may leave (both rules)
+
+
+def pid_wave_bandwidths(vessel: VesselParams | str, w_p: float) -> tuple[float, float]:
+    """PID pole-placement bandwidths (ω_u, ω_ψ) [rad/s] whose loops leave |S(iω_p)| = WAVE_SENSITIVITY of a surge
+    force / yaw moment at the wave peak ``w_p`` [rad/s] on the nominal model of ``vessel`` (controllers/pid.py).
+
+    Surge, double pole at ω_u on 1/(m11 s + d11) with PI: S = s(m11 s + d11)/(m11 (s + ω_u)²), so
+        |S(iω_p)| = S*  ⇔  ω_u² = ω_p √(ω_p² + (d11/m11)²)/S* − ω_p².
+    Heading, triple pole at ω_ψ on 1/(s(m33 s + d33)) with PID: S = s²(m33 s + d33)/(m33 (s + ω_ψ)³), so
+        |S(iω_p)| = S*  ⇔  (ω_p² + ω_ψ²)^{3/2} = ω_p² √(ω_p² + (d33/m33)²)/S*
+    (Kd_ψ = 3ω_ψ m33 − d33 > 0 assumed: ω_ψ > d33/(3 m33)). Otter, sea state 2 (ω_p = 0.838 rad/s): 1.55 / 1.12 rad/s
+    against 0.91 / 1.0 from the hull's time constants, which leave 0.68 / 0.41 of the wave surge / yaw moment."""
+    v = get_vessel(vessel)
+    m11, _, m33, d11, _, d33 = v.nominal_diagonal()
+    w2 = w_p * w_p
+    wu = math.sqrt(w_p * math.hypot(w_p, d11 / m11) / WAVE_SENSITIVITY - w2)
+    wpsi = math.sqrt((w2 * math.hypot(w_p, d33 / m33) / WAVE_SENSITIVITY) ** (2.0 / 3.0) - w2)
+    return wu, wpsi
 
 
 def _peak_frequency(v: VesselParams, sea_state: int) -> float:
@@ -235,6 +255,17 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "omega_u": k1_hull if kind == "pid" and nmp else 0.5 * k1_hull,
         "omega_psi": 2.0 * k_psi if kind == "pid" else k_psi,
     }
+    if kind == "pid" and v.name in WAVE_SURGE_SEA_STATE:
+        # Otter: PID has no observer, so its loops and its guidance meet the wave band directly. Both loops leave at
+        # most 1/3 of the wave-peak disturbance (the SMC surge rule above, pid_wave_bandwidths; ω_u capped at the
+        # thrust authority Kp_u·0.5U ≤ τu_max), and the guidance sees the causal wave filter (wave_filter_design:
+        # guidance only). Each alone passes no more rough cells; together line and circle (docs/otter.md, "PID against
+        # the wave band").
+        wu, wpsi = pid_wave_bandwidths(v, _peak_frequency(v, WAVE_SURGE_SEA_STATE[v.name]))
+        wu_cap = (tu_max / (0.5 * U) + v.nominal_diagonal()[3]) / (2.0 * m11)
+        g["omega_u"] = max(g["omega_u"], min(wu, wu_cap))
+        g["omega_psi"] = max(g["omega_psi"], wpsi)
+        g.update(wave_filter_design(v, WAVE_SURGE_SEA_STATE[v.name]))
     rho1 = 0.01 * tu_max / m11
     rho2 = 0.01 * tr_max / m33
     e_u, e_r = 0.2 * U, 0.2 * lim.r_top

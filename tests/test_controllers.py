@@ -513,7 +513,8 @@ def test_wave_filter_off_is_the_identity_and_off_by_default():
     assert not cs.any()  # the state is untouched
     for vessel in ("djp-monohull", "cybership2", "otter"):
         for name in ("pid", "smc", "aismc-ndo"):
-            assert controllers.make(name, vessel).gains.wave_w == 0.0
+            if (name, vessel) != ("pid", "otter"):  # on by default there (test_otter_pid_loops_leave_a_third...)
+                assert controllers.make(name, vessel).gains.wave_w == 0.0
 
 
 def test_wave_filter_design_for_the_otter():
@@ -547,7 +548,7 @@ def test_wave_filter_keeps_the_wave_motion_out_of_the_otter_heading_command():
     kw = coverage.cell_scenario("otter", "paper-line", "rough")
     sc = make_scenario(kw.pop("scenario"), **kw)
     res = []
-    for g in ({}, wave_filter_design("otter", 2)):
+    for g in ({"wave_w": 0.0}, wave_filter_design("otter", 2)):  # PID's Otter default has it on: off, then on
         run = run_scenario(sc, ["pid"], [0], make=lambda n, v, g=g: controllers.make(n, v, **g))
         ss = run.t[1:] >= sc.steady_from_s
         w_cut = 0.3 * 2.0 * math.pi / 7.5
@@ -557,3 +558,26 @@ def test_wave_filter_keeps_the_wave_motion_out_of_the_otter_heading_command():
     (p0, t0), (p1, t1) = res
     assert p1 < 0.7 * p0  # measured 0.55
     assert t1 < 0.85 * t0  # measured 0.76
+
+
+def test_otter_pid_loops_leave_a_third_of_the_wave_peak_disturbance():
+    # PID on the Otter (no observer): the surge PI and heading PID, closed on the nominal linear model, leave at most
+    # 1/3 of a surge force / yaw moment at the sea-state-2 peak ω_p = 2π/7.5 s (the SMC surge rule), the guidance sees
+    # the causal wave filter, and the loops stay those of the hull's time constants elsewhere
+    from controllers.defaults import wave_filter_design
+
+    v = usv_gym.vessels.get_vessel("otter")
+    m11, _, m33, d11, _, d33 = v.nominal_diagonal()
+    g = controllers.make("pid", "otter").gains
+    si = g.si(v)
+    s = 1j * 2.0 * math.pi / 7.5
+    S_u = 1.0 / (1.0 + (si["Kp_u"] + si["Ki_u"] / s) / (m11 * s + d11))
+    S_psi = 1.0 / (1.0 + (si["Kp_psi"] + si["Ki_psi"] / s + si["Kd_psi"] * s) / (s * (m33 * s + d33)))
+    assert abs(S_u) == pytest.approx(1.0 / 3.0, rel=1e-6)
+    assert abs(S_psi) == pytest.approx(1.0 / 3.0, rel=1e-6)
+    assert si["Kp_u"] * 0.5 * v.u_design <= v.tau_max[0]  # a 0.5U surge error stays inside the thrust box
+    wf = wave_filter_design("otter", 2)
+    assert {k: getattr(g, k) for k in wf} == wf
+    for other in ("smc", "aismc-ndo"):  # the model-based controllers keep the raw measurement
+        assert controllers.make(other, "otter").gains.wave_w == 0.0
+    assert controllers.make("pid", "cybership2").gains.wave_w == 0.0

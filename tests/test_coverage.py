@@ -37,11 +37,11 @@ NOT_MET = {
     # percentile 0.07–0.14 m against L/32 = 6.25 cm (usv_gym.coverage.wave_motion_floor). Off the paper sine the
     # late crossings of L/32 are wave-frequency motion (usv_gym.wave_filter: the low-frequency error converges,
     # except PID's on the circle and waypoints); SMC meets the line and waypoints since its surge loop rejects the wave
-    # band (k1 = √8 ω_p, controllers/defaults.py). The paper sine crosses its crests at 0.08 m/s against a 0.1 m/s
-    # current: out of a yaw-steered hull's reach when the current follows (tests/test_otter.py; 0.16–0.19 L).
-    ("otter", "paper-line", "pid", "rough"),
+    # band (k1 = √8 ω_p, controllers/defaults.py), PID the line and circle since both its loops leave ≤ 1/3 of the
+    # wave-peak disturbance and its guidance sees the wave filter (PID's waypoints: seed 1 ends at 0.032 L). The paper
+    # sine crosses its crests at 0.08 m/s against a 0.1 m/s current: out of a yaw-steered hull's reach when the
+    # current follows (tests/test_otter.py; 0.16–0.19 L).
     ("otter", "paper-sine", "*", "rough"),
-    ("otter", "circle", "pid", "rough"),
     ("otter", "circle", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
 }

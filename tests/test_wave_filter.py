@@ -112,12 +112,18 @@ def test_decompose_cells_splits_the_error_the_coverage_matrix_judges():
 
 
 def test_the_otters_late_crossings_in_sea_state_2_are_wave_motion():
-    # docs/otter.md: on the line PID never stays below L/32 (raw), yet its low-frequency error does; on the circle
-    # (seed 0) AISMC-NDO's excursions above L/32 are wave-frequency and cross-track (wave sway, which a hull
-    # steered by a yaw moment cannot cancel), while its low-frequency error converges
+    # docs/otter.md: on the line a PID on the hull's time constants alone (ω_u = 1/T_u, ω_ψ = 1/T_r, no wave filter:
+    # the Otter default before its loops were set against the wave band) never stays below L/32 (raw), yet its
+    # low-frequency error does; on the circle (seed 0) AISMC-NDO's excursions above L/32 are wave-frequency and
+    # cross-track (wave sway, which a hull steered by a yaw moment cannot cancel), while its low-frequency error
+    # converges
+    from controllers.defaults import hull_limits
+
+    lim = hull_limits("otter")
+    plain = {"pid": {"omega_u": 1.0 / lim.T_u, "omega_psi": 1.0 / lim.T_r, "wave_w": 0.0}}
     line = {
         r["controller"]: r
-        for r in wave_filter.decompose_cells("otter", ["paper-line"], controllers=("pid",), seeds=(0,))
+        for r in wave_filter.decompose_cells("otter", ["paper-line"], controllers=("pid",), seeds=(0,), gains=plain)
     }
     pid = line["pid"]
     assert math.isinf(pid["t_conv"]) and math.isfinite(pid["t_conv_lf"])

@@ -97,9 +97,9 @@ class HullLimits:
 # SMC/AISMC-NDO velocity loop u̇e = −k1 ue leaves |S(iω)| = ω/√(ω² + k1²) of a surge disturbance at ω, so
 # |S(iω_p)| ≤ 1/3 asks k1 ≥ √8 ω_p (2.37 1/s; 2/T_u = 1.81 leaves 0.42), within the thrust authority
 # τu_max/(m11·0.5U) = 2.92 1/s. The sea state it is designed against is the hull's rough condition of
-# usv_gym.coverage.ROUGH_SEA_STATE (tests/test_otter.py checks they agree). PID keeps ω_u = (2/T_u)/2: with
-# ω_u = √8 ω_p/2 its rough line, circle and waypoints still fail (0.024/0.037/0.024 L; its heading loop is its limit,
-# docs/otter.md). Other hulls: no such term (CyberShip II's Froude-scaled waves move it < 2 mm).
+# usv_gym.coverage.ROUGH_SEA_STATE (tests/test_otter.py checks they agree). PID gets the same |S(iω_p)| = 1/3 rule on
+# both its loops plus the wave filter on its guidance (pid_wave_bandwidths, design(kind="pid"); docs/otter.md, "PID
+# against the wave band"). Other hulls: no such term (CyberShip II's Froude-scaled waves move it < 2 mm).
 WAVE_SURGE_SEA_STATE = {"otter": 2}
 WAVE_SURGE_GAIN = math.sqrt(8.0)  # k1 / ω_p for |S(iω_p)| = 1/3
 WAVE_SENSITIVITY = 1.0 / 3.0  # |S(iω_p)|: the share of a wave-band disturbance a loop may leave (both rules)
@@ -248,8 +248,8 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "phi1": 0.02 * U,
         "phi2": 0.02 * lim.r_top,
         # PID
-        # surge: a double pole at k1/2 (the hull's 2/T_u rule: PID's rough Otter cells fail on its heading loop either
-        # way); on a non-minimum-phase hull at k1, SMC's surge pole. There the along-track loop runs at the course
+        # surge: a double pole at k1/2 (the hull's 2/T_u rule; the Otter's PID is raised against the wave band
+        # below); on a non-minimum-phase hull at k1, SMC's surge pole. There the along-track loop runs at the course
         # bandwidth ω_χ ≤ 0.7z (Δ_s = U_a/ω_χ), so a surge lag δu leaves s ≈ δu/ω_χ of along-track error (CyberShip
         # II's sine, PID at k1/2: 0.053 L along-track of 0.056 L; docs/controllers.md)
         "omega_u": k1_hull if kind == "pid" and nmp else 0.5 * k1_hull,
@@ -297,12 +297,15 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
 
 
 # The guidance's feedback through a causal wave filter (controllers.observers.wave_filter_row): designed for the Otter,
-# measured, and not applied by default (docs/otter.md, "A causal wave filter"). The Otter is a full-scale 2 m hull, so
+# measured, and applied by default to the Otter's PID only (docs/otter.md, "A causal wave filter", "PID against the
+# wave band"). The Otter is a full-scale 2 m hull, so
 # its sea-state-2 waves (T_p = 7.5 s, ω_p = 0.84 rad/s) sit between its course loop (ω_χ = U/Δ = 0.17 rad/s) and its
 # yaw loops (k2 = 2 rad/s): only the outer loop can be kept from answering the first-order wave motion; the inner loops
 # are faster than it and keep the raw measurement (filtering ψ and r there costs phase inside the loop and breaks it:
 # 0.05–0.14 L on every rough Otter path). With the guidance filtered the rough circle passes for PID and AISMC-NDO,
 # but the rough waypoints (AISMC-NDO) and random path (PID) then end above L/32 on one seed: 21 of 30 either way.
+# With PID's loops at |S(iω_p)| = 1/3 (pid_wave_bandwidths) the filter on PID's guidance passes the rough line and
+# circle and loses nothing (66 of 90 cells, 64 without): the Otter's PID default.
 WAVE_NOTCH_DEPTH = 0.1  # ζ_z (ζ_z/ζ_p ≈ 0.2 at ω_n: −14 dB; Fossen 2021 §13.4.1 takes ζ_z ≈ 0.1)
 WAVE_PHASE_AT_COURSE = math.radians(10.0)  # rad, the notch's phase lag allowed at the course bandwidth
 

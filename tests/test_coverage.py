@@ -37,10 +37,12 @@ NOT_MET = {
     # percentile 0.07–0.14 m against L/32 = 6.25 cm (usv_gym.coverage.wave_motion_floor). Off the paper sine the
     # late crossings of L/32 are wave-frequency motion (usv_gym.wave_filter: the low-frequency error converges,
     # except PID's on the circle and waypoints); SMC meets the line and waypoints since its surge loop rejects the wave
-    # band (k1 = √8 ω_p, controllers/defaults.py). The paper sine crosses its crests at 0.08 m/s against a 0.1 m/s
-    # current: out of a yaw-steered hull's reach when the current follows (tests/test_otter.py; 0.16–0.19 L).
+    # band (k1 = √8 ω_p, controllers/defaults.py). The paper sine is sized against the current of sea state 2
+    # (usv_gym.paths.feasibility: crests at 0.224 m/s against 0.1 m/s + 2σ, before at 0.08 m/s, out of reach when the
+    # current follows: tests/test_otter.py); SMC and AISMC-NDO meet it (converged at 221–232 s of 234 s), PID ends
+    # above L/32 on seeds 0 and 1 (0.04–0.06 L; seed 2 converges at 234 s, 0.11 L).
     ("otter", "paper-line", "pid", "rough"),
-    ("otter", "paper-sine", "*", "rough"),
+    ("otter", "paper-sine", "pid", "rough"),
     ("otter", "circle", "pid", "rough"),
     ("otter", "circle", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
@@ -58,9 +60,6 @@ FAIL_ON_LATER_SEEDS = {
     ("cybership2", "waypoints", "pid", "rough"),
     ("cybership2", "waypoints", "smc", "rough"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),
-    ("otter", "paper-sine", "pid", "rough"),
-    ("otter", "paper-sine", "smc", "rough"),
-    ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
 }
 

@@ -158,19 +158,22 @@ def test_smc_converges_on_the_line_in_sea_state_2():
 
 
 def test_the_paper_sine_is_out_of_reach_against_a_following_sea_state_2_current():
-    # The Otter's paper sine (x at 0.08 m/s, y = 5.95 sin(0.0384 t) m) crosses its crests at 0.08 m/s, slower than the
-    # sea-state-2 current (0.1 m/s). A hull steered by a yaw moment turns its velocity *through the water*
+    # The paper's sine made feasible for the Otter in calm water only (x at 0.08 m/s, y = 5.95 sin(0.0384 t) m: the
+    # preset before usv_gym.paths.feasible_sine sized it against the current) crosses its crests at 0.08 m/s, slower
+    # than the sea-state-2 current (0.1 m/s). A hull steered by a yaw moment turns its velocity *through the water*
     # w = ṗ_d − V_c: with the current 45° off the advance direction (seed 2 of the matrix draws 43°) |w| falls to
     # 0.009 m/s at a crest and its direction turns at |w × p̈_d|/|w|² ≈ 0.9 rad/s, 7 × the top yaw rate; the steady
     # turn needs far more yaw moment than the box. Against the current (180°) the same sine is feasible.
     from usv_gym.disturbances import SeaState
-    from usv_gym.paths import make_path
+    from usv_gym.paths import Sine, feasible_sine, make_path, path_scale
     from usv_gym.paths.feasibility import TAU_SHARE, steady_turn
 
-    path = make_path("paper-sine", OTTER)
-    vx, (A, w, _) = path.vx, path.y_terms[0]
+    raw = Sine(1.0, 100.0, 0.03).scaled(*path_scale(OTTER))
+    vx, A = feasible_sine(OTTER, raw.vx, raw.y_terms[0][0], raw.y_terms[0][1], current=0.0)
+    w = raw.y_terms[0][1]
     Vc = SeaState(2).parts(OTTER, 0.0)[2].speed
     assert vx < Vc == pytest.approx(0.1)
+    assert make_path("paper-sine", OTTER).vx > Vc + 2.0 * 0.02  # the preset: crests faster than the current + 2σ
     r_top = controllers.defaults.hull_limits(OTTER).r_top
     t = np.linspace(0.0, 2.0 * math.pi / w, 2001)
 

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from usv_gym.paths import Circle, RandomPath, WaypointSpline, make_path
+from usv_gym.paths import Circle, RandomPath, Sine, WaypointSpline, feasible_sine, make_path, path_scale
 from usv_gym.paths._kernel import NPC, nearest, nearest_cached, path_eval
-from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL
+from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL, get_vessel
 
 
 def test_paper_line_and_sine_closed_form():
@@ -144,3 +144,107 @@ def test_path_validation():
         make_path("spiral", DJP_MONOHULL)
     with pytest.raises(ValueError, match="rng"):
         RandomPath().sample(None, DJP_MONOHULL)
+
+
+# --- the paper sine against the current of the vessel's design sea state (issue 14) ---------------------------
+
+
+def _brute_water_turn(U, A, w, V, nt=2001, nth=1801):
+    """max over t and current direction θ of the water-relative turn |w × ẇ|/|w|² and min |w| of the sine
+    x = U t, y = A sin ωt in a current of speed V (w = ṗ_d − V_c, ẇ = p̈_d), on a plain grid (not the library's)."""
+    t = np.linspace(0.0, 2.0 * math.pi / w, nt)[:, None]
+    th = np.linspace(0.0, 2.0 * math.pi, nth)[None, :]
+    wx, wy = U - V * np.cos(th), A * w * np.cos(w * t) - V * np.sin(th)
+    ay = -A * w * w * np.sin(w * t)
+    w2 = wx * wx + wy * wy
+    return float(np.max(np.abs(wx * ay) / w2)), float(np.sqrt(w2.min()))
+
+
+def test_path_demand_in_a_current_is_the_closed_form_crest_turn():
+    # at a crest (ground speed U, no tangential acceleration) a current V along the velocity leaves U − V through the
+    # water and turns it at A ω²/(U − V), the worst of every direction and time (checked on a fine grid)
+    from usv_gym.paths.feasibility import path_demand, steady_turn
+
+    otter = get_vessel("otter")
+    U, A, w, V = 0.3, 6.25, 0.0384, 0.14
+    d = path_demand(otter, Sine(U, A, w).sample(), 2.0 * math.pi / w, 257, current=V)
+    r_brute, w_brute = _brute_water_turn(U, A, w, V)
+    assert r_brute == pytest.approx(A * w * w / (U - V), rel=1e-6) and w_brute == pytest.approx(U - V, abs=1e-9)
+    assert d["W_min"] == pytest.approx(U - V, rel=1e-12) and d["r_max"] == pytest.approx(r_brute, rel=1e-9)
+    assert d["W_max"] == pytest.approx(math.hypot(U, A * w) + V, rel=1e-12)  # the current against the fastest point
+    _, _, tr = steady_turn(otter, U - V, A * w * w / (U - V))
+    assert d["tau_r_max"] >= abs(tr) * (1.0 - 1e-9) and d["tau_r_max"] == pytest.approx(abs(tr), rel=0.02)
+    # no current: the calm-water demand, unchanged (the ground speed and yaw rate)
+    calm = path_demand(otter, Sine(U, A, w).sample(), 2.0 * math.pi / w, 257)
+    assert calm["W_min"] == calm["U_min"] == pytest.approx(U) and calm["r_max"] == pytest.approx(A * w * w / U)
+    assert calm == path_demand(otter, Sine(U, A, w).sample(), 2.0 * math.pi / w, 257, current=0.0)
+
+
+def test_a_current_as_fast_as_the_slowest_point_stops_the_hull_in_the_water():
+    from usv_gym.paths.feasibility import path_demand
+
+    otter = get_vessel("otter")
+    pp, T = Sine(0.08, 5.952, 0.0384).sample(), 2.0 * math.pi / 0.0384  # the Otter's preset before the rule
+    assert path_demand(otter, pp, T, 257)["feasible"]  # feasible in calm water ...
+    for V in (0.08, 0.1, 0.14):  # ... but not in a current ≥ its crest speed, nor one between crest and fastest speed
+        d = path_demand(otter, pp, T, 257, current=V)
+        assert not d["feasible"] and d["W_min"] == 0.0 and math.isinf(d["r_max"])
+    # a current slower than the crests: no stop, a feasibility decided by the turn
+    assert path_demand(otter, pp, T, 257, current=0.01)["W_min"] == pytest.approx(0.07)
+    with pytest.raises(ValueError, match="current"):
+        path_demand(otter, pp, T, 257, current=-0.1)
+    with pytest.raises(ValueError, match="current"):
+        path_demand(otter, pp, T, 257, current=math.nan)
+
+
+def test_design_current_is_the_design_sea_state_current_at_the_vessel_scale():
+    from usv_gym import coverage
+    from usv_gym.disturbances import design_sea_state
+    from usv_gym.paths.feasibility import design_current
+
+    # one definition: the coverage matrix's rough column is the paths' design sea state
+    assert all(coverage.rough_sea_state(n) == design_sea_state(n) for n in coverage.VESSELS)
+    assert design_sea_state("otter") == 2 and design_sea_state("cybership2") == design_sea_state("paper") == 3
+    # docs/physics.md §6: 0.1 m/s in sea state 2, 0.2 m/s in sea state 3, σ = 0.2 V_c; speeds × √λ for a model
+    assert design_current("otter") == pytest.approx(0.1 + 2.0 * 0.02, rel=1e-12)
+    assert design_current("paper") == pytest.approx(0.2 + 2.0 * 0.04, rel=1e-12)
+    cs2 = get_vessel("cybership2")
+    assert design_current(cs2) == pytest.approx((0.2 + 2.0 * 0.04) * math.sqrt(cs2.scale), rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["paper", "cybership2", "otter"])
+def test_the_preset_sine_outruns_the_design_current(name):
+    # the slowest point of every vessel's paper sine (its crests, at the x-speed) is faster than the current of the
+    # vessel's design sea state, and its velocity through the water is a feasible steady turn in every direction.
+    # Fails on the old preset: the Otter's crests at 0.08 m/s against 0.14 m/s.
+    from usv_gym.paths.feasibility import design_current, path_demand
+
+    v = get_vessel(name)
+    sine = make_path("paper-sine", v)
+    (A, w, _) = sine.y_terms[0]
+    V = design_current(v)
+    assert sine.vx > V
+    d = path_demand(v, sine.sample(), 2.0 * math.pi / w, 257, current=V)
+    assert d["feasible"] and d["W_min"] == pytest.approx(sine.vx - V)
+
+
+def test_the_otter_sine_is_the_slowest_feasible_one_with_the_paper_amplitude():
+    # the Otter (minimum phase, calm-feasible) keeps the paper's sine scaled to it (amplitude 100 m × L/32, period
+    # 2π/0.03 s × the time scale) and is only made faster, to the lowest x-speed feasible in the design current
+    from usv_gym.paths.feasibility import design_current, path_demand
+
+    otter = get_vessel("otter")
+    raw = Sine(1.0, 100.0, 0.03).scaled(*path_scale(otter))
+    sine = make_path("paper-sine", otter)
+    (A, w, _), (A0, w0, _) = sine.y_terms[0], raw.y_terms[0]
+    assert A == A0 == pytest.approx(100.0 * otter.length / 32.0) and w == w0
+    V, T = design_current(otter), 2.0 * math.pi / w
+
+    def feasible(U):
+        return path_demand(otter, Sine(U, A, w).sample(), T, 257, current=V)["feasible"]
+
+    assert feasible(sine.vx) and not feasible(sine.vx * (1.0 - 1e-4))
+    # in calm water alone (current=0) the old preset: the x-speed kept, the amplitude flattened to fit the yaw box
+    assert feasible_sine(otter, raw.vx, A0, w0, current=0.0) == pytest.approx((raw.vx, 5.952), abs=1e-3)
+    with pytest.raises(ValueError, match="current"):
+        feasible_sine(otter, raw.vx, A0, w0, current=-1.0)

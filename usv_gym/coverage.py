@@ -25,6 +25,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from .disturbances import DESIGN_SEA_STATE, design_sea_state
 from .io import atomic_save, atomic_write_text
 from .metrics import convergence_time, rmse, steady_mask
 from .paths import PATH_NAMES
@@ -56,13 +57,14 @@ PATHS = PATH_NAMES
 CONTROLLERS = ("pid", "smc", "aismc-ndo")
 CONDITIONS = ("calm", "rough")
 HORIZON = 300.0  # s for the paper's vessel (the "random" scenario's horizon), scaled to each hull
-ROUGH_SEA_STATE = {"otter": 2}  # full-scale 2 m craft; every other vessel: sea state 3
+ROUGH_SEA_STATE = DESIGN_SEA_STATE  # the vessels' design sea states (usv_gym.disturbances); every other vessel: 3
 RMSE_LIMIT = {"calm": 0.05, "rough": 0.15}  # × L, steady-window RMSE for SMC and AISMC-NDO
 CONVERGENCE_FRACTION = 1.0 / 32.0  # × L
 
 
 def rough_sea_state(vessel: str) -> int:
-    return ROUGH_SEA_STATE.get(get_vessel(vessel).name, 3)
+    """The rough column's sea state: the vessel's design sea state (:func:`usv_gym.disturbances.design_sea_state`)."""
+    return design_sea_state(vessel)
 
 
 def cell_scenario(vessel: str, path: str, condition: str) -> dict:

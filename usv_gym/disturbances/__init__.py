@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..layout import pack_vessel
-from ..vessels import RHO_WATER, VesselParams
+from ..vessels import RHO_WATER, VesselParams, get_vessel
 from ._kernel import (
     DP_CUR,
     DP_CUR_ON,
@@ -51,6 +51,8 @@ __all__ = [
     "jonswap",
     "harris",
     "SEA_STATE_TABLE",
+    "DESIGN_SEA_STATE",
+    "design_sea_state",
     "wind_at_height",
     "pm_peak_period",
     "dnv_gamma",
@@ -461,6 +463,18 @@ class SeaState(Disturbance):
         direction = _direction(rng, self.direction)
         for part in self.parts(vessel, direction):
             part._fill(dp, rng, vessel)
+
+
+#: The sea state each vessel is designed to work in, by name; every other vessel: sea state 3 (a ship, or a model in
+#: Froude-scaled sea state 3). A full-scale 2 m craft is held to sea state 2 (H_s 0.3 m): the Otter (docs/otter.md).
+DESIGN_SEA_STATE: dict[str, int] = {"otter": 2}
+
+
+def design_sea_state(vessel: VesselParams | str) -> int:
+    """The design sea state of ``vessel`` (:data:`DESIGN_SEA_STATE`, else 3): the coverage matrix's rough condition
+    (``usv_gym.coverage``) and the current its preset paths are made feasible against
+    (``usv_gym.paths.feasibility``)."""
+    return DESIGN_SEA_STATE.get(get_vessel(vessel).name, 3)
 
 
 _BLOCK_FLAG = {"paper": DP_SIN_ON, "current": DP_CUR_ON, "wind": DP_WIND_ON, "waves": DP_WAVE_ON}

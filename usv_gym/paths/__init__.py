@@ -39,7 +39,7 @@ from ._kernel import (
     nearest_global,
     path_eval,
 )
-from .feasibility import TAU_SHARE, bandwidth_stretch, course_zero, path_demand
+from .feasibility import TAU_SHARE, bandwidth_stretch, course_zero, design_current, path_demand
 
 __all__ = [
     "NPP",
@@ -283,17 +283,25 @@ class RandomPath(Path):
 
 
 @functools.lru_cache(maxsize=64)
-def feasible_sine(vessel: VesselParams, speed: float, amplitude: float, omega: float) -> tuple[float, float]:
+def feasible_sine(
+    vessel: VesselParams, speed: float, amplitude: float, omega: float, current: float | None = None
+) -> tuple[float, float]:
     """(speed [m/s], amplitude [m]) of the sine x_d = speed·t, y_d = amplitude·sin(omega·t) made feasible for
-    ``vessel``, its period 2π/omega (the scenario's time scale) kept:
+    ``vessel`` in a current of speed ``current`` [m/s] from any direction (default: the vessel's design current,
+    :func:`~usv_gym.paths.feasibility.design_current`; 0 = calm water only), its period 2π/omega (the scenario's time
+    scale) kept. Feasible: every point of the reference, and of its velocity through the water in the current, is a
+    steady turn inside the box (:func:`~usv_gym.paths.feasibility.path_demand`).
 
     1. speed: on a hull with a right-half-plane course zero, raised to the lowest speed U with z(U) ≥ 2·omega
        (:func:`~usv_gym.paths.feasibility.course_zero`; the bound of :mod:`usv_gym.paths.feasibility`),
-       the wavelength growing with it;
-    2. amplitude: the largest value ≤ amplitude × (new speed / speed) (the sine's shape kept where it is
+       the amplitude growing with it (the shape kept);
+    2. speed against the current: where the sine is not feasible in the current, raised further, the amplitude of
+       step 1 kept, to the lowest speed at which it is (bisection; up to the cruise speed ``u_design``). The
+       crests are the sine's slowest points: with the current along them the hull crosses them at U − V through the
+       water and must turn its velocity r U/(U − V), so only speed cures a current as fast as the crests;
+    3. amplitude: the largest value ≤ the amplitude of step 1 (the sine's shape kept where it is
        feasible), whose fastest point is at most the hull's cruise speed ``u_design``, at which the reference is
-       feasible over a period (:func:`~usv_gym.paths.feasibility.path_demand`), by
-       bisection.
+       feasible over a period, by bisection.
 
     The sine comes back unchanged where it is feasible as given (the paper's vessel)."""
     from scipy.optimize import brentq
@@ -304,22 +312,35 @@ def feasible_sine(vessel: VesselParams, speed: float, amplitude: float, omega: f
         raise ValueError(
             f"need speed > 0 [m/s], amplitude >= 0 [m], omega > 0 [rad/s]; got {speed!r}, {amplitude!r}, {omega!r}"
         )
+    V = design_current(v) if current is None else float(current)
+    if not (math.isfinite(V) and V >= 0.0):
+        raise ValueError(f"current must be a finite speed >= 0 [m/s], got {current!r}")
     period = 2.0 * math.pi / omega
 
     def ok(U, A):
-        return path_demand(v, Sine(U, A, omega).sample(), period, _N_PERIOD)["feasible"]
+        return path_demand(v, Sine(U, A, omega).sample(), period, _N_PERIOD, current=V)["feasible"]
+
+    def cruise(U):  # the fastest point (the zero crossings, U √(1 + (A ω/U)²)) at most the hull's cruise speed: the
+        # rest of the box, up to the top speed, is the along-track feedback's (a faster sine left CyberShip II's surge
+        # no room to catch up)
+        return U * math.sqrt(max((v.u_design / U) ** 2 - 1.0, 0.0)) / omega
 
     U = speed
+    u_box = v.steady_speed(TAU_SHARE * v.tau_max[0])  # the fastest steady speed inside the box
     if course_zero(v, U) < 2.0 * omega:
-        u_box = v.steady_speed(TAU_SHARE * v.tau_max[0])  # the fastest steady speed inside the box
         if course_zero(v, u_box) < 2.0 * omega:
             U = u_box
         else:
             U = brentq(lambda x: course_zero(v, x) - 2.0 * omega, speed, u_box, xtol=1e-9)
-    # the fastest point (the zero crossings, U √(1 + (A ω/U)²)) at most the hull's cruise speed: the rest of the box,
-    # up to the top speed, is the along-track feedback's (a faster sine left CyberShip II's surge no room to catch up)
-    A_cruise = U * math.sqrt(max((v.u_design / U) ** 2 - 1.0, 0.0)) / omega
-    A_top = min(amplitude if U == speed else amplitude * U / speed, A_cruise)
+    A1 = amplitude if U == speed else amplitude * U / speed
+    u_hi = min(u_box, v.u_design)  # step 2's bracket: up to the cruise speed (a straight line there at u_design)
+    if V > 0.0 and U < u_hi and not ok(U, min(A1, cruise(U))) and ok(u_hi, min(A1, cruise(u_hi))):
+        lo, hi = U, u_hi
+        while hi - lo > 1e-6 * hi:  # the lowest feasible speed, to 1e-6 of it
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ok(mid, min(A1, cruise(mid))) else (mid, hi)
+        U = hi
+    A_top = min(A1, cruise(U))
     if ok(U, A_top):
         return U, A_top
     lo, hi = 0.0, A_top

@@ -17,6 +17,18 @@ The same bound for paths whose curvature changes irregularly (the waypoint splin
 :func:`yaw_rate_frequency` is the mean frequency of the path's yaw rate r_p(t) = κU_p (for the sine of small slope,
 exactly its ω), and :func:`bandwidth_stretch` the factor λ ≥ 1 by which the path's geometry must be enlarged, at its
 own speed, so that this frequency is at most z/2 (λ = 1 on a minimum-phase hull: the paper's vessel, the Otter).
+
+**In a current.** In a uniform, constant current V_c the relative velocity ν_r = ν − ν_c obeys the calm-water model
+(Fossen 2021, §10.3, eq. 10.145: M ν̇_r + C(ν_r)ν_r + D(ν_r)ν_r = τ), so a hull steered by a yaw moment follows the
+reference only if its velocity *through the water*, w(t) = ṗ_d(t) − V_c, is itself a feasible sequence of steady
+turns: speed |w|, yaw rate r_w = (w × ẇ)/|w|² with ẇ = p̈_d. :func:`path_demand` with ``current=V`` checks it for
+every direction of V_c. Closed forms: the slowest speed through the water is min_t | |ṗ_d| − V | (the current along
+the velocity); where a current no faster than V can match the path's ground velocity somewhere (U_min ≤ V) it stops
+the hull in the water there and turns w arbitrarily fast (infeasible); a point of ground speed U and yaw rate r = κU,
+with V along its velocity, needs the turn r_w = r U/(U − V) at U − V, the largest r_w at a point of zero tangential
+acceleration (a sine's crest). The current a preset is sized against (:func:`design_current`) is that of the
+vessel's design sea state (:func:`usv_gym.disturbances.design_sea_state`) at its scale: the mean V_c plus
+:data:`CURRENT_SIGMAS` standard deviations of its Gauss–Markov speed (exceeded 2.3 % of the time by a Gaussian speed).
 """
 
 from __future__ import annotations
@@ -26,6 +38,7 @@ import math
 import numpy as np
 
 from .._numba import python_body
+from ..disturbances import Current, SeaState, design_sea_state
 from ..forces import coriolis_force, damping_force
 from ..vessels import VesselParams, get_vessel
 from ._kernel import path_eval
@@ -33,6 +46,8 @@ from ._kernel import path_eval
 __all__ = [
     "BETA_LIMIT",
     "TAU_SHARE",
+    "CURRENT_SIGMAS",
+    "design_current",
     "course_zero",
     "steady_turn",
     "path_demand",
@@ -42,6 +57,8 @@ __all__ = [
 
 BETA_LIMIT = math.radians(45.0)  # rad, the largest steady sideslip a feasible reference may ask
 TAU_SHARE = 0.8  # -, share of the τ box a feasible reference may ask (the rest is the feedback's)
+CURRENT_SIGMAS = 2.0  # -, the design current: mean speed + 2 σ of the sea state's current (one-sided 97.7 %)
+_N_DIRECTIONS = 360  # current directions searched for the fastest water-relative turn at each point (1°)
 
 
 def _row_forces(v: VesselParams):
@@ -99,21 +116,73 @@ def course_zero(vessel: VesselParams | str, U: float) -> float:
     return d22 * U / den if den > 0.0 and d22 > 0.0 else math.inf
 
 
-def path_demand(vessel: VesselParams | str, pp: np.ndarray, horizon: float, n: int = 400) -> dict:
+def design_current(vessel: VesselParams | str) -> float:
+    """V [m/s]: the current speed ``vessel``'s preset paths must stay feasible against (:func:`path_demand`): the
+    mean speed of the current of its design sea state (:func:`usv_gym.disturbances.design_sea_state`; the env's
+    :class:`~usv_gym.disturbances.SeaState`, Froude-scaled for a model) plus :data:`CURRENT_SIGMAS` × its speed's
+    standard deviation."""
+    v = get_vessel(vessel)
+    (cur,) = (p for p in SeaState(design_sea_state(v)).parts(v, 0.0) if isinstance(p, Current))
+    return cur.speed + CURRENT_SIGMAS * cur.speed_std
+
+
+def _through_water(vx, vy, ax, ay, V: float):
+    """Candidate water-relative references at each point of the ground reference (ṗ_d = (vx, vy), p̈_d = (ax, ay))
+    in a current of speed V [m/s] in any direction: (speed |w| [m/s], yaw rate r_w [rad/s]) of shape (n, 3), for the
+    current along the velocity (the slowest through the water; r_w = r U/(U − V) in closed form), against it (the
+    fastest, the surge demand) and in the direction that turns w fastest on a 1° grid (w = ṗ_d − V_c)."""
+    U = np.hypot(vx, vy)
+    cross = vx * ay - vy * ax  # ṗ_d × p̈_d = r U²
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_along = cross / (U * (U - V))  # w ∥ ṗ_d: |w| = |U − V|, w × ẇ = (1 − V/U) ṗ_d × p̈_d
+        r_against = cross / (U * (U + V))
+    th = np.linspace(0.0, 2.0 * np.pi, _N_DIRECTIONS, endpoint=False)[None, :]
+    wx, wy = vx[:, None] - V * np.cos(th), vy[:, None] - V * np.sin(th)
+    w2 = wx * wx + wy * wy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rg = (wx * ay[:, None] - wy * ax[:, None]) / w2
+    j = np.argmax(np.where(np.isfinite(rg), np.abs(rg), np.inf), axis=1)
+    k = np.arange(len(U))
+    W = np.stack([np.abs(U - V), U + V, np.sqrt(w2[k, j])], axis=1)
+    R = np.stack([r_along, r_against, rg[k, j]], axis=1)
+    return W, R
+
+
+def path_demand(vessel: VesselParams | str, pp: np.ndarray, horizon: float, n: int = 400, current: float = 0.0) -> dict:
     """What the packed path ``pp`` asks of ``vessel``: the steady turn (:func:`steady_turn`) at each of ``n`` times
     in [0, ``horizon``] s of the reference (speed U_p, curvature κ, yaw rate r = κ U_p). Returns the extremes
     ``U_min``, ``U_max`` [m/s], ``beta_max`` [rad] (π/2 when no sideslip balances a turn), ``r_max`` [rad/s],
     ``tau_u_max`` [N], ``tau_r_max`` [N·m] (NaN where no steady turn exists) and ``feasible``: every steady turn
-    exists with |β| ≤ BETA_LIMIT and |τ| ≤ TAU_SHARE of the box."""
+    exists with |β| ≤ BETA_LIMIT and |τ| ≤ TAU_SHARE of the box.
+
+    With ``current`` V > 0 [m/s] the turns are those of the velocity through the water in a current of speed V from
+    any direction (module docstring): ``W_min``, ``W_max`` are the slowest and fastest speed through the water,
+    ``r_max`` the fastest water-relative turn, the forces and β those of the worst direction at each point, and the
+    reference is infeasible where U_min ≤ V (a current of speed ≤ V and the right direction stops the hull in the
+    water). A slower current asks less: the turn r U/(U − V) at the slowest points and the speed U + V through the
+    water at the fastest grow with V.
+    ``current=0`` is the calm-water demand (``W_min``, ``W_max`` = ``U_min``, ``U_max``)."""
     v = get_vessel(vessel)
     pp2 = np.asarray(pp, dtype=np.float64).reshape(1, -1)
     if not (n >= 2 and math.isfinite(horizon) and horizon > 0.0):
         raise ValueError(f"n must be >= 2 and horizon > 0 [s], got n={n!r}, horizon={horizon!r}")
+    V = float(current)
+    if not (math.isfinite(V) and V >= 0.0):
+        raise ValueError(f"current must be a finite speed >= 0 [m/s], got {current!r}")
     ref = np.array([path_eval(pp2, 0, float(t)) for t in np.linspace(0.0, horizon, int(n))])
     vx, vy, ax, ay = ref[:, 2], ref[:, 3], ref[:, 4], ref[:, 5]
     Up = np.hypot(vx, vy)
     rr = (vx * ay - vy * ax) / np.maximum(Up, 1e-12) ** 2  # r = κ U_p
-    turns = np.array([steady_turn(v, max(a, 1e-9), b) for a, b in zip(Up, rr, strict=True)])
+    if V == 0.0:
+        W, R = Up, rr
+    else:
+        W, R = (a.ravel() for a in _through_water(vx, vy, ax, ay, V))
+        if Up.min() <= V:  # a current of speed ≤ V stops the hull in the water (else |w| ≥ U_min − V > 0)
+            nan = math.nan
+            return {"U_min": float(Up.min()), "U_max": float(Up.max()), "W_min": 0.0, "W_max": float(Up.max() + V),
+                    "beta_max": 0.5 * math.pi, "r_max": math.inf, "tau_u_max": nan, "tau_r_max": nan,
+                    "feasible": False}  # fmt: skip
+    turns = np.array([steady_turn(v, max(a, 1e-9), b) for a, b in zip(W, R, strict=True)])
     beta, tu, tr = turns[:, 0], turns[:, 1], turns[:, 2]
     tu_box, tr_box = v.tau_max
     ok = bool(
@@ -125,8 +194,10 @@ def path_demand(vessel: VesselParams | str, pp: np.ndarray, horizon: float, n: i
     return {
         "U_min": float(Up.min()),
         "U_max": float(Up.max()),
+        "W_min": float(W.min()),
+        "W_max": float(W.max()),
         "beta_max": float(np.max(np.abs(beta))),
-        "r_max": float(np.max(np.abs(rr))),
+        "r_max": float(np.max(np.abs(R))),
         "tau_u_max": float(np.nanmax(np.abs(tu))) if np.any(np.isfinite(tu)) else math.nan,
         "tau_r_max": float(np.nanmax(np.abs(tr))) if np.any(np.isfinite(tr)) else math.nan,
         "feasible": ok,

@@ -248,3 +248,14 @@ def test_the_otter_sine_is_the_slowest_feasible_one_with_the_paper_amplitude():
     assert feasible_sine(otter, raw.vx, A0, w0, current=0.0) == pytest.approx((raw.vx, 5.952), abs=1e-3)
     with pytest.raises(ValueError, match="current"):
         feasible_sine(otter, raw.vx, A0, w0, current=-1.0)
+
+
+def test_the_current_changes_no_sine_that_already_outruns_it():
+    # the paper vessel's and CyberShip II's sines are feasible through the water as they are: the calm-water rule's
+    # result, bit for bit (results/paper and the CyberShip II cells reproduced)
+    for name in ("paper", "cybership2"):
+        v = get_vessel(name)
+        raw = Sine(1.0, 100.0, 0.03).scaled(*path_scale(v))
+        (A, w, _) = raw.y_terms[0]
+        assert feasible_sine(v, raw.vx, A, w) == feasible_sine(v, raw.vx, A, w, current=0.0)
+    assert make_path("paper-sine", get_vessel("paper")) == Sine(1.0, 100.0, 0.03)

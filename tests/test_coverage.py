@@ -39,9 +39,9 @@ NOT_MET = {
     # except PID's on the circle and waypoints); SMC meets the line and waypoints since its surge loop rejects the wave
     # band (k1 = √8 ω_p, controllers/defaults.py), PID the line and circle since both its loops leave ≤ 1/3 of the
     # wave-peak disturbance and its guidance sees the wave filter (PID's waypoints: seed 1 ends at 0.032 L). The paper
-    # sine crosses its crests at 0.08 m/s against a 0.1 m/s current: out of a yaw-steered hull's reach when the
-    # current follows (tests/test_otter.py; 0.16–0.19 L).
-    ("otter", "paper-sine", "*", "rough"),
+    # sine is sized against the current of sea state 2 (usv_gym.paths.feasibility: crests at 0.224 m/s against
+    # 0.1 m/s + 2σ, before at 0.08 m/s, out of reach when the current follows: tests/test_otter.py); SMC and AISMC-NDO
+    # meet it (converged at 221–232 s of 234 s), and PID with its wave-band loops too (seed 2 at 233.3 s: marginal).
     ("otter", "circle", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
 }
@@ -58,9 +58,6 @@ FAIL_ON_LATER_SEEDS = {
     ("cybership2", "waypoints", "pid", "rough"),
     ("cybership2", "waypoints", "smc", "rough"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),
-    ("otter", "paper-sine", "pid", "rough"),
-    ("otter", "paper-sine", "smc", "rough"),
-    ("otter", "paper-sine", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
 }
 

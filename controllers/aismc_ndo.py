@@ -45,7 +45,7 @@ from .guidance import (
     model_yaw_extra,
     pack_guidance,
 )
-from .observers import NDO, NWF_P, NWF_S, O_TR, O_TU, NDOGains, ndo_update_row, pack_wave_filter, wave_filter_row
+from .observers import NDO, NWF_P, NWF_S, O_TR, O_TU, NDOGains, ndo_update_row, pack_wave_filter, wave_filtered_feedback
 from .smc import SWITCHING, SMCGains, switch, yaw_rate_reference
 
 __all__ = ["AISMCNDO", "AISMCGains"]
@@ -220,17 +220,10 @@ def _aismc_row(state, ref, dt, p, cs, ob, out, sig, i):
     # 2. observer with (ν_{k−1}, τ_{k−1} applied, ν_k)  (§3.5)
     dhu, dhv, dhr = ndo_update_row(ob, i, m11, m22, m33, d11, d22, d33, p[i, A_LU], p[i, A_LV], p[i, A_LR], u, v, r, dt)
     # 3. guidance and heading reference (§3.2), heading backstepping (§3.4), on the wave-filtered measurement where
-    # its channel switch is on (controllers.observers.wave_filter_row; the identity while the filter is off)
-    jw = A_WF + NWF_P
-    xf, yf, pf, uf, vf, rf = wave_filter_row(
+    # its channel switch is on (controllers.observers.wave_filtered_feedback; the identity while the filter is off)
+    gx, gy, gp, gu, gv, gr, hp, hr, hu = wave_filtered_feedback(
         p, cs, i, A_WF, C_WF, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
     )
-    if p[i, jw] != 0.0:
-        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
-    else:
-        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
-    hp, hr = (pf, rf) if p[i, jw + 1] != 0.0 else (psi, r)
-    hu = uf if p[i, jw + 2] != 0.0 else u
     xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
         p, cs, i, dt, gx, gy, gp, gu, gv, gr, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
     )

@@ -36,6 +36,7 @@ __all__ = [
     "wave_filter_row",
     "pack_wave_filter",
     "NWF_P",
+    "wave_filtered_feedback",
     "NWF_S",
     "WAVE_FILTER_RANGES",
     "WAVE_FILTER_DIMS",
@@ -238,3 +239,20 @@ def wave_filter_row(p, cs, i, jp, js, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd):
     rf = _biquad(cs, i, js + 10, b0, b1, b2, a1, a2, r)
     pf -= 2.0 * math.pi * math.floor((pf + math.pi) / (2.0 * math.pi))
     return xf, yf, pf, uf, vf, rf
+
+
+@compiled
+def wave_filtered_feedback(p, cs, i, jp, js, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd):
+    """The feedback each loop of a controller sees: (x, y, ψ, u, v, r) for the guidance, (ψ, r) for the heading loop
+    and u for the surge loop, each the wave-filtered measurement (:func:`wave_filter_row`, parameters at jp, state at
+    js) where its channel switch p[i, jp + NWF_P + 0 / 1 / 2] is on (:func:`pack_wave_filter`), else the raw one.
+    The filter's state advances whichever channels use it."""
+    xf, yf, pf, uf, vf, rf = wave_filter_row(p, cs, i, jp, js, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd)
+    jw = jp + NWF_P
+    if p[i, jw] != 0.0:
+        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
+    else:
+        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
+    hp, hr = (pf, rf) if p[i, jw + 1] != 0.0 else (psi, r)
+    hu = uf if p[i, jw + 2] != 0.0 else u
+    return gx, gy, gp, gu, gv, gr, hp, hr, hu

@@ -30,7 +30,7 @@ from .guidance import (
     pack_guidance,
     wrap,
 )
-from .observers import NWF_P, NWF_S, WAVE_FILTER_DIMS, WAVE_FILTER_RANGES, pack_wave_filter, wave_filter_row
+from .observers import NWF_P, NWF_S, WAVE_FILTER_DIMS, WAVE_FILTER_RANGES, pack_wave_filter, wave_filtered_feedback
 
 __all__ = ["PID", "PIDGains"]
 
@@ -65,7 +65,7 @@ class PIDGains(GuidanceGains):
     omega_u: float = 0.5  # rad/s, surge closed-loop double pole
     omega_psi: float = 0.3  # rad/s, heading closed-loop triple pole (≥ 0.5 oscillates on the paper's curve)
     kd_u: float = 0.0  # kg (N per m/s²), surge derivative gain on u̇e (off by default)
-    # causal wave filter of the feedback (controllers.observers.wave_filter_row; 0 = off), as in SMCGains
+    # causal wave filter of the feedback (controllers.observers.wave_filtered_feedback; 0 = off), as in SMCGains
     wave_w: float = 0.0  # rad/s, notch frequency ω_n
     wave_zeta: float = 0.1  # -, notch zero damping ζ_z
     wave_zeta_p: float = 0.5  # -, notch pole damping ζ_p
@@ -101,16 +101,9 @@ def _pid_row(state, ref, dt, p, cs, ob, out, sig, i):
     guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
     x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
     # wave-filtered measurement where its channel switch is on (the identity while the filter is off)
-    jw = B_WF + NWF_P
-    xf, yf, pf, uf, vf, rf = wave_filter_row(
+    gx, gy, gp, gu, gv, gr, hp, hr, hu = wave_filtered_feedback(
         p, cs, i, B_WF, D_WF, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
     )
-    if p[i, jw] != 0.0:
-        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
-    else:
-        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
-    hp, hr = (pf, rf) if p[i, jw + 1] != 0.0 else (psi, r)
-    hu = uf if p[i, jw + 2] != 0.0 else u
     xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
         p, cs, i, dt, gx, gy, gp, gu, gv, gr, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
     )

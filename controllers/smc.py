@@ -46,7 +46,7 @@ from .guidance import (
     pack_guidance,
     wrap,
 )
-from .observers import NWF_P, NWF_S, WAVE_FILTER_DIMS, WAVE_FILTER_RANGES, pack_wave_filter, wave_filter_row
+from .observers import NWF_P, NWF_S, WAVE_FILTER_DIMS, WAVE_FILTER_RANGES, pack_wave_filter, wave_filtered_feedback
 
 __all__ = ["SMC", "SMCGains", "switch", "yaw_rate_reference", "SWITCHING"]
 
@@ -103,7 +103,7 @@ class SMCGains(GuidanceGains):
     # integral sliding surfaces s = e + λ∫e (0 = the classical surfaces s = e: the paper's SMC)
     lam1: float = 0.0  # 1/s, surge integral gain λ1
     lam2: float = 0.0  # 1/s, yaw-rate integral gain λ2
-    # causal wave filter of the feedback (controllers.observers.wave_filter_row; 0 = off, the paper's SMC)
+    # causal wave filter of the feedback (controllers.observers.wave_filtered_feedback; 0 = off, the paper's SMC)
     wave_w: float = 0.0  # rad/s, notch frequency ω_n (the wave peak frequency of the hull's sea state)
     wave_zeta: float = 0.1  # -, notch zero damping ζ_z (depth ζ_z/ζ_p at ω_n)
     wave_zeta_p: float = 0.5  # -, notch pole damping ζ_p (width)
@@ -177,15 +177,9 @@ def _smc_row(state, ref, dt, p, cs, ob, out, sig, i):
     guard_row(p, cs, ob, sig, i)  # a non-finite internal state is reset ("fault" = 1)
     x, y, psi, u, v, r = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
     # wave-filtered measurement (the identity while the filter is off); each channel switch picks raw or filtered
-    xf, yf, pf, uf, vf, rf = wave_filter_row(
+    gx, gy, gp, gu, gv, gr, hp, hr, hu = wave_filtered_feedback(
         p, cs, i, Q_WF, S_WF, dt, x, y, psi, u, v, r, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
     )
-    if p[i, Q_WFG] != 0.0:
-        gx, gy, gp, gu, gv, gr = xf, yf, pf, uf, vf, rf
-    else:
-        gx, gy, gp, gu, gv, gr = x, y, psi, u, v, r
-    hp, hr = (pf, rf) if p[i, Q_WFH] != 0.0 else (psi, r)
-    hu = uf if p[i, Q_WFS] != 0.0 else u
     xe, ye, W, au, av, aud, avd, psid, psid_dot, psid_dd, Ug = guidance_row(
         p, cs, i, dt, gx, gy, gp, gu, gv, gr, ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5]
     )

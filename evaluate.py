@@ -125,7 +125,8 @@ _HELP = {
     "pickles: loading them runs any code they contain, so pass only files you trust",
     "chunk-size": "seeds per chunk: each scenario's seeds run in chunks of this many, and each finished chunk's "
     "per-episode metrics are written atomically to <out>/episodes/<scenario>/<chunk>.json. Analytic controllers' "
-    "results do not depend on it; RL-SMC's agree to ~1e-7 relative (torch float32 batching). Default: automatic "
+    "results do not depend on it, nor do RL-SMC's with its numpy inference (a policy that falls back to SB3 agrees "
+    "to ~1e-7 relative: torch float32 batching). Default: automatic "
     f"(deterministic), about {cmp.CHUNK_ROW_STEPS:.0e} (row × step) per chunk, a few seconds of work",
     "resume": "continue an interrupted run into the same --out: reuse every chunk in <out>/episodes/ made with the "
     "same settings (scenario fields, controllers, threshold, policy files; give the same --chunk-size) and run only "

@@ -59,6 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usv_gym.disturbances import design_sea_state
 from usv_gym.paths.feasibility import course_zero, path_demand
 from usv_gym.paths.feasibility import steady_turn as _steady_turn
 from usv_gym.vessels import VesselParams, get_vessel
@@ -96,11 +97,12 @@ class HullLimits:
 # settles below L/32 by 231 s on every episode; the surge part needs a thrust loop that rejects the wave band: the
 # SMC/AISMC-NDO velocity loop u̇e = −k1 ue leaves |S(iω)| = ω/√(ω² + k1²) of a surge disturbance at ω, so
 # |S(iω_p)| ≤ 1/3 asks k1 ≥ √8 ω_p (2.37 1/s; 2/T_u = 1.81 leaves 0.42), within the thrust authority
-# τu_max/(m11·0.5U) = 2.92 1/s. The sea state it is designed against is the hull's rough condition of
-# usv_gym.coverage.ROUGH_SEA_STATE (tests/test_otter.py checks they agree). PID gets the same |S(iω_p)| = 1/3 rule on
-# both its loops plus the wave filter on its guidance (pid_wave_bandwidths, design(kind="pid"); docs/otter.md, "PID
-# against the wave band"). Other hulls: no such term (CyberShip II's Froude-scaled waves move it < 2 mm).
-WAVE_SURGE_SEA_STATE = {"otter": 2}
+# τu_max/(m11·0.5U) = 2.92 1/s. The sea state it is designed against is the hull's design sea state
+# (usv_gym.disturbances.design_sea_state: the coverage matrix's rough condition, one definition). PID gets the same
+# |S(iω_p)| = 1/3 rule on both its loops plus the wave filter on its guidance (pid_wave_bandwidths,
+# design(kind="pid"); docs/otter.md, "PID against the wave band"). Other hulls: no such term (CyberShip II's
+# Froude-scaled waves move it < 2 mm).
+WAVE_BAND_HULLS = frozenset({"otter"})  # hulls whose loops are set against their design sea state's wave band
 WAVE_SURGE_GAIN = math.sqrt(8.0)  # k1 / ω_p for |S(iω_p)| = 1/3
 WAVE_SENSITIVITY = 1.0 / 3.0  # |S(iω_p)|: the share of a wave-band disturbance a loop may leave (both rules)
 
@@ -181,8 +183,8 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
     k2 = min(2.0 / lim.T_r, 2.0 * tr_max / (m33 * lim.r_top))
     k1_hull = min(2.0 / lim.T_u, tu_max / (m11 * 0.5 * U))
     k1 = k1_hull
-    if v.name in WAVE_SURGE_SEA_STATE:  # Otter: the SMC/AISMC surge loop also rejects the wave surge (see above)
-        k1 = min(max(k1, WAVE_SURGE_GAIN * _peak_frequency(v, WAVE_SURGE_SEA_STATE[v.name])), tu_max / (m11 * 0.5 * U))
+    if v.name in WAVE_BAND_HULLS:  # Otter: the SMC/AISMC surge loop also rejects the wave surge (see above)
+        k1 = min(max(k1, WAVE_SURGE_GAIN * _peak_frequency(v, design_sea_state(v))), tu_max / (m11 * 0.5 * U))
     k_psi = k2 / 4.0
     w_chi = min(k_psi / 3.0, 0.7 * lim.z_course)
     delta = max(U / w_chi, 2.0 * L)
@@ -255,17 +257,17 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "omega_u": k1_hull if kind == "pid" and nmp else 0.5 * k1_hull,
         "omega_psi": 2.0 * k_psi if kind == "pid" else k_psi,
     }
-    if kind == "pid" and v.name in WAVE_SURGE_SEA_STATE:
+    if kind == "pid" and v.name in WAVE_BAND_HULLS:
         # Otter: PID has no observer, so its loops and its guidance meet the wave band directly. Both loops leave at
         # most 1/3 of the wave-peak disturbance (the SMC surge rule above, pid_wave_bandwidths; ω_u capped at the
         # thrust authority Kp_u·0.5U ≤ τu_max), and the guidance sees the causal wave filter (wave_filter_design:
         # guidance only). Each alone passes no more rough cells; together line and circle (docs/otter.md, "PID against
         # the wave band").
-        wu, wpsi = pid_wave_bandwidths(v, _peak_frequency(v, WAVE_SURGE_SEA_STATE[v.name]))
+        wu, wpsi = pid_wave_bandwidths(v, _peak_frequency(v, design_sea_state(v)))
         wu_cap = (tu_max / (0.5 * U) + v.nominal_diagonal()[3]) / (2.0 * m11)
         g["omega_u"] = max(g["omega_u"], min(wu, wu_cap))
         g["omega_psi"] = max(g["omega_psi"], wpsi)
-        g.update(wave_filter_design(v, WAVE_SURGE_SEA_STATE[v.name]))
+        g.update(wave_filter_design(v, design_sea_state(v)))
     rho1 = 0.01 * tu_max / m11
     rho2 = 0.01 * tr_max / m33
     e_u, e_r = 0.2 * U, 0.2 * lim.r_top

@@ -129,10 +129,10 @@ def test_hull_form_validation():
 def test_surge_loop_rejects_the_sea_state_2_wave_band():
     # controllers/defaults.py: |S(iω_p)| = ω_p/√(ω_p² + k1²) ≤ 1/3 at the peak of the sea state the Otter is rated for
     # (its rough condition in the coverage matrix), within the thrust authority τu_max/(m11·0.5U)
-    from controllers.defaults import WAVE_SURGE_SEA_STATE
+    from controllers.defaults import WAVE_BAND_HULLS
     from usv_gym import coverage
 
-    assert WAVE_SURGE_SEA_STATE["otter"] == coverage.rough_sea_state("otter") == 2
+    assert "otter" in WAVE_BAND_HULLS and coverage.rough_sea_state("otter") == 2
     w_p = 2.0 * math.pi / 7.5  # sea state 2, T_p = 7.5 s (Bales 1983), full scale
     for name in ("smc", "aismc-ndo"):
         k1 = controllers.make(name, "otter").gains.k1

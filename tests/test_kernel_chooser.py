@@ -137,6 +137,16 @@ def _probe_ctrl_row(law, meas, ref, dt, p, cs, ob, out, sig, i):
     _probe_leaf(cs[:, 0], i)
 
 
+@inline_row
+def _probe_no_applied(law, ob, tau, i):
+    pass
+
+
+@inline_row
+def _probe_no_preview(law, pp, k, dt, p, cs, i):
+    pass
+
+
 def _index_types(dispatcher) -> set:
     return {str(sig[-1]) for sig in dispatcher.signatures}
 
@@ -157,8 +167,8 @@ def test_threaded_templates_call_rows_with_the_serial_builds_index_type():
     np.testing.assert_array_equal(code, 2)
     assert _index_types(_probe_leaf) == {"int64"}
 
-    bind = {"_sim_row": _probe_sim_row, "_ctrl_row": _probe_ctrl_row, "_applied_row": closed_loop._no_applied}
-    bind["_preview_row"] = closed_loop._no_preview
+    bind = {"_sim_row": _probe_sim_row, "_ctrl_row": _probe_ctrl_row, "_applied_row": _probe_no_applied}
+    bind["_preview_row"] = _probe_no_preview
     cs = np.zeros((n, 2))
     none2, none3 = np.zeros((0, n)), np.zeros((0, n, 2))
     fused_args = (

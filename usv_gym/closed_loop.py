@@ -67,16 +67,6 @@ FUSED_PARALLEL_MIN_ROWS = 4
 
 
 # ---------------------------------------------------------------------------------------------- fused form
-@inline_row
-def _no_applied(law, ob, tau, i):
-    pass
-
-
-@inline_row
-def _no_preview(law, pp, k, dt, p, cs, i):
-    pass
-
-
 # the rows of an empty slot of the switches below (a class without an observer or a path preview)
 @inline_row
 def _skip_applied(ob, tau, i):
@@ -366,7 +356,6 @@ def compile_ahead(loops):
     helper (a daemon process: it ends with its list, or with this process) or None."""
     import multiprocessing
     import os
-    import sys
     import warnings
 
     fused = [lp for lp in loops if lp.fused]

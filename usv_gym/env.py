@@ -57,9 +57,12 @@ def check_action(a: np.ndarray, n: int, k: int = 2, single: bool = False) -> np.
     if arr.shape != (n, k) and not (single and arr.shape == (k,)):
         want = f"({k},) or (1, {k})" if single else f"({n}, {k})"
         raise ValueError(f"action must have shape {want}, got shape {np.shape(a)}")
-    arr = arr.reshape(n, k)
-    # A finite sum means every entry is finite (one reduction); otherwise look at each entry, since
-    # finite entries can still overflow the sum.
+    return _finite_actions(arr.reshape(n, k), a)
+
+
+def _finite_actions(arr: np.ndarray, a) -> np.ndarray:
+    """``arr`` (the actions ``a`` as float64), or a ValueError if an entry is NaN or inf. A finite sum means every
+    entry is finite (one reduction); otherwise each entry is looked at, since finite entries can overflow the sum."""
     if not np.isfinite(arr.sum()) and not np.isfinite(arr).all():
         raise ValueError(f"action must be finite (no NaN or inf), got {a!r}")
     return arr
@@ -92,9 +95,7 @@ def check_actions_into(a, out: np.ndarray) -> np.ndarray:
     it only once the step that read it is over."""
     if type(a) is np.ndarray and a.dtype.kind == "f" and a.shape == out.shape:
         np.copyto(out, a)
-        if not np.isfinite(out.sum()) and not np.isfinite(out).all():
-            raise ValueError(f"action must be finite (no NaN or inf), got {a!r}")
-        return out
+        return _finite_actions(out, a)
     out[:] = check_action(a, out.shape[0], out.shape[1])
     return out
 

@@ -145,7 +145,8 @@ _HELP = {
     "one worker",
     "quiet": "no progress bar and no notes on stderr (warnings, e.g. a rejected chunk file, are still printed)",
     "matrix": "run the coverage matrix instead (vessels x path presets x pid/smc/aismc-ndo x {calm, rough}, random "
-    "starts; usv_gym.coverage) over --seeds (default here 0-2) and write episodes.csv, matrix.csv, matrix.md and "
+    "starts, and rl-smc (--model, default the shipped policy) on the vessel its policy was trained on; "
+    "usv_gym.coverage) over --seeds (default here 0-2) and write episodes.csv, matrix.csv, matrix.md and "
     "matrix.png into --out (default results/matrix for seeds 0-2, else runs/evaluate/matrix__seeds<seeds>)",
 }
 
@@ -217,7 +218,7 @@ def _run_matrix(args) -> int:
     seeds = list(args.seeds) if list(args.seeds) != [0] else [0, 1, 2]  # --seeds default 0 means: 0-2 here
     default = outputs.matrix_out(seeds, ROOT, args.update_results)
     out = outputs.check_out(Path(args.out) if args.out else default, ROOT, default, args.update_results)
-    rows = coverage.run_matrix(seeds=seeds, progress=None if args.quiet else _note)
+    rows = coverage.run_matrix(seeds=seeds, progress=None if args.quiet else _note, model=args.model)
     print(open(coverage.write_matrix(rows, out, figure=not args.no_figures)["markdown"], encoding="utf-8").read())
     return 0
 

@@ -407,6 +407,7 @@ class RLSMC(DecisionController):
             sc = make_scenario(env.get("scenario", "random"), **scen)
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"{source}: scenario: {exc}") from None
+        self.trained_vessel = sc.vessel_params.name  # where the policy applies: the vessel it was trained on
         sub, n_decisions = decision_grid(sc.dt, sc.n_steps, self.action_period)
         self._horizon = n_decisions * sub * sc.dt  # [s] as GainTuningCore counts it
         self.ext: ExtendedObservation | None = None

@@ -72,7 +72,8 @@ def matrix():
 
 
 def test_every_cell_ran_from_a_random_start(matrix):
-    assert len(matrix) == len(coverage.VESSELS) * len(coverage.PATHS) * 3 * 2
+    # the analytic controllers on every vessel, RL-SMC on the paper vessel its shipped policy was trained on
+    assert len(matrix) == len(coverage.VESSELS) * len(coverage.PATHS) * 3 * 2 + len(coverage.PATHS) * 2
     e0 = np.array([r["e0_L"] for r in matrix])
     assert np.all(e0 >= 0.5 - 1e-9) and np.all(e0 <= 3.0 + 1e-9)  # 0.5–3 L off the path start
 
@@ -91,7 +92,22 @@ def test_criteria_met_outside_the_documented_gaps(matrix, vessel):
 
 def test_paper_vessel_meets_every_cell_on_seed_0(matrix):
     rows = [r for r in matrix if r["vessel"] == "djp-monohull"]
-    assert len(rows) == 30 and all(coverage.passes(r) for r in rows)
+    assert len(rows) == 40 and all(coverage.passes(r) for r in rows)  # RL-SMC's 10 included
+
+
+def test_rl_smc_runs_where_its_policy_applies(matrix, monkeypatch):
+    from usv_gym.evaluation.registry import ControllerRegistry
+
+    # the shipped policy's record names no vessel: it was trained on the "random" scenario's, the paper vessel
+    assert {r["vessel"] for r in matrix if r["controller"] == coverage.RL_SMC} == {"djp-monohull"}
+    one = dict(paths=["paper-line"], conditions=["calm"], seeds=(0,))
+    assert coverage.RL_SMC not in {r["controller"] for r in coverage.run_matrix(["djp-monohull"], rl_smc=False, **one)}
+    # a policy trained on another vessel runs there and not on the paper vessel
+    monkeypatch.setattr(ControllerRegistry, "rl_smc_vessel", lambda self: "cybership2")
+    rows = coverage.run_matrix(["djp-monohull", "cybership2"], **one)
+    assert {(r["vessel"], r["controller"]) for r in rows if r["controller"] == coverage.RL_SMC} == {
+        ("cybership2", coverage.RL_SMC)
+    }
 
 
 def _listed_cells_that_pass(rows, skip=frozenset()):
@@ -124,8 +140,9 @@ def test_same_seed_same_start_for_every_controller(matrix):
 def test_write_matrix_outputs(matrix, tmp_path):
     paths = coverage.write_matrix(matrix, tmp_path)
     cells = list(csv.DictReader(open(paths["matrix"])))
-    assert len(cells) == 90
+    assert len(cells) == 100
     md = open(paths["markdown"]).read()
+    assert "| cybership2 | circle |" in md and "| – |" in md  # RL-SMC's cells off its vessel are marked not run
     assert "✗" in md  # non-converged cells are marked
     assert "cybership2, rough: the current's fluctuation" in md and "otter, rough" not in md  # the reach note
     with open(paths["figure"], "rb") as f:
@@ -211,5 +228,5 @@ def test_markdown_marks_each_missed_criterion():
     cells = [cell("a", "smc", 2 * lim, True), cell("b", "smc", 2 * lim, False), cell("c", "smc", lim / 2, False)]
     cells += [cell("d", "pid", 2 * lim, True)]
     lines = [ln.split("|") for ln in coverage._markdown(cells).splitlines() if ln.startswith("| djp-monohull |")]
-    rows = {ln[2].strip(): "".join(ln[3:]).strip() for ln in lines}
+    rows = {ln[2].strip(): "".join(x for x in ln[3:] if x.strip() != "–").strip() for ln in lines}  # – : not run
     assert rows == {"a": f"{2 * lim:.3f} !", "b": f"{2 * lim:.3f} ✗!", "c": f"{lim / 2:.3f} ✗", "d": f"{2 * lim:.3f}"}

@@ -6,7 +6,10 @@ vessel like every scenario number) and the steady window over its second half. "
 or 2 for full-scale small craft listed in :data:`ROUGH_SEA_STATE` (the Otter). Criteria (issue 14):
 
 * converged: the position error stays below L/32 from some time on (``t_conv`` finite);
-* SMC and AISMC-NDO: steady-window RMSE ≤ 0.05 L calm, ≤ 0.15 L rough; PID: converged.
+* SMC, AISMC-NDO and RL-SMC: steady-window RMSE ≤ 0.05 L calm, ≤ 0.15 L rough; PID: converged.
+
+RL-SMC (the shipped policy, or ``model``) runs where it applies: on the vessel it was trained on (its record's
+scenario), not on the others, whose cells stay empty.
 
 All cells of one (vessel, path, condition) run as one batch of the native vector env (every controller
 sees the same seeds, hence the same paths, starts and sea). Public API::
@@ -36,6 +39,7 @@ __all__ = [
     "VESSELS",
     "PATHS",
     "CONTROLLERS",
+    "RL_SMC",
     "CONDITIONS",
     "HORIZON",
     "ROUGH_SEA_STATE",
@@ -54,7 +58,8 @@ __all__ = [
 
 VESSELS = ("djp-monohull", "cybership2", "otter")
 PATHS = PATH_NAMES
-CONTROLLERS = ("pid", "smc", "aismc-ndo")
+CONTROLLERS = ("pid", "smc", "aismc-ndo")  # the analytic controllers, on every vessel
+RL_SMC = "rl-smc"  # the learned gain schedule, on its training vessel only (run_matrix)
 CONDITIONS = ("calm", "rough")
 HORIZON = 300.0  # s for the paper's vessel (the "random" scenario's horizon), scaled to each hull
 ROUGH_SEA_STATE = DESIGN_SEA_STATE  # the vessels' design sea states (usv_gym.disturbances); every other vessel: 3
@@ -228,13 +233,19 @@ def run_group(
     controllers: Sequence[str],
     seeds: Sequence[int],
     gains: dict[str, dict] | None = None,
+    registry=None,
 ) -> list[dict]:
     """Every controller × seed of one (vessel, path, condition), as one batch of the evaluation runner (the
     library's closed loop). One dict per episode.
-    ``gains`` maps a controller name to gain overrides for :func:`controllers.make` (to measure a design change)."""
-    import controllers as ctrl_mod  # the library's controllers package (not a dependency of usv_gym's core)
-
+    ``gains`` maps a controller name to gain overrides for :func:`controllers.make` (to measure a design change).
+    ``registry``: a :class:`usv_gym.evaluation.registry.ControllerRegistry` that builds the controllers (needed
+    for ``rl-smc``); default :func:`controllers.make`."""
     from .evaluation.runner import run_scenario
+
+    if registry is None:
+        import controllers as ctrl_mod  # the library's controllers package (not a dependency of usv_gym's core)
+
+        registry = ctrl_mod.make
 
     seeds = [int(s) for s in seeds]
     nc, ns = len(controllers), len(seeds)
@@ -247,7 +258,7 @@ def run_group(
     if unknown:
         raise ValueError(f"gains names controllers {unknown} that are not in controllers={list(controllers)}")
     # the library's one closed loop: every controller batched over the seeds, rows (controller, seed)
-    run = run_scenario(scenario, list(controllers), seeds, make=lambda nm, v: ctrl_mod.make(nm, v, **gains.get(nm, {})))
+    run = run_scenario(scenario, list(controllers), seeds, make=lambda nm, v: registry(nm, v, **gains.get(nm, {})))
     ves = scenario.vessel_params
     L = ves.length
     n_steps, dt = len(run.t) - 1, run.dt
@@ -287,21 +298,32 @@ def run_matrix(
     seeds: Sequence[int] = (0,),
     progress=None,
     gains: dict[str, dict] | None = None,
+    rl_smc: bool = True,
+    model: str | os.PathLike | None = None,
 ) -> list[dict]:
-    """All cells (see :func:`run_group`, also for ``gains``); ``progress(msg)`` is called after each group if given."""
+    """All cells (see :func:`run_group`, also for ``gains``); ``progress(msg)`` is called after each group if given.
+
+    ``rl_smc``: add :data:`RL_SMC` (the policy ``model``, default the shipped one; skipped without a policy or the
+    RL extra) on the vessel it was trained on, where it applies."""
+    from .evaluation.registry import ControllerRegistry
+
+    registry = ControllerRegistry(model=model)
+    rl_vessel = registry.rl_smc_vessel() if rl_smc and RL_SMC not in controllers else None
     rows = []
     for v in vessels:
+        ctrls = list(controllers) + ([RL_SMC] if get_vessel(v).name == rl_vessel else [])
         for p in paths:
             for cond in conditions:
                 t0 = time.perf_counter()
-                rows += run_group(v, p, cond, controllers, seeds, gains)
+                rows += run_group(v, p, cond, ctrls, seeds, gains, registry)
                 if progress is not None:
                     progress(f"{get_vessel(v).name} {p} {cond}: {time.perf_counter() - t0:.1f} s")
     return rows
 
 
 def passes(row: dict) -> bool:
-    """The issue-14 criterion for one episode (or aggregated cell)."""
+    """The issue-14 criterion for one episode (or aggregated cell): converged, and for every controller but PID
+    the steady RMSE within :data:`RMSE_LIMIT`."""
     if not row["converged"] or row.get("lost", False):
         return False
     if row["controller"] == "pid":
@@ -347,7 +369,8 @@ def _markdown(cells: list[dict]) -> str:
     head = "| vessel | path | " + " | ".join(f"{c} {d}" for d in conds for c in ctrls) + " |"
     lines = [
         "Steady-window RMSE / L (worst seed); `✗` = not converged below L/32 on every seed, "
-        "`!` = over the RMSE limit (0.05 L calm, 0.15 L rough; SMC and AISMC-NDO only).",
+        "`!` = over the RMSE limit (0.05 L calm, 0.15 L rough; all but PID); `–` = not run (RL-SMC runs on the "
+        "vessel its policy was trained on).",
         "",
         head,
         "|" + "---|" * (2 + len(ctrls) * len(conds)),
@@ -359,7 +382,7 @@ def _markdown(cells: list[dict]) -> str:
             for c in ctrls:
                 cell = index.get((v, p, c, d))
                 if cell is None:
-                    vals.append("")
+                    vals.append("–")
                     continue
                 x = cell["rmse_ss_L_max"]
                 mark = "" if cell["converged"] else " ✗"

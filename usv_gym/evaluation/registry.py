@@ -133,6 +133,11 @@ class ControllerRegistry:
     def has_rl_smc(self) -> bool:
         return self._rl is not None
 
+    def rl_smc_vessel(self) -> str | None:
+        """Name of the vessel the RL-SMC policy was trained on (the scenario of its record), where it applies;
+        ``None`` without a policy."""
+        return None if self._rl is None else self._build_rl_smc(get_vessel("paper")).trained_vessel
+
     def check(self, names: Iterable[str]) -> list[str]:
         """``names`` as a list without duplicates, if every one can be built; else :class:`UsageError` naming
         the unknown ones and the valid names, or the corrupt tuned-gains file when it is asked for."""

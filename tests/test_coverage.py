@@ -230,3 +230,20 @@ def test_markdown_marks_each_missed_criterion():
     lines = [ln.split("|") for ln in coverage._markdown(cells).splitlines() if ln.startswith("| djp-monohull |")]
     rows = {ln[2].strip(): "".join(x for x in ln[3:] if x.strip() != "–").strip() for ln in lines}  # – : not run
     assert rows == {"a": f"{2 * lim:.3f} !", "b": f"{2 * lim:.3f} ✗!", "c": f"{lim / 2:.3f} ✗", "d": f"{2 * lim:.3f}"}
+
+
+def test_a_pass_that_converges_only_at_the_end_is_marked_marginal():
+    def row(seed, t_conv):
+        return {"vessel": "otter", "path": "circle", "controller": "smc", "condition": "rough", "seed": seed,
+                "rmse_ss_L": 0.01, "t_conv": t_conv, "converged": math.isfinite(t_conv), "lost": False,
+                "horizon_s": 200.0}  # fmt: skip
+
+    late = coverage.LATE_FRACTION * 200.0
+    (early,) = coverage.aggregate([row(0, 10.0), row(1, late)])  # at the bound: not yet marginal
+    (marginal,) = coverage.aggregate([row(0, 10.0), row(1, late + 0.5)])
+    (never,) = coverage.aggregate([row(0, 10.0), row(1, math.inf)])
+    assert (early["late"], marginal["late"], never["late"]) == (False, True, False)
+    assert marginal["passed"] == 2  # the criterion still counts it; the mark only says so
+    md = coverage._markdown([marginal])
+    assert "| otter | circle | 0.010 ‡ |" in md and "(1 of them marginally, ‡)" in md
+    assert "‡" not in coverage._markdown([early]).split("\n\n")[1]  # the table, without the legend

@@ -65,6 +65,7 @@ HORIZON = 300.0  # s for the paper's vessel (the "random" scenario's horizon), s
 ROUGH_SEA_STATE = DESIGN_SEA_STATE  # the vessels' design sea states (usv_gym.disturbances); every other vessel: 3
 RMSE_LIMIT = {"calm": 0.05, "rough": 0.15}  # × L, steady-window RMSE for SMC and AISMC-NDO
 CONVERGENCE_FRACTION = 1.0 / 32.0  # × L
+LATE_FRACTION = 0.9  # a pass whose worst seed converges after this share of the run is marked marginal (‡)
 
 
 def rough_sea_state(vessel: str) -> int:
@@ -283,6 +284,7 @@ def run_group(
                     "e0_L": float(col[0] / L),
                     "rmse_ss_L": float(rmse(col[m]) / L) if np.all(np.isfinite(col[m])) else math.inf,
                     "t_conv": float(tc),
+                    "horizon_s": float(t[-1]),
                     "converged": bool(math.isfinite(tc)),
                     "lost": bool(lost[j * ns + q]),
                 }
@@ -350,7 +352,11 @@ def aggregate(rows: Iterable[dict]) -> list[dict]:
             "converged": all(r["converged"] for r in rs),
             "lost": any(r["lost"] for r in rs),
             "passed": sum(passes(r) for r in rs),
+            "t_conv_max": max(r["t_conv"] for r in rs),  # s, the worst seed's (inf: one never converged)
         }
+        # marginal: converged on every seed, but one only in the run's last (1 − LATE_FRACTION); the criterion
+        # (below L/32 until the end of a finite run) counts it, the mark says how little margin it has
+        cell["late"] = bool(cell["converged"] and cell["t_conv_max"] > LATE_FRACTION * max(r["horizon_s"] for r in rs))
         out.append(cell)
     return out
 
@@ -370,7 +376,8 @@ def _markdown(cells: list[dict]) -> str:
     lines = [
         "Steady-window RMSE / L (worst seed); `✗` = not converged below L/32 on every seed, "
         "`!` = over the RMSE limit (0.05 L calm, 0.15 L rough; all but PID); `–` = not run (RL-SMC runs on the "
-        "vessel its policy was trained on).",
+        "vessel its policy was trained on); `‡` = converged on every seed, but one only in the run's last "
+        f"{1 - LATE_FRACTION:.0%} (a marginal pass).",
         "",
         head,
         "|" + "---|" * (2 + len(ctrls) * len(conds)),
@@ -386,12 +393,14 @@ def _markdown(cells: list[dict]) -> str:
                     continue
                 x = cell["rmse_ss_L_max"]
                 mark = "" if cell["converged"] else " ✗"
+                mark += " ‡" if cell.get("late") else ""
                 if c != "pid" and x > RMSE_LIMIT[d]:  # both marks when a cell misses both criteria
                     mark += " !" if cell["converged"] else "!"
                 vals.append(("lost" if math.isinf(x) else f"{x:.3f}") + mark)
         lines.append(f"| {v} | {p} | " + " | ".join(vals) + " |")
     n_pass = sum(c["passed"] == c["seeds"] for c in cells)
-    lines += ["", f"{n_pass} of {len(cells)} cells meet the criteria on every seed."]
+    n_late = sum(c["passed"] == c["seeds"] and c.get("late", False) for c in cells)
+    lines += ["", f"{n_pass} of {len(cells)} cells meet the criteria on every seed ({n_late} of them marginally, ‡)."]
     if any(c["condition"] == "rough" for c in cells):
         notes = _notes(dict.fromkeys(c["vessel"] for c in cells))
         if notes:
@@ -426,6 +435,8 @@ def _heatmap(cells: list[dict], path: str) -> None:
             txt = f"{cell['rmse_ss_L_max']:.3f}" if math.isfinite(cell["rmse_ss_L_max"]) else "lost"
             if not cell["converged"]:
                 txt += "\n✗"
+            elif cell.get("late"):
+                txt += "\n‡"
             ax.text(b, a, txt, ha="center", va="center", fontsize=6, color="w" if z[a, b] < 0.05 else "k")
     ax.set_xticks(range(len(cols)), [f"{c}\n{d}" for c, d in cols], fontsize=7)
     ax.set_yticks(range(len(rows_vp)), [f"{v} / {p}" for v, p in rows_vp], fontsize=7)

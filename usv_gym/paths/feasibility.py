@@ -240,3 +240,39 @@ def bandwidth_stretch(vessel: VesselParams | str, pp: np.ndarray, t_end: float) 
     if not math.isfinite(z) or w == 0.0:
         return 1.0
     return max(1.0, 2.0 * w / z)
+
+
+def current_margin(
+    vessel: VesselParams | str, pp: np.ndarray, horizon: float, current: float | None = None, n: int = 400
+) -> dict:
+    """The current margin of the packed path ``pp`` on ``vessel`` over [0, ``horizon``] s: how its slowest reference
+    speed compares with the current speed V [m/s] (default: the vessel's design current, :func:`design_current`),
+    and whether the reference stays a feasible sequence of steady turns *through the water* against a current of
+    speed V from any direction (:func:`path_demand` with ``current=V``; module docstring, "In a current").
+
+    Returns ``current`` (V), ``U_min`` (the slowest ground speed of the reference [m/s]), ``margin`` = U_min − V
+    [m/s] (≤ 0: a current of speed V along the path stops the hull in the water there), ``speed_ratio`` = U_min/V
+    (∞ for V = 0), the through-water extremes of :func:`path_demand` (``W_min``, ``r_max``, ``beta_max``,
+    ``tau_u_max``, ``tau_r_max``), ``calm_feasible`` (the same check with no current) and ``feasible``: margin > 0,
+    the steady turns through the water exist with |β| ≤ :data:`BETA_LIMIT` and ask at most :data:`TAU_SHARE` of
+    the τ box, in calm water and in the current."""
+    v = get_vessel(vessel)
+    V = design_current(v) if current is None else float(current)
+    if not (math.isfinite(V) and V >= 0.0):
+        raise ValueError(f"current must be a finite speed >= 0 [m/s], got {current!r}")
+    calm = path_demand(v, pp, horizon, n)
+    wet = path_demand(v, pp, horizon, n, current=V) if V > 0.0 else calm
+    margin = calm["U_min"] - V
+    out = {k: wet[k] for k in ("W_min", "r_max", "beta_max", "tau_u_max", "tau_r_max")}
+    out.update(
+        current=V,
+        U_min=calm["U_min"],
+        margin=margin,
+        speed_ratio=calm["U_min"] / V if V > 0.0 else math.inf,
+        calm_feasible=calm["feasible"],
+        feasible=bool(margin > 0.0 and calm["feasible"] and wet["feasible"]),
+    )
+    return out
+
+
+__all__.append("current_margin")

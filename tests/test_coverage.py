@@ -42,6 +42,10 @@ NOT_MET = {
     # sine is sized against the current of sea state 2 (usv_gym.paths.feasibility: crests at 0.224 m/s against
     # 0.1 m/s + 2σ, before at 0.08 m/s, out of reach when the current follows: tests/test_otter.py); SMC and AISMC-NDO
     # meet it (converged at 221–232 s of 234 s), and PID with its wave-band loops too (seed 2 at 233.3 s: marginal).
+    # The two gaps end in beam seas (AISMC-NDO circle seed 0, PID waypoints seed 1: 0.036 / 0.032 L at the last sample;
+    # every controller's cross-track wave part reaches 0.038–0.048 L in their last 10 s), and no model-derived lever
+    # gained a cell without losing one. The rough passes themselves depend on the run's length: the first-order floor
+    # is above L/32 after 234.4 s on every episode run 1.5 × as long (docs/otter.md, "Robustness of the rough passes").
     ("otter", "circle", "aismc-ndo", "rough"),
     ("otter", "waypoints", "pid", "rough"),
 }

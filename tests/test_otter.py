@@ -190,3 +190,26 @@ def test_the_paper_sine_is_out_of_reach_against_a_following_sea_state_2_current(
     assert w_min < 0.015 and r_max > 5.0 * r_top and tr > 10.0 * OTTER.tau_max[1]
     w_min, r_max, tr = worst(math.pi)
     assert r_max < r_top and tr < TAU_SHARE * OTTER.tau_max[1]
+
+
+def test_the_sea_state_2_floor_crosses_l32_after_the_run_on_every_rough_episode():
+    # Why the rough Otter passes are fragile (docs/otter.md, "Robustness of the rough passes"): the first-order wave
+    # motion of a *perfectly controlled* Otter along each episode's reference (usv_gym.wave_filter.floor_along_
+    # reference, the env's own sea) still exceeds L/32 after the end of the 234.4 s run on every path and seed when
+    # the same episode runs 1.5 × as long (the sea and the first 234.4 s are the same). The raw criterion "stays
+    # below L/32 from some time on" is then met only by a quiet stretch of the waves at the run's end. Its sway part
+    # alone, which no yaw moment cancels, does so on the line, circle and waypoints on at least one seed.
+    from usv_gym import coverage, wave_filter
+    from usv_gym.scenarios import make_scenario
+
+    sway_late = []
+    for path in coverage.PATHS:
+        kw = coverage.cell_scenario("otter", path, "rough")
+        name = kw.pop("scenario")
+        end = make_scenario(name, **kw).horizon_s  # 234.4 s: the coverage matrix's run
+        sc = make_scenario(name, **{**kw, "horizon": 1.5 * coverage.HORIZON})
+        floors = [wave_filter.floor_along_reference(sc, seed) for seed in (0, 1, 2)]
+        assert all(f["t_last"] > end for f in floors), (path, [f["t_last"] for f in floors])
+        if path in ("paper-line", "circle", "waypoints"):
+            sway_late.append(max(f["cross_t_last"] for f in floors) > end)
+    assert len(sway_late) == 3 and all(sway_late)

@@ -235,6 +235,11 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         # the same rule at the path's present speed, τ_p = 0.5/z(U_p): z falls faster than U (CyberShip II 0.055 rad/s
         # at 0.3 m/s, 0.022 at 0.15 m/s), so a slow path needs a longer preview (t_preview stays the unbound fallback's)
         "t_preview_z": 0.5 if nmp else 0.0,
+        # the preview as the stable inversion of the nominal nonlinear sway row (guidance.sway_inversion_row): the
+        # bounded sideslip that holds the path's course, integrated backward over 6/z from the steady turn ahead (it
+        # replaces β_ss at the averaged yaw rate, whose τ_p = 0.5/z was a compromise between the slow zero at a
+        # reversal of curvature and the fast one in a turn; docs/controllers.md, "Round 5")
+        "preview_inversion": nmp,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

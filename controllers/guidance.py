@@ -60,7 +60,8 @@ P_TPREV = 44  # s, preview time τ_p of the sideslip feedforward (path preview's
 P_BFBL = 45
 P_PREV = 46  # 1: the sideslip feedforward from the path preview (guidance_preview_row), where the path is bound
 P_TPZ = 47  # -, preview time in units of the course zero at the path's speed: τ_p = f/z(U_p) (0: τ_p = t_preview)
-NPG = 48
+P_PINV = 48  # 1: the preview is the stable inversion of the nominal nonlinear sway row (sway_inversion_row)
+NPG = 49
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
@@ -68,9 +69,12 @@ CS_BFF = 6  # the last step's model sideslip feedforward (1 − c) β_ff [rad] (
 CS_RP = 7  # the last step's path yaw rate r_p = κ U_p [rad/s] (for ṙ_p)
 # the path preview of this step (guidance_preview_row): the previewed yaw rate r̄_p [rad/s] and a flag (1 = fresh)
 CS_RPREV, CS_PREVOK = 8, 9
-NCSG = 10
+CS_BINV = 10  # the stable inversion's sideslip β*(t) [rad] of this step (preview_inversion; CS_RPREV then holds r*)
+NCSG = 11
 PREVIEW_SAMPLES = 24  # samples of the preview integral over [0, PREVIEW_SPAN·τ_p]
 PREVIEW_SPAN = 4.0  # × τ_p: the weight e^{−s/τ_p} has fallen to 1.8 % at the end
+INVERSION_SAMPLES = 48  # Heun steps of the backward sway integration over [0, INVERSION_SPAN/z]
+INVERSION_SPAN = 6.0  # × 1/z (the straight-leg zero, the slowest zero dynamics): the end's error falls by e^{−6}
 # the preview's weights e^{−s_j/τ_p} at the midpoints s_j = (j + ½)·h, h = PREVIEW_SPAN·τ_p/PREVIEW_SAMPLES: s_j/τ_p
 # does not depend on τ_p, so the weights are constants (computed once, not per row and step), normalised to sum 1
 _PREVIEW_W = np.exp(-(np.arange(PREVIEW_SAMPLES) + 0.5) * (PREVIEW_SPAN / PREVIEW_SAMPLES))
@@ -119,6 +123,10 @@ class GuidanceGains(GainsBase):
     # the path preview's τ_p in units of the straight-leg course zero at the path's present speed, τ_p = f/z(U_p)
     # (z falls faster than U on CyberShip II: 0.055 rad/s at 0.3 m/s, 0.022 at 0.15); 0 = the constant t_preview
     t_preview_z: float = 0.0
+    # the path preview as the stable inversion of the nominal *nonlinear* sway row (sway_inversion_row): the bounded
+    # sideslip β*(t) that makes the hull's ground course the path's, integrated backward from the steady turn 6/z ahead;
+    # β_ff = β* instead of β_ss at the averaged yaw rate (needs path_preview and a non-minimum-phase course)
+    preview_inversion: bool = False
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -189,6 +197,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_BFBL] = g.beta_fb_loop
     p[P_PREV] = float(g.path_preview)
     p[P_TPZ] = g.t_preview_z
+    p[P_PINV] = float(g.preview_inversion)
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -329,6 +338,80 @@ def course_zero(p, i, U, r):
     return math.inf
 
 
+@compiled
+def sway_inversion_rate(p, i, U, Udot, rp, beta):
+    """(β̇ [rad/s], r [rad/s]) of a hull of the nominal model whose ground velocity follows the path (speed U [m/s],
+    U̇ [m/s²], course rate r_p = κU [rad/s]) at sideslip β [rad]: ψ = χ_p − β, so r = r_p − β̇, and the sway row
+    (no sway force; the nominal nonlinear damping of :func:`steady_sway`, M23 ṙ neglected)
+
+        m22 v̇ + M11 u r − (Y_v + Y_|v|v |v| + Y_|r|v |r|) v − (Y_r + Y_|v|r |v| + Y_|r|r |r|) r = 0,
+        u = U cos β, v = U sin β, v̇ = U̇ sin β + U cos β (r_p − r),
+
+    is c0 + a r + b |r| r − Y_|r|v |r| v = 0 with c0 = m22 (U cos β r_p + U̇ sin β) − (Y_v + Y_|v|v |v|) v,
+    a = (M11 − m22) U cos β − Y_r − Y_|v|r |v| (> 0 where the course is non-minimum phase: the zero's denominator)
+    and b = −Y_|r|r ≥ 0: monotone in r, so r has the sign of −c0 and is the root of that branch's quadratic
+    (written without cancellation). Where the branch has no positive slope (a minimum-phase course) β̇ = 0."""
+    cb, sb = math.cos(beta), math.sin(beta)
+    v = U * sb
+    av = abs(v)
+    m22 = p[i, P_M22]
+    c0 = m22 * (U * cb * rp + Udot * sb) - (p[i, P_YV] + p[i, P_YVV] * av) * v
+    a = (p[i, P_SW_M11] - m22) * U * cb - p[i, P_YR] - p[i, P_YVR] * av
+    b = -p[i, P_YRR]
+    if c0 <= 0.0:  # r ≥ 0: b r² + (a − Y_|r|v v) r + c0 = 0
+        A = a - p[i, P_YRV] * v
+        den = A + math.sqrt(max(A * A - 4.0 * b * c0, 0.0))
+    else:  # r < 0: b r² − (a + Y_|r|v v) r − c0 = 0
+        A = a + p[i, P_YRV] * v
+        den = A + math.sqrt(max(A * A + 4.0 * b * c0, 0.0))
+    if not (A > 0.0 and den > 0.0):
+        return 0.0, rp
+    r = -2.0 * c0 / den
+    return rp - r, r
+
+
+@compiled
+def _path_speed_turn(pp, i, t):
+    """(U [m/s], U̇ [m/s²], r_p = κU [rad/s]) of row i's path at time t [s]."""
+    _, _, vx, vy, ax, ay = path_eval(pp, i, t)
+    U2 = vx * vx + vy * vy
+    if U2 <= 1e-18:
+        return 0.0, 0.0, 0.0
+    U = math.sqrt(U2)
+    return U, (vx * ax + vy * ay) / U, (vx * ay - vy * ax) / U2
+
+
+@compiled
+def sway_inversion_row(pp, p, cs, i, t, z):
+    """The stable inversion of the nominal nonlinear sway row along row i's path (Devasia, Chen & Paden 1996): the
+    bounded sideslip β*(t) [rad] with which the hull's ground course is the path's, into ``cs[i, CS_BINV]``, its yaw
+    rate r* = r_p − β̇* into ``cs[i, CS_RPREV]`` (flag CS_PREVOK = 2).
+
+    The zero dynamics β̇ = f(β, t) (:func:`sway_inversion_rate`) are unstable forward in time at the local course zero,
+    which the quadratic sway damping raises in a turn and which is lowest, z = the straight-leg zero at the path's
+    present speed, where the sideslip passes through 0 (a reversal of curvature). Integrated *backward* they are
+    stable: from the steady turn at t + T, T = INVERSION_SPAN/z, to t (Heun, INVERSION_SAMPLES steps), the end's error
+    has fallen by e^{−zT} = 0.25 % or more (over 4/z, 1.8 %, it missed the linear closed form by 2.7 %). The linear,
+    constant-speed limit of this is the preview of :func:`guidance_preview_row` with τ_p = 1/z (β_ss at the yaw rate
+    averaged with weight z e^{−zs}); the nonlinear form takes the local z of each point ahead (larger in a turn,
+    smallest at a reversal) and the path's U̇."""
+    T = INVERSION_SPAN / z
+    h = T / INVERSION_SAMPLES
+    U1, Ud1, r1 = _path_speed_turn(pp, i, t + T)
+    beta = math.atan2(steady_sway(p, i, max(U1, 1e-6), r1), max(U1, 1e-6)) if U1 > 0.0 else 0.0
+    for j in range(INVERSION_SAMPLES, 0, -1):
+        U0, Ud0, r0 = _path_speed_turn(pp, i, t + (j - 1) * h)
+        k1 = sway_inversion_rate(p, i, U1, Ud1, r1, beta)[0] if U1 > 0.0 else 0.0
+        bp = beta - h * k1
+        k2 = sway_inversion_rate(p, i, U0, Ud0, r0, bp)[0] if U0 > 0.0 else 0.0
+        beta = beta - 0.5 * h * (k1 + k2)
+        U1, Ud1, r1 = U0, Ud0, r0
+    bd, r = sway_inversion_rate(p, i, U1, Ud1, r1, beta) if U1 > 0.0 else (0.0, r1)
+    cs[i, CS_BINV] = beta
+    cs[i, CS_RPREV] = r
+    cs[i, CS_PREVOK] = 2.0
+
+
 @called_row
 def guidance_preview_row(pp, k, dt, p, cs, i):
     """The path preview of row i (before its control step; ``pp``/``k`` the plant rows' paths and step counters,
@@ -349,6 +432,14 @@ def guidance_preview_row(pp, k, dt, p, cs, i):
     if p[i, P_MODE] != 1.0 or p[i, P_PREV] == 0.0 or p[i, P_BETA_ON] == 0.0 or not tp > 0.0:
         return
     t = k[i] * dt
+    if p[i, P_PINV] != 0.0:  # the nonlinear stable inversion, over 6/z of the straight-leg zero at the path's speed
+        _, _, vx, vy, _, _ = path_eval(pp, i, t)
+        U = math.sqrt(vx * vx + vy * vy)
+        den = p[i, P_SW_M11] * U - p[i, P_YR] - p[i, P_M22] * U
+        z = -p[i, P_YV] * U / den if den > 0.0 else math.inf
+        if z > 0.0 and z < math.inf:
+            sway_inversion_row(pp, p, cs, i, t, z)
+            return
     if p[i, P_TPZ] > 0.0:  # τ_p = f/z at the path's present speed (the stable inversion's own time scale, 1/z)
         _, _, vx, vy, _, _ = path_eval(pp, i, t)
         U = math.sqrt(vx * vx + vy * vy)
@@ -474,11 +565,16 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
             rdot = (chipd - cs[i, CS_RP]) / dt if init else 0.0
             cs[i, CS_RP] = chipd
             rp = chipd + p[i, P_TPREV] * rdot
+        inverted = cs[i, CS_PREVOK] == 2.0  # this step's stable inversion β* (sway_inversion_row)
         if cs[i, CS_PREVOK] != 0.0:  # the path preview of this step (guidance_preview_row), where the path is bound
             rp = cs[i, CS_RPREV]
             cs[i, CS_PREVOK] = 0.0
-        vss = steady_sway(p, i, uref, rp)
-        bff = clip(math.atan2(vss, uref), -bmax, bmax)
+        if inverted:
+            bff = clip(cs[i, CS_BINV], -bmax, bmax)
+            vss = uref * math.tan(bff)
+        else:
+            vss = steady_sway(p, i, uref, rp)
+            bff = clip(math.atan2(vss, uref), -bmax, bmax)
         bhat_dot = p[i, P_GAMMA] * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
         if (bhat >= bmax and bhat_dot > 0.0) or (bhat <= -bmax and bhat_dot < 0.0) or abs(e) > 0.25 * Delta:
             bhat_dot = 0.0  # projection onto |β̂| ≤ β_max; no integration while approaching (anti-windup)

@@ -20,8 +20,9 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 NOT_MET = {
     # CyberShip II, steered by yaw moment alone: its heading→course response has a right-half-plane zero
     # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, 0.022 rad/s at 0.15 m/s), which bounds the course bandwidth
-    # (docs/controllers.md). Every calm cell passes but PID's waypoints (one seed of three ends above L/32) and the
-    # random path (0.026–0.059 L; seed 0 ends in a reversal of curvature above L/32). The presets are feasible for
+    # (docs/controllers.md). Every calm cell passes but PID's waypoints (one seed of three ends above L/32); the
+    # random path passes since the guidance's preview is the stable inversion of the nonlinear sway row (its seed 0
+    # ended in a reversal of curvature above L/32 before: docs/controllers.md, "Round 5"). The presets are feasible for
     # the hull (usv_gym.paths.feasibility: the sine, the waypoints and the random path turn below z/2). Rough: the
     # wave-frequency motion is < 1.5 mm RMS (L/32 = 39 mm); the current leaves 0.08 L even on the line (its
     # fluctuation through a course loop held below z/2), and a steady current or the mean wave drift 0.11–0.14 L on
@@ -31,7 +32,7 @@ NOT_MET = {
     ("cybership2", "circle", "*", "rough"),
     ("cybership2", "waypoints", "pid", "calm"),
     ("cybership2", "waypoints", "*", "rough"),
-    ("cybership2", "random", "*", "*"),
+    ("cybership2", "random", "*", "rough"),
     # Otter in sea state 2 (wave loads on its two pontoons, scaled to its 80 kg displacement; docs/otter.md): the
     # first-order motion of a perfectly controlled hull is 0.03–0.06 m RMS (beam to following seas), its 99th
     # percentile 0.07–0.14 m against L/32 = 6.25 cm (usv_gym.coverage.wave_motion_floor). Off the paper sine the
@@ -46,14 +47,13 @@ NOT_MET = {
     ("otter", "waypoints", "pid", "rough"),
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
-# CyberShip II rough cells get below L/32 on seed 0 only in the last 3–111 s of the 392 s run (docs/controllers.md).
+# CyberShip II rough cells get below L/32 on seed 0 only in the last 3–116 s of the 392 s run (docs/controllers.md).
 FAIL_ON_LATER_SEEDS = {
     ("cybership2", "paper-line", "smc", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
     ("cybership2", "paper-sine", "smc", "rough"),
     ("cybership2", "paper-sine", "aismc-ndo", "rough"),
     ("cybership2", "circle", "smc", "rough"),
-    ("cybership2", "circle", "aismc-ndo", "rough"),
     ("cybership2", "waypoints", "pid", "calm"),
     ("cybership2", "waypoints", "pid", "rough"),
     ("cybership2", "waypoints", "smc", "rough"),

@@ -15,6 +15,7 @@ import pytest
 import controllers
 from controllers.defaults import design, hull_limits, reference_demand, steady_turn
 from controllers.guidance import (
+    CS_BINV,
     CS_CX,
     CS_CY,
     CS_PREVOK,
@@ -25,10 +26,13 @@ from controllers.guidance import (
     guidance_preview_row,
     pack_guidance,
     scheduled_lookahead,
+    sway_inversion_rate,
 )
 from usv_gym import coverage
+from usv_gym._numba import python_body
 from usv_gym.disturbances import Current
 from usv_gym.evaluation.runner import run_scenario
+from usv_gym.forces import coriolis_force, damping_force
 from usv_gym.paths import Circle, Line, Sine, feasible_sine, make_path, path_scale
 from usv_gym.rollout import rollout
 from usv_gym.scenarios import make_scenario
@@ -246,9 +250,11 @@ def test_preview_time_follows_the_course_zero_at_the_path_speed():
 def test_preview_at_the_path_speed_cuts_the_random_path_error_on_cybership2():
     # the random paths run at 0.5–1 × the design speed, where z is 0.4–1 × its design value: the design speed's
     # τ_p = 0.5/z(U) previews too little of the turn ahead on the slow ones (worst of three seeds)
+    # (the averaged-yaw-rate preview, the fallback of the stable inversion: preview_inversion off in both runs)
     seeds = [0, 1, 2]
-    on = coverage.run_group("cybership2", "random", "calm", ["smc"], seeds)
-    off = coverage.run_group("cybership2", "random", "calm", ["smc"], seeds, gains={"smc": {"t_preview_z": 0.0}})
+    avg = {"preview_inversion": False}
+    on = coverage.run_group("cybership2", "random", "calm", ["smc"], seeds, gains={"smc": avg})
+    off = coverage.run_group("cybership2", "random", "calm", ["smc"], seeds, gains={"smc": {**avg, "t_preview_z": 0.0}})
     assert max(r["rmse_ss_L"] for r in on) < 0.75 * max(r["rmse_ss_L"] for r in off)
     assert design("cybership2")["t_preview_z"] == 0.5 and design("otter")["t_preview_z"] == 0.0
 
@@ -426,3 +432,86 @@ def test_sideslip_share_scheduled_on_speed_keeps_a_slow_sine_from_oscillating():
     assert on["rmse_ss_L"] < 0.7 * off["rmse_ss_L"]
     with pytest.raises(ValueError, match="beta_fb_loop"):
         GuidanceGains(beta_fb_loop=1.0)
+
+
+def _inversion_gains(v):
+    return pack_guidance(
+        GuidanceGains(guidance="los", path_preview=True, t_preview=9.1, preview_inversion=True), v, NPG
+    )
+
+
+_SWAY_POINTS = [(0.25, 0.0, 0.004, 0.05), (0.3, 0.002, -0.01, -0.2), (0.15, -0.001, 0.0, 0.1), (0.2, 0.0, 0.02, -0.05)]
+
+
+@pytest.mark.parametrize("U, Udot, r_p, beta", [*_SWAY_POINTS, (0.28, 0.0, -0.003, 0.0)])
+def test_sway_inversion_rate_balances_the_plants_sway_row(U, Udot, r_p, beta):
+    # the zero dynamics' rate: with ψ = χ_p − β and r = r_p − β̇ the plant's own sway row (usv_gym.forces: C(ν)ν and
+    # D(ν)ν with every nonlinear term) holds with no sway force, M22 v̇ + [C(ν)ν + D(ν)ν]_2 = 0 (M23 ṙ neglected)
+    v = get_vessel("cybership2")
+    p = _inversion_gains(v)[None, :]
+    bdot, r = sway_inversion_rate(p, 0, U, Udot, r_p, beta)
+    assert r == pytest.approx(r_p - bdot, abs=1e-15)
+    u, vv = U * math.cos(beta), U * math.sin(beta)
+    vdot = Udot * math.sin(beta) + U * math.cos(beta) * bdot
+    M = v.M
+    sway = python_body(coriolis_force)(M[0, 0], M[1, 1], v.M23_sym, u, vv, r)[1]
+    sway += python_body(damping_force)(*v._damping_coefficients(), u, vv, r)[1]
+    assert M[1, 1] * vdot + sway == pytest.approx(0.0, abs=1e-12)
+
+
+def test_sway_inversion_of_a_circle_is_its_steady_turn():
+    # constant speed and curvature: the bounded solution of the zero dynamics is their fixed point, the steady turn
+    # (usv_gym.paths.feasibility.steady_turn: brentq on the plant's full force model)
+    v = get_vessel("cybership2")
+    U, R = 0.18, 12.55
+    pp = Circle(radius=R, speed=U).sample()[None, :]
+    cs = np.zeros((1, NCSG))
+    guidance_preview_row(pp, np.array([400]), 0.05, _inversion_gains(v)[None, :], cs, 0)
+    beta_ss = steady_turn(v, U, U / R)[0]
+    assert cs[0, CS_PREVOK] == 2.0
+    assert cs[0, CS_BINV] == pytest.approx(beta_ss, rel=1e-6) and cs[0, CS_RPREV] == pytest.approx(U / R, rel=1e-6)
+
+
+def test_sway_inversion_on_a_linear_hull_is_the_closed_form_stable_inversion():
+    # linear sway damping, a sine of small slope (U ≈ const, small sideslip): m22 v̇ = Y_v v + Y_r r − M11 U r with
+    # ψ = χ − β has the zero dynamics β̇ = z β + (K/a) r_p, K = M11 U − Y_r, a = K − m22 U, z = −Y_v U/a > 0, whose
+    # bounded solution is β(t) = −(K/a) ∫_0^∞ e^{−z s} r_p(t + s) ds (quadrature of the analytic r_p here)
+    import dataclasses
+
+    from scipy.integrate import quad
+
+    v = dataclasses.replace(get_vessel("cybership2"), Y_vv=0.0, Y_rv=0.0, Y_vr=0.0, Y_rr=0.0)
+    U, A, w, dt = 0.25, 0.5, 0.03, 0.05
+    M11, m22 = float(v.M[0, 0]), float(v.M[1, 1])
+    K = M11 * U - v.Y_r
+    a = K - m22 * U
+    z = -v.Y_v * U / a
+    p = _inversion_gains(v)[None, :]
+
+    def r_p(t):  # ẋ = U, ẏ = Aω cos ωt, ÿ = −Aω² sin ωt
+        yd, ydd = A * w * math.cos(w * t), -A * w * w * math.sin(w * t)
+        return U * ydd / (U * U + yd * yd)
+
+    pp = Sine(U, A, w).sample()[None, :]
+    for k in (2000, 2600, 3100):
+        cs = np.zeros((1, NCSG))
+        guidance_preview_row(pp, np.array([k]), dt, p, cs, 0)
+        t0 = k * dt
+        ref = -(K / a) * quad(lambda s, t0=t0: math.exp(-z * s) * r_p(t0 + s), 0.0, 20.0 / z, limit=200)[0]
+        assert abs(ref) > 0.01  # a sideslip worth comparing (rad)
+        assert cs[0, CS_BINV] == pytest.approx(ref, rel=0.01)  # 0.3–0.4 %: small angles, U ≈ const
+
+
+def test_stable_inversion_converges_the_random_path_on_cybership2():
+    # seed 0's random path ends in a reversal of curvature, where the sway passes through v = 0 and its course zero is
+    # the lowest: β_ss at the yaw rate averaged over τ_p = 0.5/z (the fallback) ends above L/32 for every controller;
+    # the nonlinear stable inversion (the bounded sideslip that holds the path's course) converges all three
+    names = ["pid", "smc", "aismc-ndo"]
+    on = coverage.run_group("cybership2", "random", "calm", names, [0])
+    off = coverage.run_group(
+        "cybership2", "random", "calm", names, [0], gains={nm: {"preview_inversion": False} for nm in names}
+    )
+    assert all(coverage.passes(r) for r in on), [(r["controller"], r["rmse_ss_L"], r["t_conv"]) for r in on]
+    assert not any(r["converged"] for r in off)
+    assert design("cybership2")["preview_inversion"] and not design("otter")["preview_inversion"]
+    assert not design("djp-monohull")["preview_inversion"]

@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usv_gym.disturbances import design_sea_state
-from usv_gym.paths.feasibility import course_zero, path_demand
+from usv_gym.paths.feasibility import course_zero, design_current, path_demand
 from usv_gym.paths.feasibility import steady_turn as _steady_turn
 from usv_gym.vessels import VesselParams, get_vessel
 
@@ -222,6 +222,11 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "u_cap": 0.9 * lim.U_top,
         "gamma_c": gamma_c,
         "c_max": 0.5 * U,
+        # ĉ integrates only the error its design sea state's current (mean + 2σ, usv_gym.paths.feasibility.
+        # design_current) leaves through the cross-track loop, V Δ/U_d (CyberShip II: 0.87 m on a straight leg, 0.47 m
+        # in a 10 L turn, against Δ/4 = 1.95 / 0.63 m): the approach inside Δ/4 wound ĉ up to 0.0057 m/s in calm
+        # water (PID, waypoints, seed 1), which decayed over ≈ 700 s (docs/controllers.md, "Round 5")
+        "c_gate": design_current(v) if gamma_c > 0.0 else 0.0,
         # lookahead scheduled on the course zero of the path's turn (non-minimum-phase hulls only; Δ above is
         # the straight-leg value, the largest): ω_χ = min(kψ/3, 0.7 z(v_ss)), Δ ≥ 2L
         "z_frac": 0.7 if nmp else 0.0,

@@ -61,7 +61,8 @@ P_BFBL = 45
 P_PREV = 46  # 1: the sideslip feedforward from the path preview (guidance_preview_row), where the path is bound
 P_TPZ = 47  # -, preview time in units of the course zero at the path's speed: τ_p = f/z(U_p) (0: τ_p = t_preview)
 P_PINV = 48  # 1: the preview is the stable inversion of the nominal nonlinear sway row (sway_inversion_row)
-NPG = 49
+P_CGATE = 49  # m/s, the drift whose steady cross-track error c Δ/U_d bounds the drift estimate's gate (0: Δ/4 alone)
+NPG = 50
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
@@ -127,6 +128,10 @@ class GuidanceGains(GainsBase):
     # sideslip β*(t) that makes the hull's ground course the path's, integrated backward from the steady turn 6/z ahead;
     # β_ff = β* instead of β_ss at the averaged yaw rate (needs path_preview and a non-minimum-phase course)
     preview_inversion: bool = False
+    # the drift estimate integrates only within |p − p_d| ≤ min(Δ/4, c_gate Δ/U_d): the error a drift of c_gate leaves
+    # through the cross-track loop ė = −(U_d/Δ) e + c̃ before ĉ has learnt it; a larger error is the LOS approach,
+    # whose integral would wind ĉ up to a drift that is not there (0: the gate Δ/4 alone)
+    c_gate: float = 0.0
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -151,6 +156,7 @@ class GuidanceGains(GainsBase):
         "t_preview": (0.0, math.inf, False, False),
         "beta_fb_loop": (0.0, 1.0, False, True),
         "t_preview_z": (0.0, math.inf, False, False),
+        "c_gate": (0.0, math.inf, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -170,6 +176,7 @@ class GuidanceGains(GainsBase):
         "w_psi": (0, -1),
         "delta_min": (1, 0),
         "t_preview": (0, 1),
+        "c_gate": (1, -1),
     }
     _CHOICES: ClassVar = {"guidance": GUIDANCE_MODES}
 
@@ -198,6 +205,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_PREV] = float(g.path_preview)
     p[P_TPZ] = g.t_preview_z
     p[P_PINV] = float(g.preview_inversion)
+    p[P_CGATE] = g.c_gate
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -536,7 +544,10 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     ucb = 0.0  # ĉ in the body frame at the measured heading [m/s]
     vcb = 0.0
     if gc > 0.0:
-        if dx * dx + dy * dy <= (0.25 * Delta) ** 2:  # no integration while approaching (anti-windup)
+        gate = 0.25 * Delta  # no integration while approaching (anti-windup)
+        if p[i, P_CGATE] > 0.0:  # nor beyond the error the design drift leaves, c_gate Δ/U_d (see GuidanceGains)
+            gate = min(gate, p[i, P_CGATE] * Delta / max(Ud, 1e-6))
+        if dx * dx + dy * dy <= gate * gate:
             cx_dot, cy_dot = gc * dx, gc * dy
         cl, sl = math.cos(chil), math.sin(chil)
         wx, wy = Ud * cl - cx, Ud * sl - cy

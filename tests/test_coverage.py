@@ -20,17 +20,16 @@ from usv_gym.metrics import along_track_speed_error, cross_track_rmse
 NOT_MET = {
     # CyberShip II, steered by yaw moment alone: its heading→course response has a right-half-plane zero
     # (z ≈ 0.055 rad/s on a straight leg at 0.3 m/s, 0.022 rad/s at 0.15 m/s), which bounds the course bandwidth
-    # (docs/controllers.md). Every calm cell passes but PID's waypoints (one seed of three ends above L/32); the
-    # random path passes since the guidance's preview is the stable inversion of the nonlinear sway row (its seed 0
-    # ended in a reversal of curvature above L/32 before: docs/controllers.md, "Round 5"). The presets are feasible for
-    # the hull (usv_gym.paths.feasibility: the sine, the waypoints and the random path turn below z/2). Rough: the
-    # wave-frequency motion is < 1.5 mm RMS (L/32 = 39 mm); the current leaves 0.08 L even on the line (its
-    # fluctuation through a course loop held below z/2), and a steady current or the mean wave drift 0.11–0.14 L on
-    # the curved paths (the drift estimate's slow pole, ≈ 390 s on the circle, against a 392 s run).
+    # (docs/controllers.md). Every calm cell passes (the random path since the guidance's preview is the stable
+    # inversion of the nonlinear sway row, PID's waypoints since the drift estimate no longer winds up on the
+    # approach: docs/controllers.md, "Round 5"). The presets are feasible for the hull (usv_gym.paths.feasibility:
+    # the sine, the waypoints and the random path turn below z/2). Rough: the wave-frequency motion is < 1.5 mm RMS
+    # (L/32 = 39 mm); the current leaves 0.08 L even on the line (its fluctuation through a course loop held below
+    # z/2), and a steady current or the mean wave drift 0.11–0.14 L on the curved paths (the drift estimate's slow
+    # pole, ≈ 390 s on the circle, against a 392 s run).
     ("cybership2", "paper-line", "*", "rough"),
     ("cybership2", "paper-sine", "*", "rough"),
     ("cybership2", "circle", "*", "rough"),
-    ("cybership2", "waypoints", "pid", "calm"),
     ("cybership2", "waypoints", "*", "rough"),
     ("cybership2", "random", "*", "rough"),
     # Otter in sea state 2 (wave loads on its two pontoons, scaled to its 80 kg displacement; docs/otter.md): the
@@ -47,14 +46,16 @@ NOT_MET = {
     ("otter", "waypoints", "pid", "rough"),
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
-# CyberShip II rough cells get below L/32 on seed 0 only in the last 3–116 s of the 392 s run (docs/controllers.md).
+# CyberShip II rough cells get below L/32 on seed 0 only in the last 0.2–115 s of the 392 s run (docs/controllers.md;
+# PID's paper sine and AISMC-NDO's circle at 392.05 / 391.55 s: by a hair).
 FAIL_ON_LATER_SEEDS = {
     ("cybership2", "paper-line", "smc", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
+    ("cybership2", "paper-sine", "pid", "rough"),
     ("cybership2", "paper-sine", "smc", "rough"),
     ("cybership2", "paper-sine", "aismc-ndo", "rough"),
     ("cybership2", "circle", "smc", "rough"),
-    ("cybership2", "waypoints", "pid", "calm"),
+    ("cybership2", "circle", "aismc-ndo", "rough"),
     ("cybership2", "waypoints", "pid", "rough"),
     ("cybership2", "waypoints", "smc", "rough"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),

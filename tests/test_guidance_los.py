@@ -23,6 +23,7 @@ from controllers.guidance import (
     NCSG,
     NPG,
     GuidanceGains,
+    guidance_los_row,
     guidance_preview_row,
     pack_guidance,
     scheduled_lookahead,
@@ -34,6 +35,7 @@ from usv_gym.disturbances import Current
 from usv_gym.evaluation.runner import run_scenario
 from usv_gym.forces import coriolis_force, damping_force
 from usv_gym.paths import Circle, Line, Sine, feasible_sine, make_path, path_scale
+from usv_gym.paths.feasibility import design_current
 from usv_gym.rollout import rollout
 from usv_gym.scenarios import make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv
@@ -515,3 +517,35 @@ def test_stable_inversion_converges_the_random_path_on_cybership2():
     assert not any(r["converged"] for r in off)
     assert design("cybership2")["preview_inversion"] and not design("otter")["preview_inversion"]
     assert not design("djp-monohull")["preview_inversion"]
+
+
+@pytest.mark.parametrize("offset", [0.5, 1.2, 1.9])  # m across a straight leg: inside both gates, between, outside both
+def test_drift_estimate_integrates_only_the_error_its_design_current_leaves(offset):
+    # straight leg at the design speed: Δ = Δ_max (the schedule's straight-leg value), U_d = U_p (no along-track error);
+    # the gate is V Δ/U_d with V the design sea state's current (mean + 2σ), below the old Δ/4
+    v, g, _ = _packed("cybership2")
+    p = pack_guidance(g, v, NPG)[None, :]
+    U, dt = v.u_design, 0.05
+    gate_v = design_current(v) * g.delta / U
+    assert g.c_gate == design_current(v) and gate_v < 0.25 * g.delta  # 0.87 m against 1.95 m
+    moved = {}
+    for c_gate in (g.c_gate, 0.0):
+        pp = pack_guidance(g.replace(c_gate=c_gate), v, NPG)[None, :]
+        cs = np.zeros((1, NCSG))
+        cs[0, 2] = 1.0  # CS_INIT: a running row, ĉ = 0
+        guidance_los_row(pp, cs, 0, dt, 0.0, offset, 0.0, U, 0.0, 0.0, 0.0, 0.0, U, 0.0, 0.0, 0.0)
+        moved[c_gate] = cs[0, CS_CY]
+    assert (moved[g.c_gate] != 0.0) == (offset <= gate_v)
+    assert (moved[0.0] != 0.0) == (offset <= 0.25 * g.delta)
+    if offset <= gate_v:
+        assert moved[g.c_gate] == pytest.approx(dt * g.gamma_c * offset, rel=1e-12)  # ĉ̇ = γ_c (p − p_d)
+    assert p.shape[1] == NPG
+
+
+def test_drift_estimate_gate_keeps_pid_from_winding_up_on_the_waypoints_approach():
+    # PID on CyberShip II's waypoints, seed 1 (calm water, no drift at all): with the gate Δ/4 alone ĉ integrated the
+    # approach (0.2–0.9 L off for 100 s) up to 0.0057 m/s and the fake drift left ≈ 0.04 L across the path to the end
+    on = coverage.run_group("cybership2", "waypoints", "calm", ["pid"], [1])
+    off = coverage.run_group("cybership2", "waypoints", "calm", ["pid"], [1], gains={"pid": {"c_gate": 0.0}})
+    assert coverage.passes(on[0]) and not off[0]["converged"]
+    assert design("otter")["c_gate"] == 0.0 and design("djp-monohull")["c_gate"] == 0.0  # no drift estimate there

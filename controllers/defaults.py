@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usv_gym.disturbances import design_sea_state
-from usv_gym.paths.feasibility import course_zero, path_demand
+from usv_gym.paths.feasibility import course_zero, design_current, path_demand
 from usv_gym.paths.feasibility import steady_turn as _steady_turn
 from usv_gym.vessels import VesselParams, get_vessel
 
@@ -222,6 +222,11 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         "u_cap": 0.9 * lim.U_top,
         "gamma_c": gamma_c,
         "c_max": 0.5 * U,
+        # ĉ integrates only the error its design sea state's current (mean + 2σ, usv_gym.paths.feasibility.
+        # design_current) leaves through the cross-track loop, V Δ/U_d (CyberShip II: 0.87 m on a straight leg, 0.47 m
+        # in a 10 L turn, against Δ/4 = 1.95 / 0.63 m): the approach inside Δ/4 wound ĉ up to 0.0057 m/s in calm
+        # water (PID, waypoints, seed 1), which decayed over ≈ 700 s (docs/controllers.md, "Round 5")
+        "c_gate": design_current(v) if gamma_c > 0.0 else 0.0,
         # lookahead scheduled on the course zero of the path's turn (non-minimum-phase hulls only; Δ above is
         # the straight-leg value, the largest): ω_χ = min(kψ/3, 0.7 z(v_ss)), Δ ≥ 2L
         "z_frac": 0.7 if nmp else 0.0,
@@ -235,6 +240,11 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         # the same rule at the path's present speed, τ_p = 0.5/z(U_p): z falls faster than U (CyberShip II 0.055 rad/s
         # at 0.3 m/s, 0.022 at 0.15 m/s), so a slow path needs a longer preview (t_preview stays the unbound fallback's)
         "t_preview_z": 0.5 if nmp else 0.0,
+        # the preview as the stable inversion of the nominal nonlinear sway row (guidance.sway_inversion_row): the
+        # bounded sideslip that holds the path's course, integrated backward over 6/z from the steady turn ahead (it
+        # replaces β_ss at the averaged yaw rate, whose τ_p = 0.5/z was a compromise between the slow zero at a
+        # reversal of curvature and the fast one in a turn; docs/controllers.md, "Round 5")
+        "preview_inversion": nmp,
         "U_min": 0.05 * U,
         "r_max": 0.8 * lim.r_top,
         "T_d": max(1.0, 0.5 * lim.T_r),

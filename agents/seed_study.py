@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import math
 import sys
 from pathlib import Path
 
@@ -174,14 +175,18 @@ def aggregate(rows: dict[str, list[dict]], episodes: list[int]) -> dict:
         x = _matrix(rows, seeds, metric, episodes)[:, m]
         y = _matrix(rows, [ref], metric, episodes)[0, m]
         ok = np.isfinite(x).all(axis=0) & np.isfinite(y) & (y > 0)
-        score = x[:, ok] / y[ok]  # per-episode ratio, per seed
-        y_mean = y[ok].mean()
-        mean_ratio = stratified_bootstrap(x[:, ok], lambda b, ym=y_mean: b.mean(axis=(1, 2)) / ym)
+        if ok.sum() < 2:  # e.g. a short run with no episode in sea state ≥ ROUGH_MIN: no ratio (as ratio_ci)
+            iqm_ratio = mean_ratio = (math.nan, math.nan, math.nan)
+        else:
+            score = x[:, ok] / y[ok]  # per-episode ratio, per seed
+            y_mean = y[ok].mean()
+            mean_ratio = stratified_bootstrap(x[:, ok], lambda b, ym=y_mean: b.mean(axis=(1, 2)) / ym)
+            iqm_ratio = stratified_bootstrap(score, iqm)
         agg[f"{metric}_{subset}_vs_{ref}"] = {
             "metric": metric,
             "reference": ref,
             "target": target,
-            "iqm_ratio": stratified_bootstrap(score, iqm),
+            "iqm_ratio": iqm_ratio,
             "ratio_of_means": mean_ratio,
             "episodes": int(ok.sum()),
         }
@@ -236,6 +241,8 @@ def plot_training_curves(group: Path, path: Path) -> Path:
 
 
 def _ci(t) -> str:
+    if not all(math.isfinite(v) for v in t):
+        return "n/a (fewer than 2 episodes)"
     return f"{t[0]:.3f} [{t[1]:.3f}, {t[2]:.3f}]"
 
 
@@ -286,10 +293,11 @@ def write_report(study: dict, rows: dict[str, list[dict]], group: Path, out: Pat
         "|---|---|---|---|---|",
     ]
     for key, a in study["aggregate"].items():
-        met = target_met(a["metric"], a["reference"], a["target"], a["ratio_of_means"][0], a["ratio_of_means"][2])
+        r = a["ratio_of_means"]
+        met = target_met(a["metric"], a["reference"], a["target"], r[0], r[2]) if math.isfinite(r[0]) else None
         lines.append(
-            f"| {_label(key)} | ≤ {a['target']:.2f} | {_ci(a['iqm_ratio'])} | {_ci(a['ratio_of_means'])} | "
-            f"{'yes' if met else 'no'} |"
+            f"| {_label(key)} | ≤ {a['target']:.2f} | {_ci(a['iqm_ratio'])} | {_ci(r)} | "
+            f"{'n/a' if met is None else 'yes' if met else 'no'} |"
         )
     p = study["p_improvement_iae"]
     lines += [

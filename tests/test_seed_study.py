@@ -124,7 +124,16 @@ def test_seed_study_smoke_over_a_real_two_seed_group(group, tmp_path):
     # --skip opens a later slice of the split (a fresh held-out slice for a new protocol)
     later = tmp_path / "later"
     assert st.main([str(group), "--episodes", "2", "--skip", "5", "--out", str(later), "--backend", "serial"]) == 0
-    assert json.loads((later / "study.json").read_text())["episodes"] == [200005, 200006]
+    late = json.loads((later / "study.json").read_text())
+    assert late["episodes"] == [200005, 200006]
+    # a quantity with fewer than two valid episodes (here: those in sea state ≥ 3) has no ratio: said, not NaN
+    thin = [k for k, a in late["aggregate"].items() if a["episodes"] < 2]
+    assert thin  # the case this slice exercises
+    text = (later / "report.md").read_text()
+    rows = {ln.split(" | ")[0][2:]: ln for ln in text.splitlines() if ln.startswith("| ")}
+    for k in thin:
+        assert "n/a (fewer than 2 episodes)" in rows[st._label(k)] and rows[st._label(k)].endswith("| n/a |")
+    assert "nan" not in text.lower()
 
 
 def test_seed_study_bad_input(tmp_path, capsys):

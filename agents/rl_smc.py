@@ -84,6 +84,24 @@ def _policy_env_kwargs(policy_dir: Path) -> tuple[dict, dict, Path]:
     raise ConfigError(f"no RL-SMC policy in {policy_dir} (expected metadata.json or a train.py config.yml)")
 
 
+def _training_scenario(env: dict, source: Path):
+    """The scenario a policy was trained on, from its env keywords (the tuner's scenario and its overrides)."""
+    from usv_gym.scenarios import make_scenario
+
+    scen = {k: v for k, v in env.items() if k not in CORE_KEYWORDS}
+    try:
+        return make_scenario(env.get("scenario", "random"), **scen)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{source}: scenario: {exc}") from None
+
+
+def policy_vessel(policy_dir: str | Path = PRETRAINED) -> str:
+    """Name of the vessel a policy (a policy or train.py run directory) was trained on, read from its record: the
+    vessel where it applies."""
+    _, env, source = _policy_env_kwargs(Path(policy_dir))
+    return _training_scenario(env, source).vessel_params.name
+
+
 def _check_recorded(record: dict, env: dict, where: Path, against: Path | None = None) -> None:
     """The base controller, gain names and env keywords recorded at train time (run.json, and metadata.json
     written from it by agents.ship) must be those the policy is now described with. A description without the
@@ -400,13 +418,7 @@ class RLSMC(DecisionController):
         c, rate = env.get("c", math.log(2.0)), env.get("max_log_rate")
         self._sched_args = (self.base, env.get("gain_names"), c, rate, ratio)
         # the time-since-convergence scale of the extended observation: half the *training* episode's horizon
-        from usv_gym.scenarios import make_scenario
-
-        scen = {k: v for k, v in env.items() if k not in CORE_KEYWORDS}
-        try:
-            sc = make_scenario(env.get("scenario", "random"), **scen)
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(f"{source}: scenario: {exc}") from None
+        sc = _training_scenario(env, source)
         self.trained_vessel = sc.vessel_params.name  # where the policy applies: the vessel it was trained on
         sub, n_decisions = decision_grid(sc.dt, sc.n_steps, self.action_period)
         self._horizon = n_decisions * sub * sc.dt  # [s] as GainTuningCore counts it

@@ -100,19 +100,30 @@ def test_paper_vessel_meets_every_cell_on_seed_0(matrix):
     assert len(rows) == 40 and all(coverage.passes(r) for r in rows)  # RL-SMC's 10 included
 
 
-def test_rl_smc_runs_where_its_policy_applies(matrix, monkeypatch):
-    from usv_gym.evaluation.registry import ControllerRegistry
+def test_rl_smc_runs_where_its_policy_applies(matrix, tmp_path):
+    import json
+    import shutil
+
+    from agents.rl_smc import PRETRAINED
 
     # the shipped policy's record names no vessel: it was trained on the "random" scenario's, the paper vessel
     assert {r["vessel"] for r in matrix if r["controller"] == coverage.RL_SMC} == {"djp-monohull"}
     one = dict(paths=["paper-line"], conditions=["calm"], seeds=(0,))
     assert coverage.RL_SMC not in {r["controller"] for r in coverage.run_matrix(["djp-monohull"], rl_smc=False, **one)}
-    # a policy trained on another vessel runs there and not on the paper vessel
-    monkeypatch.setattr(ControllerRegistry, "rl_smc_vessel", lambda self: "cybership2")
-    rows = coverage.run_matrix(["djp-monohull", "cybership2"], **one)
-    assert {(r["vessel"], r["controller"]) for r in rows if r["controller"] == coverage.RL_SMC} == {
-        ("cybership2", coverage.RL_SMC)
-    }
+    # a policy whose record says it was trained on CyberShip II runs there, and not on the paper vessel, also when
+    # it is listed among the controllers
+    policy = tmp_path / "cs2-policy"
+    shutil.copytree(PRETRAINED, policy)
+    meta = json.loads((policy / "metadata.json").read_text())
+    meta["env_kwargs"]["vessel"] = "cybership2"
+    (policy / "metadata.json").write_text(json.dumps(meta))
+    for ctrls in (coverage.CONTROLLERS, ("smc", coverage.RL_SMC)):
+        rows = coverage.run_matrix(["djp-monohull", "cybership2"], controllers=ctrls, model=policy, **one)
+        assert {(r["vessel"], r["controller"]) for r in rows if r["controller"] == coverage.RL_SMC} == {
+            ("cybership2", coverage.RL_SMC)
+        }
+    with pytest.raises(ValueError, match="rl_smc must be True or False"):
+        coverage.run_matrix(["otter"], rl_smc="no", **one)
 
 
 def _listed_cells_that_pass(rows, skip=frozenset()):

@@ -306,14 +306,20 @@ def run_matrix(
     """All cells (see :func:`run_group`, also for ``gains``); ``progress(msg)`` is called after each group if given.
 
     ``rl_smc``: add :data:`RL_SMC` (the policy ``model``, default the shipped one; skipped without a policy or the
-    RL extra) on the vessel it was trained on, where it applies."""
-    from .evaluation.registry import ControllerRegistry
+    RL extra). RL-SMC, added so or listed in ``controllers``, runs only on the vessel it was trained on, where it
+    applies."""
+    if not isinstance(rl_smc, bool):
+        raise ValueError(f"rl_smc must be True or False, got {rl_smc!r}")
+    analytic = [c for c in controllers if c != RL_SMC]
+    rl_vessel, registry = None, None
+    if rl_smc or RL_SMC in controllers:
+        from .evaluation.registry import ControllerRegistry
 
-    registry = ControllerRegistry(model=model)
-    rl_vessel = registry.rl_smc_vessel() if rl_smc and RL_SMC not in controllers else None
+        registry = ControllerRegistry(model=model)
+        rl_vessel = registry.rl_smc_vessel()
     rows = []
     for v in vessels:
-        ctrls = list(controllers) + ([RL_SMC] if get_vessel(v).name == rl_vessel else [])
+        ctrls = analytic + ([RL_SMC] if get_vessel(v).name == rl_vessel else [])
         for p in paths:
             for cond in conditions:
                 t0 = time.perf_counter()
@@ -356,7 +362,8 @@ def aggregate(rows: Iterable[dict]) -> list[dict]:
         }
         # marginal: converged on every seed, but one only in the run's last (1 − LATE_FRACTION); the criterion
         # (below L/32 until the end of a finite run) counts it, the mark says how little margin it has
-        cell["late"] = bool(cell["converged"] and cell["t_conv_max"] > LATE_FRACTION * max(r["horizon_s"] for r in rs))
+        horizon = max(r.get("horizon_s", math.inf) for r in rs)  # (rows written before horizon_s: never late)
+        cell["late"] = bool(cell["converged"] and cell["t_conv_max"] > LATE_FRACTION * horizon)
         out.append(cell)
     return out
 
@@ -376,8 +383,8 @@ def _markdown(cells: list[dict]) -> str:
     lines = [
         "Steady-window RMSE / L (worst seed); `✗` = not converged below L/32 on every seed, "
         "`!` = over the RMSE limit (0.05 L calm, 0.15 L rough; all but PID); `–` = not run (RL-SMC runs on the "
-        "vessel its policy was trained on); `‡` = converged on every seed, but one only in the run's last "
-        f"{1 - LATE_FRACTION:.0%} (a marginal pass).",
+        "vessel its policy was trained on); `‡` = converged on every seed, but on one only in the run's "
+        f"last {1 - LATE_FRACTION:.0%}.",
         "",
         head,
         "|" + "---|" * (2 + len(ctrls) * len(conds)),
@@ -433,14 +440,17 @@ def _heatmap(cells: list[dict], path: str) -> None:
             if cell is None:
                 continue
             txt = f"{cell['rmse_ss_L_max']:.3f}" if math.isfinite(cell["rmse_ss_L_max"]) else "lost"
-            if not cell["converged"]:
-                txt += "\n✗"
-            elif cell.get("late"):
-                txt += "\n‡"
+            txt += "\n" + ("✗" if not cell["converged"] else "‡" if cell.get("late") else "")
+            if c != "pid" and cell["rmse_ss_L_max"] > RMSE_LIMIT[d]:
+                txt += "!"
             ax.text(b, a, txt, ha="center", va="center", fontsize=6, color="w" if z[a, b] < 0.05 else "k")
     ax.set_xticks(range(len(cols)), [f"{c}\n{d}" for c, d in cols], fontsize=7)
     ax.set_yticks(range(len(rows_vp)), [f"{v} / {p}" for v, p in rows_vp], fontsize=7)
-    ax.set_title("steady-window RMSE / L (worst seed); ✗ = not converged below L/32", fontsize=8)
+    ax.set_title(
+        "steady-window RMSE / L (worst seed); ✗ = not converged below L/32, ! = over the RMSE limit,\n"
+        f"‡ = converged on one seed only in the run's last {1 - LATE_FRACTION:.0%}",
+        fontsize=8,
+    )
     fig.colorbar(im, ax=ax, label="log10(RMSE / L)")
     fig.tight_layout()
     atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=130, format="png"))

@@ -136,7 +136,15 @@ class ControllerRegistry:
     def rl_smc_vessel(self) -> str | None:
         """Name of the vessel the RL-SMC policy was trained on (the scenario of its record), where it applies;
         ``None`` without a policy."""
-        return None if self._rl is None else self._build_rl_smc(get_vessel("paper")).trained_vessel
+        if self._rl is None:
+            return None
+        from agents.ppo import ConfigError
+        from agents.rl_smc import policy_vessel
+
+        try:
+            return policy_vessel(self._rl[0])
+        except (ConfigError, OSError) as exc:
+            raise UsageError(f"rl-smc policy in {self._rl[0]}: {one_line(exc)}") from None
 
     def check(self, names: Iterable[str]) -> list[str]:
         """``names`` as a list without duplicates, if every one can be built; else :class:`UsageError` naming

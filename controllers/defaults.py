@@ -230,6 +230,10 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         # lookahead scheduled on the course zero of the path's turn (non-minimum-phase hulls only; Δ above is
         # the straight-leg value, the largest): ω_χ = min(kψ/3, 0.7 z(v_ss)), Δ ≥ 2L
         "z_frac": 0.7 if nmp else 0.0,
+        # the ALOS rate follows the scheduled Δ, γ (Δ/Δ_eff)^1.5, between holding the ALOS loop's slow root (exponent 1)
+        # and its damping (2): with γ fixed its slow root in a turn at Δ_min is ≈ 400 s, and β̂ could not hold the
+        # mean wave drift's sideslip on the random path in sea state 3 (0.22 L; docs/controllers.md, "Round 6")
+        "gamma_beta_sched": 1.5 if nmp else 0.0,
         "w_psi": k_psi / 3.0,
         "delta_min": 2.0 * L,
         "beta_rate_ff": 1.0,  # ψ̇d includes the rate of the model sideslip feedforward (no effect where c = 1)

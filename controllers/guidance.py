@@ -62,7 +62,8 @@ P_PREV = 46  # 1: the sideslip feedforward from the path preview (guidance_previ
 P_TPZ = 47  # -, preview time in units of the course zero at the path's speed: τ_p = f/z(U_p) (0: τ_p = t_preview)
 P_PINV = 48  # 1: the preview is the stable inversion of the nominal nonlinear sway row (sway_inversion_row)
 P_CGATE = 49  # m/s, the drift whose steady cross-track error c Δ/U_d bounds the drift estimate's gate (0: Δ/4 alone)
-NPG = 50
+P_GSCHED = 50  # 1: the ALOS rate follows the scheduled lookahead, γ (Δ/Δ_eff)² (the ALOS loop's damping at every Δ)
+NPG = 51
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
 CS_CX, CS_CY = 4, 5  # earth-frame drift estimate ĉ = (ĉ_x, ĉ_y) [m/s] of the LOS law
@@ -132,6 +133,11 @@ class GuidanceGains(GainsBase):
     # through the cross-track loop ė = −(U_d/Δ) e + c̃ before ĉ has learnt it; a larger error is the LOS approach,
     # whose integral would wind ĉ up to a drift that is not there (0: the gate Δ/4 alone)
     c_gate: float = 0.0
+    # the ALOS rate follows the scheduled lookahead (z_frac > 0): γ_eff = γ (Δ/Δ_eff)². Near the path the ALOS loop
+    # is ė = −(U/Δ_eff) e − U β̃, β̂̇ = γ e, i.e. s² + (U/Δ_eff) s + γU, whose slow root ≈ γΔ_eff; γ designed at the
+    # straight-leg Δ (γU = (U/Δ)²/5) keeps the damping √5/2 and the slow root U/(5Δ_eff) at every Δ_eff only if it
+    # grows as (Δ/Δ_eff)² (False: γ fixed, whose slow root in a turn at Δ_min is 1/(γ Δ_min), 400 s on CyberShip II)
+    gamma_beta_sched: float = 0.0
 
     _RANGES: ClassVar = {
         "k": (0.0, math.inf, True, False),
@@ -157,6 +163,7 @@ class GuidanceGains(GainsBase):
         "beta_fb_loop": (0.0, 1.0, False, True),
         "t_preview_z": (0.0, math.inf, False, False),
         "c_gate": (0.0, math.inf, False, False),
+        "gamma_beta_sched": (0.0, 2.0, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
     _DIMS: ClassVar = {
@@ -206,6 +213,7 @@ def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.nd
     p[P_TPZ] = g.t_preview_z
     p[P_PINV] = float(g.preview_inversion)
     p[P_CGATE] = g.c_gate
+    p[P_GSCHED] = g.gamma_beta_sched
     p[P_MXG] = vessel.m23_rb - 0.5 * (vessel.Y_rdot + vessel.N_vdot)  # kg·m, m·x_g + M_A23 (symmetrised)
     return p
 
@@ -519,6 +527,7 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     sdot = cp * ddx + sp * ddy + chipd * e  # d/dt of R(χ_p)ᵀ(p − p_d)
     edot = -sp * ddx + cp * ddy - chipd * s
     Delta = p[i, P_DELTA]
+    gamma = p[i, P_GAMMA]
     # dynamic task: speed assignment
     Ua, Ds = p[i, P_UA], p[i, P_DS]
     th = math.tanh(s / Ds)
@@ -528,6 +537,8 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
         Ud_dot = 0.0
     if p[i, P_FZ] > 0.0 and p[i, P_BETA_ON] != 0.0:
         Delta = scheduled_lookahead(p, i, max(Ud, 1e-6), chipd)
+        if p[i, P_GSCHED] != 0.0:  # the ALOS loop's damping at the scheduled Δ (GuidanceGains.gamma_beta_sched)
+            gamma *= (p[i, P_DELTA] / Delta) ** p[i, P_GSCHED]
     # geometric task: the LOS course over ground (Fossen 2021 eq. 12.104 without the sideslip terms)
     chil = chip - math.atan(e / Delta)
     chil_dot = chipd - Delta * edot / (Delta * Delta + e * e)
@@ -586,7 +597,7 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
         else:
             vss = steady_sway(p, i, uref, rp)
             bff = clip(math.atan2(vss, uref), -bmax, bmax)
-        bhat_dot = p[i, P_GAMMA] * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
+        bhat_dot = gamma * Delta * e / math.sqrt(Delta * Delta + (e + Delta * bhat) ** 2)
         if (bhat >= bmax and bhat_dot > 0.0) or (bhat <= -bmax and bhat_dot < 0.0) or abs(e) > 0.25 * Delta:
             bhat_dot = 0.0  # projection onto |β̂| ≤ β_max; no integration while approaching (anti-windup)
     cfb = p[i, P_BFB]

@@ -26,10 +26,11 @@ NOT_MET = {
     # the sine, the waypoints and the random path turn below z/2). Rough: the wave-frequency motion is < 1.5 mm RMS
     # (L/32 = 39 mm); the current leaves 0.08 L even on the line (its fluctuation through a course loop held below
     # z/2), and a steady current or the mean wave drift 0.11–0.14 L on the curved paths (the drift estimate's slow
-    # pole, ≈ 390 s on the circle, against a 392 s run).
+    # pole, ≈ 390 s on the circle, against a 392 s run). SMC and AISMC-NDO meet the circle since the ALOS rate follows
+    # the scheduled lookahead (converged at 355–387 s of 392 s: marginal; docs/controllers.md, "Round 6").
     ("cybership2", "paper-line", "*", "rough"),
     ("cybership2", "paper-sine", "*", "rough"),
-    ("cybership2", "circle", "*", "rough"),
+    ("cybership2", "circle", "pid", "rough"),
     ("cybership2", "waypoints", "*", "rough"),
     ("cybership2", "random", "*", "rough"),
     # Otter in sea state 2 (wave loads on its two pontoons, scaled to its 80 kg displacement; docs/otter.md): the
@@ -51,15 +52,13 @@ NOT_MET = {
 }
 # cells that pass on seed 0 (the default run's seed) and fail on seed 1 or 2 (checked in the slow test). The
 # CyberShip II rough cells get below L/32 on seed 0 only in the last 0.2–115 s of the 392 s run (docs/controllers.md;
-# PID's paper sine and AISMC-NDO's circle at 392.05 / 391.55 s: by a hair).
+# PID's paper sine at 392.05 s: by a hair).
 FAIL_ON_LATER_SEEDS = {
     ("cybership2", "paper-line", "smc", "rough"),
     ("cybership2", "paper-line", "aismc-ndo", "rough"),
     ("cybership2", "paper-sine", "pid", "rough"),
     ("cybership2", "paper-sine", "smc", "rough"),
     ("cybership2", "paper-sine", "aismc-ndo", "rough"),
-    ("cybership2", "circle", "smc", "rough"),
-    ("cybership2", "circle", "aismc-ndo", "rough"),
     ("cybership2", "waypoints", "pid", "rough"),
     ("cybership2", "waypoints", "smc", "rough"),
     ("cybership2", "waypoints", "aismc-ndo", "rough"),

@@ -42,16 +42,17 @@ from usv_gym.vector_env import USVPathTrackingVectorEnv
 from usv_gym.vessels import get_vessel
 
 
-def _circle_in_current(gamma_c: float):
-    """SMC (default gains but γ_c) on CyberShip II's circle preset in a steady 0.03 m/s current toward +y (no
-    fluctuation), from a start on the circle. Returns ĉ at the end and the mean |cross-track error| [m] over
-    the second half of 784 s (1.8 laps)."""
+def _circle_in_current(gamma_c: float, gamma_beta_sched: float | None = None):
+    """SMC (default gains but γ_c, and the ALOS rate's schedule if given) on CyberShip II's circle preset in a steady
+    0.03 m/s current toward +y (no fluctuation), from a start on the circle. Returns ĉ at the end and the mean
+    |cross-track error| [m] over the second half of 784 s (1.8 laps)."""
     cur = Current(speed=0.03, direction=math.pi / 2, speed_std=0.0, direction_std=0.0)
     kw = coverage.cell_scenario("cybership2", "circle", "calm")
     kw.update(disturbance=cur, initial_state=(0.0, -12.55 / 0.0392, 0.0, 0.0, 0.0, 0.0), horizon=600.0)
     env = USVPathTrackingVectorEnv(1, autoreset_mode="Disabled", **kw)
     ves = env.vessel
-    ctl = controllers.make("smc", ves, gamma_c=gamma_c)
+    over = {} if gamma_beta_sched is None else {"gamma_beta_sched": gamma_beta_sched}
+    ctl = controllers.make("smc", ves, gamma_c=gamma_c, **over)
     ctl.reset(1)
     _, info = env.reset(seed=[0])
     tmax = np.asarray(ves.tau_max)
@@ -67,10 +68,14 @@ def _circle_in_current(gamma_c: float):
 
 
 def test_drift_estimate_follows_a_current_that_turns_in_the_body_frame():
-    # on a circle a fixed current turns with the course: ALOS's constant β̂ cannot hold it, the earth-frame ĉ can
-    c_hat, xte_on = _circle_in_current(design("cybership2")["gamma_c"])
-    _, xte_off = _circle_in_current(0.0)
+    # on a circle a fixed current turns with the course: ALOS's constant β̂ cannot hold it, the earth-frame ĉ can.
+    # With β̂ at its straight-leg rate (gamma_beta_sched = 0); the default's faster β̂ in the turn takes a share of the
+    # current itself (ĉ then points ≈ 45° off), and the two together leave less cross-track error than ĉ alone did
+    c_hat, xte_on = _circle_in_current(design("cybership2")["gamma_c"], gamma_beta_sched=0.0)
+    _, xte_off = _circle_in_current(0.0, gamma_beta_sched=0.0)
     assert xte_on < 0.7 * xte_off
+    _, xte_default = _circle_in_current(design("cybership2")["gamma_c"])
+    assert xte_default < xte_on
     # ĉ points along the current (+y) within 30° and has a good part of its speed
     assert abs(math.atan2(c_hat[1], c_hat[0]) - math.pi / 2) < math.radians(30.0)
     assert 0.3 * 0.03 < float(np.hypot(*c_hat)) < 1.5 * 0.03
@@ -549,3 +554,39 @@ def test_drift_estimate_gate_keeps_pid_from_winding_up_on_the_waypoints_approach
     off = coverage.run_group("cybership2", "waypoints", "calm", ["pid"], [1], gains={"pid": {"c_gate": 0.0}})
     assert coverage.passes(on[0]) and not off[0]["converged"]
     assert design("otter")["c_gate"] == 0.0 and design("djp-monohull")["c_gate"] == 0.0  # no drift estimate there
+
+
+@pytest.mark.parametrize("r_p", [0.0, 0.01, 0.03])  # rad/s: a straight leg (Δ_eff = Δ), a gentle and a tight turn
+def test_alos_rate_follows_the_scheduled_lookahead(r_p):
+    # near the path the ALOS loop is s² + (U/Δ_eff) s + γU (slow root ≈ γΔ_eff): with γ fixed at the straight-leg
+    # design, β̂ is ≈ Δ/Δ_eff times slower in a turn; the default scales γ by (Δ/Δ_eff)^n, n = gamma_beta_sched
+    v, g, _ = _packed("cybership2")
+    U, dt, e = v.u_design, 0.05, 0.1
+    moved = {}
+    for n in (g.gamma_beta_sched, 0.0):
+        p = pack_guidance(g.replace(gamma_beta_sched=n), v, NPG)[None, :]
+        cs = np.zeros((1, NCSG))
+        cs[0, 2] = 1.0  # CS_INIT: a running row, β̂ = 0, ĉ = 0
+        # reference at the origin heading +x at U, turning at r_p (ÿ_d = U r_p); the hull e = 0.1 m to its left
+        guidance_los_row(p, cs, 0, dt, 0.0, e, 0.0, U, 0.0, 0.0, 0.0, 0.0, U, 0.0, 0.0, U * r_p)
+        moved[n] = cs[0, 3]  # CS_BHAT
+    d_eff = scheduled_lookahead(pack_guidance(g, v, NPG)[None, :], 0, U, r_p)
+    rate = g.gamma_beta * d_eff * e / math.hypot(d_eff, e)  # β̂̇ = γ Δ e / √(Δ² + (e + Δβ̂)²) at β̂ = 0
+    assert moved[0.0] == pytest.approx(dt * rate, rel=1e-9)
+    assert moved[g.gamma_beta_sched] == pytest.approx(dt * rate * (g.delta / d_eff) ** g.gamma_beta_sched, rel=1e-9)
+    assert (moved[g.gamma_beta_sched] > 1.5 * moved[0.0]) == (r_p > 0.0)  # Δ_eff < Δ in both turns
+    assert g.gamma_beta_sched == 1.5
+    assert design("otter")["gamma_beta_sched"] == 0.0 and design("djp-monohull")["gamma_beta_sched"] == 0.0
+
+
+def test_alos_rate_on_the_scheduled_lookahead_holds_the_random_path_in_sea_state_3():
+    # CyberShip II's random path, sea state 3, seed 0 (the worst): the mean wave drift's sway force (≈ 0.05–0.2 N in the
+    # body frame, turning with the heading) swings the sideslip ±12° at a 36–40 s period; β̂ with γ fixed (slow root
+    # ≈ 400 s at Δ_min) cannot hold it: 0.22 L, over the 0.15 L limit; with γ (Δ/Δ_eff)^1.5 ≤ 0.15 L
+    names = ["smc", "aismc-ndo"]
+    on = coverage.run_group("cybership2", "random", "rough", names, [0])
+    assert all(r["rmse_ss_L"] <= coverage.RMSE_LIMIT["rough"] for r in on), [r["rmse_ss_L"] for r in on]
+    off = coverage.run_group(
+        "cybership2", "random", "rough", names, [0], gains={c: {"gamma_beta_sched": 0.0} for c in names}
+    )
+    assert all(r["rmse_ss_L"] > coverage.RMSE_LIMIT["rough"] for r in off), [r["rmse_ss_L"] for r in off]

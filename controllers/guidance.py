@@ -62,7 +62,7 @@ P_PREV = 46  # 1: the sideslip feedforward from the path preview (guidance_previ
 P_TPZ = 47  # -, preview time in units of the course zero at the path's speed: τ_p = f/z(U_p) (0: τ_p = t_preview)
 P_PINV = 48  # 1: the preview is the stable inversion of the nominal nonlinear sway row (sway_inversion_row)
 P_CGATE = 49  # m/s, the drift whose steady cross-track error c Δ/U_d bounds the drift estimate's gate (0: Δ/4 alone)
-P_GSCHED = 50  # 1: the ALOS rate follows the scheduled lookahead, γ (Δ/Δ_eff)² (the ALOS loop's damping at every Δ)
+P_GSCHED = 50  # -, exponent n: the ALOS rate follows the scheduled lookahead, γ (Δ/Δ_eff)^n (0: γ fixed)
 NPG = 51
 # ---- controller-state columns shared by all controllers ---------------------------------------------
 CS_PSID, CS_ZETA, CS_INIT, CS_BHAT = range(4)  # held ψd [rad], ζ [rad/s], initialised flag, ALOS β̂ [rad]
@@ -133,10 +133,10 @@ class GuidanceGains(GainsBase):
     # through the cross-track loop ė = −(U_d/Δ) e + c̃ before ĉ has learnt it; a larger error is the LOS approach,
     # whose integral would wind ĉ up to a drift that is not there (0: the gate Δ/4 alone)
     c_gate: float = 0.0
-    # the ALOS rate follows the scheduled lookahead (z_frac > 0): γ_eff = γ (Δ/Δ_eff)². Near the path the ALOS loop
-    # is ė = −(U/Δ_eff) e − U β̃, β̂̇ = γ e, i.e. s² + (U/Δ_eff) s + γU, whose slow root ≈ γΔ_eff; γ designed at the
-    # straight-leg Δ (γU = (U/Δ)²/5) keeps the damping √5/2 and the slow root U/(5Δ_eff) at every Δ_eff only if it
-    # grows as (Δ/Δ_eff)² (False: γ fixed, whose slow root in a turn at Δ_min is 1/(γ Δ_min), 400 s on CyberShip II)
+    # the ALOS rate follows the scheduled lookahead (z_frac > 0): γ_eff = γ (Δ/Δ_eff)^n. Near the path the ALOS loop
+    # is ė = −(U/Δ_eff) e − U β̃, β̂̇ = γ e, i.e. s² + (U/Δ_eff) s + γU, whose slow root ≈ γΔ_eff. With γ designed at
+    # the straight-leg Δ (γU = (U/Δ)²/5), n = 1 keeps the slow root γΔ at every Δ_eff and n = 2 the damping √5/2
+    # (0: γ fixed, whose slow root in a turn at Δ_min is 1/(γ Δ_min), 403 s on CyberShip II; docs/controllers.md)
     gamma_beta_sched: float = 0.0
 
     _RANGES: ClassVar = {
@@ -537,7 +537,7 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
         Ud_dot = 0.0
     if p[i, P_FZ] > 0.0 and p[i, P_BETA_ON] != 0.0:
         Delta = scheduled_lookahead(p, i, max(Ud, 1e-6), chipd)
-        if p[i, P_GSCHED] != 0.0:  # the ALOS loop's damping at the scheduled Δ (GuidanceGains.gamma_beta_sched)
+        if p[i, P_GSCHED] != 0.0:  # the ALOS rate on the scheduled Δ (GuidanceGains.gamma_beta_sched)
             gamma *= (p[i, P_DELTA] / Delta) ** p[i, P_GSCHED]
     # geometric task: the LOS course over ground (Fossen 2021 eq. 12.104 without the sideslip terms)
     chil = chip - math.atan(e / Delta)

@@ -80,6 +80,40 @@ def test_fused_loop_equals_the_python_loop_for_each_compiled_controller(name):
 
 
 @pytest.mark.parametrize("fused", [True, False])
+def test_a_record_writes_into_the_callers_arrays_what_it_would_keep(fused):
+    """``out``: the run's own result arrays are the record's (evaluation.runner, one controller), written in place,
+    with the same values as a record of its own, and without a new compile of the fused kernel (same typing)."""
+    runs = []
+    for into in (False, True):
+        sim, rngs = _sim(3)
+        c = controllers.make("aismc-ndo", sim.vessel)
+        c.reset(3)
+        lp = ClosedLoop(sim, c, rngs=rngs, fused=fused)
+        full = {"epos": np.full((41, 3), np.nan), "xte": np.full((41, 3), np.nan), "tau": np.full((40, 3, 2), np.nan)}
+        out = {"epos": full["epos"][1:], "xte": full["xte"][1:], "tau": full["tau"]} if into else None
+        rec = lp.record(40, out=out)
+        before = len(lp._kernel.kernels[0].signatures) if fused else 0
+        lp.run(15, rec, at=0)
+        lp.run(25, rec, at=15)
+        if fused:
+            assert len(lp._kernel.kernels[0].signatures) == before  # the views are typed as its own arrays
+        runs.append((rec, full))
+    (own, _), (into, full) = runs
+    for key in ("epos", "xte", "tau"):
+        assert np.shares_memory(getattr(into, key), full[key])
+        np.testing.assert_array_equal(getattr(into, key), getattr(own, key), err_msg=key)
+    assert np.isnan(full["epos"][0]).all() and not np.isnan(full["epos"][1:]).any()  # row 0 is the caller's
+    sim, rngs = _sim(3)
+    c = controllers.make("aismc-ndo", sim.vessel)
+    c.reset(3)
+    lp = ClosedLoop(sim, c, rngs=rngs)
+    with pytest.raises(ValueError, match=r"out\['epos'\] must be .*shape \(40, 3\)"):
+        lp.record(40, out={"epos": np.zeros((41, 3))})
+    with pytest.raises(ValueError, match=r"out\['tau'\] must be .*not C-contiguous"):
+        lp.record(40, out={"tau": np.zeros((40, 6, 2))[:, ::2]})
+
+
+@pytest.mark.parametrize("fused", [True, False])
 def test_chattering_sum_weighs_each_channel_of_the_recorded_commands(fused):
     # ACC_CHAT = Σ_steps w_u |Δτu|/τu_max + w_r |Δτr|/τr_max, recomputed here from the recorded τ series
     sums = {}

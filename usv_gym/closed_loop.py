@@ -482,6 +482,19 @@ class _RowsPlant:
 
 
 # ---------------------------------------------------------------------------------------------- records
+def _record_array(out: np.ndarray | None, shape: tuple, name: str) -> np.ndarray:
+    """A record's array: zeros of ``shape``, or the caller's ``out`` written in place (a C-contiguous float64 array of
+    that shape, so that the fused kernel is typed as for its own arrays and compiles nothing more)."""
+    if out is None:
+        return np.zeros(shape)
+    if out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError(
+            f"out[{name!r}] must be a writeable C-contiguous float64 array of shape {shape}, got "
+            f"{out.dtype} {out.shape}{'' if out.flags.c_contiguous else ' (not C-contiguous)'}"
+        )
+    return out
+
+
 class Record:
     """Per-step records of one :class:`ClosedLoop` over ``n_steps`` control steps (entry s: after step s, at
     t_{s+1}; ``sig`` at t_s, right after the controller call). Arrays not asked for have length 0.
@@ -489,14 +502,26 @@ class Record:
     ``epos``, ``xte`` (n_steps, n) position and cross-track error [m]; ``tau`` (n_steps, n, 2) applied τ; first row
     only: ``state``, ``ref`` (n_steps, 6), ``tau_env`` (n_steps, 3), ``sig`` (n_steps, nsig) the controller's
     signal matrix (compiled controllers) or ``signals`` name → (n_steps,) (any other controller, first row).
+    ``out`` (name → array, for ``epos``, ``xte``, ``tau``): arrays of the caller that the record writes into instead
+    of its own (a Monte Carlo run's result arrays: no second copy of ~200 MB to allocate and fill).
     """
 
-    def __init__(self, n_steps: int, n: int, nsig: int, errors: bool = True, tau: bool = True, first: bool = True):
+    def __init__(
+        self,
+        n_steps: int,
+        n: int,
+        nsig: int,
+        errors: bool = True,
+        tau: bool = True,
+        first: bool = True,
+        out: dict[str, np.ndarray] | None = None,
+    ):
         K = int(n_steps)
         self.n_steps = K
-        self.epos = np.zeros((K if errors else 0, n))
-        self.xte = np.zeros((K if errors else 0, n))
-        self.tau = np.zeros((K if tau else 0, n, 2))
+        out = {} if out is None else out
+        self.epos = _record_array(out.get("epos"), (K if errors else 0, n), "epos")
+        self.xte = _record_array(out.get("xte"), (K if errors else 0, n), "xte")
+        self.tau = _record_array(out.get("tau"), (K if tau else 0, n, 2), "tau")
         self.state = np.zeros((K if first else 0, 6))
         self.ref = np.zeros((K if first else 0, 6))
         self.tau_env = np.zeros((K if first else 0, 3))
@@ -662,11 +687,14 @@ class ClosedLoop:
         else:
             self._plant = _RowsPlant(self)
 
-    def record(self, n_steps: int, errors: bool = True, tau: bool = True, first: bool = True) -> Record:
-        """An empty :class:`Record` of ``n_steps`` steps for this loop's rows and controller."""
+    def record(
+        self, n_steps: int, errors: bool = True, tau: bool = True, first: bool = True, out: dict | None = None
+    ) -> Record:
+        """An empty :class:`Record` of ``n_steps`` steps for this loop's rows and controller (``out``: arrays it
+        writes into, see :class:`Record`)."""
         c = self.ctrl.inner if self.decider else self.ctrl
         nsig = c.sig.shape[1] if self.law is not None else 0
-        return Record(n_steps, self.n, nsig, errors, tau, first)
+        return Record(n_steps, self.n, nsig, errors, tau, first, out)
 
     # ------------------------------------------------------------------ noise
     def _draw_step_noise(self, live) -> None:

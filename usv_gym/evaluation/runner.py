@@ -141,7 +141,12 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     rows = [slice(ci * ns, (ci + 1) * ns) for ci in range(nc)]
     laws = shared_laws(ctrls)  # one fused kernel for every compiled controller of the run (one compile, not one each)
     loops = [ClosedLoop(sim, c, sl, rngs[sl], laws=laws) for c, sl in zip(ctrls, rows)]
-    recs = [lp.record(K) for lp in loops]
+    # One controller (a Monte Carlo run): its records are the run's arrays, written in place by the kernel (the copy
+    # below would otherwise allocate and fill a second ~200 MB for 1000 episodes × 300 s: ~20 % of such a run).
+    # Several: the rows of each are columns of the run's arrays (not contiguous), so each records its own and they
+    # are copied in.
+    own = nc == 1
+    recs = [lp.record(K, out={"epos": epos[1:], "xte": xte[1:], "tau": tau} if own else None) for lp in loops]
     end = np.full(n, K, dtype=np.int64)
     terminated = np.zeros(n, dtype=bool)
     k = 0
@@ -166,7 +171,8 @@ def run_scenario(scenario, names: list[str], seeds: list[int], progress=None, ma
     signals = []
     for ci, (lp, rec) in enumerate(zip(loops, recs)):
         sl = lp.rows
-        epos[1:, sl], xte[1:, sl], tau[:, sl] = rec.epos, rec.xte, rec.tau
+        if not own:
+            epos[1:, sl], xte[1:, sl], tau[:, sl] = rec.epos, rec.xte, rec.tau
         state[1:, ci], ref[1:, ci], tau_env[:, ci] = rec.state, rec.ref, rec.tau_env
         names_c = _signal_names(lp)
         signals.append({**{nm: rec.sig[:, j] for j, nm in enumerate(names_c)}, **rec.signals})
@@ -218,9 +224,9 @@ def fixed_time_study(
     c = controllers.make("aismc-ndo", vessel)
     c.reset(n)
     loop = ClosedLoop(sim, c, rngs=rngs, laws=laws)
-    rec = loop.record(K, tau=False, first=False)
     e = np.empty((K + 1, n))
     e[0] = sim.epos
+    rec = loop.record(K, tau=False, first=False, out={"epos": e[1:]})
     k = 0
     while k < K:
         m = min(PROGRESS_STEPS, K - k)
@@ -228,7 +234,6 @@ def fixed_time_study(
         k += m
         if progress is not None:
             progress.update(m)
-    e[1:] = rec.epos
     from usv_gym.metrics import convergence_time
 
     t = np.arange(K + 1) * dt

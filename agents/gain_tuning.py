@@ -261,7 +261,10 @@ class GainSchedule:
         self.apply(rows)
 
     def update(self, a: np.ndarray) -> None:
-        self.log += np.clip(self.c * np.clip(a, -1.0, 1.0) - self.log, -self.max_log_rate, self.max_log_rate)
+        # np.minimum/np.maximum: np.clip's bits (NaN included), without its Python-level dispatch (~2 µs a call)
+        d = self.c * np.minimum(np.maximum(a, -1.0), 1.0) - self.log
+        r = self.max_log_rate
+        self.log += np.minimum(np.maximum(d, -r, out=d), r, out=d)
         self.apply()
 
     def apply(self, rows=None) -> None:
@@ -282,9 +285,10 @@ class GainSchedule:
 
     def log_rate(self, before: np.ndarray) -> np.ndarray:
         """Mean |Δ log θ| / c per row since ``before`` (the ``gain_rate`` reward term's measure)."""
+        k = self.log.shape[1]  # np.add.reduce(·, axis=1) / k is how ndarray.mean computes it (the same bits)
         if isinstance(self.c, float):  # one range for every gain: the round-1 expression, bit for bit
-            return np.abs(self.log - before).mean(axis=1) / self.c
-        return (np.abs(self.log - before) / self.c).mean(axis=1)
+            return np.add.reduce(np.abs(self.log - before), axis=1) / k / self.c
+        return np.add.reduce(np.abs(self.log - before) / self.c, axis=1) / k
 
     def set_fixed(self, a: np.ndarray) -> None:
         """Jump (no rate limit) to the fixed multipliers θ0·exp(c·a) of ``a`` (n, k) in [-1, 1] and apply them."""
@@ -709,7 +713,7 @@ class GainTuningCore(SimulatorLike):
 
         Sensor noise is drawn from the generators of the ``live`` rows only (all when None): a row the
         vector env resets after this call must not consume its generator first."""
-        a = np.clip(action, -1.0, 1.0)
+        a = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip's bits, without its dispatch
         if self.mode == "gains":
             before = self.schedule.log.copy()
             self.schedule.update(a)

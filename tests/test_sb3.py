@@ -39,3 +39,28 @@ def test_adapter_requires_same_step():
 
     with pytest.raises(ValueError, match="SameStep"):
         SB3VecEnv(gym.make_vec("USVPathTracking-v0", num_envs=2))
+
+
+@pytest.mark.parametrize("env_id", ["USVPathTracking-v0", "USVGainTuning-v0"])
+def test_adapter_without_the_envs_info_arrays_gives_what_it_gives_with_them(env_id):
+    """SB3VecEnv switches off the native env's per-step info arrays (it reads only final_obs and the termination
+    reasons): the same observations, rewards, dones and per-env infos, over truncations and terminations."""
+    kw = dict(n_envs=3, seed=4, scenario="random", horizon=3.0, lost_distance=1.2)
+    lean, full = make_sb3_vec_env(env_id, **kw), make_sb3_vec_env(env_id, **kw)
+    assert lean.venv.step_info is False
+    full.venv.step_info = True
+    assert make_sb3_vec_env(env_id, info_keys=("position_error",), **kw).venv.step_info is True
+    np.testing.assert_array_equal(lean.reset(), full.reset())
+    rng = np.random.default_rng(0)
+    seen = {"terminal_observation": 0, "termination_reason": 0, "TimeLimit.truncated": 0}
+    for _ in range(40 if env_id == "USVPathTracking-v0" else 8):
+        a = rng.uniform(-1, 1, (3, lean.action_space.shape[0])).astype(np.float32)
+        out_l, out_f = lean.step(a), full.step(a)
+        for x, y in zip(out_l[:3], out_f[:3]):
+            np.testing.assert_array_equal(x, y)
+        for il, if_ in zip(out_l[3], out_f[3]):
+            assert il.keys() == if_.keys()
+            for key in il:
+                np.testing.assert_array_equal(il[key], if_[key], err_msg=key)
+                seen[key] = seen.get(key, 0) + 1
+    assert seen["terminal_observation"] > 0 and seen["termination_reason"] > 0  # both kinds of end were compared

@@ -32,7 +32,9 @@ class SB3VecEnv(VecEnv):
     """Wrap a native ``gymnasium.vector.VectorEnv`` of this package (created with autoreset_mode="SameStep").
 
     ``info_keys`` names per-env scalar info entries to copy into SB3's per-env info dicts (e.g.
-    ``("position_error",)``); by default only what SB3 needs is passed, for speed.
+    ``("position_error",)``); by default only what SB3 needs is passed, for speed: then the native env (when
+    ``venv`` is one, not wrapped) is told not to build its per-step info arrays at all
+    (``USVPathTrackingVectorEnv.step_info = False``; its observations, rewards and flags do not change).
     """
 
     def __init__(self, venv: gym.vector.VectorEnv, info_keys: tuple[str, ...] = ()):
@@ -41,6 +43,8 @@ class SB3VecEnv(VecEnv):
             raise ValueError(f"SB3VecEnv needs a vector env with autoreset_mode=SameStep, got {mode}")
         self.venv = venv
         self.info_keys = tuple(info_keys)
+        if not self.info_keys and venv.unwrapped is venv and hasattr(venv, "step_info"):
+            venv.step_info = False  # SB3 reads only final_obs and termination_reason (no wrapper reads the rest)
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
 

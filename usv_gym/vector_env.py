@@ -45,6 +45,9 @@ class USVPathTrackingVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    # False: ``step`` returns only ``termination_reason`` (and in SameStep mode ``final_obs``) in its info, not the
+    # per-step arrays; set by :class:`usv_gym.sb3.SB3VecEnv`, which reads nothing else (≈ 15–30 µs of a step).
+    step_info = True
 
     def __init__(
         self,
@@ -175,7 +178,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         reasons = self._reasons(terminated) if np.count_nonzero(terminated) else None
         if reasons is not None:
             clear_nonfinite_force(sim, np.flatnonzero(terminated))
-        info = self._info(self._mask, reasons)
+        info = self._info(self._mask, reasons) if self.step_info else _with_reasons({}, reasons)
         done = terminated | truncated
         if mode is AutoresetMode.NEXT_STEP:
             self._needs_reset = done  # a fresh array, not returned
@@ -187,7 +190,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
                 sim.reset_row(int(i), self._rngs[i])
                 self._steps[i] = 0
             final_info = info  # the step's info (reasons included); the returned one shows the fresh rows
-            info = self._info(self._mask, reasons)
+            info = self._info(self._mask, reasons) if self.step_info else _with_reasons({}, reasons)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
         return sim.obs.astype(np.float32), rewards, terminated, truncated, info

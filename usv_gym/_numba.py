@@ -15,6 +15,7 @@ rather than raising, as the physics expects):
 * :func:`called_row` — a separately compiled (called, not inlined) build of a row function, for fused
   kernels that would take minutes to compile fully inlined.
 
+:func:`stack_array` gives compiled code a float64 work array on its own stack (no allocation).
 :func:`python_body` is a compiled function's plain-Python original (to evaluate the same equation from
 Python without a compiled call). :func:`renamed` gives a function's code another name (and other
 globals), so each variant compiles and caches under its own name.
@@ -24,9 +25,22 @@ from __future__ import annotations
 
 import types
 
-from numba import njit
+import numpy as np
+from numba import config, njit
+from numba import types as nbtypes
+from numba.core import cgutils
+from numba.extending import intrinsic
 
-__all__ = ["called_row", "compiled", "inline_row", "parallel_kernel", "python_body", "renamed", "serial_kernel"]
+__all__ = [
+    "called_row",
+    "compiled",
+    "inline_row",
+    "parallel_kernel",
+    "python_body",
+    "renamed",
+    "serial_kernel",
+    "stack_array",
+]
 
 _COMMON = {"cache": True, "error_model": "numpy"}
 
@@ -69,3 +83,27 @@ def parallel_kernel(fn):
 def called_row(fn):
     """A separately compiled, called (not inlined) row function, without reference counting."""
     return njit(_nrt=False, **_COMMON)(fn)
+
+
+def stack_array(n: int):
+    """A function of no arguments that returns a float64 work array of ``n`` entries (a pointer, read and written as
+    ``a[k]``; no bounds check), uninitialised, on the stack of
+    the compiled function that calls it (one ``alloca`` in its entry block: no allocation, no reference count; valid
+    until that function returns). LLVM knows that such an array aliases none of the function's array arguments, so
+    a loop that reads them and writes it can be vectorised (a loop writing into an argument it also reads is not).
+    With numba disabled (``NUMBA_DISABLE_JIT=1``) it returns ``np.empty(n)``."""
+    n = int(n)
+    if config.DISABLE_JIT:
+        return lambda: np.empty(n)
+
+    @intrinsic
+    def _alloca(typingctx):
+        def codegen(context, builder, signature, args):
+            return cgutils.alloca_once(builder, context.get_value_type(nbtypes.float64), size=n)
+
+        return nbtypes.CPointer(nbtypes.float64)(), codegen
+
+    def buffer():
+        return _alloca()  # a pointer, indexed like the array (an array object could not be returned without NRT)
+
+    return njit(inline="always", error_model="numpy")(buffer)

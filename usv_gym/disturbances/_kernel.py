@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._numba import called_row, inline_row, python_body, renamed
+from .._numba import called_row, inline_row, python_body, renamed, stack_array
 from ..layout import VP_AFW, VP_ALW, VP_CB, VP_HULL_BEAM, VP_HULL_SPACING, VP_HULLS, VP_LENGTH
 
 # flags
@@ -120,6 +120,17 @@ def _sinc_dsinc(z, sz, cz):
     return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _sinc_dsinc_both(z, sz, cz):
+    """:func:`_sinc_dsinc` with both branches evaluated and one selected (the same numbers, no jump: the wave loop
+    stays branch-free, so LLVM vectorises it)."""
+    inv = 1.0 / z  # inf or NaN at z = 0: not selected then
+    sinc = sz * inv
+    dsinc = (cz - sinc) * inv
+    near = abs(z) < 1e-3
+    return (1.0 - z * z / 6.0) if near else sinc, (-z / 3.0 + z * z * z / 30.0) if near else dsinc
+
+
 @inline_row
 def _anchor(scratch, i, h):
     """Whether the step of row i starting now may carry its phases' sin/cos on from the last step's (True) or
@@ -196,6 +207,13 @@ def sincos_small(z):
     the series to z⁹ / z¹⁰ has truncation error below 3e-18; larger arguments use :func:`sincos_near`."""
     if not abs(z) <= 0.125:
         return sincos_near(z)
+    return _sincos_series(z)
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _sincos_series(z):
+    """:func:`sincos_small`'s series for |z| ≤ 1/8 (the same numbers there), with no range test: the caller checks
+    the range (:func:`_wave_forces_at` counts the arguments beyond it and then takes the general path)."""
     w = z * z
     s = _S4
     s = _S3 + w * s
@@ -207,6 +225,33 @@ def sincos_small(z):
     c = _C2 + w * c
     c = _C1 + w * c
     return z + z * w * s, 1.0 + w * c
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _sincos_series_near(z):
+    """:func:`sincos_small` for |z| ≤ 1 (the same numbers): both of its series evaluated and the one it uses
+    selected, with no jump (the wave phase's stage increment ω·2h exceeds 1/8 for the spectrum's fast components)."""
+    w = z * z
+    s = _S8
+    s = _S7 + w * s
+    s = _S6 + w * s
+    s = _S5 + w * s
+    s = _S4 + w * s
+    s = _S3 + w * s
+    s = _S2 + w * s
+    s = _S1 + w * s
+    c = _C9
+    c = _C8 + w * c
+    c = _C7 + w * c
+    c = _C6 + w * c
+    c = _C5 + w * c
+    c = _C4 + w * c
+    c = _C3 + w * c
+    c = _C2 + w * c
+    c = _C1 + w * c
+    s1, c1 = _sincos_series(z)
+    small = abs(z) <= 0.125
+    return s1 if small else z + z * w * s, c1 if small else 1.0 + w * c
 
 
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
@@ -315,9 +360,99 @@ def _series3(dp, scratch, i, t, h, carry):
             scratch[i, c + 5], scratch[i, c + 6] = vw * cb, vw * sb
 
 
+# Each wave component's terms at a stage, on the stack of :func:`_wave_forces_at` (at WT_* NW + j): X₁ / sin θ,
+# Y₁ / sin θ, N₁ / cos θ (a monohull's), sin θ, cos θ, the drift's q cos μ|cos μ| and q sin μ|sin μ|, k sin μ.
+WT_AX, WT_AY, WT_AN, WT_STH, WT_CTH, WT_XD, WT_YD, WT_KY = range(8)
+_wave_terms = stack_array(8 * NW)
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _wave_component(wt, j, P, qk, L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth):
+    """One component's terms of :func:`_wave_forces_general` at this stage, into ``wt`` (the same expressions; the
+    layout ``WT_*``)."""
+    sinc_x, dsinc_x = _sinc_dsinc_both(hx, shx, chx)
+    sinc_y, dsinc_y = _sinc_dsinc_both(hy, shy, chy)
+    wt[WT_AX * NW + j] = -2.0 * P * B * shx * sinc_y
+    wt[WT_AY * NW + j] = -2.0 * P * L * shy * sinc_x
+    wt[WT_AN * NW + j] = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)
+    wt[WT_STH * NW + j] = sth
+    wt[WT_CTH * NW + j] = cth
+    wt[WT_XD * NW + j] = qk * kx * abs(kx)
+    wt[WT_YD * NW + j] = qk * ky * abs(ky)
+    wt[WT_KY * NW + j] = ky
+
+
 @called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer
 def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
-    """(fx, fy, fn) plus the Froude-Krylov and drift forces of the waves (see :func:`env_forces_at`)."""
+    """(fx, fy, fn) plus the Froude-Krylov and drift forces of the waves (see :func:`env_forces_at`): the numbers of
+    :func:`_wave_forces_general`, bit for bit, computed so that the loop over the components has no jump and no
+    running sum, which LLVM then vectorises: each component's terms into a work array on the stack
+    (:func:`_wave_component`), the twin hulls' factor in a second loop, then the sums in the general path's order.
+    A heading rotation beyond 1/8 or a phase rotation beyond 1 (where :func:`sincos_small` calls libm: a fast wave on
+    a coarse step), or a NaN, sends the stage to the general path."""
+    L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
+    nh, s = vp[i, VP_HULLS], 0.5 * vp[i, VP_HULL_SPACING]
+    cb = nh * vp[i, VP_CB]
+    wt = _wave_terms()  # not the scratch row: a loop writing into an array it reads is not vectorised
+    if slot == 0:  # the step's start: the kept sin/cos (the loops differ only in where those come from)
+        for j in range(NW):
+            o = DP_WAVE + WAVE_FIELDS * j
+            q = SC_WAVE + SC_WAVE_FIELDS * j
+            kcb, ksb = dp[i, o + 6], dp[i, o + 7]
+            kx = kcb * cpsi + ksb * spsi
+            ky = ksb * cpsi - kcb * spsi
+            _wave_component(
+                wt, j, cb * dp[i, o], scratch[i, q + 8], L, B, kx, ky, 0.5 * L * kx, 0.5 * B * ky,
+                scratch[i, q + 2], scratch[i, q + 3], scratch[i, q + 4], scratch[i, q + 5],
+                scratch[i, q + 6], scratch[i, q + 7],
+            )  # fmt: skip
+    else:
+        tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
+        far = 0  # rotations beyond the series' range (or NaN)
+        for j in range(NW):
+            o = DP_WAVE + WAVE_FIELDS * j
+            q = SC_WAVE + SC_WAVE_FIELDS * j
+            kcb, ksb = dp[i, o + 6], dp[i, o + 7]
+            kx = kcb * cpsi + ksb * spsi
+            ky = ksb * cpsi - kcb * spsi
+            hx, hy = 0.5 * L * kx, 0.5 * B * ky
+            z1 = hx - scratch[i, q]
+            z2 = hy - scratch[i, q + 1]
+            z3 = dp[i, o + 1] * tt - (kcb * dx + ksb * dy)
+            far += (not abs(z1) <= 0.125) + (not abs(z2) <= 0.125) + (not abs(z3) <= 1.0)
+            sd, cd = _sincos_series(z1)  # heading increments: tiny
+            shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
+            sd, cd = _sincos_series(z2)
+            shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
+            sd, cd = _sincos_series_near(z3)
+            sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
+            _wave_component(wt, j, cb * dp[i, o], scratch[i, q + 8], L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth)
+        if far:
+            return _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn)
+    if s != 0.0:  # twin hulls: the general path's factor (sincos_small of |k_y s|, small for any wave felt)
+        for j in range(NW):
+            ss, cs = sincos_small(wt[WT_KY * NW + j] * s)
+            ax = wt[WT_AX * NW + j]
+            wt[WT_AN * NW + j] = wt[WT_AN * NW + j] * cs + ax * s * ss
+            wt[WT_AX * NW + j] = ax * cs
+            wt[WT_AY * NW + j] *= cs
+    xd = 0.0
+    yd = 0.0
+    for j in range(NW):  # the general path's order of summation
+        fx += wt[WT_AX * NW + j] * wt[WT_STH * NW + j]
+        fy += wt[WT_AY * NW + j] * wt[WT_STH * NW + j]
+        fn += wt[WT_AN * NW + j] * wt[WT_CTH * NW + j]
+        xd += wt[WT_XD * NW + j]
+        yd += wt[WT_YD * NW + j]
+    fx += nh * B * xd
+    fy += L * yd
+    return fx, fy, fn
+
+
+@called_row  # called, not inlined: inlined into every stage and kernel it made the first compile ~3× longer
+def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
+    """(fx, fy, fn) plus the Froude-Krylov and drift forces of the waves (see :func:`env_forces_at`); any stage
+    rotation (:func:`_wave_forces_at` computes the same numbers faster when they are all small)."""
     # Froude–Krylov force of each wave component on the hull, −∮ p n dS = ρ ∫_V ∂u/∂t dV (linear waves; Faltinsen
     # 1990, *Sea Loads on Ships and Offshore Structures*, §3, Froude–Krylov part only; no diffraction, no
     # radiation). The integral is taken over each hull's box L × b × T (b the beam of one hull) and scaled by the

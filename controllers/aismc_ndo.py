@@ -194,6 +194,7 @@ class AISMCGains(SMCGains):
     }
 
     def _check(self) -> None:
+        super()._check()
         for lo, hi in (("lam1", "lam1_max"), ("lam2", "lam2_max"), ("rho1", "rho1_max"), ("rho2", "rho2_max")):
             if getattr(self, lo) > getattr(self, hi):
                 raise ValueError(f"AISMCGains.{lo} must be in [0, {hi} = {getattr(self, hi)}], got {getattr(self, lo)}")

@@ -155,6 +155,7 @@ class GainsBase:
     _RANGES: ClassVar[dict[str, tuple[float, float, bool, bool]]] = {}
     _DIMS: ClassVar[dict[str, tuple[float, float]]] = {}
     _CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {}
+    _INF_OK: ClassVar[frozenset[str]] = frozenset()  # fields whose "off" value is +inf (range otherwise as _RANGES)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -173,13 +174,16 @@ class GainsBase:
             if isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{type(self).__name__}.{name} must be a finite number, got {value!r}")
             lo, hi, lo_open, hi_open = self._RANGES.get(name, (-math.inf, math.inf, False, False))
-            ok = isinstance(value, (int, float)) and math.isfinite(float(value))
+            ok = isinstance(value, (int, float)) and (
+                math.isfinite(float(value)) or (name in self._INF_OK and float(value) == math.inf)
+            )
             if ok:
                 v = float(value)
                 ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
             if not ok:
                 rng = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
-                raise ValueError(f"{type(self).__name__}.{name} must be a finite number in {rng}, got {value!r}")
+                what = "a finite number or inf" if name in self._INF_OK else "a finite number"
+                raise ValueError(f"{type(self).__name__}.{name} must be {what} in {rng}, got {value!r}")
             object.__setattr__(self, name, float(value))
         self._check()
 

@@ -226,7 +226,8 @@ def design(vessel: VesselParams | str, kind: str = "model") -> dict[str, float |
         # design_current) leaves through the cross-track loop, V Δ/U_d (CyberShip II: 0.87 m on a straight leg, 0.47 m
         # in a 10 L turn, against Δ/4 = 1.95 / 0.63 m): the approach inside Δ/4 wound ĉ up to 0.0057 m/s in calm
         # water (PID, waypoints, seed 1), which decayed over ≈ 700 s (docs/controllers.md, "Round 5")
-        "c_gate": design_current(v) if gamma_c > 0.0 else 0.0,
+        # (math.inf = Δ/4 alone: no drift estimate, or a design sea state without current)
+        "c_gate": design_current(v) if gamma_c > 0.0 and design_current(v) > 0.0 else math.inf,
         # lookahead scheduled on the course zero of the path's turn (non-minimum-phase hulls only; Δ above is
         # the straight-leg value, the largest): ω_χ = min(kψ/3, 0.7 z(v_ss)), Δ ≥ 2L
         "z_frac": 0.7 if nmp else 0.0,

@@ -77,6 +77,11 @@ PREVIEW_SAMPLES = 24  # samples of the preview integral over [0, PREVIEW_SPAN·�
 PREVIEW_SPAN = 4.0  # × τ_p: the weight e^{−s/τ_p} has fallen to 1.8 % at the end
 INVERSION_SAMPLES = 48  # Heun steps of the backward sway integration over [0, INVERSION_SPAN/z]
 INVERSION_SPAN = 6.0  # × 1/z (the straight-leg zero, the slowest zero dynamics): the end's error falls by e^{−6}
+INVERSION_T_MAX = 1000.0  # s, cap on that horizon (CyberShip II's slowest preset, 0.15 m/s: 6/z = 272 s)
+INVERSION_HJ = 1.0  # largest h·J of one backward Heun step (J = ∂β̇/∂β, local; the step is stable below 2)
+INVERSION_MAX_STEPS = 4096  # sub-steps in all before the inversion gives up (the averaged preview answers)
+INVERSION_DB = 1e-6  # rad, the finite difference of J
+INVERSION_TOL = 2e-3  # rad, largest Euler–Heun difference of one step (else split: the path turns within it)
 # the preview's weights e^{−s_j/τ_p} at the midpoints s_j = (j + ½)·h, h = PREVIEW_SPAN·τ_p/PREVIEW_SAMPLES: s_j/τ_p
 # does not depend on τ_p, so the weights are constants (computed once, not per row and step), normalised to sum 1
 _PREVIEW_W = np.exp(-(np.arange(PREVIEW_SAMPLES) + 0.5) * (PREVIEW_SPAN / PREVIEW_SAMPLES))
@@ -131,8 +136,9 @@ class GuidanceGains(GainsBase):
     preview_inversion: bool = False
     # the drift estimate integrates only within |p − p_d| ≤ min(Δ/4, c_gate Δ/U_d): the error a drift of c_gate leaves
     # through the cross-track loop ė = −(U_d/Δ) e + c̃ before ĉ has learnt it; a larger error is the LOS approach,
-    # whose integral would wind ĉ up to a drift that is not there (0: the gate Δ/4 alone)
-    c_gate: float = 0.0
+    # whose integral would wind ĉ up to a drift that is not there (math.inf: the gate Δ/4 alone; continuous in c_gate,
+    # 0 = a zero gate, ĉ never integrates)
+    c_gate: float = math.inf
     # the ALOS rate follows the scheduled lookahead (z_frac > 0): γ_eff = γ (Δ/Δ_eff)^n. Near the path the ALOS loop
     # is ė = −(U/Δ_eff) e − U β̃, β̂̇ = γ e, i.e. s² + (U/Δ_eff) s + γU, whose slow root ≈ γΔ_eff. With γ designed at
     # the straight-leg Δ (γU = (U/Δ)²/5), n = 1 keeps the slow root γΔ at every Δ_eff and n = 2 the damping √5/2
@@ -162,7 +168,7 @@ class GuidanceGains(GainsBase):
         "t_preview": (0.0, math.inf, False, False),
         "beta_fb_loop": (0.0, 1.0, False, True),
         "t_preview_z": (0.0, math.inf, False, False),
-        "c_gate": (0.0, math.inf, False, False),
+        "c_gate": (0.0, math.inf, False, False),  # math.inf allowed (_INF_OK): the gate Δ/4 alone
         "gamma_beta_sched": (0.0, 2.0, False, False),
     }
     # SI dimension (length exponent, time exponent) for scaling to another hull
@@ -186,6 +192,17 @@ class GuidanceGains(GainsBase):
         "c_gate": (1, -1),
     }
     _CHOICES: ClassVar = {"guidance": GUIDANCE_MODES}
+    _INF_OK: ClassVar = frozenset({"c_gate"})
+
+    def _check(self) -> None:
+        # the stable inversion replaces the LOS sideslip feedforward from the path preview: without LOS guidance,
+        # sideslip compensation and the preview it would be accepted and never run
+        if self.preview_inversion and not (self.guidance == "los" and self.beta_comp and self.path_preview):
+            raise ValueError(
+                f"{type(self).__name__}.preview_inversion=True needs guidance='los', beta_comp=True and "
+                f"path_preview=True, got guidance={self.guidance!r}, beta_comp={self.beta_comp}, "
+                f"path_preview={self.path_preview}"
+            )
 
 
 def pack_guidance(g: GuidanceGains, vessel: VesselParams, n_total: int) -> np.ndarray:
@@ -374,6 +391,8 @@ def sway_inversion_rate(p, i, U, Udot, rp, beta):
     c0 = m22 * (U * cb * rp + Udot * sb) - (p[i, P_YV] + p[i, P_YVV] * av) * v
     a = (p[i, P_SW_M11] - m22) * U * cb - p[i, P_YR] - p[i, P_YVR] * av
     b = -p[i, P_YRR]
+    if not (abs(c0) < math.inf and abs(a) < math.inf and abs(b) < math.inf):  # a non-finite model or state
+        return math.nan, math.nan
     if c0 <= 0.0:  # r ≥ 0: b r² + (a − Y_|r|v v) r + c0 = 0
         A = a - p[i, P_YRV] * v
         den = A + math.sqrt(max(A * A - 4.0 * b * c0, 0.0))
@@ -398,34 +417,89 @@ def _path_speed_turn(pp, i, t):
 
 
 @compiled
+def straight_leg_zero(p, i, U):
+    """The straight-leg course zero z [rad/s] at speed U [m/s] (v = 0, r = 0: linear sway damping d22 = −Y_v),
+    z = d22 U/(M11 U − Y_r − m22 U) (controllers.defaults, step 2; :func:`course_zero` at r = 0); ∞ where the course
+    is minimum phase. The one copy the preview's numba rows use (the Python layer: usv_gym.paths.feasibility)."""
+    den = p[i, P_SW_M11] * U - p[i, P_YR] - p[i, P_M22] * U
+    return -p[i, P_YV] * U / den if den > 0.0 else math.inf
+
+
+@compiled
+def _heun_back(pp, p, i, tlo, h, m, beta, U1, Ud1, r1):
+    """β at tlo from β at tlo + h [s] by m backward Heun steps of the zero dynamics (:func:`sway_inversion_rate`),
+    (U1, U̇1, r1) the path's at tlo + h; and the sum of the steps' Euler–Heun differences ½ h_s |k2 − k1| [rad]."""
+    hs = h / m
+    err = 0.0
+    for q in range(m, 0, -1):
+        U0, Ud0, r0 = _path_speed_turn(pp, i, tlo + (q - 1) * hs)
+        k1 = sway_inversion_rate(p, i, U1, Ud1, r1, beta)[0] if U1 > 0.0 else 0.0
+        bp = beta - hs * k1
+        k2 = sway_inversion_rate(p, i, U0, Ud0, r0, bp)[0] if U0 > 0.0 else 0.0
+        beta = beta - 0.5 * hs * (k1 + k2)
+        err += 0.5 * hs * abs(k2 - k1)
+        U1, Ud1, r1 = U0, Ud0, r0
+    return beta, err
+
+
+@compiled
 def sway_inversion_row(pp, p, cs, i, t, z):
     """The stable inversion of the nominal nonlinear sway row along row i's path (Devasia, Chen & Paden 1996): the
     bounded sideslip β*(t) [rad] with which the hull's ground course is the path's, into ``cs[i, CS_BINV]``, its yaw
-    rate r* = r_p − β̇* into ``cs[i, CS_RPREV]`` (flag CS_PREVOK = 2).
+    rate r* = r_p − β̇* into ``cs[i, CS_RPREV]`` (flag CS_PREVOK = 2). Returns False (and writes nothing) where no
+    trustworthy β* exists: then the caller falls back to the averaged preview.
 
     The zero dynamics β̇ = f(β, t) (:func:`sway_inversion_rate`) are unstable forward in time at the local course zero,
     which the quadratic sway damping raises in a turn and which is lowest, z = the straight-leg zero at the path's
     present speed, where the sideslip passes through 0 (a reversal of curvature). Integrated *backward* they are
-    stable: from the steady turn at t + T, T = INVERSION_SPAN/z, to t (Heun, INVERSION_SAMPLES steps), the end's error
-    has fallen by e^{−zT} = 0.25 % or more (over 4/z, 1.8 %, it missed the linear closed form by 2.7 %). The linear,
-    constant-speed limit of this is the preview of :func:`guidance_preview_row` with τ_p = 1/z (β_ss at the yaw rate
-    averaged with weight z e^{−zs}); the nonlinear form takes the local z of each point ahead (larger in a turn,
-    smallest at a reversal) and the path's U̇."""
-    T = INVERSION_SPAN / z
+    stable: from the steady turn at t + T, T = min(INVERSION_SPAN/z, INVERSION_T_MAX), to t (Heun, INVERSION_SAMPLES
+    steps), the end's error has fallen by e^{−zT} = 0.25 % or more (over 4/z, 1.8 %, it missed the linear closed form
+    by 2.7 %). Backward Heun is stable only for h·J < 2 with J = ∂f/∂β the *local* rate (5–17× the straight-leg z in
+    a turn), and accurate for h·J ≲ 1: each step is split into ⌈h·J/INVERSION_HJ⌉ sub-steps, J by a finite
+    difference at the step's start; beyond INVERSION_MAX_STEPS sub-steps in all, or a β* that is not finite or not
+    inside ±π/2, the inversion gives up. The linear, constant-speed limit of this is the preview of
+    :func:`guidance_preview_row` with τ_p = 1/z (β_ss at the yaw rate averaged with weight z e^{−zs}); the nonlinear
+    form takes the local z of each point ahead (larger in a turn, smallest at a reversal) and the path's U̇.
+
+    The terminal condition is the nominal steady turn of :func:`steady_sway` at surge U (the rate's own fixed point
+    has u = U cos β: a relative difference of β²/2 ≤ 1.2 % at β_max = 0.5, damped by e^{−zT} before it reaches t)."""
+    T = min(INVERSION_SPAN / z, INVERSION_T_MAX)
     h = T / INVERSION_SAMPLES
     U1, Ud1, r1 = _path_speed_turn(pp, i, t + T)
     beta = math.atan2(steady_sway(p, i, max(U1, 1e-6), r1), max(U1, 1e-6)) if U1 > 0.0 else 0.0
+    steps = 0
     for j in range(INVERSION_SAMPLES, 0, -1):
-        U0, Ud0, r0 = _path_speed_turn(pp, i, t + (j - 1) * h)
-        k1 = sway_inversion_rate(p, i, U1, Ud1, r1, beta)[0] if U1 > 0.0 else 0.0
-        bp = beta - h * k1
-        k2 = sway_inversion_rate(p, i, U0, Ud0, r0, bp)[0] if U0 > 0.0 else 0.0
-        beta = beta - 0.5 * h * (k1 + k2)
-        U1, Ud1, r1 = U0, Ud0, r0
+        # sub-steps from the local rate's slope J = ∂f/∂β at the step's start (1 where h·J ≤ INVERSION_HJ)
+        m = 1
+        if U1 > 0.0:
+            f0 = sway_inversion_rate(p, i, U1, Ud1, r1, beta)[0]
+            jac = (sway_inversion_rate(p, i, U1, Ud1, r1, beta + INVERSION_DB)[0] - f0) / INVERSION_DB
+            hj = h * abs(jac)
+            if not hj <= INVERSION_HJ * INVERSION_MAX_STEPS:  # also NaN
+                return False
+            if hj > INVERSION_HJ:
+                m = int(math.ceil(hj / INVERSION_HJ))
+        tlo = t + (j - 1) * h
+        b1, err = _heun_back(pp, p, i, tlo, h, m, beta, U1, Ud1, r1)
+        if not err <= INVERSION_TOL:  # the path's turn changes within the step: the Euler–Heun difference ∝ h²/m
+            if not err <= INVERSION_TOL * INVERSION_MAX_STEPS:  # also NaN
+                return False
+            m = int(math.ceil(m * err / INVERSION_TOL))
+            if steps + m > INVERSION_MAX_STEPS:
+                return False
+            b1, err = _heun_back(pp, p, i, tlo, h, m, beta, U1, Ud1, r1)
+        steps += m
+        if steps > INVERSION_MAX_STEPS:
+            return False
+        beta = b1
+        U1, Ud1, r1 = _path_speed_turn(pp, i, tlo)
     bd, r = sway_inversion_rate(p, i, U1, Ud1, r1, beta) if U1 > 0.0 else (0.0, r1)
+    if not (abs(beta) < 0.5 * math.pi and abs(r) < math.inf):  # also NaN
+        return False
     cs[i, CS_BINV] = beta
     cs[i, CS_RPREV] = r
     cs[i, CS_PREVOK] = 2.0
+    return True
 
 
 @called_row
@@ -443,27 +517,24 @@ def guidance_preview_row(pp, k, dt, p, cs, i):
     The weight's time constant is τ_p: ``t_preview``, or with ``t_preview_z`` = f > 0, f/z(U_p) with z the straight-leg
     course zero at the path's present speed (CyberShip II: f = 0.5, 9.1 s at 0.3 m/s, 23 s at 0.15 m/s; see
     docs/controllers.md for the measured alternatives). The weights themselves are constants (PREVIEW_WEIGHTS).
-    No-op unless ``path_preview`` is on with LOS guidance, sideslip compensation and τ_p > 0."""
+    No-op unless ``path_preview`` is on with LOS guidance and sideslip compensation; the stable inversion
+    (``preview_inversion``) needs no τ_p, the averaged preview (its fallback) τ_p > 0."""
     tp = p[i, P_TPREV]
-    if p[i, P_MODE] != 1.0 or p[i, P_PREV] == 0.0 or p[i, P_BETA_ON] == 0.0 or not tp > 0.0:
+    if p[i, P_MODE] != 1.0 or p[i, P_PREV] == 0.0 or p[i, P_BETA_ON] == 0.0:
         return
     t = k[i] * dt
-    if p[i, P_PINV] != 0.0:  # the nonlinear stable inversion, over 6/z of the straight-leg zero at the path's speed
+    if p[i, P_PINV] != 0.0:  # the nonlinear stable inversion over 6/z of the straight-leg zero (needs no τ_p)
         _, _, vx, vy, _, _ = path_eval(pp, i, t)
-        U = math.sqrt(vx * vx + vy * vy)
-        den = p[i, P_SW_M11] * U - p[i, P_YR] - p[i, P_M22] * U
-        z = -p[i, P_YV] * U / den if den > 0.0 else math.inf
-        if z > 0.0 and z < math.inf:
-            sway_inversion_row(pp, p, cs, i, t, z)
+        z = straight_leg_zero(p, i, math.sqrt(vx * vx + vy * vy))
+        if z > 0.0 and z < math.inf and sway_inversion_row(pp, p, cs, i, t, z):
             return
     if p[i, P_TPZ] > 0.0:  # τ_p = f/z at the path's present speed (the stable inversion's own time scale, 1/z)
         _, _, vx, vy, _, _ = path_eval(pp, i, t)
-        U = math.sqrt(vx * vx + vy * vy)
-        # the straight-leg zero (v = 0: linear sway damping d22 = −Y_v), z = d22 U/(M11 U − Y_r − m22 U)
-        den = p[i, P_SW_M11] * U - p[i, P_YR] - p[i, P_M22] * U
-        z = -p[i, P_YV] * U / den if den > 0.0 else math.inf
+        z = straight_leg_zero(p, i, math.sqrt(vx * vx + vy * vy))
         if z > 0.0 and z < math.inf:
             tp = p[i, P_TPZ] / z
+    if not tp > 0.0:  # no averaged preview (τ_p = 0): β_ff at the present curvature
+        return
     h = PREVIEW_SPAN * tp / PREVIEW_SAMPLES
     rbar = 0.0
     for j in range(PREVIEW_SAMPLES):  # midpoint rule, normalised weights (PREVIEW_WEIGHTS)
@@ -556,7 +627,7 @@ def guidance_los_row(p, cs, i, dt, x, y, psi, u, v, r, xd, yd, vxd, vyd, axd, ay
     vcb = 0.0
     if gc > 0.0:
         gate = 0.25 * Delta  # no integration while approaching (anti-windup)
-        if p[i, P_CGATE] > 0.0:  # nor beyond the error the design drift leaves, c_gate Δ/U_d (see GuidanceGains)
+        if p[i, P_CGATE] < math.inf:  # nor beyond the error the design drift leaves, c_gate Δ/U_d (GuidanceGains)
             gate = min(gate, p[i, P_CGATE] * Delta / max(Ud, 1e-6))
         if dx * dx + dy * dy <= gate * gate:
             cx_dot, cy_dot = gc * dx, gc * dy

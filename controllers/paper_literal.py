@@ -97,6 +97,7 @@ class PaperLiteralGains(GuidanceGains):
     _DIMS: ClassVar = dict(GuidanceGains._DIMS)
 
     def _check(self) -> None:
+        super()._check()
         if self.lam0 > self.lam_max:
             raise ValueError(f"PaperLiteralGains.lam0 must be in [0, lam_max = {self.lam_max}], got {self.lam0}")
 

@@ -23,11 +23,15 @@ from controllers.guidance import (
     NCSG,
     NPG,
     GuidanceGains,
+    _heun_back,
     guidance_los_row,
     guidance_preview_row,
     pack_guidance,
     scheduled_lookahead,
+    steady_sway,
+    straight_leg_zero,
     sway_inversion_rate,
+    sway_inversion_row,
 )
 from usv_gym import coverage
 from usv_gym._numba import python_body
@@ -328,7 +332,8 @@ def test_feedforward_preview_cuts_the_waypoint_error_on_cybership2():
     tp = design("cybership2")["t_preview"]
     assert tp == pytest.approx(0.5 / hull_limits("cybership2").z_course) and design("otter")["t_preview"] == 0.0
     on = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0])[0]
-    off = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0], gains={"smc": {"t_preview": 0.0}})[0]
+    none = {"t_preview": 0.0, "path_preview": False, "preview_inversion": False}  # (the inversion needs no τ_p)
+    off = coverage.run_group("cybership2", "waypoints", "calm", ["smc"], [0], gains={"smc": none})[0]
     assert on["rmse_ss_L"] < 0.75 * off["rmse_ss_L"]
 
 
@@ -421,7 +426,14 @@ def test_path_preview_cuts_the_random_path_error_on_cybership2():
     # the path ahead (stable inversion of the sway's zero dynamics) against the extrapolation of the present yaw rate
     # (worst of three seeds: on the feasible random paths the extrapolation wins on seed 0, 0.023 against 0.027 L)
     on = coverage.run_group("cybership2", "random", "calm", ["smc"], [0, 1, 2])
-    off = coverage.run_group("cybership2", "random", "calm", ["smc"], [0, 1, 2], gains={"smc": {"path_preview": False}})
+    off = coverage.run_group(
+        "cybership2",
+        "random",
+        "calm",
+        ["smc"],
+        [0, 1, 2],
+        gains={"smc": {"path_preview": False, "preview_inversion": False}},
+    )
     assert max(r["rmse_ss_L"] for r in on) < 0.8 * max(r["rmse_ss_L"] for r in off)
     assert design("cybership2")["path_preview"] and not design("otter")["path_preview"]
 
@@ -479,6 +491,106 @@ def test_sway_inversion_of_a_circle_is_its_steady_turn():
     assert cs[0, CS_BINV] == pytest.approx(beta_ss, rel=1e-6) and cs[0, CS_RPREV] == pytest.approx(U / R, rel=1e-6)
 
 
+def test_backward_sweep_from_off_the_steady_turn_converges_to_it():
+    # the backward sweep of the zero dynamics is contracting: started 0.3 rad off the circle's steady turn at t + T
+    # (T = 6/z), it reaches the steady turn (brentq on the plant's full force model) by t
+    v = get_vessel("cybership2")
+    U, R = 0.18, 12.55
+    pp = Circle(radius=R, speed=U).sample()[None, :]
+    p = _inversion_gains(v)[None, :]
+    z = straight_leg_zero(p, 0, U)
+    T, t = 6.0 / z, 20.0
+    beta_ss = steady_turn(v, U, U / R)[0]
+    for b0 in (beta_ss + 0.3, beta_ss - 0.3):
+        beta = b0
+        for j in range(48, 0, -1):
+            beta = _heun_back(pp, p, 0, t + (j - 1) * T / 48, T / 48, 1, beta, U, 0.0, U / R)[0]
+        assert beta == pytest.approx(beta_ss, rel=1e-6)
+
+
+def _sharp_sine(U=0.25, A=1.0, w=0.2):
+    # x = U t, y = A sin ωt: ground speed S, Ṡ and course rate r_p = κ S (slope up to 0.8, |r_p| up to 0.16 rad/s)
+    def speed_turn(t):
+        vy, ay = A * w * math.cos(w * t), -A * w * w * math.sin(w * t)
+        S = math.hypot(U, vy)
+        return S, vy * ay / S, U * ay / (S * S)
+
+    return Sine(U, A, w).sample()[None, :], speed_turn
+
+
+@pytest.mark.parametrize("k", [2000, 2111, 2185, 2407, 2444, 2555])
+def test_sway_inversion_on_a_sharp_sine_matches_a_fine_backward_integration(k):
+    # the oracle: the same zero dynamics (the rate's balance of the plant's sway row is tested above) integrated
+    # backward with LSODA at rtol 1e-11 from the same steady turn at t + 6/z. 48 fixed Heun steps of h = 2.9 s over
+    # a sine of period 31 s missed it by up to 0.05 rad; split where the path turns within a step, ≤ 1e-3 rad
+    from scipy.integrate import solve_ivp
+
+    v = get_vessel("cybership2")
+    p = _inversion_gains(v)[None, :]
+    pp, speed_turn = _sharp_sine()
+    dt = 0.05
+    t0 = k * dt
+    cs = np.zeros((1, NCSG))
+    guidance_preview_row(pp, np.array([k]), dt, p, cs, 0)
+    T = 6.0 / straight_leg_zero(p, 0, speed_turn(t0)[0])
+    S1, _, r1 = speed_turn(t0 + T)
+    b1 = math.atan2(steady_sway(p, 0, S1, r1), S1)
+    rate = python_body(sway_inversion_rate)
+    sol = solve_ivp(lambda t, b: [rate(p, 0, *speed_turn(t), b[0])[0]], (t0 + T, t0), [b1], rtol=1e-11, atol=1e-12,
+                    method="LSODA")  # fmt: skip
+    assert cs[0, CS_PREVOK] == 2.0
+    assert abs(sol.y[0, -1]) > 0.04
+    assert cs[0, CS_BINV] == pytest.approx(sol.y[0, -1], abs=1e-3)
+
+
+@pytest.mark.parametrize("z", [1e-4, 1e-6])
+def test_sway_inversion_with_a_tiny_zero_stays_bounded(z):
+    # a horizon of 6/z with 48 steps of h·J ≫ 2 made backward Heun explode (β* = −1323 rad at z = 1e-4, 1.5e5 rad at
+    # 1e-6): now the horizon is capped and the steps split on the local slope, so on the circle β* is its steady turn
+    v = get_vessel("cybership2")
+    U, R = 0.18, 12.55
+    pp = Circle(radius=R, speed=U).sample()[None, :]
+    cs = np.zeros((1, NCSG))
+    ok = sway_inversion_row(pp, _inversion_gains(v)[None, :], cs, 0, 20.0, z)
+    assert ok and cs[0, CS_PREVOK] == 2.0
+    assert cs[0, CS_BINV] == pytest.approx(steady_turn(v, U, U / R)[0], rel=1e-6)
+
+
+def test_sway_inversion_that_is_not_finite_falls_back_to_the_averaged_preview():
+    # a non-finite model (here Y_v = NaN) makes β* NaN: the inversion reports failure and writes nothing, and the
+    # preview row answers with the averaged preview (flag 1) instead of a NaN β* (clip(NaN) is NaN)
+    v = get_vessel("cybership2")
+    U, R = 0.18, 12.55
+    pp = Circle(radius=R, speed=U).sample()[None, :]
+    p = _inversion_gains(v)[None, :].copy()
+    p[0, 23] = math.nan  # P_YV
+    cs = np.zeros((1, NCSG))
+    assert not sway_inversion_row(pp, p, cs, 0, 20.0, 0.05)
+    assert not cs.any()
+    guidance_preview_row(pp, np.array([400]), 0.05, p, cs, 0)
+    assert cs[0, CS_PREVOK] == 1.0 and cs[0, CS_RPREV] == pytest.approx(U / R, rel=1e-9)
+
+
+def test_preview_inversion_needs_no_preview_time_and_refuses_what_it_cannot_do():
+    # the inversion does not use τ_p: with t_preview = t_preview_z = 0 it still runs (it returned before it)
+    v = get_vessel("cybership2")
+    U, R = 0.18, 12.55
+    pp = Circle(radius=R, speed=U).sample()[None, :]
+    g = GuidanceGains(guidance="los", path_preview=True, t_preview=0.0, preview_inversion=True)
+    cs = np.zeros((1, NCSG))
+    guidance_preview_row(pp, np.array([400]), 0.05, pack_guidance(g, v, NPG)[None, :], cs, 0)
+    assert cs[0, CS_PREVOK] == 2.0 and cs[0, CS_BINV] == pytest.approx(steady_turn(v, U, U / R)[0], rel=1e-6)
+    # combinations in which it would be accepted and never run
+    for bad in ({"path_preview": False}, {"guidance": "cb"}, {"beta_comp": False}):
+        with pytest.raises(ValueError, match="preview_inversion=True needs guidance='los', beta_comp=True and path_p"):
+            controllers.make("smc", "cybership2", **bad)
+        with pytest.raises(ValueError, match="preview_inversion"):
+            g.replace(**bad)
+    for name in ("pid", "smc", "aismc-ndo"):
+        controllers.make(name, "cybership2", path_preview=False, preview_inversion=False)  # allowed
+        controllers.make(name, "otter", guidance="cb")  # the Otter has no inversion
+
+
 def test_sway_inversion_on_a_linear_hull_is_the_closed_form_stable_inversion():
     # linear sway damping, a sine of small slope (U ≈ const, small sideslip): m22 v̇ = Y_v v + Y_r r − M11 U r with
     # ψ = χ − β has the zero dynamics β̇ = z β + (K/a) r_p, K = M11 U − Y_r, a = K − m22 U, z = −Y_v U/a > 0, whose
@@ -524,36 +636,65 @@ def test_stable_inversion_converges_the_random_path_on_cybership2():
     assert not design("djp-monohull")["preview_inversion"]
 
 
-@pytest.mark.parametrize("offset", [0.5, 1.2, 1.9])  # m across a straight leg: inside both gates, between, outside both
+def _steady_cross_track(U, Delta, V):
+    # the error a constant drift V across the path leaves through the LOS cross-track loop ė = U sin(−atan(e/Δ)) + V
+    # (ĉ = 0), integrated to its steady state (independent of the gate's closed form V Δ/U)
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(
+        lambda _, e: [-U * math.sin(math.atan(e[0] / Delta)) + V], (0.0, 60.0 * Delta / U), [0.0], rtol=1e-10
+    )
+    return float(sol.y[0, -1])
+
+
+@pytest.mark.parametrize("offset", [0.5, 1.2, 2.3])  # m across a straight leg: inside both gates, between, outside both
 def test_drift_estimate_integrates_only_the_error_its_design_current_leaves(offset):
     # straight leg at the design speed: Δ = Δ_max (the schedule's straight-leg value), U_d = U_p (no along-track error);
-    # the gate is V Δ/U_d with V the design sea state's current (mean + 2σ), below the old Δ/4
+    # the gate is the steady error the design sea state's current (mean + 2σ) leaves across the path (≈ V Δ/U_d for
+    # V ≪ U_d), below the old Δ/4 = 1.95 m
     v, g, _ = _packed("cybership2")
-    p = pack_guidance(g, v, NPG)[None, :]
     U, dt = v.u_design, 0.05
-    gate_v = design_current(v) * g.delta / U
-    assert g.c_gate == design_current(v) and gate_v < 0.25 * g.delta  # 0.87 m against 1.95 m
+    gate_v = _steady_cross_track(U, g.delta, design_current(v))
+    assert g.c_gate == design_current(v) and 0.8 < gate_v < 1.2 < 0.25 * g.delta < 2.3  # 0.87 m against 1.95 m
     moved = {}
-    for c_gate in (g.c_gate, 0.0):
+    for c_gate in (g.c_gate, math.inf):
         pp = pack_guidance(g.replace(c_gate=c_gate), v, NPG)[None, :]
         cs = np.zeros((1, NCSG))
         cs[0, 2] = 1.0  # CS_INIT: a running row, ĉ = 0
         guidance_los_row(pp, cs, 0, dt, 0.0, offset, 0.0, U, 0.0, 0.0, 0.0, 0.0, U, 0.0, 0.0, 0.0)
         moved[c_gate] = cs[0, CS_CY]
     assert (moved[g.c_gate] != 0.0) == (offset <= gate_v)
-    assert (moved[0.0] != 0.0) == (offset <= 0.25 * g.delta)
+    assert (moved[math.inf] != 0.0) == (offset <= 0.25 * g.delta)
     if offset <= gate_v:
         assert moved[g.c_gate] == pytest.approx(dt * g.gamma_c * offset, rel=1e-12)  # ĉ̇ = γ_c (p − p_d)
-    assert p.shape[1] == NPG
+
+
+def test_drift_estimate_gate_is_continuous_in_c_gate_and_off_at_inf():
+    # c_gate → 0 closes the gate (ĉ never integrates), c_gate = inf is the gate Δ/4 alone, and a c_gate between moves
+    # the gate continuously: no value of c_gate switches to another rule
+    v, g, _ = _packed("cybership2")
+    U, dt, offset = v.u_design, 0.05, 0.3
+    moved = {}
+    for c_gate in (0.0, 1e-9, 0.5 * offset * U / g.delta, 2.0 * offset * U / g.delta, 1e9, math.inf):
+        cs = np.zeros((1, NCSG))
+        cs[0, 2] = 1.0
+        guidance_los_row(pack_guidance(g.replace(c_gate=c_gate), v, NPG)[None, :], cs, 0, dt, 0.0, offset, 0.0, U,
+                         0.0, 0.0, 0.0, 0.0, U, 0.0, 0.0, 0.0)  # fmt: skip
+        moved[c_gate] = cs[0, CS_CY] != 0.0
+    assert list(moved.values()) == [False, False, False, True, True, True]
+    for bad in (-0.01, math.nan, -math.inf):
+        with pytest.raises(ValueError, match="c_gate"):
+            GuidanceGains(c_gate=bad)
+    assert GuidanceGains().c_gate == math.inf
+    assert design("otter")["c_gate"] == math.inf and design("djp-monohull")["c_gate"] == math.inf  # no ĉ there
 
 
 def test_drift_estimate_gate_keeps_pid_from_winding_up_on_the_waypoints_approach():
     # PID on CyberShip II's waypoints, seed 1 (calm water, no drift at all): with the gate Δ/4 alone ĉ integrated the
     # approach (0.2–0.9 L off for 100 s) up to 0.0057 m/s and the fake drift left ≈ 0.04 L across the path to the end
     on = coverage.run_group("cybership2", "waypoints", "calm", ["pid"], [1])
-    off = coverage.run_group("cybership2", "waypoints", "calm", ["pid"], [1], gains={"pid": {"c_gate": 0.0}})
+    off = coverage.run_group("cybership2", "waypoints", "calm", ["pid"], [1], gains={"pid": {"c_gate": math.inf}})
     assert coverage.passes(on[0]) and not off[0]["converged"]
-    assert design("otter")["c_gate"] == 0.0 and design("djp-monohull")["c_gate"] == 0.0  # no drift estimate there
 
 
 @pytest.mark.parametrize("r_p", [0.0, 0.01, 0.03])  # rad/s: a straight leg (Δ_eff = Δ), a gentle and a tight turn

@@ -448,7 +448,7 @@ def _heatmap(cells: list[dict], path: str) -> None:
     ax.set_yticks(range(len(rows_vp)), [f"{v} / {p}" for v, p in rows_vp], fontsize=7)
     ax.set_title(
         "steady-window RMSE / L (worst seed); ✗ = not converged below L/32, ! = over the RMSE limit,\n"
-        f"‡ = converged on one seed only in the run's last {1 - LATE_FRACTION:.0%}",
+        f"‡ = on some seed converged only in the run's last {1 - LATE_FRACTION:.0%}; blank = not run",
         fontsize=8,
     )
     fig.colorbar(im, ax=ax, label="log10(RMSE / L)")

@@ -23,16 +23,22 @@ termination = −w_lost on the step that terminates.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 import time
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numba import njit, prange
+from numba import typeof as _typeof
+from numba import types as _nbtypes
 
+from . import dynamics as _dynamics
 from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
+from .disturbances import _kernel as _dk
 from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
 from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
 from .paths import NPP, make_path
@@ -188,6 +194,64 @@ def is_ready(kernel) -> bool:
         return bool(kernel._cache._cache_file._load_index())
     except Exception:  # not a dispatcher, caching off, or numba's internals moved: assume it would compile
         return False
+
+
+# A cold first step compiles the step kernel and, one after the other as its typing reaches them, the rows it calls
+# (≈ 2.5 s of the calm build's ≈ 5 s). The envs fork a helper (:meth:`Simulator.compile_ahead`) that compiles those
+# rows into numba's on-disk cache on the second core, in the opposite order, while this process resets and starts
+# the kernel's own compile; the kernel then loads each row the helper has finished (numba looks in its cache before
+# compiling a callee) and compiles the rest itself. Results do not change: a row is the same compiled code whichever
+# process built it. False: no helper.
+COMPILE_AHEAD = True
+_HELPERS: list = []  # the helpers started by this process (one at a time)
+
+
+def compile_rows_ahead(rows):
+    """Fork a helper that compiles ``rows`` ((dispatcher, signature) pairs, in that order) into numba's on-disk
+    cache, skipping those already compiled or cached; returns the helper (a daemon process: it ends with its list,
+    or with this process) or None: nothing to compile, not Linux, fewer than two usable cores, a daemonic process
+    (a Dask or SB3 ``SubprocVecEnv`` worker may not start children), no ``fork``, or no process to spare. Only a
+    head start: whatever the helper has not cached when the caller needs it, the caller compiles itself."""
+    import multiprocessing
+    import os
+    import warnings
+
+    if not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2:
+        return None
+    if multiprocessing.current_process().daemon or "fork" not in multiprocessing.get_all_start_methods():
+        return None
+    rows = [(d, sig) for d, sig in rows if hasattr(d, "overloads") and not is_ready(d)]
+    if not rows:
+        return None  # all compiled or cached, or numba disabled (NUMBA_DISABLE_JIT=1)
+    try:
+        with warnings.catch_warnings():  # Python >= 3.12 warns about fork() with threads: the helper only compiles
+            warnings.simplefilter("ignore", DeprecationWarning)
+            helper = multiprocessing.get_context("fork").Process(target=_compile_rows, args=(rows,), daemon=True)
+            helper.start()
+    except (OSError, AssertionError):  # no process to spare: the caller compiles everything itself, as before
+        return None
+    return helper
+
+
+def _compile_rows(rows) -> None:
+    import os
+    import signal
+
+    try:
+        # end with the parent, whatever way it ends (a parent's own SIGTERM handler is not this process's)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        parent = os.getppid()
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:
+            sys.exit(0)
+        for dispatcher, sig in rows:
+            if not is_ready(dispatcher):  # the parent may have cached it meanwhile
+                dispatcher.compile(sig)
+    except BaseException:  # the parent compiles whatever is missing itself
+        sys.exit(1)
 
 
 class KernelChooser:
@@ -466,6 +530,49 @@ class Simulator:
             self.noise[i] = self._noise_std * rng.standard_normal(6)
 
     # ------------------------------------------------------------------ step
+    def ahead_rows(self) -> list[tuple]:
+        """(dispatcher, signature) of what a cold first reset and step of this batch compile besides the reset's search
+        and path (compiled before a helper could have them) and the step kernel itself, typed as they are called, in
+        the order :meth:`compile_ahead`'s helper compiles them: the reset's observation (compiled last at reset), then
+        the step's called rows, the largest first and the first the kernel's typing reaches (``actuate``) last, so
+        that the helper and the kernel's own compile meet at a small row."""
+        a2 = _typeof(self.state)  # every 2-D argument: C-contiguous float64
+        i64, f64 = _nbtypes.int64, _nbtypes.float64
+        dk = _dk
+        rows = [
+            (observe, (a2,) * 6 + (i64,)),
+            (dk.prepare_step if self.waves else dk.prepare_step_calm, (a2, a2, a2, i64) + (f64,) * 5),
+        ]
+        if self.waves:
+            rows.append((dk._wave_forces_at, (a2, a2, a2, i64, f64, i64) + (f64,) * 7))
+        rows += [
+            (nearest_cached, (a2, a2, _nbtypes.literal(SC_PATH), i64, f64, f64, f64, _nbtypes.literal(2))),
+            (_dynamics._damping_force, (a2, i64, f64, f64, f64)),
+            (_dynamics._coriolis_force, (a2, i64, f64, f64, f64)),
+            (dk._rotate, (f64,) * 4),
+            (dk.sincos_small, (f64,)),
+            (actuate, (f64,) * 6),
+        ]
+        return rows
+
+    def compile_ahead(self):
+        """Start a helper that compiles :meth:`ahead_rows` on the second core (:func:`compile_rows_ahead`) when the
+        serial step kernel this batch runs first would compile (neither compiled nor cached) and
+        :data:`COMPILE_AHEAD` is on; returns it, or None. The envs call it when they are made."""
+        if not COMPILE_AHEAD or is_ready(self._kernel.kernels[0]):
+            return None
+        if any(h.is_alive() for h in _HELPERS):  # one at a time: another env's helper is compiling the same rows
+            return None
+        _HELPERS[:] = [h for h in _HELPERS if h.is_alive()]
+        try:
+            rows = self.ahead_rows()
+        except Exception:  # only a head start
+            return None
+        helper = compile_rows_ahead(rows)
+        if helper is not None:
+            _HELPERS.append(helper)
+        return helper
+
     def prepare_kernels(self) -> None:
         """Compile (or load from numba's cache) every build of the step kernel this batch may use, now, on
         copies of the arrays: the simulator's state is unchanged (benchmarks call it before timing)."""

@@ -164,6 +164,7 @@ class USVPathTrackingEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.scenario = make_scenario(scenario, **overrides)
         self.sim: SimulatorLike = Simulator(self.scenario, 1)
+        self.sim.compile_ahead()  # a cold step's rows compile on the second core from now on
         self.render_mode = render_mode
         self.observation_space = observation_space()
         self.action_space = action_space()

@@ -69,6 +69,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
             ) from None
         self.scenario = make_scenario(scenario, **overrides)
         self.sim: SimulatorLike = Simulator(self.scenario, num_envs)
+        self.sim.compile_ahead()  # a cold step's rows compile on the second core from now on
         self.num_envs = self.sim.n
         self.render_mode = None
         self.metadata = dict(self.metadata, autoreset_mode=mode)

@@ -25,7 +25,6 @@ is an array of length 0. Sensor noise: the rows' generators are consumed exactly
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -353,39 +352,18 @@ def ahead_rows(loops) -> list[tuple]:
 def compile_ahead(loops):
     """Fork a helper that compiles :func:`ahead_rows` into numba's cache, when the loops' fused kernel would compile
     (not cached), :data:`COMPILE_AHEAD` is on, the platform forks (Linux) and two cores are usable; returns the
-    helper (a daemon process: it ends with its list, or with this process) or None."""
-    import multiprocessing
-    import os
-    import warnings
-
+    helper (a daemon process: it ends with its list, or with this process) or None (:func:`core.compile_rows_ahead`,
+    which the envs' helper uses too)."""
     fused = [lp for lp in loops if lp.fused]
-    if not (COMPILE_AHEAD and fused and sys.platform.startswith("linux")):
+    if not (COMPILE_AHEAD and fused):
         return None
     kernel = fused[0]._kernel.kernels[0]
-    if not hasattr(kernel, "overloads") or core.is_ready(kernel) or len(os.sched_getaffinity(0)) < 2:
-        return None  # numba disabled (NUMBA_DISABLE_JIT=1), the kernel cached, or one core
-    if multiprocessing.current_process().daemon or "fork" not in multiprocessing.get_all_start_methods():
-        return None  # a daemonic process (a Dask worker's) may not start children
-    rows = [(d, sig) for d, sig in ahead_rows(fused) if not core.is_ready(d)]
-    if not rows:
-        return None
-    try:
-        with warnings.catch_warnings():  # Python >= 3.12 warns about fork() with threads: the helper only compiles
-            warnings.simplefilter("ignore", DeprecationWarning)
-            helper = multiprocessing.get_context("fork").Process(target=_compile_rows, args=(rows,), daemon=True)
-            helper.start()
-    except (OSError, AssertionError):  # no process to spare: the kernel compiles everything itself, as before
-        return None
-    return helper
+    if not hasattr(kernel, "overloads") or core.is_ready(kernel):
+        return None  # numba disabled (NUMBA_DISABLE_JIT=1), or the kernel cached
+    return core.compile_rows_ahead(ahead_rows(fused))
 
 
-def _compile_rows(rows) -> None:
-    try:
-        for dispatcher, sig in rows:
-            if not core.is_ready(dispatcher):  # the parent may have cached it meanwhile
-                dispatcher.compile(sig)
-    except BaseException:  # the parent compiles whatever is missing itself
-        sys.exit(1)
+_compile_rows = core._compile_rows  # the helper's body (its tests fork it directly)
 
 
 # ---------------------------------------------------------------------------------------------- Python form

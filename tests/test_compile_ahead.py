@@ -195,3 +195,17 @@ def test_an_env_is_made_when_the_helper_cannot_be(monkeypatch):
     assert np.all(np.isfinite(env.step(np.zeros(2))[0]))
     monkeypatch.setattr(core, "COMPILE_AHEAD", False)
     assert Simulator(make_scenario("paper-sine"), 1).compile_ahead() is None
+
+
+@pytest.mark.parametrize("name", ["paper-line", "paper-sine", "random"])
+def test_the_reports_initial_error_is_the_envs_seed_0_reset(name):
+    """``evaluation.report._initial`` resets a simulator instead of an env (no helper for a step never taken): the
+    same numbers as ``gymnasium.make(...).reset(seed=0)``'s info."""
+    import math
+
+    from usv_gym.evaluation.report import _initial
+
+    sc = make_scenario(name)
+    _, info = gym.make("USVPathTracking-v0", scenario=sc).reset(seed=0)
+    ref = info["reference"]
+    assert _initial(sc) == (info["position_error"], math.hypot(ref[2], ref[3]))

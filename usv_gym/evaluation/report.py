@@ -69,16 +69,16 @@ def is_paper_setup(scenarios: Sequence) -> bool:
 
 
 def _initial(sc) -> tuple[float, float]:
-    """(initial position error [m], reference speed at t = 0 [m/s]) of a scenario's seed-0 episode."""
-    import gymnasium as gym
+    """(initial position error [m], reference speed at t = 0 [m/s]) of a scenario's seed-0 episode (the reset of
+    ``gymnasium.make("USVPathTracking-v0", scenario=sc).reset(seed=0)``, on its simulator: an env would start the
+    step's compile-ahead helper for a step never taken)."""
+    from gymnasium.utils import seeding
 
-    env = gym.make("USVPathTracking-v0", scenario=sc)
-    try:
-        _, info = env.reset(seed=0)
-    finally:
-        env.close()
-    ref = np.asarray(info["reference"], dtype=float)
-    return float(info["position_error"]), float(math.hypot(ref[2], ref[3]))
+    from usv_gym.core import Simulator
+
+    sim = Simulator(make_scenario(sc), 1)
+    sim.reset_row(0, seeding.np_random(0)[0])
+    return float(sim.epos[0]), float(math.hypot(sim.ref[0, 2], sim.ref[0, 3]))
 
 
 def _span(x) -> str:

@@ -34,7 +34,7 @@ kw = {kwargs!r}
 vec = "num_envs" in kw
 env = gym.make_vec("USVPathTracking-v0", **kw) if vec else gym.make("USVPathTracking-v0", **kw)
 sim = env.unwrapped.sim
-helpers = list(core._HELPERS)
+helpers = [h for _, h in core._HELPERS]
 for h in helpers:  # the test waits for it: every row is then in the cache
     h.join()
 rows = sim.ahead_rows()
@@ -209,3 +209,27 @@ def test_the_reports_initial_error_is_the_envs_seed_0_reset(name):
     _, info = gym.make("USVPathTracking-v0", scenario=sc).reset(seed=0)
     ref = info["reference"]
     assert _initial(sc) == (info["position_error"], math.hypot(ref[2], ref[3]))
+
+
+def test_a_helper_inherited_through_fork_neither_blocks_nor_breaks_a_new_one(monkeypatch):
+    """A process forked while its parent's helper ran (a Pool worker, say) inherits the helper's record: it is not
+    that process's child (multiprocessing raises on ``is_alive``), so it is dropped, and this process may start
+    its own; a live helper of this process blocks a second one."""
+
+    class Inherited:
+        def is_alive(self):
+            raise AssertionError("can only test a child process")
+
+    class Running:
+        def is_alive(self):
+            return True
+
+    sim = Simulator(make_scenario("paper-sine"), 1)
+    started = object()
+    monkeypatch.setattr(core, "is_ready", lambda k: False)
+    monkeypatch.setattr(core, "compile_rows_ahead", lambda rows: started)
+    monkeypatch.setattr(core, "_HELPERS", [(os.getpid() + 1, Inherited())])
+    assert sim.compile_ahead() is started
+    assert core._HELPERS == [(os.getpid(), started)]
+    monkeypatch.setattr(core, "_HELPERS", [(os.getpid(), Running())])
+    assert sim.compile_ahead() is None

@@ -203,7 +203,7 @@ def is_ready(kernel) -> bool:
 # compiling a callee) and compiles the rest itself. Results do not change: a row is the same compiled code whichever
 # process built it. False: no helper.
 COMPILE_AHEAD = True
-_HELPERS: list = []  # the helpers started by this process (one at a time)
+_HELPERS: list = []  # (pid, helper) of the helpers started (one at a time); a forked child inherits its parent's
 
 
 def compile_rows_ahead(rows):
@@ -561,16 +561,19 @@ class Simulator:
         :data:`COMPILE_AHEAD` is on; returns it, or None. The envs call it when they are made."""
         if not COMPILE_AHEAD or is_ready(self._kernel.kernels[0]):
             return None
-        if any(h.is_alive() for h in _HELPERS):  # one at a time: another env's helper is compiling the same rows
-            return None
-        _HELPERS[:] = [h for h in _HELPERS if h.is_alive()]
         try:
-            rows = self.ahead_rows()
+            import os
+
+            # one at a time (another env's helper compiles the same rows); a helper inherited from the process this
+            # one was forked from is not this process's child (multiprocessing refuses to ask it)
+            _HELPERS[:] = [(pid, h) for pid, h in _HELPERS if pid == os.getpid() and h.is_alive()]
+            if _HELPERS:
+                return None
+            helper = compile_rows_ahead(self.ahead_rows())
         except Exception:  # only a head start
             return None
-        helper = compile_rows_ahead(rows)
         if helper is not None:
-            _HELPERS.append(helper)
+            _HELPERS.append((os.getpid(), helper))
         return helper
 
     def prepare_kernels(self) -> None:

@@ -89,6 +89,12 @@ def sincos_near(z):
     """
     if not abs(z) <= 1.0:
         return math.sin(z), math.cos(z)
+    return _sincos_long(z)
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _sincos_long(z):
+    """:func:`sincos_near`'s series to z¹⁷ / z¹⁸ (Horner in z²), with no range test: the callers check |z| ≤ 1."""
     w = z * z
     s = _S8
     s = _S7 + w * s
@@ -231,27 +237,10 @@ def _sincos_series(z):
 def _sincos_series_near(z):
     """:func:`sincos_small` for |z| ≤ 1 (the same numbers): both of its series evaluated and the one it uses
     selected, with no jump (the wave phase's stage increment ω·2h exceeds 1/8 for the spectrum's fast components)."""
-    w = z * z
-    s = _S8
-    s = _S7 + w * s
-    s = _S6 + w * s
-    s = _S5 + w * s
-    s = _S4 + w * s
-    s = _S3 + w * s
-    s = _S2 + w * s
-    s = _S1 + w * s
-    c = _C9
-    c = _C8 + w * c
-    c = _C7 + w * c
-    c = _C6 + w * c
-    c = _C5 + w * c
-    c = _C4 + w * c
-    c = _C3 + w * c
-    c = _C2 + w * c
-    c = _C1 + w * c
+    s2, c2 = _sincos_long(z)
     s1, c1 = _sincos_series(z)
     small = abs(z) <= 0.125
-    return s1 if small else z + z * w * s, c1 if small else 1.0 + w * c
+    return s1 if small else s2, c1 if small else c2
 
 
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller

@@ -356,6 +356,13 @@ _wave_terms = stack_array(8 * NW)
 
 
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _body_wavenumber(kcb, ksb, cpsi, spsi):
+    """(k_x, k_y) = (k cos μ, k sin μ): the wave vector (k cos β, k sin β) in the body frame at heading ψ
+    (μ = β − ψ, the encounter angle), from cpsi = cos ψ and spsi = sin ψ."""
+    return kcb * cpsi + ksb * spsi, ksb * cpsi - kcb * spsi
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _wave_component(wt, j, P, qk, L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth):
     """One component's terms of :func:`_wave_forces_general` at this stage, into ``wt`` (the same expressions; the
     layout ``WT_*``)."""
@@ -388,8 +395,7 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             o = DP_WAVE + WAVE_FIELDS * j
             q = SC_WAVE + SC_WAVE_FIELDS * j
             kcb, ksb = dp[i, o + 6], dp[i, o + 7]
-            kx = kcb * cpsi + ksb * spsi
-            ky = ksb * cpsi - kcb * spsi
+            kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)
             _wave_component(
                 wt, j, cb * dp[i, o], scratch[i, q + 8], L, B, kx, ky, 0.5 * L * kx, 0.5 * B * ky,
                 scratch[i, q + 2], scratch[i, q + 3], scratch[i, q + 4], scratch[i, q + 5],
@@ -402,8 +408,7 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             o = DP_WAVE + WAVE_FIELDS * j
             q = SC_WAVE + SC_WAVE_FIELDS * j
             kcb, ksb = dp[i, o + 6], dp[i, o + 7]
-            kx = kcb * cpsi + ksb * spsi
-            ky = ksb * cpsi - kcb * spsi
+            kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)
             hx, hy = 0.5 * L * kx, 0.5 * B * ky
             z1 = hx - scratch[i, q]
             z2 = hy - scratch[i, q + 1]
@@ -470,8 +475,7 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
         o = DP_WAVE + WAVE_FIELDS * j
         q = SC_WAVE + SC_WAVE_FIELDS * j
         P, qk, kcb, ksb = cb * dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
-        kx = kcb * cpsi + ksb * spsi  # k cos μ
-        ky = ksb * cpsi - kcb * spsi  # k sin μ
+        kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)  # k cos μ, k sin μ
         hx, hy = 0.5 * L * kx, 0.5 * B * ky
         if slot == 0:
             shx, chx = scratch[i, q + 2], scratch[i, q + 3]

@@ -13,7 +13,7 @@ import pytest
 
 import controllers
 import evaluate
-from usv_gym.evaluation import ControllerRegistry
+from usv_gym.evaluation import ControllerRegistry, chunks
 from usv_gym.evaluation.chunks import fingerprint, load_chunk
 from usv_gym.scenarios import make_scenario
 
@@ -394,7 +394,7 @@ def test_results_do_not_depend_on_the_chunking(tmp_path):
                 assert b[key][m] == pytest.approx(a[key][m], rel=1e-5, abs=1e-9), (key, m)
 
 
-def test_resume_skips_finished_chunks_and_matches_an_uninterrupted_run(tmp_path):
+def test_resume_skips_finished_chunks_and_matches_an_uninterrupted_run(tmp_path, monkeypatch):
     ctrls = _small_controllers()
     full, chunked = tmp_path / "full", tmp_path / "chunked"
     common = [*SMALL, ctrls, "--chunk-size", "1", "--no-study", "--quiet"]
@@ -420,12 +420,20 @@ def test_resume_skips_finished_chunks_and_matches_an_uninterrupted_run(tmp_path)
         assert (chunked / png).read_bytes() == (full / png).read_bytes(), png
     # a chunk is reused only for the settings it was made with
     names = ctrls.split(",")
-    policies = ControllerRegistry().policy_files(names)
-    same = fingerprint(make_scenario("random", horizon=30, steady_from=15), names, 1.0, policies)
-    other = fingerprint(make_scenario("random", horizon=31, steady_from=15), names, 1.0, policies)
+    reg = ControllerRegistry()
+    policies, how = reg.policy_files(names), reg.settings(names)
+    same = fingerprint(make_scenario("random", horizon=30, steady_from=15), names, 1.0, policies, how)
+    other = fingerprint(make_scenario("random", horizon=31, steady_from=15), names, 1.0, policies, how)
     assert load_chunk(files[0], same, names, [100000]) is not None
     assert load_chunk(files[0], other, names, [100000]) is None
     assert load_chunk(files[0], same, names[:1], [100000]) is None
+    # ... nor for RL-SMC run another way, nor by another version of the library
+    sc = make_scenario("random", horizon=30, steady_from=15)
+    if "rl-smc" in names:
+        sb3 = {**how, "rl-smc": {"inference": "sb3"}}
+        assert load_chunk(files[0], fingerprint(sc, names, 1.0, policies, sb3), names, [100000]) is None
+    monkeypatch.setattr(chunks, "LIBRARY_VERSION", "0.0.0")
+    assert load_chunk(files[0], fingerprint(sc, names, 1.0, policies, how), names, [100000]) is None
 
 
 @pytest.mark.slow

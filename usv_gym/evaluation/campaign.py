@@ -224,7 +224,8 @@ def plan_scenario(
 ) -> ScenarioPlan:
     """Split ``seeds`` into chunks of ``chunk_size``; with ``resume``, reload every valid chunk file in ``ep_dir``
     (files in a chunk's place that are not valid are listed in ``invalid`` with the reason)."""
-    fp = fingerprint(sc, names, thr, registry.policy_files(names) if registry is not None else None)
+    files, how = (registry.policy_files(names), registry.settings(names)) if registry is not None else (None, None)
+    fp = fingerprint(sc, names, thr, files, how)
     chunks = split_chunks(seeds, chunk_size)
     paths = [chunk_path(Path(ep_dir), k, c) for k, c in enumerate(chunks)]
     done, invalid = [], []

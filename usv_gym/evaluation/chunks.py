@@ -14,6 +14,7 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from usv_gym import __version__ as LIBRARY_VERSION
 from usv_gym.cli import UsageError
 from usv_gym.io import atomic_write_json
 from usv_gym.metrics import METRIC_NAMES
@@ -56,19 +57,28 @@ def _file_digest(path: Path) -> str | None:
 
 
 def fingerprint(
-    scenario, names: Sequence[str], threshold: float, policy_files: Mapping[str, Sequence[Path]] | None = None
+    scenario,
+    names: Sequence[str],
+    threshold: float,
+    policy_files: Mapping[str, Sequence[Path]] | None = None,
+    settings: Mapping[str, Mapping[str, str]] | None = None,
 ) -> str:
     """What a chunk's rows depend on besides its seeds: the resolved scenario (every field), the controllers
-    in order, the convergence threshold and the bytes of the policy files behind the controllers
-    (``policy_files``: name → files, e.g. :meth:`ControllerRegistry.policy_files`)."""
+    in order, the convergence threshold, the bytes of the policy files behind the controllers
+    (``policy_files``: name → files, e.g. :meth:`ControllerRegistry.policy_files`), how a controller is run
+    (``settings``: name → mapping, e.g. RL-SMC's inference mode, :meth:`ControllerRegistry.settings`) and the
+    library's version (a run resumed after an upgrade starts its chunks afresh)."""
     files = policy_files or {}
     policies = {nm: [_file_digest(Path(f)) for f in files.get(nm, [])] for nm in names}
+    how = {nm: {str(k): str(v) for k, v in (settings or {}).get(nm, {}).items()} for nm in names}
     key = {
         "format": EPISODES_FORMAT,
         "scenario": repr(scenario),
         "controllers": list(names),
         "threshold": repr(float(threshold)),
         "policies": policies,
+        "settings": how,
+        "version": LIBRARY_VERSION,
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 

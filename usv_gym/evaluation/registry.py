@@ -15,8 +15,9 @@ when a controller is built, so a factory registered there is found), plus two th
   is an error only when the name is used (:meth:`ControllerRegistry.check`, or building it).
 
 The registry holds paths only, so it pickles: campaign workers get it with their task and build the same
-controllers. :meth:`ControllerRegistry.policy_files` lists the files behind each name, part of a campaign's
-resume fingerprint (:func:`usv_gym.evaluation.chunks.fingerprint`).
+controllers. :meth:`ControllerRegistry.policy_files` lists the files behind each name and
+:meth:`ControllerRegistry.settings` how it is run, both part of a campaign's resume fingerprint
+(:func:`usv_gym.evaluation.chunks.fingerprint`).
 """
 
 from __future__ import annotations
@@ -184,6 +185,11 @@ class ControllerRegistry:
                 files = [self.tuned_path]
             out[nm] = files
         return out
+
+    def settings(self, names: Iterable[str]) -> dict[str, dict[str, str]]:
+        """How each of ``names`` is run beyond its files (RL-SMC: its inference mode, :data:`INFERENCE`): part of
+        a campaign's resume fingerprint, so chunks made another way are not mixed in."""
+        return {nm: ({"inference": INFERENCE} if nm == RL_SMC and self._rl is not None else {}) for nm in names}
 
     def __repr__(self) -> str:
         return f"ControllerRegistry(model={self.model}, tuned_gains={self.tuned_path}, pretrained={self.pretrained})"

@@ -93,6 +93,6 @@ def test_no_current_is_the_calm_water_check_and_bad_currents_are_rejected():
     m = current_margin(otter, pp, 100.0, current=0.0)
     assert m["feasible"] == m["calm_feasible"] is True and m["speed_ratio"] == math.inf
     assert m["margin"] == pytest.approx(0.6 * otter.u_design)
-    for bad in (-0.1, math.nan, math.inf):
+    for bad in (-0.1, math.nan, math.inf, "0.1", True):  # not a speed: a string, a flag
         with pytest.raises(ValueError, match="current"):
             current_margin(otter, pp, 100.0, current=bad)

@@ -34,6 +34,7 @@ vessel's design sea state (:func:`usv_gym.disturbances.design_sea_state`) at its
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -257,6 +258,8 @@ def current_margin(
     the steady turns through the water exist with |β| ≤ :data:`BETA_LIMIT` and ask at most :data:`TAU_SHARE` of
     the τ box, in calm water and in the current."""
     v = get_vessel(vessel)
+    if current is not None and (isinstance(current, bool) or not isinstance(current, numbers.Real)):
+        raise ValueError(f"current must be a finite speed >= 0 [m/s] or None, got {current!r}")
     V = design_current(v) if current is None else float(current)
     if not (math.isfinite(V) and V >= 0.0):
         raise ValueError(f"current must be a finite speed >= 0 [m/s], got {current!r}")

@@ -208,6 +208,11 @@ def log_range(c, names) -> float | np.ndarray:
     return float(c)
 
 
+def _clip_unit(a: np.ndarray) -> np.ndarray:
+    """``np.clip(a, -1, 1)``'s bits (NaN included) without its Python-level dispatch (~2 µs a call)."""
+    return np.minimum(np.maximum(a, -1.0), 1.0)
+
+
 class GainSchedule:
     """Gain multipliers θ = θ0·exp(log θ) on a controller's packed parameters, one row per vessel.
 
@@ -261,8 +266,7 @@ class GainSchedule:
         self.apply(rows)
 
     def update(self, a: np.ndarray) -> None:
-        # np.minimum/np.maximum: np.clip's bits (NaN included), without its Python-level dispatch (~2 µs a call)
-        d = self.c * np.minimum(np.maximum(a, -1.0), 1.0) - self.log
+        d = self.c * _clip_unit(a) - self.log
         r = self.max_log_rate
         self.log += np.minimum(np.maximum(d, -r, out=d), r, out=d)
         self.apply()
@@ -713,7 +717,7 @@ class GainTuningCore(SimulatorLike):
 
         Sensor noise is drawn from the generators of the ``live`` rows only (all when None): a row the
         vector env resets after this call must not consume its generator first."""
-        a = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip's bits, without its dispatch
+        a = _clip_unit(action)
         if self.mode == "gains":
             before = self.schedule.log.copy()
             self.schedule.update(a)

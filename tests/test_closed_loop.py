@@ -475,7 +475,7 @@ def test_a_forked_helper_compiles_into_the_cache_this_process_reads():
 
     from usv_gym import core
     from usv_gym._numba import called_row, renamed
-    from usv_gym.closed_loop import _compile_rows
+    from usv_gym.core import _compile_rows  # the helper's body
 
     if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("needs fork")

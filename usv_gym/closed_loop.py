@@ -363,9 +363,6 @@ def compile_ahead(loops):
     return core.compile_rows_ahead(ahead_rows(fused))
 
 
-_compile_rows = core._compile_rows  # the helper's body (its tests fork it directly)
-
-
 # ---------------------------------------------------------------------------------------------- Python form
 def python_steps(
     ctrl,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import sys
 import time
 from typing import Protocol, runtime_checkable
@@ -213,7 +214,6 @@ def compile_rows_ahead(rows):
     (a Dask or SB3 ``SubprocVecEnv`` worker may not start children), no ``fork``, or no process to spare. Only a
     head start: whatever the helper has not cached when the caller needs it, the caller compiles itself."""
     import multiprocessing
-    import os
     import warnings
 
     if not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2:
@@ -234,7 +234,6 @@ def compile_rows_ahead(rows):
 
 
 def _compile_rows(rows) -> None:
-    import os
     import signal
 
     try:
@@ -562,8 +561,6 @@ class Simulator:
         if not COMPILE_AHEAD or is_ready(self._kernel.kernels[0]):
             return None
         try:
-            import os
-
             # one at a time (another env's helper compiles the same rows); a helper inherited from the process this
             # one was forked from is not this process's child (multiprocessing refuses to ask it)
             _HELPERS[:] = [(pid, h) for pid, h in _HELPERS if pid == os.getpid() and h.is_alive()]

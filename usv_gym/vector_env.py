@@ -179,7 +179,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         reasons = self._reasons(terminated) if np.count_nonzero(terminated) else None
         if reasons is not None:
             clear_nonfinite_force(sim, np.flatnonzero(terminated))
-        info = self._info(self._mask, reasons) if self.step_info else _with_reasons({}, reasons)
+        info = self._step_info(reasons)
         done = terminated | truncated
         if mode is AutoresetMode.NEXT_STEP:
             self._needs_reset = done  # a fresh array, not returned
@@ -191,7 +191,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
                 sim.reset_row(int(i), self._rngs[i])
                 self._steps[i] = 0
             final_info = info  # the step's info (reasons included); the returned one shows the fresh rows
-            info = self._info(self._mask, reasons) if self.step_info else _with_reasons({}, reasons)
+            info = self._step_info(reasons)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
         return sim.obs.astype(np.float32), rewards, terminated, truncated, info
@@ -221,6 +221,10 @@ class USVPathTrackingVectorEnv(VectorEnv):
         for i in np.flatnonzero(terminated):
             reasons[i] = TERMINATION_REASONS[int(self.sim.code[i])]
         return reasons
+
+    def _step_info(self, reasons) -> dict:
+        """The info a step returns: :meth:`_info`, or only the termination reasons when ``step_info`` is off."""
+        return self._info(self._mask, reasons) if self.step_info else _with_reasons({}, reasons)
 
     def _info(self, mask: np.ndarray, reasons: np.ndarray | None = None) -> dict:
         # Written out as literals (a third of the time of building the same dicts from key tuples); every

@@ -161,9 +161,9 @@ def _wave_force_direct(dp, vessel, t, x, y, psi):
     """The first-order wave force written out again from the hull formulas (docs/physics.md §5 / the kernel's
     comments: n boxes of one hull's beam b at y = ±s, scaled by C_b = ∇/(n L b T)), every phase from libm: the
     reference for the kernel's rotated phases."""
-    from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
+    from usv_gym.disturbances import wave_fields
 
-    w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
+    w = wave_fields(dp).T
     P, om, k, beta, ph, qd = w[:, 0], w[:, 1], w[:, 2], w[:, 3], w[:, 4], w[:, 5]
     L, B, n, s = vessel.length, vessel.hull_beam, vessel.hulls, 0.5 * vessel.hull_spacing
     cb = vessel.wave_block_coefficient or (vessel.m11_rb / RHO_SEA) / (n * L * B * vessel.draft)
@@ -250,13 +250,14 @@ def test_sinc_pair_matches_its_taylor_series_near_zero():
 # volume (Archimedes). A box L × B × T that is not the hull drives the vessel with the wrong mass of water.
 def _one_wave(vessel, a, omega, beta, phase=0.0):
     """A wave vector with a single component (amplitude a [m], ω [rad/s], direction β [rad]) and no drift."""
-    from usv_gym.disturbances._kernel import DP_WAVE, NW, WAVE_FIELDS
+    from usv_gym.disturbances import pack_waves
+    from usv_gym.disturbances._kernel import NW
 
     dp = Waves(hs=1.0, tp=8.0, spreading=0.0, direction=beta).sample(np.random.default_rng(0), vessel)
     k = omega**2 / G_ACC
-    w = np.tile([0.0, omega, k, beta, phase, 0.0, k * math.cos(beta), k * math.sin(beta)], (NW, 1))
-    w[0, 0] = RHO_SEA * G_ACC * a * (1 - math.exp(-k * vessel.draft)) / k  # depth-integrated pressure amplitude
-    dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW] = w.ravel()
+    P = np.zeros(NW)
+    P[0] = RHO_SEA * G_ACC * a * (1 - math.exp(-k * vessel.draft)) / k  # depth-integrated pressure amplitude
+    pack_waves(dp, P, omega, k, beta, phase, 0.0)
     return dp
 
 
@@ -363,15 +364,39 @@ def test_catamaran_drift_acts_on_its_two_bows_and_one_side(mu):
     # mean drift of deep wall-sided hulls (full reflection, ½ ρ g a² per metre of face across the waves; Faltinsen
     # 1990, §5): head seas meet the two pontoon bows (2 × 0.25 m, not the 1.08 m overall beam, which is open water
     # between the hulls); beam seas the weather pontoon's side L, which shelters the lee one
-    from usv_gym.disturbances._kernel import DP_WAVE, ENV_SCRATCH, NW, WAVE_FIELDS, env_forces
+    from usv_gym.disturbances import wave_fields
+    from usv_gym.disturbances._kernel import ENV_SCRATCH, W_P, env_forces
     from usv_gym.dynamics import pack_vessel
 
     vessel = OTTER.replace(draft=5000.0)  # 2kT ≫ 1 for every component: full reflection
     hs, psi = 0.3, 0.4
     dp = Waves(hs=hs, tp=7.5, spreading=0.0, direction=psi + mu).sample(np.random.default_rng(5), vessel)
-    dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS] = 0.0  # P = 0: drift only
+    wave_fields(dp)[W_P] = 0.0  # P = 0: drift only
     f = env_forces(dp[None, :], np.zeros((1, ENV_SCRATCH)), pack_vessel(vessel)[None, :], 0, 3.0, 1.0, -2.0, psi, 0, 0)
     q = RHO_SEA * G_ACC * hs**2 / 16  # Σ ½ ρ g a² with Σ a² = H_s²/8
     c, s = math.cos(mu), math.sin(mu)
     want = [q * 2 * 0.25 * c * abs(c), q * OTTER.length * s * abs(s), 0.0]
     np.testing.assert_allclose(f[:3], want, rtol=1e-9, atol=1e-9 * q * OTTER.length)
+
+
+def test_pack_waves_writes_the_wave_block_field_by_field_with_the_derived_fields():
+    """Component j's field f sits at DP_WAVE + f NW + j (structure of arrays: the kernel's loops read contiguous
+    runs); the wave vector and q_drift/k² are derived from (k, β, q_drift) there, and a sampled sea uses the same."""
+    from usv_gym.disturbances import pack_waves, wave_fields
+    from usv_gym.disturbances._kernel import DP_WAVE, NDP, NW, W_BETA, W_K, W_KC, W_KS, W_OM, W_P, W_PH, W_QD, W_QK
+
+    rng = np.random.default_rng(3)
+    P, om, beta, ph, qd = (rng.uniform(0.1, 2.0, NW) for _ in range(5))
+    k = om**2 / 9.81
+    dp = np.zeros(NDP)
+    pack_waves(dp, P, om, k, beta, ph, qd)
+    for f, want in ((W_P, P), (W_OM, om), (W_K, k), (W_BETA, beta), (W_PH, ph), (W_QD, qd)):
+        np.testing.assert_array_equal(dp[DP_WAVE + f * NW : DP_WAVE + (f + 1) * NW], want)
+    j = 5
+    assert dp[DP_WAVE + W_KC * NW + j] == pytest.approx(k[j] * math.cos(beta[j]), rel=1e-15)
+    assert dp[DP_WAVE + W_KS * NW + j] == pytest.approx(k[j] * math.sin(beta[j]), rel=1e-15)
+    assert dp[DP_WAVE + W_QK * NW + j] == qd[j] / (k[j] * k[j])
+    w = wave_fields(Waves(hs=1.5, tp=7.0).sample(np.random.default_rng(1), DJP_MONOHULL))
+    np.testing.assert_allclose(w[W_K], w[W_OM] ** 2 / 9.81, rtol=1e-15)
+    np.testing.assert_allclose(w[W_KC], w[W_K] * np.cos(w[W_BETA]), rtol=1e-15)
+    np.testing.assert_allclose(w[W_QK], w[W_QD] / w[W_K] ** 2, rtol=1e-15)

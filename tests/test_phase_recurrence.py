@@ -26,10 +26,18 @@ from usv_gym.disturbances._kernel import (
     ROT_CUR,
     ROT_FIELDS,
     ROT_WIND,
+    S_CHX,
+    S_CHY,
+    S_CTH,
+    S_HX,
+    S_HY,
+    S_SHX,
+    S_SHY,
+    S_STH,
+    S_TH,
     SC_ANCHOR,
     SC_ROT,
     SC_WAVE,
-    SC_WAVE_FIELDS,
     prepare_step,
 )
 from usv_gym.dynamics import pack_vessel
@@ -113,8 +121,9 @@ def test_carried_sin_cos_stay_at_the_direct_values_after_a_full_episode():
     assert np.isfinite(sim.state).all()  # lost rows keep being stepped (a bare Simulator does not reset)
     worst = 0.0
     for j in range(NW):
-        q = SC_WAVE + SC_WAVE_FIELDS * j
-        for a, s, c in ((q, q + 2, q + 3), (q + 1, q + 4, q + 5), (q + 9, q + 6, q + 7)):
+        q = SC_WAVE + j  # component j's field f at SC_WAVE + f NW + j
+        for a, s, c in ((S_HX, S_SHX, S_CHX), (S_HY, S_SHY, S_CHY), (S_TH, S_STH, S_CTH)):
+            a, s, c = q + a * NW, q + s * NW, q + c * NW
             ang = sim.scratch[:, a]
             worst = max(
                 worst, np.abs(sim.scratch[:, s] - np.sin(ang)).max(), np.abs(sim.scratch[:, c] - np.cos(ang)).max()

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import integrate, special
 
-from usv_gym.disturbances import SEA_STATE_TABLE, Current, SeaState, Waves, Wind, jonswap
-from usv_gym.disturbances._kernel import DP_CUR, DP_WAVE, DP_WIND, ENV_SCRATCH, NC, NG, NW, WAVE_FIELDS, env_forces
+from usv_gym.disturbances import SEA_STATE_TABLE, Current, SeaState, Waves, Wind, jonswap, pack_waves, wave_fields
+from usv_gym.disturbances._kernel import DP_CUR, DP_WIND, ENV_SCRATCH, NC, NG, NW, W_OM, W_P, W_PH, env_forces
 from usv_gym.dynamics import pack_vessel, rk4_batch, state_derivative
 from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL, OTTER
 
@@ -243,7 +243,7 @@ def test_wave_amplitudes_realise_the_significant_height():
     are recovered from the stored pressure factor P = ρ g a (1 − e^{−kT})/k (depth integral of ρ g a e^{kz})."""
     for vessel in VESSELS:
         dp = Waves(hs=2.0 * vessel.scale, tp=8.0 * math.sqrt(vessel.scale)).sample(np.random.default_rng(4), vessel)
-        w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
+        w = wave_fields(dp).T
         P, om, k = w[:, 0], w[:, 1], w[:, 2]
         np.testing.assert_allclose(k, om**2 / G, rtol=1e-14)  # deep-water dispersion
         a = P * k / (RHO_W * G * (1 - np.exp(-k * vessel.draft)))
@@ -254,9 +254,9 @@ def _single_component(vessel, a, omega, beta, phase):
     """A wave disturbance vector with one component of amplitude a [m], ω [rad/s], direction β [rad]."""
     dp = Waves(hs=1.0, tp=8.0, spreading=0.0, direction=beta).sample(np.random.default_rng(0), vessel)
     k = omega**2 / G
-    w = np.tile([0.0, omega, k, beta, phase, 0.0, k * math.cos(beta), k * math.sin(beta)], (NW, 1))
-    w[0, 0] = RHO_W * G * a * (1 - math.exp(-k * vessel.draft)) / k  # the others have P = 0, no drift
-    dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW] = w.ravel()
+    P = np.zeros(NW)
+    P[0] = RHO_W * G * a * (1 - math.exp(-k * vessel.draft)) / k  # the others have P = 0, no drift
+    pack_waves(dp, P, omega, k, beta, phase, 0.0)
     return dp
 
 
@@ -349,7 +349,7 @@ def test_mean_drift_on_a_deep_wall_sided_hull_equals_the_reflection_formula(mu):
     vessel = DJP_MONOHULL.replace(draft=5000.0)  # 2kT > 200 for every component: full reflection
     hs, psi = 3.0, 0.4
     dp = Waves(hs=hs, tp=8.0, spreading=0.0, direction=psi + mu).sample(np.random.default_rng(5), vessel)
-    dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS] = 0.0  # P = 0: drift only
+    wave_fields(dp)[W_P] = 0.0  # P = 0: drift only
     f = env_forces(dp[None, :], np.zeros((1, ENV_SCRATCH)), pack_vessel(vessel)[None, :], 0, 37.0, 3.0, -2.0, psi, 0, 0)
     q = RHO_W * G * hs**2 / 16
     c, s = math.cos(mu), math.sin(mu)
@@ -363,7 +363,7 @@ def test_drift_force_falls_with_draft():
     for T in (0.2, 0.8, 3.0, 5000.0):
         v = DJP_MONOHULL.replace(draft=T)
         dp = Waves(hs=3.0, tp=8.0, spreading=0.0, direction=math.pi / 2).sample(np.random.default_rng(5), v)
-        dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS] = 0.0
+        wave_fields(dp)[W_P] = 0.0
         ys.append(env_forces(dp[None, :], np.zeros((1, ENV_SCRATCH)), pack_vessel(v)[None, :], 0, 0, 0, 0, 0, 0, 0)[1])
     assert 0 < ys[0] < ys[1] < ys[2] < ys[3]
     assert ys[3] == pytest.approx(RHO_W * G * 9.0 / 16 * DJP_MONOHULL.length, rel=1e-9)
@@ -506,7 +506,7 @@ def test_wave_mean_period_follows_dnv():
         t1 = []
         for seed in range(200):
             dp = Waves(hs=hs, tp=tp, gamma=gamma).sample(np.random.default_rng(seed), DJP_MONOHULL)
-            w = dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(NW, WAVE_FIELDS)
+            w = wave_fields(dp).T
             a = w[:, 0] * w[:, 2] / (RHO_W * G * (1 - np.exp(-w[:, 2] * DJP_MONOHULL.draft)))
             t1.append(2 * math.pi * np.sum(a**2) / np.sum(a**2 * w[:, 1]))
         dnv = tp * (0.7303 + 0.04936 * gamma - 0.006556 * gamma**2 + 0.000361 * gamma**3)
@@ -559,7 +559,7 @@ def test_random_phases_are_uniform():
     pools = {"waves": [], "wind": [], "current": []}
     for seed in range(300):
         dp = SeaState(4).sample(np.random.default_rng(seed), DJP_MONOHULL)
-        pools["waves"].append(dp[DP_WAVE + 4 : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS])
+        pools["waves"].append(wave_fields(dp)[W_PH])
         pools["wind"].append(dp[DP_WIND + 8 : DP_WIND + 6 + 3 * NG : 3])
         pools["current"].append(dp[DP_CUR + 6 : DP_CUR + 4 + 6 * NC : 3])
     for name, pool in pools.items():
@@ -695,7 +695,7 @@ def test_component_frequencies_are_jittered_uniformly_within_their_bins():
     wave_pos, cur_pos = [], []
     for seed in range(300):
         dp = Waves(hs=1.0, tp=tp).sample(np.random.default_rng(seed), DJP_MONOHULL)
-        wave_pos.append(_within_bin_positions(dp[DP_WAVE + 1 : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS], wave_edges))
+        wave_pos.append(_within_bin_positions(wave_fields(dp)[W_OM], wave_edges))
         dp = Current(speed=0.3, direction=0.0, speed_std=0.05).sample(np.random.default_rng(seed), DJP_MONOHULL)
         cur_pos.append(_within_bin_positions(dp[DP_CUR + 5 : DP_CUR + 4 + 3 * NC : 3], cur_edges))
     for name, pos in (("waves", wave_pos), ("current", cur_pos)):

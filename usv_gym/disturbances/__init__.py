@@ -57,6 +57,8 @@ __all__ = [
     "pm_peak_period",
     "dnv_gamma",
     "DISTURBANCE_NAMES",
+    "pack_waves",
+    "wave_fields",
 ]
 
 G = 9.81  # m/s²
@@ -346,10 +348,28 @@ class Waves(Disturbance):
         T = vessel.draft
         P = RHO_WATER * G * amp * (1.0 - np.exp(-k * T)) / k
         qd = 0.5 * RHO_WATER * G * amp**2 * (1.0 - np.exp(-2.0 * k * T))  # crude reflection factor R(k)
-        fields = (P, om, k, beta, ph, qd, k * np.cos(beta), k * np.sin(beta))
-        for f_i, arr in enumerate(fields):
-            dp[DP_WAVE + f_i : DP_WAVE + WAVE_FIELDS * NW : WAVE_FIELDS] = arr
+        pack_waves(dp, P, om, k, beta, ph, qd)
         dp[DP_WAVE_ON] = 1.0 if self.hs > 0.0 else 0.0
+
+
+def pack_waves(dp, P, omega, k, beta, phase, q_drift) -> None:
+    """Write NW wave components into a disturbance vector's wave block (layout ``_kernel.W_*``: field by field),
+    with the fields the kernel derives from them: the wave vector (k cos β, k sin β) [rad/m] and q_drift/k² [N].
+
+    P [N/m] pressure factor ρ g a (1 − e^{−kT})/k, ω [rad/s], k [rad/m], β [rad, toward], φ [rad], q_drift [N/m²]:
+    arrays (or scalars) of NW entries each. The wave flag is the caller's."""
+    k = np.broadcast_to(np.asarray(k, dtype=float), (NW,))
+    beta = np.broadcast_to(np.asarray(beta, dtype=float), (NW,))
+    q_drift = np.broadcast_to(np.asarray(q_drift, dtype=float), (NW,))
+    fields = (P, omega, k, beta, phase, q_drift, k * np.cos(beta), k * np.sin(beta), q_drift / (k * k))
+    for f_i, arr in enumerate(fields):
+        dp[DP_WAVE + f_i * NW : DP_WAVE + (f_i + 1) * NW] = arr
+
+
+def wave_fields(dp) -> np.ndarray:
+    """The wave block of a disturbance vector as a (WAVE_FIELDS, NW) view: row f is field f (``_kernel.W_*``) of
+    every component."""
+    return dp[DP_WAVE : DP_WAVE + WAVE_FIELDS * NW].reshape(WAVE_FIELDS, NW)
 
 
 # ---- sea states -------------------------------------------------------------------------------------

@@ -26,8 +26,12 @@ DP_CUR = DP_SIN + 3 * NS * 3
 # wind: V̄ [m/s], β̄ [rad, toward], c_x, c_y, c_n [-], ½ρ_a [kg/m³], then NG × (A [m/s], ω [rad/s], φ [rad])
 NG = 10
 DP_WIND = DP_CUR + 4 + 6 * NC
-# waves: NW × (P [N/m], ω [rad/s], k [rad/m], β [rad, toward], φ [rad], q_drift [N/m²], k cos β, k sin β)
-WAVE_FIELDS = 8
+# waves: WAVE_FIELDS fields of NW components each, field by field (structure of arrays: component j's field f at
+# DP_WAVE + f NW + j, so that the kernel's loops over the components read contiguous runs, no gathers): P [N/m],
+# ω [rad/s], k [rad/m], β [rad, toward], φ [rad], q_drift [N/m²], k cos β, k sin β [rad/m], q_drift/k² [N]
+# (written by :func:`usv_gym.disturbances.pack_waves`, the one place that derives the last three)
+WAVE_FIELDS = 9
+W_P, W_OM, W_K, W_BETA, W_PH, W_QD, W_KC, W_KS, W_QK = range(WAVE_FIELDS)
 NW = 16
 DP_WAVE = DP_WIND + 6 + 3 * NG
 NDP = DP_WAVE + WAVE_FIELDS * NW
@@ -44,9 +48,9 @@ NDP = DP_WAVE + WAVE_FIELDS * NW
 #   (z, sin z, cos z) of its phase increment z = ω h: constant while ω and the step are, so kept (:func:`_rotation`);
 #   then the phase θ of the last step's start, 2z, and (sin, cos) of θ + 2z, the phase at that step's end, from
 #   which the next step's start continues (:func:`_sines3`);
-# * per wave component j (SC_WAVE + 10 j) the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the
-#   step's heading ψ_k, their (sin, cos), (sin θ_j, cos θ_j) of the wave phase at the step's start,
-#   q_drift/k² and θ_j; then padding to whole 64-byte lines per row.
+# * per wave component j, field by field (field f of component j at SC_WAVE + f NW + j, as the wave block of
+#   ``dp``): the half wavenumber products h_x = ½ k_x L, h_y = ½ k_y B at the step's heading ψ_k, their (sin, cos),
+#   (sin θ_j, cos θ_j) of the wave phase at the step's start, and θ_j; then padding to whole 64-byte lines per row.
 SC_T0 = 0
 SC_ANCHOR = SC_T0 + 3
 SC_SERIES = SC_ANCHOR + 1
@@ -58,7 +62,8 @@ SC_ROT = SC_HOST + NHOST
 ROT_FIELDS = 7
 ROT_SIN, ROT_CUR, ROT_WIND = 0, 3 * NS, 3 * NS + 2 * NC  # first term of each series
 SC_WAVE = SC_ROT + ROT_FIELDS * (3 * NS + 2 * NC + NG)
-SC_WAVE_FIELDS = 10
+SC_WAVE_FIELDS = 9
+S_HX, S_HY, S_SHX, S_CHX, S_SHY, S_CHY, S_STH, S_CTH, S_TH = range(SC_WAVE_FIELDS)
 ENV_SCRATCH = -(-(SC_WAVE + SC_WAVE_FIELDS * NW) // 8) * 8
 # False in the calm builds (``*_calm`` below, bound by :func:`~usv_gym._numba.renamed`): numba prunes the
 # wave branches before typing them, so a kernel for scenarios without waves never compiles the wave code
@@ -180,30 +185,27 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi, carry):
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]  # B: the beam of one hull (a catamaran's pontoon)
     sp, cp = kept_sincos(scratch, i, SC_PSI, psi)  # the first RK4 stage evaluates the same ψ_k
     for j in range(NW):
-        o = DP_WAVE + WAVE_FIELDS * j
-        kcb, ksb = dp[i, o + 6], dp[i, o + 7]
+        w, q = DP_WAVE + j, SC_WAVE + j  # component j's field f: dp[i, w + f NW], scratch[i, q + f NW]
+        kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
         hx = 0.5 * L * (kcb * cp + ksb * sp)  # ½ k cos μ L, μ = β − ψ
         hy = 0.5 * B * (ksb * cp - kcb * sp)  # ½ k sin μ B
-        th = dp[i, o + 1] * t - (kcb * x + ksb * y) + dp[i, o + 4]
-        q = SC_WAVE + SC_WAVE_FIELDS * j
+        th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
         if carry:
-            sd, cd = sincos_small(hx - scratch[i, q])
-            shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
-            sd, cd = sincos_small(hy - scratch[i, q + 1])
-            shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
-            sd, cd = sincos_small(th - scratch[i, q + 9])
-            sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
+            sd, cd = sincos_small(hx - scratch[i, q + S_HX * NW])
+            shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
+            sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
+            shy, chy = _rotate(scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW], sd, cd)
+            sd, cd = sincos_small(th - scratch[i, q + S_TH * NW])
+            sth, cth = _rotate(scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW], sd, cd)
         else:
             shx, chx = math.sin(hx), math.cos(hx)
             shy, chy = math.sin(hy), math.cos(hy)
             sth, cth = math.sin(th), math.cos(th)
-        scratch[i, q], scratch[i, q + 1] = hx, hy
-        scratch[i, q + 2], scratch[i, q + 3] = shx, chx
-        scratch[i, q + 4], scratch[i, q + 5] = shy, chy
-        scratch[i, q + 6], scratch[i, q + 7] = sth, cth
-        k = dp[i, o + 2]
-        scratch[i, q + 8] = dp[i, o + 5] / (k * k)  # q_drift / k², so that q cos μ|cos μ| = (q/k²) k_x |k_x|
-        scratch[i, q + 9] = th
+        scratch[i, q + S_HX * NW], scratch[i, q + S_HY * NW] = hx, hy
+        scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW] = shx, chx
+        scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW] = shy, chy
+        scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW] = sth, cth
+        scratch[i, q + S_TH * NW] = th
     scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
 
 
@@ -392,35 +394,34 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
     wt = _wave_terms()  # not the scratch row: a loop writing into an array it reads is not vectorised
     if slot == 0:  # the step's start: the kept sin/cos (the loops differ only in where those come from)
         for j in range(NW):
-            o = DP_WAVE + WAVE_FIELDS * j
-            q = SC_WAVE + SC_WAVE_FIELDS * j
-            kcb, ksb = dp[i, o + 6], dp[i, o + 7]
+            w, q = DP_WAVE + j, SC_WAVE + j
+            kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
             kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)
             _wave_component(
-                wt, j, cb * dp[i, o], scratch[i, q + 8], L, B, kx, ky, 0.5 * L * kx, 0.5 * B * ky,
-                scratch[i, q + 2], scratch[i, q + 3], scratch[i, q + 4], scratch[i, q + 5],
-                scratch[i, q + 6], scratch[i, q + 7],
+                wt, j, cb * dp[i, w + W_P * NW], dp[i, w + W_QK * NW], L, B, kx, ky, 0.5 * L * kx, 0.5 * B * ky,
+                scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], scratch[i, q + S_SHY * NW],
+                scratch[i, q + S_CHY * NW], scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW],
             )  # fmt: skip
     else:
         tt, dx, dy = t - scratch[i, SC_T0], x - scratch[i, SC_T0 + 1], y - scratch[i, SC_T0 + 2]
         far = 0  # rotations beyond the series' range (or NaN)
         for j in range(NW):
-            o = DP_WAVE + WAVE_FIELDS * j
-            q = SC_WAVE + SC_WAVE_FIELDS * j
-            kcb, ksb = dp[i, o + 6], dp[i, o + 7]
+            w, q = DP_WAVE + j, SC_WAVE + j
+            kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
             kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)
             hx, hy = 0.5 * L * kx, 0.5 * B * ky
-            z1 = hx - scratch[i, q]
-            z2 = hy - scratch[i, q + 1]
-            z3 = dp[i, o + 1] * tt - (kcb * dx + ksb * dy)
+            z1 = hx - scratch[i, q + S_HX * NW]
+            z2 = hy - scratch[i, q + S_HY * NW]
+            z3 = dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy)
             far += (not abs(z1) <= 0.125) + (not abs(z2) <= 0.125) + (not abs(z3) <= 1.0)
             sd, cd = _sincos_series(z1)  # heading increments: tiny
-            shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
+            shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
             sd, cd = _sincos_series(z2)
-            shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
+            shy, chy = _rotate(scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW], sd, cd)
             sd, cd = _sincos_series_near(z3)
-            sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
-            _wave_component(wt, j, cb * dp[i, o], scratch[i, q + 8], L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth)
+            sth, cth = _rotate(scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW], sd, cd)
+            P, qk = cb * dp[i, w + W_P * NW], dp[i, w + W_QK * NW]
+            _wave_component(wt, j, P, qk, L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth)
         if far:
             return _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn)
     if s != 0.0:  # twin hulls: the general path's factor (sincos_small of |k_y s|, small for any wave felt)
@@ -472,22 +473,21 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
     xd = 0.0
     yd = 0.0
     for j in range(NW):
-        o = DP_WAVE + WAVE_FIELDS * j
-        q = SC_WAVE + SC_WAVE_FIELDS * j
-        P, qk, kcb, ksb = cb * dp[i, o], scratch[i, q + 8], dp[i, o + 6], dp[i, o + 7]
+        w, q = DP_WAVE + j, SC_WAVE + j
+        P, qk = cb * dp[i, w + W_P * NW], dp[i, w + W_QK * NW]
+        kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
         kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)  # k cos μ, k sin μ
         hx, hy = 0.5 * L * kx, 0.5 * B * ky
-        if slot == 0:
-            shx, chx = scratch[i, q + 2], scratch[i, q + 3]
-            shy, chy = scratch[i, q + 4], scratch[i, q + 5]
-            sth, cth = scratch[i, q + 6], scratch[i, q + 7]
-        else:
-            sd, cd = sincos_small(hx - scratch[i, q])
-            shx, chx = _rotate(scratch[i, q + 2], scratch[i, q + 3], sd, cd)
-            sd, cd = sincos_small(hy - scratch[i, q + 1])
-            shy, chy = _rotate(scratch[i, q + 4], scratch[i, q + 5], sd, cd)
-            sd, cd = sincos_small(dp[i, o + 1] * tt - (kcb * dx + ksb * dy))  # ≤ 1/8 but for fast waves
-            sth, cth = _rotate(scratch[i, q + 6], scratch[i, q + 7], sd, cd)
+        shx, chx = scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW]
+        shy, chy = scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW]
+        sth, cth = scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW]
+        if slot != 0:
+            sd, cd = sincos_small(hx - scratch[i, q + S_HX * NW])
+            shx, chx = _rotate(shx, chx, sd, cd)
+            sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
+            shy, chy = _rotate(shy, chy, sd, cd)
+            sd, cd = sincos_small(dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy))  # ≤ 1/8 but for fast waves
+            sth, cth = _rotate(sth, cth, sd, cd)
         sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
         sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
         ax = -2.0 * P * B * shx * sinc_y  # X₁ / sin θ

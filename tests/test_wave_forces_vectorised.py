@@ -36,3 +36,39 @@ def test_the_branch_free_wave_forces_are_the_general_paths_bits(vessel, h):
             assert got == want, (slot, got, want)  # bit for bit
             np.testing.assert_array_equal(sc, before)  # a stage only reads the scratch row
             assert want != (10.0, -3.0, 7.0)  # the waves really added something
+
+
+@pytest.mark.parametrize("vessel", [DJP_MONOHULL, OTTER], ids=lambda v: v.name)
+def test_the_direct_mode_evaluates_each_stage_from_its_own_angles(vessel):
+    """With the countdown at ANCHOR_DIRECT (the reference of the numerics tests) a stage's wave forces are libm's and
+    the plain sinc formulas at the stage's own (t, x, y, ψ): the same bits whichever step start was prepared (a
+    rotated evaluation depends on it in its last bits), and the rotated, shared-reciprocal path agrees to 2e-11 of
+    the largest force (the yaw moment's sinc′ terms cancel: 520834a's rotated path was 9.5e-12 off a numpy
+    reference)."""
+    from usv_gym.disturbances._kernel import ANCHOR_DIRECT, SC_ANCHOR
+
+    dp = Waves(hs=2.0, tp=6.0, direction=0.4, spreading=0.5).sample(np.random.default_rng(5), vessel)[None, :]
+    vp = pack_vessel(vessel)[None, :]
+    rng = np.random.default_rng(2)
+    h = 0.025
+    differs = 0
+    for _ in range(20):
+        t0, x0, y0, psi = rng.uniform(0, 500), rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-4, 4)
+        dx, dy, dpsi = rng.uniform(-1, 1, 3) * 3.0 * h
+        t, x, y, ps = t0 + h, x0 + dx, y0 + dy, psi + dpsi / 15.0
+        got = {}
+        for mode, start in (("direct", (t0, x0, y0, psi)), ("direct", (t0 - h, x0 - dx, y0 + dy, psi - dpsi)),
+                            ("rotated", (t0, x0, y0, psi))):  # fmt: skip
+            sc = np.zeros((1, ENV_SCRATCH))
+            if mode == "direct":
+                sc[0, SC_ANCHOR] = ANCHOR_DIRECT
+            prepare_step(dp, sc, vp, 0, start[0], h, start[1], start[2], start[3])
+            slot = round((t - start[0]) / h)
+            f = _wave_forces_at(dp, sc, vp, 0, t, slot, x, y, math.cos(ps), math.sin(ps), 0.0, 0.0, 0.0)
+            assert f == _wave_forces_general(dp, sc, vp, 0, t, slot, x, y, math.cos(ps), math.sin(ps), 0.0, 0.0, 0.0)
+            got.setdefault(mode, []).append(np.array(f))
+        np.testing.assert_array_equal(got["direct"][0], got["direct"][1])  # from the stage's own angles
+        scale = np.abs(got["direct"][0]).max()
+        np.testing.assert_allclose(got["rotated"][0], got["direct"][0], rtol=0, atol=2e-11 * scale)
+        differs += not np.array_equal(got["rotated"][0], got["direct"][0])
+    assert differs > 0  # the direct mode is another computation, not the rotated one

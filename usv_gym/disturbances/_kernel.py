@@ -72,7 +72,8 @@ WAVES = True
 # Phase recurrences (exact in real arithmetic; each adds a rounding or two per step): the sin/cos of a phase at a
 # step's start are carried from the last step's instead of calling libm, and taken from libm again ("anchored")
 # every ANCHOR_EVERY steps of a row, at its first step after a reset and after any single evaluation (h = 0). A
-# countdown below zero (ANCHOR_DIRECT) anchors at every step: the direct evaluation, which the tests compare with.
+# countdown below zero (ANCHOR_DIRECT) anchors at every step and evaluates the wave forces at each RK4 stage from
+# libm and the plain formulas (:func:`_wave_forces_general`): the direct evaluation, which the tests compare with.
 ANCHOR_EVERY = 64
 ANCHOR_DIRECT = -1.0
 # A series term continues from the last step's end phase only if its phase is that phase to within this [rad]
@@ -123,7 +124,8 @@ def _sincos_long(z):
 
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _sinc_dsinc(z, sz, cz):
-    """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0); one division."""
+    """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0); one division. As written: the direct
+    mode's (the reference); the kernel's stages use :func:`_sinc_dsinc_pair`."""
     if abs(z) < 1e-3:
         return 1.0 - z * z / 6.0, -z / 3.0 + z * z * z / 30.0
     inv = 1.0 / z
@@ -131,15 +133,31 @@ def _sinc_dsinc(z, sz, cz):
     return sinc, (cz - sinc) * inv  # (z cos z − sin z)/z²
 
 
+_SIXTH, _THIRD, _THIRTIETH = 1.0 / 6.0, 1.0 / 3.0, 1.0 / 30.0
+
+
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
-def _sinc_dsinc_both(z, sz, cz):
-    """:func:`_sinc_dsinc` with both branches evaluated and one selected (the same numbers, no jump: the wave loop
-    stays branch-free, so LLVM vectorises it)."""
-    inv = 1.0 / z  # inf or NaN at z = 0: not selected then
-    sinc = sz * inv
-    dsinc = (cz - sinc) * inv
-    near = abs(z) < 1e-3
-    return (1.0 - z * z / 6.0) if near else sinc, (-z / 3.0 + z * z * z / 30.0) if near else dsinc
+def _sinc_dsinc_pair(hx, shx, chx, hy, shy, chy):
+    """:func:`_sinc_dsinc` of h_x and of h_y (sinc_x, sinc′_x, sinc_y, sinc′_y) with one division for both
+    (1/h_x = h_y/(h_x h_y)) and none by a constant (1/6, 1/3, 1/30 as factors): a division costs a vector
+    loop several multiplications' time. Both branches are evaluated and one selected (no jump: the wave loop stays
+    branch-free, so LLVM vectorises it). Within 2 ulp of :func:`_sinc_dsinc`'s numbers."""
+    near_x, near_y = abs(hx) < 1e-3, abs(hy) < 1e-3
+    ax = 1.0 if near_x else hx  # the series is selected there: keep the shared reciprocal finite
+    ay = 1.0 if near_y else hy
+    r = 1.0 / (ax * ay)
+    ix, iy = ay * r, ax * r  # 1/h_x, 1/h_y
+    sinc_x = shx * ix
+    sinc_y = shy * iy
+    dsinc_x = (chx - sinc_x) * ix  # (z cos z − sin z)/z²
+    dsinc_y = (chy - sinc_y) * iy
+    wx, wy = hx * hx, hy * hy
+    return (
+        (1.0 - wx * _SIXTH) if near_x else sinc_x,
+        (hx * (wx * _THIRTIETH - _THIRD)) if near_x else dsinc_x,
+        (1.0 - wy * _SIXTH) if near_y else sinc_y,
+        (hy * (wy * _THIRTIETH - _THIRD)) if near_y else dsinc_y,
+    )
 
 
 @inline_row
@@ -233,16 +251,6 @@ def _sincos_series(z):
     c = _C2 + w * c
     c = _C1 + w * c
     return z + z * w * s, 1.0 + w * c
-
-
-@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
-def _sincos_series_near(z):
-    """:func:`sincos_small` for |z| ≤ 1 (the same numbers): both of its series evaluated and the one it uses
-    selected, with no jump (the wave phase's stage increment ω·2h exceeds 1/8 for the spectrum's fast components)."""
-    s2, c2 = _sincos_long(z)
-    s1, c1 = _sincos_series(z)
-    small = abs(z) <= 0.125
-    return s1 if small else s2, c1 if small else c2
 
 
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
@@ -368,8 +376,7 @@ def _body_wavenumber(kcb, ksb, cpsi, spsi):
 def _wave_component(wt, j, P, qk, L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth):
     """One component's terms of :func:`_wave_forces_general` at this stage, into ``wt`` (the same expressions; the
     layout ``WT_*``)."""
-    sinc_x, dsinc_x = _sinc_dsinc_both(hx, shx, chx)
-    sinc_y, dsinc_y = _sinc_dsinc_both(hy, shy, chy)
+    sinc_x, dsinc_x, sinc_y, dsinc_y = _sinc_dsinc_pair(hx, shx, chx, hy, shy, chy)
     wt[WT_AX * NW + j] = -2.0 * P * B * shx * sinc_y
     wt[WT_AY * NW + j] = -2.0 * P * L * shy * sinc_x
     wt[WT_AN * NW + j] = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)
@@ -386,8 +393,10 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
     :func:`_wave_forces_general`, bit for bit, computed so that the loop over the components has no jump and no
     running sum, which LLVM then vectorises: each component's terms into a work array on the stack
     (:func:`_wave_component`), the twin hulls' factor in a second loop, then the sums in the general path's order.
-    A heading rotation beyond 1/8 or a phase rotation beyond 1 (where :func:`sincos_small` calls libm: a fast wave on
-    a coarse step), or a NaN, sends the stage to the general path."""
+    A heading rotation beyond 1/8 or a phase rotation beyond 1 (where the general path's rotations call libm: a fast
+    wave on a coarse step), or a NaN, sends the stage to the general path, and so does the direct mode."""
+    if scratch[i, SC_ANCHOR] < 0.0:  # ANCHOR_DIRECT: the reference evaluation
+        return _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn)
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
     nh, s = vp[i, VP_HULLS], 0.5 * vp[i, VP_HULL_SPACING]
     cb = nh * vp[i, VP_CB]
@@ -418,7 +427,7 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
             sd, cd = _sincos_series(z2)
             shy, chy = _rotate(scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW], sd, cd)
-            sd, cd = _sincos_series_near(z3)
+            sd, cd = _sincos_long(z3)  # the phase increments: up to ω 2h, beyond 1/8 for the fast components
             sth, cth = _rotate(scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW], sd, cd)
             P, qk = cb * dp[i, w + W_P * NW], dp[i, w + W_QK * NW]
             _wave_component(wt, j, P, qk, L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth)
@@ -464,8 +473,11 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
     # Ȳ = Σ q L sin μ |sin μ| (the weather hull's side; the lee hull of a catamaran is taken as sheltered),
     # pushing along the wave direction.
     # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
-    # step's start (slot 0) are rotated by the stage's small increments (sincos_small: its series is exact to
-    # half an ulp up to 1/8, and it takes sincos_near beyond).
+    # step's start (slot 0) are rotated by the stage's small increments (sincos_small for the heading's: its series
+    # is exact to half an ulp up to 1/8, and it takes sincos_near beyond; sincos_near for the phase's, up to ω 2h).
+    # In the direct mode (a row's countdown at ANCHOR_DIRECT: the reference the tests compare with) every sin/cos is
+    # libm's of the stage's own angle and sinc by _sinc_dsinc, the formulas as written above.
+    direct = scratch[i, SC_ANCHOR] < 0.0
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
     nh, s = vp[i, VP_HULLS], 0.5 * vp[i, VP_HULL_SPACING]
     cb = nh * vp[i, VP_CB]  # n C_b: n boxes, each holding C_b of its volume (exactly 1 for a legacy full box)
@@ -478,23 +490,30 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
         kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
         kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)  # k cos μ, k sin μ
         hx, hy = 0.5 * L * kx, 0.5 * B * ky
-        shx, chx = scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW]
-        shy, chy = scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW]
-        sth, cth = scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW]
-        if slot != 0:
-            sd, cd = sincos_small(hx - scratch[i, q + S_HX * NW])
-            shx, chx = _rotate(shx, chx, sd, cd)
-            sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
-            shy, chy = _rotate(shy, chy, sd, cd)
-            sd, cd = sincos_small(dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy))  # ≤ 1/8 but for fast waves
-            sth, cth = _rotate(sth, cth, sd, cd)
-        sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
-        sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
+        if direct:
+            th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
+            shx, chx = math.sin(hx), math.cos(hx)
+            shy, chy = math.sin(hy), math.cos(hy)
+            sth, cth = math.sin(th), math.cos(th)
+            sinc_x, dsinc_x = _sinc_dsinc(hx, shx, chx)
+            sinc_y, dsinc_y = _sinc_dsinc(hy, shy, chy)
+        else:
+            shx, chx = scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW]
+            shy, chy = scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW]
+            sth, cth = scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW]
+            if slot != 0:
+                sd, cd = sincos_small(hx - scratch[i, q + S_HX * NW])
+                shx, chx = _rotate(shx, chx, sd, cd)
+                sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
+                shy, chy = _rotate(shy, chy, sd, cd)
+                sd, cd = sincos_near(dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy))  # ≤ 1 but for fast waves
+                sth, cth = _rotate(sth, cth, sd, cd)
+            sinc_x, dsinc_x, sinc_y, dsinc_y = _sinc_dsinc_pair(hx, shx, chx, hy, shy, chy)
         ax = -2.0 * P * B * shx * sinc_y  # X₁ / sin θ
         ay = -2.0 * P * L * shy * sinc_x  # Y₁ / sin θ
         an = P * (B * B * shx * dsinc_y - L * L * shy * dsinc_x)  # N₁ / cos θ
         if s != 0.0:  # twin hulls: |k_y s| ≤ k s is small for any wave the hull feels (series, no libm)
-            ss, cs = sincos_small(ky * s)
+            ss, cs = (math.sin(ky * s), math.cos(ky * s)) if direct else sincos_small(ky * s)
             an = an * cs + ax * s * ss  # ax s sin(k_y s) = −2 P b s sin(h_x) sinc(h_y) sin(k_y s)
             ax *= cs
             ay *= cs

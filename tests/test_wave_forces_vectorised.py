@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from usv_gym.disturbances import Waves
-from usv_gym.disturbances._kernel import ENV_SCRATCH, _wave_forces_at, _wave_forces_general, prepare_step
+from usv_gym.disturbances._kernel import (
+    ENV_SCRATCH,
+    _start_waves,
+    _start_waves_general,
+    _wave_forces_at,
+    _wave_forces_general,
+    prepare_step,
+)
 from usv_gym.dynamics import pack_vessel
 from usv_gym.vessels import CYBERSHIP2, DJP_MONOHULL, OTTER
 
@@ -72,3 +79,24 @@ def test_the_direct_mode_evaluates_each_stage_from_its_own_angles(vessel):
         np.testing.assert_allclose(got["rotated"][0], got["direct"][0], rtol=0, atol=2e-11 * scale)
         differs += not np.array_equal(got["rotated"][0], got["direct"][0])
     assert differs > 0  # the direct mode is another computation, not the rotated one
+
+
+@pytest.mark.parametrize("vessel", [DJP_MONOHULL, CYBERSHIP2, OTTER], ids=lambda v: v.name)
+# a step of 0.05 s: every increment within the branch-free loop's series; 1 s and 8 s: phase increments beyond 1 rad
+# (and heading ones beyond 1/8), handed to the general loop (without the hand-over these cases fail)
+@pytest.mark.parametrize("dt", [0.05, 1.0, 8.0])
+def test_the_branch_free_carried_step_start_is_the_general_loops_bits(vessel, dt):
+    dp = Waves(hs=2.0, tp=6.0, direction=0.4, spreading=0.5).sample(np.random.default_rng(5), vessel)[None, :]
+    vp = pack_vessel(vessel)[None, :]
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        sc = np.zeros((1, ENV_SCRATCH))
+        t0, x0, y0, psi = rng.uniform(0, 500), rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-4, 4)
+        _start_waves(dp, sc, vp, 0, t0, x0, y0, psi, False)  # an anchored start (libm)
+        dx, dy = rng.uniform(-1, 1, 2) * 3.0 * dt
+        dpsi = rng.uniform(-0.3, 0.3) * dt
+        a, b = sc.copy(), sc.copy()
+        _start_waves(dp, a, vp, 0, t0 + dt, x0 + dx, y0 + dy, psi + dpsi, True)
+        _start_waves_general(dp, b, vp, 0, t0 + dt, x0 + dx, y0 + dy, psi + dpsi, True)
+        np.testing.assert_array_equal(a, b)  # bit for bit
+        assert not np.array_equal(a, sc)

@@ -122,6 +122,13 @@ def _sincos_long(z):
     return z + z * w * s, 1.0 + w * c
 
 
+# The phase increments the branch-free loops rotate by (the long series, exact to half an ulp for |z| ≤ 1); a step
+# with any beyond it (a fast vessel in the short waves of a low sea state: k Δx of radians) takes the general loops,
+# whose rotations call libm there (sincos_near). A range-reduced series in the vectorised loops instead (z = n π/2 + r)
+# cost ≈ 15 % more instructions there on every step and gained nothing measurable on USVGainTuning-v0.
+PHASE_FAST = 1.0
+
+
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _sinc_dsinc(z, sz, cz):
     """(sin z / z, d/dz sin z / z) from sz = sin z, cz = cos z (series near 0); one division. As written: the direct
@@ -191,6 +198,11 @@ def prepare_step(dp, scratch, vp, i, t, h, x, y, psi):
     _series3(dp, scratch, i, t, h, carry)
 
 
+# The wave quantities of a step's start (the scratch row's wave block, field by field), built on the stack of
+# :func:`_start_waves` and then copied: a loop that writes the scratch row while reading it is not vectorised.
+_start_terms = stack_array(SC_WAVE_FIELDS * NW)
+
+
 @called_row  # called, not inlined: one call per wave step, and numba need not copy its 16-component loop
 def _start_waves(dp, scratch, vp, i, t, x, y, psi, carry):
     """The wave quantities at the start of a step (heading ψ_k, time t, position (x, y)), which each RK4
@@ -198,22 +210,68 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi, carry):
     step stays fourth-order) without calling libm again.
 
     ``carry``: the sin/cos of h_x, h_y and θ are those kept from the last step's start rotated by the change of
-    each angle since then (angle addition, :func:`sincos_small`; the angles themselves are computed afresh, so
-    only the sin/cos carry roundings, a few ulp per step until the next anchor); else libm."""
+    each angle since then (angle addition; the angles themselves are computed afresh, so only the sin/cos carry
+    roundings, a few ulp per step until the next anchor); else libm (:func:`_start_waves_general`). The carried
+    rotations run in a loop with no jump (LLVM vectorises it): the heading's series for |z| ≤ 1/8 and the phase's
+    long series for |z| ≤ PHASE_FAST, the numbers of :func:`_start_waves_general`, which takes over when any
+    increment is beyond those ranges (or NaN)."""
+    if not carry:
+        _start_waves_general(dp, scratch, vp, i, t, x, y, psi, carry)
+        return
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]  # B: the beam of one hull (a catamaran's pontoon)
     sp, cp = kept_sincos(scratch, i, SC_PSI, psi)  # the first RK4 stage evaluates the same ψ_k
+    st = _start_terms()
+    far = 0
     for j in range(NW):
         w, q = DP_WAVE + j, SC_WAVE + j  # component j's field f: dp[i, w + f NW], scratch[i, q + f NW]
         kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
-        hx = 0.5 * L * (kcb * cp + ksb * sp)  # ½ k cos μ L, μ = β − ψ
-        hy = 0.5 * B * (ksb * cp - kcb * sp)  # ½ k sin μ B
+        hx, hy = _start_angles(kcb, ksb, cp, sp, L, B)
+        th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
+        z1 = hx - scratch[i, q + S_HX * NW]
+        z2 = hy - scratch[i, q + S_HY * NW]
+        z3 = th - scratch[i, q + S_TH * NW]
+        far += (not abs(z1) <= 0.125) + (not abs(z2) <= 0.125) + (not abs(z3) <= PHASE_FAST)
+        sd, cd = _sincos_series(z1)
+        shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
+        sd, cd = _sincos_series(z2)
+        shy, chy = _rotate(scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW], sd, cd)
+        sd, cd = _sincos_long(z3)
+        sth, cth = _rotate(scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW], sd, cd)
+        st[S_HX * NW + j], st[S_HY * NW + j], st[S_TH * NW + j] = hx, hy, th
+        st[S_SHX * NW + j], st[S_CHX * NW + j] = shx, chx
+        st[S_SHY * NW + j], st[S_CHY * NW + j] = shy, chy
+        st[S_STH * NW + j], st[S_CTH * NW + j] = sth, cth
+    if far:
+        _start_waves_general(dp, scratch, vp, i, t, x, y, psi, carry)
+        return
+    for k in range(SC_WAVE_FIELDS * NW):
+        scratch[i, SC_WAVE + k] = st[k]
+    scratch[i, SC_T0], scratch[i, SC_T0 + 1], scratch[i, SC_T0 + 2] = t, x, y
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _start_angles(kcb, ksb, cp, sp, L, B):
+    """(h_x, h_y) = (½ k cos μ L, ½ k sin μ B) at heading ψ (cp = cos ψ, sp = sin ψ), μ = β − ψ."""
+    return 0.5 * L * (kcb * cp + ksb * sp), 0.5 * B * (ksb * cp - kcb * sp)
+
+
+@called_row  # called, not inlined: the anchored steps' (libm) and the far increments' path of _start_waves
+def _start_waves_general(dp, scratch, vp, i, t, x, y, psi, carry):
+    """:func:`_start_waves` for any increment: with ``carry`` the kept sin/cos rotated (:func:`sincos_small` for the
+    heading's angles, :func:`sincos_near` for the phase's), else libm."""
+    L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
+    sp, cp = kept_sincos(scratch, i, SC_PSI, psi)
+    for j in range(NW):
+        w, q = DP_WAVE + j, SC_WAVE + j
+        kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
+        hx, hy = _start_angles(kcb, ksb, cp, sp, L, B)
         th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
         if carry:
             sd, cd = sincos_small(hx - scratch[i, q + S_HX * NW])
             shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
             sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
             shy, chy = _rotate(scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW], sd, cd)
-            sd, cd = sincos_small(th - scratch[i, q + S_TH * NW])
+            sd, cd = sincos_near(th - scratch[i, q + S_TH * NW])
             sth, cth = _rotate(scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW], sd, cd)
         else:
             shx, chx = math.sin(hx), math.cos(hx)
@@ -393,8 +451,9 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
     :func:`_wave_forces_general`, bit for bit, computed so that the loop over the components has no jump and no
     running sum, which LLVM then vectorises: each component's terms into a work array on the stack
     (:func:`_wave_component`), the twin hulls' factor in a second loop, then the sums in the general path's order.
-    A heading rotation beyond 1/8 or a phase rotation beyond 1 (where the general path's rotations call libm: a fast
-    wave on a coarse step), or a NaN, sends the stage to the general path, and so does the direct mode."""
+    A heading rotation beyond 1/8 (a fast turn of a long hull in short waves) or a phase rotation beyond PHASE_FAST
+    (where the general path's rotations call libm, :func:`sincos_near`), or a NaN, sends the stage to the general
+    path, and so does the direct mode."""
     if scratch[i, SC_ANCHOR] < 0.0:  # ANCHOR_DIRECT: the reference evaluation
         return _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn)
     L, B = vp[i, VP_LENGTH], vp[i, VP_HULL_BEAM]
@@ -422,12 +481,12 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             z1 = hx - scratch[i, q + S_HX * NW]
             z2 = hy - scratch[i, q + S_HY * NW]
             z3 = dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy)
-            far += (not abs(z1) <= 0.125) + (not abs(z2) <= 0.125) + (not abs(z3) <= 1.0)
+            far += (not abs(z1) <= 0.125) + (not abs(z2) <= 0.125) + (not abs(z3) <= PHASE_FAST)
             sd, cd = _sincos_series(z1)  # heading increments: tiny
             shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
             sd, cd = _sincos_series(z2)
             shy, chy = _rotate(scratch[i, q + S_SHY * NW], scratch[i, q + S_CHY * NW], sd, cd)
-            sd, cd = _sincos_long(z3)  # the phase increments: up to ω 2h, beyond 1/8 for the fast components
+            sd, cd = _sincos_long(z3)  # the phase increments: ω 2h − k·Δx, up to PHASE_FAST
             sth, cth = _rotate(scratch[i, q + S_STH * NW], scratch[i, q + S_CTH * NW], sd, cd)
             P, qk = cb * dp[i, w + W_P * NW], dp[i, w + W_QK * NW]
             _wave_component(wt, j, P, qk, L, B, kx, ky, hx, hy, shx, chx, shy, chy, sth, cth)
@@ -474,7 +533,7 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
     # pushing along the wave direction.
     # Every factor is evaluated at this stage's heading, time and position: the angles stored at the
     # step's start (slot 0) are rotated by the stage's small increments (sincos_small for the heading's: its series
-    # is exact to half an ulp up to 1/8, and it takes sincos_near beyond; sincos_near for the phase's, up to ω 2h).
+    # is exact to half an ulp up to 1/8, and it takes sincos_near beyond; sincos_near for the phase's).
     # In the direct mode (a row's countdown at ANCHOR_DIRECT: the reference the tests compare with) every sin/cos is
     # libm's of the stage's own angle and sinc by _sinc_dsinc, the formulas as written above.
     direct = scratch[i, SC_ANCHOR] < 0.0
@@ -506,7 +565,7 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
                 shx, chx = _rotate(shx, chx, sd, cd)
                 sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
                 shy, chy = _rotate(shy, chy, sd, cd)
-                sd, cd = sincos_near(dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy))  # ≤ 1 but for fast waves
+                sd, cd = sincos_near(dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy))
                 sth, cth = _rotate(sth, cth, sd, cd)
             sinc_x, dsinc_x, sinc_y, dsinc_y = _sinc_dsinc_pair(hx, shx, chx, hy, shy, chy)
         ax = -2.0 * P * B * shx * sinc_y  # X₁ / sin θ

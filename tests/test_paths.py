@@ -259,3 +259,49 @@ def test_the_current_changes_no_sine_that_already_outruns_it():
         (A, w, _) = raw.y_terms[0]
         assert feasible_sine(v, raw.vx, A, w) == feasible_sine(v, raw.vx, A, w, current=0.0)
     assert make_path("paper-sine", get_vessel("paper")) == Sine(1.0, 100.0, 0.03)
+
+
+def _newton_with_square_roots(pp, px, py, s, iters, taken=None):
+    """The local search as first written (paths._kernel._newton before the squared tests), in plain Python: the
+    step limited to (|e| + 1e-9)/|ṙ| and the exit when |step|·|ṙ| < 1e-10, both with their square roots.
+    ``taken`` (a dict) counts the limits that bound and the exits taken."""
+    taken = {} if taken is None else taken
+    r = path_eval(pp, 0, s)
+    for _ in range(iters):
+        xd, yd, dx, dy, ddx, ddy = r
+        ex, ey = xd - px, yd - py
+        g = ex * dx + ey * dy
+        v2 = dx * dx + dy * dy
+        h = v2 + ex * ddx + ey * ddy
+        if v2 < 1e-300:
+            break
+        step = -g / h if h > 0.25 * v2 else -g / v2
+        lim = (math.sqrt(ex * ex + ey * ey) + 1e-9) / math.sqrt(v2)
+        taken["limit"] = taken.get("limit", 0) + (abs(step) > lim)
+        step = min(max(step, -lim), lim)
+        s = max(s + step, 0.0)
+        r = path_eval(pp, 0, s)
+        if abs(step) * math.sqrt(v2) < 1e-10:
+            taken["exit"] = taken.get("exit", 0) + 1
+            break
+    ex, ey = px - r[0], py - r[1]
+    d = math.sqrt(ex * ex + ey * ey)
+    return s, (d if r[2] * ey - r[3] * ex >= 0.0 else -d)
+
+
+@pytest.mark.parametrize("name", ["circle", "waypoints", "random", "sine"])
+def test_the_search_decides_its_limit_and_exit_as_the_square_roots_would(name):
+    # The kernel decides |step| ≤ lim and the exit test on squares when they are clear by a margin: the same
+    # numbers as the square roots, near the path (the exit taken), far from it (the limit active) and on it.
+    pp = _paths()[name][None, :]
+    rng = np.random.default_rng(7)
+    taken = {}
+    for _ in range(600):
+        t = rng.uniform(0.0, 150.0)
+        x, y = path_eval(pp, 0, t)[:2]
+        scale = rng.choice([0.0, 1e-9, 0.5, 5.0, 200.0])
+        px, py = x + scale * rng.standard_normal(), y + scale * rng.standard_normal()
+        s0 = max(t + rng.choice([0.0, 1.0, 30.0]) * rng.standard_normal(), 0.0)
+        for iters in (1, 2, 20):
+            assert nearest(pp, 0, px, py, s0, iters) == _newton_with_square_roots(pp, px, py, s0, iters, taken)
+    assert taken["limit"] > 50 and taken["exit"] > 50, taken  # both branches exercised

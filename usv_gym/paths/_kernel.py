@@ -104,11 +104,18 @@ def _newton(pp, i, px, py, s, iters, r):
         if v2 < 1e-300:
             break
         step = -g / h if h > 0.25 * v2 else -g / v2
-        lim = (math.sqrt(ex * ex + ey * ey) + 1e-9) / math.sqrt(v2)
-        step = min(max(step, -lim), lim)
+        # The limit |step| ≤ lim = (|e| + 1e-9)/|ṙ| and the exit test |step|·|ṙ| < 1e-10, decided on squares when
+        # they are clear by a margin far beyond the roundings (then exactly as the square roots would decide; two
+        # sqrt and a division off each iteration's chain), with the square roots otherwise (or for NaN).
+        e2 = ex * ex + ey * ey
+        sv = step * step * v2
+        if not sv <= 0.999 * e2:
+            lim = (math.sqrt(e2) + 1e-9) / math.sqrt(v2)
+            step = min(max(step, -lim), lim)
+            sv = step * step * v2
         s = max(s + step, 0.0)
         r = path_eval(pp, i, s)
-        if abs(step) * math.sqrt(v2) < 1e-10:
+        if sv < 0.999e-20 or (not sv > 1.001e-20 and abs(step) * math.sqrt(v2) < 1e-10):
             break
     xd, yd, dx, dy = r[0], r[1], r[2], r[3]
     ex, ey = px - xd, py - yd

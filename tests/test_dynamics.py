@@ -163,3 +163,55 @@ def test_vessel_validation_names_parameter():
 def test_rk4_rejects_bad_dt():
     with pytest.raises(ValueError, match="dt"):
         rk4_step(DJP_MONOHULL, np.zeros(6), (0, 0), 0.0, 0.0)
+
+
+def _paper_row():
+    from usv_gym.dynamics import pack_vessel
+
+    return pack_vessel(DJP_MONOHULL)[None, :]
+
+
+def test_the_diagonal_linear_model_is_recognised_and_any_coupling_or_nonlinear_term_refused():
+    from usv_gym import layout
+    from usv_gym.dynamics import _diagonal_linear, pack_vessel
+    from usv_gym.vessels import VESSELS
+
+    assert _diagonal_linear(_paper_row(), 0)
+    for name, vessel in VESSELS.items():  # the paper's plant is diagonal and linear; CyberShip II and the Otter not
+        assert _diagonal_linear(pack_vessel(vessel)[None, :], 0) == (name in ("paper", "djp-monohull"))
+    m = layout.VP_MINV
+    dropped = [m + 1, m + 2, m + 3, m + 5, m + 6, m + 7, layout.VP_M23]
+    dropped += [getattr(layout, f"VP_{c}") for c in ("X_UU", "X_UUU", "Y_VV", "Y_RV", "Y_R", "Y_VR", "Y_RR")]
+    dropped += [getattr(layout, f"VP_{c}") for c in ("N_V", "N_VV", "N_RV", "N_VR", "N_RR")]
+    for k in dropped:
+        for value in (-1e-300, 2.0, np.nan):
+            vp = _paper_row().copy()
+            vp[0, k] = value
+            assert not _diagonal_linear(vp, 0), (k, value)
+
+
+@pytest.mark.parametrize("disturbance", ["paper", "current"])
+def test_the_diagonal_linear_forces_are_the_general_ones_bit_for_bit(disturbance):
+    # derivatives_at with lin=True drops the terms whose coefficients are 0: the same numbers as the general path
+    # (the current exercises C(ν)ν, D(ν)ν at both ν_r and ν and the current's force report).
+    from usv_gym.disturbances import make_disturbance
+    from usv_gym.disturbances._kernel import ENV_SCRATCH, prepare_step
+    from usv_gym.dynamics import _forces, derivatives_at
+
+    vp = _paper_row()
+    dp = make_disturbance(disturbance, DJP_MONOHULL, sea_state=3).sample(np.random.default_rng(2), DJP_MONOHULL)
+    dp = dp[None, :]
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        x, y, psi = rng.uniform(-100, 100), rng.uniform(-100, 100), rng.uniform(-4, 4)
+        u, v, r = rng.choice([0.0, 1.0, 10.0]) * rng.standard_normal(3)
+        assert _forces(vp, 0, True, u, v, r) == _forces(vp, 0, False, u, v, r)
+        t = rng.uniform(0.0, 300.0)
+        tau_u, tau_r = rng.uniform(-3e5, 3e5), rng.uniform(-2e6, 2e6)
+        out = []
+        for lin in (True, False):
+            scratch = np.zeros((1, ENV_SCRATCH))
+            prepare_step(dp, scratch, vp, 0, t, 0.025, x, y, psi)
+            args = (x, y, math.cos(psi), math.sin(psi), u, v, r, tau_u, tau_r, lin)
+            out.append(derivatives_at(vp, dp, scratch, 0, t + 0.025, 1, *args))
+        assert out[0] == out[1]

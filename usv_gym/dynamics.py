@@ -104,6 +104,33 @@ def _coriolis_force(vp, i, u, v, r):
     return coriolis_force(vp[i, VP_M11], vp[i, VP_M22], vp[i, VP_M23], u, v, r)
 
 
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _diagonal_linear(vp, i):
+    """Whether vessel i has a diagonal M and linear, uncoupled damping (the paper's eq. 2 model): every coefficient
+    that :func:`_forces` drops for it is exactly 0 (a NaN anywhere: False, the general terms)."""
+    m = VP_MINV
+    z = abs(vp[i, m + 1]) + abs(vp[i, m + 2]) + abs(vp[i, m + 3]) + abs(vp[i, m + 5]) + abs(vp[i, m + 6])
+    z += abs(vp[i, m + 7]) + abs(vp[i, VP_M23]) + abs(vp[i, VP_X_UU]) + abs(vp[i, VP_X_UUU])
+    z += abs(vp[i, VP_Y_VV]) + abs(vp[i, VP_Y_RV]) + abs(vp[i, VP_Y_R]) + abs(vp[i, VP_Y_VR]) + abs(vp[i, VP_Y_RR])
+    z += abs(vp[i, VP_N_V]) + abs(vp[i, VP_N_VV]) + abs(vp[i, VP_N_RV]) + abs(vp[i, VP_N_VR]) + abs(vp[i, VP_N_RR])
+    return z == 0.0
+
+
+@inline_row
+def _forces(vp, i, lin, u, v, r):
+    """C(ν)ν and D(ν)ν of vessel i, (C_x, C_y, C_n, D_x, D_y, D_n) [N, N, N·m]. With ``lin``
+    (:func:`_diagonal_linear`) the same expressions with their zero coefficients left out: the same numbers for
+    finite ν (up to the sign of a zero), a quarter of the operations."""
+    if lin:
+        a = vp[i, VP_M22] * v  # M22 v + M23 r with M23 = 0 (usv_gym.forces.coriolis_force)
+        b = vp[i, VP_M11] * u
+        # d11 u, d22 v + d23 r, d32 v + d33 r with d11 = −X_u, d22 = −Y_v, d33 = −N_r, d23 = d32 = 0 (damping_matrix)
+        return -a * r, b * r, a * u - b * v, -vp[i, VP_X_U] * u, -vp[i, VP_Y_V] * v, -vp[i, VP_N_R] * r
+    c_x, c_y, c_n = _coriolis_force(vp, i, u, v, r)
+    d_x, d_y, d_n = _damping_force(vp, i, u, v, r)
+    return c_x, c_y, c_n, d_x, d_y, d_n
+
+
 @inline_row
 def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     """Ẋ = f(t, X, τ) for vessel i of the packed arrays; also returns the equivalent environmental force.
@@ -114,34 +141,36 @@ def derivatives(vp, dp, scratch, i, t, x, y, psi, u, v, r, tau_u, tau_r):
     A single evaluation; inside a step, RK4 calls :func:`derivatives_at` on the prepared step.
     """
     prepare_step(dp, scratch, vp, i, t, 0.0, x, y, psi)
-    return derivatives_at(vp, dp, scratch, i, t, 0, x, y, math.cos(psi), math.sin(psi), u, v, r, tau_u, tau_r)
+    c, s = math.cos(psi), math.sin(psi)
+    return derivatives_at(vp, dp, scratch, i, t, 0, x, y, c, s, u, v, r, tau_u, tau_r, _diagonal_linear(vp, i))
 
 
 @inline_row
-def derivatives_at(vp, dp, scratch, i, t, slot, x, y, c, s, u, v, r, tau_u, tau_r):
+def derivatives_at(vp, dp, scratch, i, t, slot, x, y, c, s, u, v, r, tau_u, tau_r, lin):
     """:func:`derivatives` at a stage of a step prepared by
     :func:`~usv_gym.disturbances._kernel.prepare_step` (``slot`` 0, 1, 2 = t0, t0 + h, t0 + 2h), with the heading
-    given as c = cos ψ, s = sin ψ."""
+    given as c = cos ψ, s = sin ψ, and ``lin`` = :func:`_diagonal_linear` of the vessel."""
     fx_env, fy_env, fn_env, uc, vc = env_forces_at(dp, scratch, vp, i, t, slot, x, y, c, s, u, v)
     ur, vr_ = u - uc, v - vc  # ν_r (r_r = r: the current is irrotational)
     # M ν̇_r = τ + τ_env − C(ν_r)ν_r − D(ν_r)ν_r (module docstring; Fossen 2021, §10.3)
-    c_x, c_y, c_n = _coriolis_force(vp, i, ur, vr_, r)
-    d_x, d_y, d_n = _damping_force(vp, i, ur, vr_, r)
+    c_x, c_y, c_n, d_x, d_y, d_n = _forces(vp, i, lin, ur, vr_, r)
     f1 = tau_u - c_x - d_x + fx_env
     f2 = -c_y - d_y + fy_env
     f3 = tau_r - c_n - d_n + fn_env
     m = VP_MINV
-    du = vp[i, m + 0] * f1 + vp[i, m + 1] * f2 + vp[i, m + 2] * f3
-    dv = vp[i, m + 3] * f1 + vp[i, m + 4] * f2 + vp[i, m + 5] * f3
-    dr = vp[i, m + 6] * f1 + vp[i, m + 7] * f2 + vp[i, m + 8] * f3
+    if lin:  # diagonal M⁻¹: the off-diagonal products are exact zeros
+        du, dv, dr = vp[i, m + 0] * f1, vp[i, m + 4] * f2, vp[i, m + 8] * f3
+    else:
+        du = vp[i, m + 0] * f1 + vp[i, m + 1] * f2 + vp[i, m + 2] * f3
+        dv = vp[i, m + 3] * f1 + vp[i, m + 4] * f2 + vp[i, m + 5] * f3
+        dr = vp[i, m + 6] * f1 + vp[i, m + 7] * f2 + vp[i, m + 8] * f3
     if uc != 0.0 or vc != 0.0:
         # ν̇ = ν̇_r + ν̇_c with ν̇_c = (r v_c, −r u_c, 0) for a current fixed in the earth frame.
         du += r * vc
         dv -= r * uc
         # Report the current as the force a model in ground velocity would need:
         # τ_cur = M ν̇_c + [C(ν)ν + D(ν)ν] − [C(ν_r)ν_r + D(ν_r)ν_r].
-        c0_x, c0_y, c0_n = _coriolis_force(vp, i, u, v, r)
-        d0_x, d0_y, d0_n = _damping_force(vp, i, u, v, r)
+        c0_x, c0_y, c0_n, d0_x, d0_y, d0_n = _forces(vp, i, lin, u, v, r)
         fx_env += vp[i, VP_M11] * r * vc + c0_x + d0_x - c_x - d_x
         fy_env += -vp[i, VP_M22] * r * uc + c0_y + d0_y - c_y - d_y
         fn_env += -vp[i, VP_M32] * r * uc + c0_n + d0_n - c_n - d_n
@@ -171,6 +200,7 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
     ax = ay = a_s = au = av = ar = ex = ey = en = 0.0  # Σ b_j k_j (state derivative, environmental force)
     sp0 = cp0 = 0.0
     direct = scratch[i, SC_ANCHOR] < 0.0  # the direct mode of the phase recurrences: every heading from libm
+    lin = _diagonal_linear(vp, i)
     for j in range(4):
         c = 0.0 if j == 0 else (h2 if j < 3 else dt)
         slot = 0 if j == 0 else (1 if j < 3 else 2)
@@ -185,7 +215,7 @@ def rk4_row(state, tau, t, dt, vp, dp, scratch, tau_env, i):
             sp, cp = _rotate(sp0, cp0, sd, cd)
         kx, ky, ks, ku, kv, kr, fx, fy, fn = derivatives_at(
             vp, dp, scratch, i, t + c, slot, x0 + c * kx, y0 + c * ky, cp, sp, u0 + c * ku, v0 + c * kv,
-            r0 + c * kr, tu, tr,
+            r0 + c * kr, tu, tr, lin,
         )  # fmt: skip
         b = 1.0 if j == 0 or j == 3 else 2.0
         ax, ay, a_s, au, av, ar = ax + b * kx, ay + b * ky, a_s + b * ks, au + b * ku, av + b * kv, ar + b * kr

@@ -256,3 +256,36 @@ def test_the_reset_search_is_the_plain_search_from_the_best_grid_point_without_i
         grid = [(path_eval(pp, 0, 300.0 * j / 400)[:2], 300.0 * j / 400) for j in range(401)]
         best = min(grid, key=lambda g: (g[0][0] - x) ** 2 + (g[0][1] - y) ** 2)[1]
         assert (s, d) == nearest(pp, 0, x, y, best, 20)
+
+
+def test_the_step_prefetch_changes_nothing_and_stays_inside_its_batch():
+    # prefetch (usv_gym._numba) is a hint: a compiled loop that prefetches every line of an array, and rows beyond
+    # it, leaves the array as it was; the step kernel requests only rows inside the batch (i + PREFETCH_AHEAD < n)
+    from usv_gym._numba import prefetch
+
+    @njit
+    def touch(a, rows):
+        for i in range(rows):
+            for c in range(0, a.shape[1] + 16, 8):
+                prefetch(a, i, c)
+        return a[0, 0]
+
+    a = np.arange(12.0).reshape(3, 4)
+    assert touch(a, 6) == 0.0 and np.array_equal(a, np.arange(12.0).reshape(3, 4))
+    # and a batch stepped with it equals its rows stepped one by one (no prefetch: i + PREFETCH_AHEAD ≥ 1 = n)
+    sims = [Simulator(make_scenario("paper-sine"), n) for n in (5, 1)]
+    for i in range(5):
+        sims[0].reset_row(i, np.random.default_rng(i))
+    actions = np.random.default_rng(9).uniform(-1.0, 1.0, (5, 2))
+    rows = []
+    for i in range(5):
+        sims[1].reset_row(0, np.random.default_rng(i))
+        for _ in range(30):
+            sims[1].step(actions[i : i + 1])
+        rows.append((sims[1].state[0].copy(), sims[1].obs[0].copy(), sims[1].xte[0]))
+    for _ in range(30):
+        sims[0].step(actions)
+    for i in range(5):
+        assert np.array_equal(sims[0].state[i], rows[i][0]) and np.array_equal(sims[0].obs[i], rows[i][1])
+        assert sims[0].xte[i] == rows[i][2]
+    assert core.PREFETCH_AHEAD >= 1

@@ -15,7 +15,8 @@ rather than raising, as the physics expects):
 * :func:`called_row` — a separately compiled (called, not inlined) build of a row function, for fused
   kernels that would take minutes to compile fully inlined.
 
-:func:`stack_array` gives compiled code a float64 work array on its own stack (no allocation).
+:func:`stack_array` gives compiled code a float64 work array on its own stack (no allocation); :func:`prefetch` asks
+the CPU for a line of an array ahead of its use.
 :func:`python_body` is a compiled function's plain-Python original (to evaluate the same equation from
 Python without a compiled call). :func:`renamed` gives a function's code another name (and other
 globals), so each variant compiles and caches under its own name.
@@ -26,6 +27,7 @@ from __future__ import annotations
 import types
 
 import numpy as np
+from llvmlite import ir
 from numba import config, njit
 from numba import types as nbtypes
 from numba.core import cgutils
@@ -36,6 +38,7 @@ __all__ = [
     "compiled",
     "inline_row",
     "parallel_kernel",
+    "prefetch",
     "python_body",
     "renamed",
     "serial_kernel",
@@ -107,3 +110,39 @@ def stack_array(n: int):
         return _alloca()  # a pointer, indexed like the array (an array object could not be returned without NRT)
 
     return njit(inline="always", error_model="numpy")(buffer)
+
+
+def _no_prefetch(a, i, col):
+    return None
+
+
+if config.DISABLE_JIT:
+    prefetch = _no_prefetch
+else:
+
+    @intrinsic
+    def prefetch(typingctx, a, i, col):
+        """``prefetch(a, i, col)`` in compiled code: ask the CPU to bring the 64-byte line holding ``a[i, col]`` (a
+        2-D array) into its caches ahead of use (``llvm.prefetch``, for reading, high locality). A hint only: no
+        value changes, and a prefetch never faults, so (i, col) need not be inside the array. With numba disabled
+        (``NUMBA_DISABLE_JIT=1``), a function that does nothing."""
+        if not (isinstance(a, nbtypes.Array) and a.ndim == 2):
+            return None
+
+        def codegen(context, builder, signature, args):
+            aty = signature.args[0]
+            ary = context.make_array(aty)(context, builder, args[0])
+            stride = cgutils.unpack_tuple(builder, ary.strides, 2)
+            i64 = ir.IntType(64)
+            ri = context.cast(builder, args[1], signature.args[1], nbtypes.int64)
+            ci = context.cast(builder, args[2], signature.args[2], nbtypes.int64)
+            off = builder.add(builder.mul(ri, stride[0]), builder.mul(ci, stride[1]))
+            i8p = ir.IntType(8).as_pointer()
+            addr = builder.inttoptr(builder.add(builder.ptrtoint(ary.data, i64), off), i8p)
+            i32 = ir.IntType(32)
+            fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+            fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+            builder.call(fn, [addr, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+            return context.get_dummy_value()
+
+        return nbtypes.void(a, i, col), codegen

@@ -36,14 +36,26 @@ from numba import typeof as _typeof
 from numba import types as _nbtypes
 
 from . import dynamics as _dynamics
-from ._numba import called_row, inline_row, parallel_kernel, python_body, renamed, serial_kernel
+from ._numba import called_row, inline_row, parallel_kernel, prefetch, python_body, renamed, serial_kernel
 from .actuators import actuate
 from .disturbances import NDP, make_disturbance
 from .disturbances import _kernel as _dk
-from .disturbances._kernel import DP_WAVE_ON, ENV_SCRATCH, NHOST, SC_ANCHOR, SC_HOST, SC_PSI, kept_sincos
-from .dynamics import VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
+from .disturbances._kernel import (
+    DP_CUR,
+    DP_WAVE_ON,
+    ENV_SCRATCH,
+    NHOST,
+    NS,
+    ROT_FIELDS,
+    SC_ANCHOR,
+    SC_HOST,
+    SC_PSI,
+    SC_ROT,
+    kept_sincos,
+)
+from .dynamics import NVP, VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
 from .paths import NPP, make_path
-from .paths._kernel import NPC, nearest_cached, nearest_global, path_eval
+from .paths._kernel import NH, NPC, PP_H, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
 
 NOBS = 11
@@ -63,6 +75,10 @@ SC_PATH = SC_HOST
 SIM_SCRATCH = ENV_SCRATCH
 if NPC > NHOST:
     raise ImportError(f"the path search's cache ({NPC} entries) does not fit the scratch's {NHOST} host entries")
+# the heads of the disturbance, path and scratch rows that :func:`_prefetch_row` requests (see there)
+PREFETCH_DP = DP_CUR  # the flags and the paper sinusoid
+PREFETCH_PP = PP_H + 4 + 6 * NH  # the harmonic path
+PREFETCH_SC = SC_ROT + ROT_FIELDS * 3 * NS  # the step's scratch, the path's cache, the sinusoid's rotations
 TERMINATION_REASONS = {CODE_NONFINITE: "non-finite state", CODE_LOST: "lost: position error beyond lost_distance"}
 
 
@@ -151,12 +167,46 @@ def sim_row(
     observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s)
 
 
+# Rows ahead of the one being stepped whose lines :func:`_prefetch_row` requests (a batch too large for the caches,
+# e.g. 4096 rows ≈ 10 MB, streams every row from memory; a row's step is long enough to hide that latency for the
+# next rows'). A hint only: it changes no value.
+PREFETCH_AHEAD = 2
+
+
+@inline_row
+def _prefetch_row(state, meas, tau, action, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, i):
+    """Request the lines of row i that every step reads: the 2-D rows (state, parameters, configuration, noise,
+    outputs) whole, and of the disturbance, path and scratch rows their heads (flags, the paper sinusoid, the
+    harmonic path, the step's scratch up to the sinusoid's kept rotations); the 1-D arrays are plain streams that
+    the CPU's own prefetcher follows. Each 8-column stride touches every 64-byte line of a row at least once."""
+    for a in (state, meas, noise, ref, tau, action, tau_env, terms, obs, cf):
+        prefetch(a, i, 0)
+        prefetch(a, i, a.shape[1] - 1)
+    for c in range(0, NVP, 8):
+        prefetch(vp, i, c)
+    prefetch(vp, i, NVP - 1)
+    for c in range(0, PREFETCH_DP, 8):
+        prefetch(dp, i, c)
+    for c in range(0, PREFETCH_PP, 8):
+        prefetch(pp, i, c)
+    for c in range(0, PREFETCH_SC, 8):
+        prefetch(scratch, i, c)
+    prefetch(dp, i, PREFETCH_DP - 1)
+    prefetch(pp, i, PREFETCH_PP - 1)
+    prefetch(scratch, i, PREFETCH_SC - 1)
+
+
 def _sim_step(
     state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos, xte, code
 ):
     """Advance every row one control step."""
-    for j in prange(state.shape[0]):
+    n = state.shape[0]
+    for j in prange(n):
         i = np.int64(j)  # the threaded build's prange index is unsigned: one signature of each called row for both
+        if i + PREFETCH_AHEAD < n:
+            _prefetch_row(
+                state, meas, tau, action, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, i + PREFETCH_AHEAD
+            )
         sim_row(
             state, meas, tau, action, k, s_ct, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, reward, epos,
             xte, code, i,
@@ -546,6 +596,7 @@ class Simulator:
             rows.append((dk._wave_forces_at, (a2, a2, a2, i64, f64, i64) + (f64,) * 7))
         rows += [
             (nearest_cached, (a2, a2, _nbtypes.literal(SC_PATH), i64, f64, f64, f64, _nbtypes.literal(2))),
+            (_dynamics._diagonal_linear, (a2, i64)),
             (_dynamics._damping_force, (a2, i64, f64, f64, f64)),
             (_dynamics._coriolis_force, (a2, i64, f64, f64, f64)),
             (dk._rotate, (f64,) * 4),

@@ -91,12 +91,14 @@ def _clip(x, lim):
 def observe_row(meas, ref, tau, vp, cf, obs, i):
     """Fill observation row i from the measurement, reference and applied τ of row i."""
     psi = meas[i, 2]
-    observe_row_at(meas, ref, tau, vp, cf, obs, i, math.cos(psi), math.sin(psi))
+    a_u, a_r = tau[i, 0] / vp[i, VP_TAUMAX_U], tau[i, 1] / vp[i, VP_TAUMAX_R]
+    observe_row_at(meas, ref, vp, cf, obs, i, math.cos(psi), math.sin(psi), a_u, a_r)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s):
-    """:func:`observe_row` with the measured heading given as c = cos ψ, s = sin ψ."""
+def observe_row_at(meas, ref, vp, cf, obs, i, c, s, a_u, a_r):
+    """:func:`observe_row` with the measured heading given as c = cos ψ, s = sin ψ and the applied τ as
+    a_u = τ_u / τu_max, a_r = τ_r / τr_max (the step's reward has them already)."""
     x, y, u, v, r = meas[i, 0], meas[i, 1], meas[i, 3], meas[i, 4], meas[i, 5]
     L, U = cf[i, CF_L], cf[i, CF_U]
     ex, ey = x - ref[i, 0], y - ref[i, 1]
@@ -112,8 +114,8 @@ def observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s):
     obs[i, 6] = _clip(r * L / U, OBS_CLIP)
     obs[i, 7] = _clip((c * vx + s * vy) / U, OBS_CLIP)
     obs[i, 8] = _clip((-s * vx + c * vy) / U, OBS_CLIP)
-    obs[i, 9] = tau[i, 0] / vp[i, VP_TAUMAX_U]
-    obs[i, 10] = tau[i, 1] / vp[i, VP_TAUMAX_R]
+    obs[i, 9] = a_u
+    obs[i, 10] = a_r
 
 
 @njit(cache=True, error_model="numpy")
@@ -164,7 +166,7 @@ def sim_row(
     terms[i, RT_TERM] = -cf[i, CF_WL] if c != CODE_OK else 0.0
     reward[i] = terms[i, RT_TRACK] + terms[i, RT_EFFORT] + terms[i, RT_SMOOTH] + terms[i, RT_TERM]
     s, c = kept_sincos(scratch, i, SC_PSI, meas[i, 2])  # the next step's first stage reuses it (no heading noise)
-    observe_row_at(meas, ref, tau, vp, cf, obs, i, c, s)
+    observe_row_at(meas, ref, vp, cf, obs, i, c, s, a_u, a_r)
 
 
 # Rows ahead of the one being stepped whose lines :func:`_prefetch_row` requests (a batch too large for the caches,

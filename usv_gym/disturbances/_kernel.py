@@ -274,7 +274,7 @@ def kept_sincos(scratch, i, q, a):
 
 @inline_row
 def _sines3(dp, scratch, i, o, n, t, h, col, rot, carry):
-    """Add Σ_j A_j sin(ω_j τ + φ_j) over the n (A, ω, φ) triples at dp[i, o:] to series column ``col``
+    """Store Σ_j A_j sin(ω_j τ + φ_j) over the n (A, ω, φ) triples at dp[i, o:] in series column ``col``
     of the three slots τ = t, t + h, t + 2h. At t the sine and cosine of each term are libm's, or with
     ``carry`` those of the last step's end phase θ' + 2z' when θ is that phase to within CHAIN_TOL (one
     first-order rotation by the difference: exact to d²/2); the later times rotate them by ω h
@@ -302,9 +302,9 @@ def _sines3(dp, scratch, i, o, n, t, h, col, rot, carry):
         a0 += amp * s0
         a1 += amp * s1
         a2 += amp * s2
-    scratch[i, SC_SERIES + col] += a0
-    scratch[i, SC_SERIES + NSERIES + col] += a1
-    scratch[i, SC_SERIES + 2 * NSERIES + col] += a2
+    scratch[i, SC_SERIES + col] = a0
+    scratch[i, SC_SERIES + NSERIES + col] = a1
+    scratch[i, SC_SERIES + 2 * NSERIES + col] = a2
 
 
 # The current's and the wind's sums, called rather than inlined (three IR copies fewer to compile; their
@@ -314,19 +314,30 @@ _sines3_called = called_row(renamed(python_body(_sines3), "_called"))
 
 
 @inline_row
+def _zero_series(scratch, i, c0, c1):
+    """Zero series columns c0 … c1 − 1 of the three slots (a part that is off)."""
+    for k in range(3):
+        for c in range(c0, c1):
+            scratch[i, SC_SERIES + NSERIES * k + c] = 0.0
+
+
+@inline_row
 def _series3(dp, scratch, i, t, h, carry):
     """The parts of row i's disturbances that depend on time only, into the three series slots.
 
     Per slot: the paper-style sinusoids (X [N], Y [N], N [N·m]), then the current and the wind velocity
-    in the earth frame (V_cx, V_cy, V_wx, V_wy [m/s]); zeros for parts that are off.
+    in the earth frame (V_cx, V_cy, V_wx, V_wy [m/s]); zeros for parts that are off. Each column is stored once
+    (a sum starts at +0.0, so it is never −0.0 and stores what 0.0 + sum gave when the slots were zeroed first).
     """
-    for j in range(3 * NSERIES):
-        scratch[i, SC_SERIES + j] = 0.0
     if dp[i, DP_SIN_ON] != 0.0:
         # Paper Section 4: τw(t) = A (sin ω1 t + cos ω2 t) per channel, written as Σ A sin(ω t + φ).
         for ch in range(3):
             _sines3(dp, scratch, i, DP_SIN + 3 * NS * ch, NS, t, h, ch, ROT_SIN + NS * ch, carry)
-    if dp[i, DP_CUR_ON] != 0.0:
+    else:
+        _zero_series(scratch, i, 0, 3)
+    if dp[i, DP_CUR_ON] == 0.0:
+        _zero_series(scratch, i, 3, 5)
+    else:
         # Slowly varying current: spectral realisation of a first-order Gauss–Markov process
         # (Fossen 2021, §8.3), V_c kept within [V_min, V_max]; β_c the direction it flows toward.
         # Columns 3 and 4 first receive the sums for V_c and β_c, then hold the velocity.
@@ -338,7 +349,9 @@ def _series3(dp, scratch, i, t, h, carry):
             vc = min(max(dp[i, o] + scratch[i, c + 3], dp[i, o + 2]), dp[i, o + 3])
             bc = dp[i, o + 1] + scratch[i, c + 4]
             scratch[i, c + 3], scratch[i, c + 4] = vc * math.cos(bc), vc * math.sin(bc)
-    if dp[i, DP_WIND_ON] != 0.0:
+    if dp[i, DP_WIND_ON] == 0.0:
+        _zero_series(scratch, i, 5, NSERIES)
+    else:
         # Mean wind plus Harris-spectrum gusts, along the mean direction β̄_w (toward).
         o = DP_WIND
         _sines3_called(dp, scratch, i, o + 6, np.int64(NG), t, h, np.int64(5), np.int64(ROT_WIND), carry)

@@ -171,7 +171,8 @@ def sim_row(
 
 # Rows ahead of the one being stepped whose lines :func:`_prefetch_row` requests (a batch too large for the caches,
 # e.g. 4096 rows ≈ 10 MB, streams every row from memory; a row's step is long enough to hide that latency for the
-# next rows'). A hint only: it changes no value.
+# next rows'). A hint only: it changes no value. Not while the row being stepped has waves: a wave step is ≈ 10×
+# longer and reads most of its rows, and with the prefetch a sea-state-5 batch of 4096 rows stepped ≈ 15 % slower.
 PREFETCH_AHEAD = 2
 
 
@@ -205,7 +206,7 @@ def _sim_step(
     n = state.shape[0]
     for j in prange(n):
         i = np.int64(j)  # the threaded build's prange index is unsigned: one signature of each called row for both
-        if i + PREFETCH_AHEAD < n:
+        if i + PREFETCH_AHEAD < n and dp[i, DP_WAVE_ON] == 0.0:
             _prefetch_row(
                 state, meas, tau, action, vp, dp, pp, cf, noise, scratch, obs, ref, tau_env, terms, i + PREFETCH_AHEAD
             )

@@ -326,6 +326,7 @@ def test_no_private_numba_option_outside_the_helper():
         "usv_gym/forces.py",
         "usv_gym/disturbances/_kernel.py",
         "usv_gym/paths/_kernel.py",
+        "usv_gym/_post.py",
         "controllers/base.py",
         "controllers/guidance.py",
         "controllers/smc.py",

@@ -6,6 +6,7 @@ import pytest
 
 from usv_gym import core
 from usv_gym.core import PARALLEL_MIN_ROWS
+from usv_gym.env import USVPathTrackingEnv
 
 
 @pytest.mark.parametrize("n", [3, PARALLEL_MIN_ROWS + 2])  # serial and threaded kernels
@@ -123,3 +124,99 @@ def test_actions_cast_into_the_reused_buffer_equal_the_general_check():
         envs[0].step(bad)
     with pytest.raises(ValueError, match=r"shape \(3, 2\)"):
         envs[0].step(np.zeros((2, 3)))
+
+
+def _arrays_in(x, path="") -> list[tuple[str, np.ndarray]]:
+    """Every numeric ndarray in what a step returns (nested info dicts, final_obs' object arrays)."""
+    if isinstance(x, dict):
+        return [a for k, v in x.items() for a in _arrays_in(v, f"{path}/{k}")]
+    if isinstance(x, (tuple, list)):
+        return [a for k, v in enumerate(x) for a in _arrays_in(v, f"{path}/{k}")]
+    if isinstance(x, np.ndarray):
+        if x.dtype == object:
+            return [a for k, v in enumerate(x) for a in _arrays_in(v, f"{path}[{k}]")]
+        return [(path, x)]
+    return []
+
+
+@pytest.mark.parametrize("step_info", [True, False])
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_what_a_step_returns_is_the_callers_own(mode, step_info):
+    # Observations, rewards, flags and every info array must be fresh: no later step (nor an autoreset, nor a
+    # termination) may write into them, and none may overlap the simulator's or the env's own arrays (which the
+    # next step overwrites) or another returned array (a caller may scale its rewards in place).
+    venv = gym.make_vec(
+        "USVPathTracking-v0", num_envs=3, autoreset_mode=mode, scenario="random", horizon=1.0, lost_distance=1.0
+    )
+    env = venv.unwrapped
+    env.step_info = step_info
+    venv.reset(seed=3)
+    rng = np.random.default_rng(0)
+    kept, ends = [], 0
+    for t in range(40):
+        if t == 10:  # a row whose state overflows: the non-finite termination's path
+            venv.reset(options={"initial_state": [1e300, -1e300, 0.1, 1e300, -1e300, 1e300]})
+        out = venv.step(rng.uniform(-1.5, 1.5, (3, 2)).astype(np.float32))
+        ends += int((out[2] | out[3]).sum())
+        arrays = _arrays_in(out)
+        assert {p for p, _ in arrays} >= {"/0", "/1", "/2", "/3"}
+        if step_info:
+            assert {"/4/state", "/4/t", "/4/reward_terms/tracking", "/4/tau_env", "/4/sea_state"} <= {
+                p for p, _ in arrays
+            }
+        owned = [a for a in vars(env.sim).values() if isinstance(a, np.ndarray)]
+        owned += [a for a in vars(env).values() if isinstance(a, np.ndarray)]
+        masks = {id(a) for p, a in arrays if p.rsplit("/", 1)[-1].startswith("_")}  # _key masks: shared by design
+        fresh = [(p, a) for p, a in arrays if id(a) not in masks]
+        for p, a in fresh:
+            assert not any(np.shares_memory(a, b) for b in owned), p
+        for j, (p, a) in enumerate(fresh):
+            for q, b in fresh[j + 1 :]:
+                assert a is b or not np.shares_memory(a, b), (p, q)
+        kept.append([(p, a, a.copy()) for p, a in fresh])
+    assert ends >= 4
+    for t, step in enumerate(kept):
+        for p, a, copy in step:
+            assert np.array_equal(a, copy, equal_nan=True), (t, p)
+
+
+def test_out_of_range_actions_are_clipped_on_every_action_path():
+    # The compiled cast of a C-ordered float array and the general check (lists, other layouts, byte orders) pass
+    # actions outside [-1, 1] on to the actuator, which saturates them: 3 steps as 1, -7 as -1.
+    envs = [
+        gym.make_vec("USVPathTracking-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario="paper-sine")
+        for _ in range(5)
+    ]
+    for e in envs:
+        e.reset(seed=1)
+    big = np.array([[3.0, -7.0], [0.5, 2.0]])
+    unit = np.clip(big, -1, 1)
+    forms = [
+        unit.astype(np.float32),  # fast path
+        big.astype(np.float32),  # fast path
+        big,  # fast path, float64
+        np.asfortranarray(big),  # general: not C-ordered
+        big.astype(">f8"),  # general: big-endian
+    ]
+    outs = [e.step(a) for e, a in zip(envs, forms)]
+    for o in outs[1:]:
+        assert o[0].tobytes() == outs[0][0].tobytes() and o[1].tobytes() == outs[0][1].tobytes()
+    for a in (np.array([[np.inf, 0.0], [0.0, 0.0]]), np.asfortranarray([[0.0, 0.0], [np.nan, 0.0]])):
+        with pytest.raises(ValueError, match=r"action must be finite \(no NaN or inf\)"):
+            envs[0].step(a)
+
+
+def test_a_nonfinite_termination_reports_a_finite_force_in_next_step_mode():
+    # As the single env: tau_env's non-finite entries reported as 0, on the step it terminates; then the row resets.
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=2)
+    single = USVPathTrackingEnv()
+    x0 = [[40, 20, 0, 0, 0, 0], [1e300, -1e300, 0.1, 1e300, -1e300, 1e300]]
+    venv.reset(seed=0, options={"initial_state": x0})
+    single.reset(seed=1, options={"initial_state": x0[1]})
+    obs, r, te, tr, info = venv.step(np.ones((2, 2)))
+    so, sr, ste, _, sinfo = single.step(np.ones(2))
+    assert list(te) == [False, True] and ste and info["termination_reason"][1] == sinfo["termination_reason"]
+    np.testing.assert_array_equal(info["tau_env"][1], sinfo["tau_env"])
+    assert np.all(np.isfinite(info["tau_env"])) and np.array_equal(obs[1], so) and r[1] == sr
+    obs, r, te, tr, info = venv.step(np.ones((2, 2)))  # the reset step
+    assert np.array_equal(obs[1], single.reset()[0]) and r[1] == 0.0 and not te[1] and info["t"][1] == 0.0

@@ -9,11 +9,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import TERMINATION_REASONS, Simulator, SimulatorLike
+from . import _post
+from .core import NOBS, TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import action_space, check_actions_into, check_seed, clear_nonfinite_force, observation_space
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingVectorEnv"]
+
+_FAST_ACTION_DTYPES = frozenset((np.dtype(np.float32), np.dtype(np.float64)))  # _post.check_actions's
 
 
 def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
@@ -48,6 +51,9 @@ class USVPathTrackingVectorEnv(VectorEnv):
     # False: ``step`` returns only ``termination_reason`` (and in SameStep mode ``final_obs``) in its info, not the
     # per-step arrays; set by :class:`usv_gym.sb3.SB3VecEnv`, which reads nothing else (≈ 15–30 µs of a step).
     step_info = True
+    _n_pending = 0  # NEXT_STEP mode: how many rows ended last step (True in _needs_reset), reset by the next step
+    _own_info: bool | None = None  # see _compiled_info (class defaults: a subclass may have its own __init__)
+    _action: np.ndarray | None = None  # the kernel's float64 action buffer (_action_buffer), made on first use
 
     def __init__(
         self,
@@ -149,52 +155,156 @@ class USVPathTrackingVectorEnv(VectorEnv):
             self.sim.reset_row(int(i), self._rngs[i], row_opts)
             self._steps[i] = 0
             self._needs_reset[i] = False
+        self._n_pending = int(np.count_nonzero(self._needs_reset))
         return self.sim.obs.astype(np.float32), self._info(np.ones(n, dtype=bool) if mask is None else mask)
 
     def step(self, actions):
-        sim, n = self.sim, self.num_envs
-        a = check_actions_into(actions, self._action_buffer())  # the kernel reads it during this step only
+        sim = self.sim
+        a = self._check_actions(actions)  # into the kernel's buffer: it reads it during this step only
         mode = self.autoreset_mode
+        next_step = mode is AutoresetMode.NEXT_STEP
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.
-        # (np.count_nonzero rather than .any(): a third of the time on these small arrays.)
-        pending = self._needs_reset if mode is AutoresetMode.NEXT_STEP else None
-        if pending is not None and not np.count_nonzero(pending):
-            pending = None
-        self._advance(a, None if pending is None else ~pending)
-        self._steps += 1
-        terminated = sim.code != 0
-        truncated = self._steps >= sim.n_steps
-        truncated &= ~terminated
-        rewards = sim.reward.copy()
-        if pending is not None:
-            rows = np.flatnonzero(pending)
-            for i in rows:
-                sim.reset_row(int(i), self._rngs[i])
-                self._steps[i] = 0
-            rewards[rows] = 0.0
-            terminated[rows] = False
-            truncated[rows] = False
-        # Read the termination codes now: a SAME_STEP autoreset below clears them.
-        reasons = self._reasons(terminated) if np.count_nonzero(terminated) else None
-        if reasons is not None:
-            clear_nonfinite_force(sim, np.flatnonzero(terminated))
-        info = self._step_info(reasons)
-        done = terminated | truncated
-        if mode is AutoresetMode.NEXT_STEP:
-            self._needs_reset = done  # a fresh array, not returned
-        elif mode is AutoresetMode.SAME_STEP and np.count_nonzero(done):
-            rows = np.flatnonzero(done)
+        pending = self._needs_reset  # all False outside NEXT_STEP mode; _post.flags writes the next step's
+        rows = np.flatnonzero(pending) if self._n_pending else None
+        self._advance(a, None if rows is None else ~pending)
+        n = self.num_envs
+        flag_rows = np.empty((2, n), dtype=bool)
+        terminated, truncated = flag_rows[0], flag_rows[1]
+        own_info = self._own_info
+        if own_info is None:
+            own_info = self._compiled_info()
+        if rows is None and own_info and self.step_info:  # the common step: one compiled call after the kernel
+            obs = np.empty((n, NOBS), dtype=np.float32)
+            info_arrays = self._info_arrays()
+            n_term, n_done = _post.post(
+                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
+                sim.state, sim.meas, sim.ref, sim.tau, sim.tau_env, sim.epos, sim.xte, sim.terms, sim.k, sim.dt,
+                sim.sea_state, obs, *info_arrays,
+            )  # fmt: skip
+            rewards = info_arrays[3][_post.IR_REWARD]
+            if next_step:
+                self._n_pending = n_done
+            # Read the termination codes now: a SAME_STEP autoreset below clears them.
+            reasons = self._reasons(terminated) if n_term else None
+            info = self._info_from(info_arrays, reasons)
+        else:
+            rewards = np.empty(n)
+            n_term, n_done = _post.flags(
+                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
+            )
+            if next_step:
+                self._n_pending = n_done
+            if rows is not None:
+                for i in rows:  # their step count, reward and flags are 0 already
+                    sim.reset_row(int(i), self._rngs[i])
+            reasons = self._reasons(terminated) if n_term else None
+            if reasons is not None:
+                clear_nonfinite_force(sim, np.flatnonzero(terminated))
+            obs, info = self._observe(rewards, terminated, reasons)
+        if mode is AutoresetMode.SAME_STEP and n_done:
+            done = terminated | truncated
             final_obs = np.full(n, None, dtype=object)
-            for i in rows:
-                final_obs[i] = sim.obs[i].astype(np.float32)
+            for i in np.flatnonzero(done):
+                final_obs[i] = obs[i]  # a row of this step's observation, which only final_obs keeps
                 sim.reset_row(int(i), self._rngs[i])
                 self._steps[i] = 0
             final_info = info  # the step's info (reasons included); the returned one shows the fresh rows
-            info = self._step_info(reasons)
+            obs, info = self._observe(rewards, terminated, reasons)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
-            info["final_info"], info["_final_info"] = final_info, done.copy()
-        return sim.obs.astype(np.float32), rewards, terminated, truncated, info
+            info["final_info"], info["_final_info"] = final_info, done
+        return obs, rewards, terminated, truncated, info
+
+    def _check_actions(self, actions) -> np.ndarray:
+        """The actions checked (shape (N, k), finite) and cast into the float64 buffer the kernel reads: a C-ordered
+        float32 or float64 array of that shape in one compiled pass, anything else through
+        :func:`usv_gym.env.check_actions_into` (the same checks and errors). Values outside [-1, 1] are passed on:
+        the actuator clips them."""
+        out = self._action
+        if out is None:
+            out = self._action_buffer()
+        if (
+            type(actions) is np.ndarray
+            and actions.shape == out.shape
+            and actions.dtype in _FAST_ACTION_DTYPES
+            and actions.flags.c_contiguous
+        ):
+            if not _post.check_actions(actions, out):
+                raise ValueError(f"action must be finite (no NaN or inf), got {actions!r}")
+            return out
+        return check_actions_into(actions, out)
+
+    def _compiled_info(self) -> bool:
+        """Whether the step's info is this class's, from a :class:`~usv_gym.core.Simulator` (then :func:`_post.fill`
+        writes it); a subclass with its own ``_info`` or simulator (the gain-tuning env) gets its ``_info``."""
+        own = self._own_info = type(self)._info is USVPathTrackingVectorEnv._info and type(self.sim) is Simulator
+        return own
+
+    def _info_arrays(self) -> tuple:
+        """Fresh arrays for a step's info (the arguments of :func:`_post.fill` after ``obs32``): state, measurement
+        and reference as one (3, N, 6) block, τ, τ_env, the per-env scalars as one (:data:`_post.INFO_ROWS`, N)
+        block, the sea state."""
+        n = self.num_envs
+        return (
+            np.empty((3, n, 6)),
+            np.empty((n, 2)),
+            np.empty((n, 3)),
+            np.empty((_post.INFO_ROWS, n)),
+            np.empty(n, dtype=np.int64),
+        )
+
+    def _observe(self, rewards: np.ndarray, terminated: np.ndarray, reasons) -> tuple[np.ndarray, dict]:
+        """(float32 observation, info) of the rows as they are now, in fresh arrays."""
+        sim = self.sim
+        obs = np.empty(sim.obs.shape, dtype=np.float32)
+        if self.step_info and self._compiled_info():
+            info_arrays = self._info_arrays()
+            _post.fill(
+                sim.obs, sim.state, sim.meas, sim.ref, sim.tau, sim.tau_env, sim.epos, sim.xte, sim.terms, sim.k,
+                sim.dt, sim.sea_state, sim.code, terminated, rewards, obs, *info_arrays,
+            )  # fmt: skip
+            return obs, self._info_from(info_arrays, reasons)
+        _post.fill_obs(sim.obs, obs)
+        return obs, self._step_info(reasons)
+
+    def _info_from(self, info_arrays: tuple, reasons) -> dict:
+        """The step's info dict over the arrays :func:`_post.fill` wrote (keys and order as :meth:`_info`)."""
+        rows6, tau, tau_env, scalars, sea = info_arrays
+        mask = self._mask
+        info = {
+            "t": scalars[_post.IR_T],
+            "state": rows6[0],
+            "measurement": rows6[1],
+            "reference": rows6[2],
+            "tau": tau,
+            "tau_env": tau_env,
+            "position_error": scalars[_post.IR_EPOS],
+            "cross_track_error": scalars[_post.IR_XTE],
+            "reward_terms": {
+                "tracking": scalars[_post.IR_TRACK],
+                "effort": scalars[_post.IR_EFFORT],
+                "smoothness": scalars[_post.IR_SMOOTH],
+                "termination": scalars[_post.IR_TERM],
+                "_tracking": mask,
+                "_effort": mask,
+                "_smoothness": mask,
+                "_termination": mask,
+            },
+            "sea_state": sea,
+            "_t": mask,
+            "_state": mask,
+            "_measurement": mask,
+            "_reference": mask,
+            "_tau": mask,
+            "_tau_env": mask,
+            "_position_error": mask,
+            "_cross_track_error": mask,
+            "_reward_terms": mask,
+            "_sea_state": mask,
+        }
+        if reasons is not None:
+            info["termination_reason"], info["_termination_reason"] = reasons, reasons != ""
+        return info
 
     def _action_buffer(self) -> np.ndarray:
         """The float64 (N, k) array the actions are cast into, made on first use (subclasses with their own

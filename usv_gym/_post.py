@@ -1,0 +1,168 @@
+"""The native vector env's work around the step kernel, compiled: one pass each instead of ≈ 25 numpy calls.
+
+:func:`check_actions` casts and checks the caller's actions into the kernel's buffer before the step; after it,
+:func:`flags` writes the episode bookkeeping (steps, ``terminated``, ``truncated``, rewards, the next step's resets)
+and :func:`fill` the float32 observation and every info array, into fresh arrays the env allocated (the caller owns
+what a step returns: no later step writes into it). :func:`post` is the two in one call, for a step that resets no
+row. Each output equals, bit for bit, the numpy expression it replaces (named in each docstring): copies, a
+float64 → float32 cast (round to nearest, as ``astype``), ``k · dt`` with k converted to float64 first.
+
+Nothing here allocates (the serial kernels' build: no reference counting); a call costs ≈ 60 ns per array
+argument, which is why the outputs are few blocks (see :func:`fill`) rather than one array per info key.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._numba import inline_row, python_body, renamed, serial_kernel
+from .core import CODE_NONFINITE, RT_EFFORT, RT_SMOOTH, RT_TERM, RT_TRACK
+
+__all__ = ["INFO_ROWS", "check_actions", "fill", "fill_obs", "flags", "post"]
+
+# Rows of the (8, n) block of per-env scalars :func:`fill` writes: info["t"], the errors, the reward terms, and the
+# step's rewards (returned beside the info, not in it).
+IR_T, IR_EPOS, IR_XTE, IR_TRACK, IR_EFFORT, IR_SMOOTH, IR_TERM, IR_REWARD = range(8)
+INFO_ROWS = 8
+
+
+def _flat(x):
+    """A C-contiguous array as a 1-D view (loops over it vectorise; 2-D index loops here did not, at half the
+    speed)."""
+    return x.reshape(x.size)
+
+
+def _copy(src, dst):
+    """``dst[:] = src`` (src C-contiguous, any shape; dst 1-D of its size). Indexed by the loop counter alone: an
+    offset index (``dst[at + q]``) was not vectorised (numba's negative-index wrap on an index it cannot bound)."""
+    s = _flat(src)
+    for q in range(s.size):
+        dst[q] = s[q]
+
+
+def _column(a, j, dst):
+    """``dst[:] = a[:, j]``."""
+    for i in range(a.shape[0]):
+        dst[i] = a[i, j]
+
+
+def _check_actions(a, out):
+    """``out[:] = a`` (C-contiguous float32 or float64 (n, k) into float64 (n, k)); whether every entry is finite.
+    Values outside [-1, 1] are kept (the actuator clips them)."""
+    src, dst = _flat(a), _flat(out)
+    for q in range(dst.size):
+        dst[q] = np.float64(src[q])
+    bad = False
+    for q in range(dst.size):
+        x = dst[q]
+        bad |= x - x != 0.0  # NaN for NaN and ±inf
+    return not bad
+
+
+def _flags(code, reward, steps, n_steps, pending, next_step, terminated, truncated, rewards):
+    """One step's bookkeeping, as the numpy form ``steps += 1; terminated = code != 0; truncated = (steps >=
+    n_steps) & ~terminated; rewards = reward.copy()`` and, for the ``pending`` rows (reset by the env right after
+    this call: Gymnasium's next-step autoreset), reward 0, no flags and the step count 0. With ``next_step`` (the
+    next-step autoreset mode) ``pending`` then becomes the rows the next step resets, ``terminated | truncated``
+    (each row is read before it is written). Returns (rows terminated, rows terminated or truncated)."""
+    n_term = 0
+    n_done = 0
+    for i in range(code.shape[0]):
+        p = pending[i]
+        s = 0 if p else steps[i] + 1
+        te = code[i] != 0 and not p
+        tr = s >= n_steps and not te and not p
+        steps[i] = s
+        terminated[i] = te
+        truncated[i] = tr
+        rewards[i] = 0.0 if p else reward[i]
+        n_term += te
+        n_done += te or tr
+        if next_step:
+            pending[i] = te or tr
+    return n_term, n_done
+
+
+def _fill(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, sea_state, code, terminated, rewards,
+          obs32, rows6, tau_out, tau_env_out, scalars, sea_out):  # fmt: skip
+    """The float32 observation ``obs32 = obs.astype(float32)`` and the info arrays, each a copy: ``rows6`` (3, n, 6)
+    = state, measurement, reference; ``tau_out``, ``tau_env_out``; ``scalars`` (:data:`INFO_ROWS`, n) = k·dt,
+    position and cross-track error, the four reward terms and ``rewards``; ``sea_out`` the sea state. First, on a
+    row that terminated with a non-finite state, the non-finite entries of ``tau_env`` are set to 0 in place
+    (:func:`usv_gym.env.clear_nonfinite_force`). Every array C-contiguous."""
+    _clear_nonfinite(terminated, code, tau_env)
+    _fill_arrays(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, sea_state, rewards, obs32, rows6,
+                 tau_out, tau_env_out, scalars, sea_out)  # fmt: skip
+
+
+def _clear_nonfinite(terminated, code, tau_env):
+    """On a row that terminated with a non-finite state, the non-finite entries of ``tau_env`` set to 0 in place
+    (:func:`usv_gym.env.clear_nonfinite_force`)."""
+    for i in range(code.shape[0]):
+        if terminated[i] and code[i] == CODE_NONFINITE:
+            for j in range(3):
+                x = tau_env[i, j]
+                if not (x - x == 0.0):
+                    tau_env[i, j] = 0.0
+
+
+def _fill_arrays(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, sea_state, rewards, obs32, rows6,
+                 tau_out, tau_env_out, scalars, sea_out):  # fmt: skip
+    """:func:`_fill` without the clearing of ``tau_env``."""
+    n = obs.shape[0]
+    _fill_obs(obs, obs32)
+    out6 = _flat(rows6)
+    m = 6 * n
+    _copy(state, out6[:m])
+    _copy(meas, out6[m : 2 * m])
+    _copy(ref, out6[2 * m :])
+    _copy(tau, _flat(tau_out))
+    _copy(tau_env, _flat(tau_env_out))
+    t = scalars[IR_T]
+    for i in range(n):
+        t[i] = np.float64(k[i]) * dt
+    _copy(epos, scalars[IR_EPOS])
+    _copy(xte, scalars[IR_XTE])
+    _copy(rewards, scalars[IR_REWARD])
+    _column(terms, RT_TRACK, scalars[IR_TRACK])
+    _column(terms, RT_EFFORT, scalars[IR_EFFORT])
+    _column(terms, RT_SMOOTH, scalars[IR_SMOOTH])
+    _column(terms, RT_TERM, scalars[IR_TERM])
+    for i in range(n):
+        sea_out[i] = sea_state[i]
+
+
+def _fill_obs(obs, obs32):
+    """``obs32 = obs.astype(float32)`` (C-contiguous; the step's observation without the info arrays)."""
+    s, d = _flat(obs), _flat(obs32)
+    for q in range(s.size):
+        d[q] = np.float32(s[q])
+
+
+def _post(code, reward, steps, n_steps, pending, next_step, terminated, truncated, obs, state, meas, ref, tau,
+          tau_env, epos, xte, terms, k, dt, sea_state, obs32, rows6, tau_out, tau_env_out, scalars,
+          sea_out):  # fmt: skip
+    """:func:`flags` then :func:`fill`, in one call (a step with no row to reset between them); the rewards go
+    into ``scalars[IR_REWARD]``."""
+    rewards = scalars[IR_REWARD]
+    counts = _flags(code, reward, steps, n_steps, pending, next_step, terminated, truncated, rewards)
+    if counts[0]:
+        _clear_nonfinite(terminated, code, tau_env)
+    _fill_arrays(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, sea_state, rewards, obs32, rows6,
+                 tau_out, tau_env_out, scalars, sea_out)  # fmt: skip
+    return counts
+
+
+_flat = inline_row(_flat)
+_copy = inline_row(_copy)
+_column = inline_row(_column)
+_flags = inline_row(_flags)
+_fill_obs = inline_row(_fill_obs)
+_clear_nonfinite = inline_row(_clear_nonfinite)
+_fill_arrays = inline_row(_fill_arrays)
+_fill = inline_row(_fill)
+check_actions = serial_kernel(_check_actions)
+flags = serial_kernel(renamed(python_body(_flags), "_kernel"))
+fill = serial_kernel(renamed(python_body(_fill), "_kernel"))
+fill_obs = serial_kernel(renamed(python_body(_fill_obs), "_kernel"))
+post = serial_kernel(_post)

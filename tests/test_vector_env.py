@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from usv_gym import core
-from usv_gym.core import PARALLEL_MIN_ROWS
+from usv_gym.core import CODE_NONFINITE, PARALLEL_MIN_ROWS, Simulator
 from usv_gym.env import USVPathTrackingEnv
+from usv_gym.scenarios import make_scenario
 
 
 @pytest.mark.parametrize("n", [3, PARALLEL_MIN_ROWS + 2])  # serial and threaded kernels
@@ -208,9 +209,14 @@ def test_out_of_range_actions_are_clipped_on_every_action_path():
 
 def test_a_nonfinite_termination_reports_a_finite_force_in_next_step_mode():
     # As the single env: tau_env's non-finite entries reported as 0, on the step it terminates; then the row resets.
-    venv = gym.make_vec("USVPathTracking-v0", num_envs=2)
-    single = USVPathTrackingEnv()
-    x0 = [[40, 20, 0, 0, 0, 0], [1e300, -1e300, 0.1, 1e300, -1e300, 1e300]]
+    kw = dict(scenario="paper-sine", disturbance="current")  # the current's force overflows with the velocity
+    x0 = [[0, 0, 0, 1, 0, 0], [0, 0, 0, 1e200, 0, 0]]
+    sim = Simulator(make_scenario(**kw), 1)
+    sim.reset_row(0, np.random.default_rng(0), {"initial_state": x0[1]})
+    sim.step(np.ones((1, 2)))
+    assert sim.code[0] == CODE_NONFINITE and not np.isfinite(sim.tau_env).all()  # what the env must not report
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=2, **kw)
+    single = USVPathTrackingEnv(**kw)
     venv.reset(seed=0, options={"initial_state": x0})
     single.reset(seed=1, options={"initial_state": x0[1]})
     obs, r, te, tr, info = venv.step(np.ones((2, 2)))

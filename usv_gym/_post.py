@@ -1,11 +1,12 @@
 """The native vector env's work around the step kernel, compiled: one pass each instead of ≈ 25 numpy calls.
 
-:func:`check_actions` casts and checks the caller's actions into the kernel's buffer before the step; after it,
-:func:`flags` writes the episode bookkeeping (steps, ``terminated``, ``truncated``, rewards, the next step's resets)
-and :func:`fill` the float32 observation and every info array, into fresh arrays the env allocated (the caller owns
-what a step returns: no later step writes into it). :func:`post` is the two in one call, for a step that resets no
-row. Each output equals, bit for bit, the numpy expression it replaces (named in each docstring): copies, a
-float64 → float32 cast (round to nearest, as ``astype``), ``k · dt`` with k converted to float64 first.
+:func:`check_actions` casts and checks the caller's actions into the kernel's buffer before the step. After it,
+:func:`flags` writes the episode bookkeeping (steps, ``terminated``, ``truncated``, rewards, the next step's
+resets) and :func:`fill` the float32 observation and every info array, into fresh arrays the env allocated (the
+caller owns what a step returns: no later step writes into it). :func:`post` is the two in one call, for a step
+that resets no row (:func:`post_obs` the bookkeeping and the observation only). Each output equals, bit for bit,
+the numpy expression it replaces (named in each docstring): copies, a float64 → float32 cast (round to nearest, as
+``astype``), ``k · dt`` with k converted to float64 first.
 
 Nothing here allocates (the serial kernels' build: no reference counting); a call costs ≈ 60 ns per array
 argument, which is why the outputs are few blocks (see :func:`fill`) rather than one array per info key.
@@ -18,7 +19,7 @@ import numpy as np
 from ._numba import inline_row, python_body, renamed, serial_kernel
 from .core import CODE_NONFINITE, RT_EFFORT, RT_SMOOTH, RT_TERM, RT_TRACK
 
-__all__ = ["INFO_ROWS", "check_actions", "fill", "fill_obs", "flags", "post"]
+__all__ = ["INFO_ROWS", "check_actions", "fill", "fill_obs", "flags", "post", "post_obs"]
 
 # Rows of the (8, n) block of per-env scalars :func:`fill` writes: info["t"], the errors, the reward terms, and the
 # step's rewards (returned beside the info, not in it).
@@ -153,6 +154,14 @@ def _post(code, reward, steps, n_steps, pending, next_step, terminated, truncate
     return counts
 
 
+def _post_obs(code, reward, steps, n_steps, pending, next_step, terminated, truncated, rewards, obs, obs32):
+    """:func:`flags` then :func:`fill_obs`, in one call: a step that resets no row and builds its info otherwise
+    (the gain-tuning env's, or none: ``step_info`` off)."""
+    counts = _flags(code, reward, steps, n_steps, pending, next_step, terminated, truncated, rewards)
+    _fill_obs(obs, obs32)
+    return counts
+
+
 _flat = inline_row(_flat)
 _copy = inline_row(_copy)
 _column = inline_row(_column)
@@ -166,3 +175,4 @@ flags = serial_kernel(renamed(python_body(_flags), "_kernel"))
 fill = serial_kernel(renamed(python_body(_fill), "_kernel"))
 fill_obs = serial_kernel(renamed(python_body(_fill_obs), "_kernel"))
 post = serial_kernel(_post)
+post_obs = serial_kernel(_post_obs)

@@ -188,16 +188,27 @@ class USVPathTrackingVectorEnv(VectorEnv):
             # Read the termination codes now: a SAME_STEP autoreset below clears them.
             reasons = self._reasons(terminated) if n_term else None
             info = self._info_from(info_arrays, reasons)
-        else:
+        elif rows is None:  # no info arrays (step_info off: the SB3 adapter) or a subclass's own info
+            rewards = np.empty(n)
+            obs = np.empty(sim.obs.shape, dtype=np.float32)
+            n_term, n_done = _post.post_obs(
+                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards,
+                sim.obs, obs,
+            )  # fmt: skip
+            if next_step:
+                self._n_pending = n_done
+            reasons = self._reasons(terminated) if n_term else None
+            if reasons is not None:
+                clear_nonfinite_force(sim, np.flatnonzero(terminated))
+            info = self._step_info(reasons)
+        else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets, then the observation and info
             rewards = np.empty(n)
             n_term, n_done = _post.flags(
                 sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
             )
-            if next_step:
-                self._n_pending = n_done
-            if rows is not None:
-                for i in rows:  # their step count, reward and flags are 0 already
-                    sim.reset_row(int(i), self._rngs[i])
+            self._n_pending = n_done
+            for i in rows:  # their step count, reward and flags are 0 already
+                sim.reset_row(int(i), self._rngs[i])
             reasons = self._reasons(terminated) if n_term else None
             if reasons is not None:
                 clear_nonfinite_force(sim, np.flatnonzero(terminated))

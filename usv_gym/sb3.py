@@ -70,7 +70,7 @@ class SB3VecEnv(VecEnv):
             vals = info[key]
             for i in range(self.num_envs):
                 infos[i][key] = vals[i]
-        if dones.any():
+        if np.count_nonzero(dones):  # (not dones.any(): ≈ 0.7 µs against 0.26 µs on 8 flags)
             final_obs = info["final_obs"]
             reasons = info.get("termination_reason")
             for i in np.flatnonzero(dones):

@@ -217,7 +217,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
             done = terminated | truncated
             final_obs = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
-                final_obs[i] = obs[i]  # a row of this step's observation, which only final_obs keeps
+                final_obs[i] = obs[i].copy()  # its own (11,) array, as before (a row would keep the whole batch)
                 sim.reset_row(int(i), self._rngs[i])
                 self._steps[i] = 0
             final_info = info  # the step's info (reasons included); the returned one shows the fresh rows

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import inline_row, python_body, renamed, serial_kernel
+from ._numba import called_row, inline_row, serial_kernel
 from .core import CODE_NONFINITE, RT_EFFORT, RT_SMOOTH, RT_TERM, RT_TRACK
 
 __all__ = ["INFO_ROWS", "check_actions", "fill", "fill_obs", "flags", "post", "post_obs"]
@@ -162,17 +162,19 @@ def _post_obs(code, reward, steps, n_steps, pending, next_step, terminated, trun
     return counts
 
 
+# The leaves are inlined; the passes are compiled once each and called (LLVM may inline them back): a cold first
+# step compiles ``post`` ≈ 0.5 s longer than with everything inlined, a later ``fill``/``flags`` ≈ 1 s less, and a
+# call is ≈ 0.3 µs faster at N = 256.
 _flat = inline_row(_flat)
 _copy = inline_row(_copy)
 _column = inline_row(_column)
-_flags = inline_row(_flags)
-_fill_obs = inline_row(_fill_obs)
-_clear_nonfinite = inline_row(_clear_nonfinite)
-_fill_arrays = inline_row(_fill_arrays)
-_fill = inline_row(_fill)
+_flags = called_row(_flags)
+_fill_obs = called_row(_fill_obs)
+_clear_nonfinite = called_row(_clear_nonfinite)
+_fill_arrays = called_row(_fill_arrays)
 check_actions = serial_kernel(_check_actions)
-flags = serial_kernel(renamed(python_body(_flags), "_kernel"))
-fill = serial_kernel(renamed(python_body(_fill), "_kernel"))
-fill_obs = serial_kernel(renamed(python_body(_fill_obs), "_kernel"))
+flags = _flags
+fill_obs = _fill_obs
+fill = serial_kernel(_fill)
 post = serial_kernel(_post)
 post_obs = serial_kernel(_post_obs)

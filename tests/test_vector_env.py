@@ -226,3 +226,49 @@ def test_a_nonfinite_termination_reports_a_finite_force_in_next_step_mode():
     assert np.all(np.isfinite(info["tau_env"])) and np.array_equal(obs[1], so) and r[1] == sr
     obs, r, te, tr, info = venv.step(np.ones((2, 2)))  # the reset step
     assert np.array_equal(obs[1], single.reset()[0]) and r[1] == 0.0 and not te[1] and info["t"][1] == 0.0
+
+
+@pytest.mark.parametrize("next_step", [True, False])
+def test_the_post_step_pass_equals_its_numpy_form(next_step):
+    # _post.post against the numpy expressions it replaced (the env's step before it), bit for bit, on random rows:
+    # pending resets, truncation at the horizon, terminations (lost and non-finite, with a NaN/inf force).
+    from usv_gym import _post
+
+    rng = np.random.default_rng(5)
+    n, n_steps = 97, 10
+    code = rng.choice([0, 0, 0, 1, 2], n).astype(np.int8)
+    reward = rng.standard_normal(n)
+    steps = rng.integers(0, n_steps + 1, n)
+    pending = rng.random(n) < 0.2
+    obs, state, meas, ref = (rng.standard_normal((n, m)) * 50 for m in (11, 6, 6, 6))
+    tau, tau_env, terms = rng.standard_normal((n, 2)), rng.standard_normal((n, 3)), rng.standard_normal((n, 4))
+    tau_env[rng.random((n, 3)) < 0.3] = np.inf
+    tau_env[rng.random((n, 3)) < 0.3] = np.nan
+    epos, xte, k = rng.standard_normal(n), rng.standard_normal(n), rng.integers(0, 10**6, n)
+    sea, dt = rng.integers(0, 6, n), 0.05
+    # the numpy form
+    want_steps = np.where(pending, 0, steps + 1)
+    te = (code != 0) & ~pending
+    tr = (want_steps >= n_steps) & ~te & ~pending
+    want_rewards = np.where(pending, 0.0, reward)
+    want_env = tau_env.copy()
+    for i in np.flatnonzero(te & (code == CODE_NONFINITE)):
+        want_env[i][~np.isfinite(want_env[i])] = 0.0
+    want_pending = te | tr if next_step else pending.copy()
+    # the compiled pass
+    got = np.empty((2, n), dtype=bool)
+    obs32, arrays = np.empty((n, 11), np.float32), (np.empty((3, n, 6)), np.empty((n, 2)), np.empty((n, 3)))
+    scalars, sea_out = np.empty((_post.INFO_ROWS, n)), np.empty(n, np.int64)
+    counts = _post.post(
+        code, reward, steps, n_steps, pending, next_step, got[0], got[1], obs, state, meas, ref, tau, tau_env, epos,
+        xte, terms, k, dt, sea, obs32, *arrays, scalars, sea_out,
+    )  # fmt: skip
+    assert counts == (te.sum(), (te | tr).sum()) and te.any() and tr.any()
+    assert np.array_equal(got[0], te) and np.array_equal(got[1], tr) and np.array_equal(steps, want_steps)
+    assert np.array_equal(pending, want_pending)
+    assert obs32.tobytes() == obs.astype(np.float32).tobytes()
+    for a, b in zip(arrays, (np.stack([state, meas, ref]), tau, want_env)):
+        assert a.tobytes() == b.tobytes()
+    assert tau_env.tobytes() == want_env.tobytes()  # cleared in place, as clear_nonfinite_force does
+    rows = (k * dt, epos, xte, *terms.T, want_rewards)
+    assert scalars.tobytes() == np.stack(rows).tobytes() and np.array_equal(sea_out, sea)

@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from usv_gym import core
-from usv_gym.core import PARALLEL_MIN_ROWS
+from usv_gym.core import CODE_NONFINITE, PARALLEL_MIN_ROWS, Simulator
+from usv_gym.env import USVPathTrackingEnv
+from usv_gym.scenarios import make_scenario
 
 
 @pytest.mark.parametrize("n", [3, PARALLEL_MIN_ROWS + 2])  # serial and threaded kernels
@@ -123,3 +125,150 @@ def test_actions_cast_into_the_reused_buffer_equal_the_general_check():
         envs[0].step(bad)
     with pytest.raises(ValueError, match=r"shape \(3, 2\)"):
         envs[0].step(np.zeros((2, 3)))
+
+
+def _arrays_in(x, path="") -> list[tuple[str, np.ndarray]]:
+    """Every numeric ndarray in what a step returns (nested info dicts, final_obs' object arrays)."""
+    if isinstance(x, dict):
+        return [a for k, v in x.items() for a in _arrays_in(v, f"{path}/{k}")]
+    if isinstance(x, (tuple, list)):
+        return [a for k, v in enumerate(x) for a in _arrays_in(v, f"{path}/{k}")]
+    if isinstance(x, np.ndarray):
+        if x.dtype == object:
+            return [a for k, v in enumerate(x) for a in _arrays_in(v, f"{path}[{k}]")]
+        return [(path, x)]
+    return []
+
+
+@pytest.mark.parametrize("step_info", [True, False])
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_what_a_step_returns_is_the_callers_own(mode, step_info):
+    # Observations, rewards, flags and every info array must be fresh: no later step (nor an autoreset, nor a
+    # termination) may write into them, and none may overlap the simulator's or the env's own arrays (which the
+    # next step overwrites) or another returned array (a caller may scale its rewards in place).
+    venv = gym.make_vec(
+        "USVPathTracking-v0", num_envs=3, autoreset_mode=mode, scenario="random", horizon=1.0, lost_distance=1.0
+    )
+    env = venv.unwrapped
+    env.step_info = step_info
+    venv.reset(seed=3)
+    rng = np.random.default_rng(0)
+    kept, ends = [], 0
+    for t in range(40):
+        if t == 10:  # a row whose state overflows: the non-finite termination's path
+            venv.reset(options={"initial_state": [1e300, -1e300, 0.1, 1e300, -1e300, 1e300]})
+        out = venv.step(rng.uniform(-1.5, 1.5, (3, 2)).astype(np.float32))
+        ends += int((out[2] | out[3]).sum())
+        arrays = _arrays_in(out)
+        assert {p for p, _ in arrays} >= {"/0", "/1", "/2", "/3"}
+        if step_info:
+            assert {"/4/state", "/4/t", "/4/reward_terms/tracking", "/4/tau_env", "/4/sea_state"} <= {
+                p for p, _ in arrays
+            }
+        owned = [a for a in vars(env.sim).values() if isinstance(a, np.ndarray)]
+        owned += [a for a in vars(env).values() if isinstance(a, np.ndarray)]
+        masks = {id(a) for p, a in arrays if p.rsplit("/", 1)[-1].startswith("_")}  # _key masks: shared by design
+        fresh = [(p, a) for p, a in arrays if id(a) not in masks]
+        for p, a in fresh:
+            assert not any(np.shares_memory(a, b) for b in owned), p
+        for j, (p, a) in enumerate(fresh):
+            for q, b in fresh[j + 1 :]:
+                assert a is b or not np.shares_memory(a, b), (p, q)
+        kept.append([(p, a, a.copy()) for p, a in fresh])
+    assert ends >= 4
+    for t, step in enumerate(kept):
+        for p, a, copy in step:
+            assert np.array_equal(a, copy, equal_nan=True), (t, p)
+
+
+def test_out_of_range_actions_are_clipped_on_every_action_path():
+    # The compiled cast of a C-ordered float array and the general check (lists, other layouts, byte orders) pass
+    # actions outside [-1, 1] on to the actuator, which saturates them: 3 steps as 1, -7 as -1.
+    envs = [
+        gym.make_vec("USVPathTracking-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario="paper-sine")
+        for _ in range(5)
+    ]
+    for e in envs:
+        e.reset(seed=1)
+    big = np.array([[3.0, -7.0], [0.5, 2.0]])
+    unit = np.clip(big, -1, 1)
+    forms = [
+        unit.astype(np.float32),  # fast path
+        big.astype(np.float32),  # fast path
+        big,  # fast path, float64
+        np.asfortranarray(big),  # general: not C-ordered
+        big.astype(">f8"),  # general: big-endian
+    ]
+    outs = [e.step(a) for e, a in zip(envs, forms)]
+    for o in outs[1:]:
+        assert o[0].tobytes() == outs[0][0].tobytes() and o[1].tobytes() == outs[0][1].tobytes()
+    for a in (np.array([[np.inf, 0.0], [0.0, 0.0]]), np.asfortranarray([[0.0, 0.0], [np.nan, 0.0]])):
+        with pytest.raises(ValueError, match=r"action must be finite \(no NaN or inf\)"):
+            envs[0].step(a)
+
+
+def test_a_nonfinite_termination_reports_a_finite_force_in_next_step_mode():
+    # As the single env: tau_env's non-finite entries reported as 0, on the step it terminates; then the row resets.
+    kw = dict(scenario="paper-sine", disturbance="current")  # the current's force overflows with the velocity
+    x0 = [[0, 0, 0, 1, 0, 0], [0, 0, 0, 1e200, 0, 0]]
+    sim = Simulator(make_scenario(**kw), 1)
+    sim.reset_row(0, np.random.default_rng(0), {"initial_state": x0[1]})
+    sim.step(np.ones((1, 2)))
+    assert sim.code[0] == CODE_NONFINITE and not np.isfinite(sim.tau_env).all()  # what the env must not report
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=2, **kw)
+    single = USVPathTrackingEnv(**kw)
+    venv.reset(seed=0, options={"initial_state": x0})
+    single.reset(seed=1, options={"initial_state": x0[1]})
+    obs, r, te, tr, info = venv.step(np.ones((2, 2)))
+    so, sr, ste, _, sinfo = single.step(np.ones(2))
+    assert list(te) == [False, True] and ste and info["termination_reason"][1] == sinfo["termination_reason"]
+    np.testing.assert_array_equal(info["tau_env"][1], sinfo["tau_env"])
+    assert np.all(np.isfinite(info["tau_env"])) and np.array_equal(obs[1], so) and r[1] == sr
+    obs, r, te, tr, info = venv.step(np.ones((2, 2)))  # the reset step
+    assert np.array_equal(obs[1], single.reset()[0]) and r[1] == 0.0 and not te[1] and info["t"][1] == 0.0
+
+
+@pytest.mark.parametrize("next_step", [True, False])
+def test_the_post_step_pass_equals_its_numpy_form(next_step):
+    # _post.post against the numpy expressions it replaced (the env's step before it), bit for bit, on random rows:
+    # pending resets, truncation at the horizon, terminations (lost and non-finite, with a NaN/inf force).
+    from usv_gym import _post
+
+    rng = np.random.default_rng(5)
+    n, n_steps = 97, 10
+    code = rng.choice([0, 0, 0, 1, 2], n).astype(np.int8)
+    reward = rng.standard_normal(n)
+    steps = rng.integers(0, n_steps + 1, n)
+    pending = rng.random(n) < 0.2
+    obs, state, meas, ref = (rng.standard_normal((n, m)) * 50 for m in (11, 6, 6, 6))
+    tau, tau_env, terms = rng.standard_normal((n, 2)), rng.standard_normal((n, 3)), rng.standard_normal((n, 4))
+    tau_env[rng.random((n, 3)) < 0.3] = np.inf
+    tau_env[rng.random((n, 3)) < 0.3] = np.nan
+    epos, xte, k = rng.standard_normal(n), rng.standard_normal(n), rng.integers(0, 10**6, n)
+    sea, dt = rng.integers(0, 6, n), 0.05
+    # the numpy form
+    want_steps = np.where(pending, 0, steps + 1)
+    te = (code != 0) & ~pending
+    tr = (want_steps >= n_steps) & ~te & ~pending
+    want_rewards = np.where(pending, 0.0, reward)
+    want_env = tau_env.copy()
+    for i in np.flatnonzero(te & (code == CODE_NONFINITE)):
+        want_env[i][~np.isfinite(want_env[i])] = 0.0
+    want_pending = te | tr if next_step else pending.copy()
+    # the compiled pass
+    got = np.empty((2, n), dtype=bool)
+    obs32, arrays = np.empty((n, 11), np.float32), (np.empty((3, n, 6)), np.empty((n, 2)), np.empty((n, 3)))
+    scalars, sea_out = np.empty((_post.INFO_ROWS, n)), np.empty(n, np.int64)
+    counts = _post.post(
+        code, reward, steps, n_steps, pending, next_step, got[0], got[1], obs, state, meas, ref, tau, tau_env, epos,
+        xte, terms, k, dt, sea, obs32, *arrays, scalars, sea_out,
+    )  # fmt: skip
+    assert counts == (te.sum(), (te | tr).sum()) and te.any() and tr.any()
+    assert np.array_equal(got[0], te) and np.array_equal(got[1], tr) and np.array_equal(steps, want_steps)
+    assert np.array_equal(pending, want_pending)
+    assert obs32.tobytes() == obs.astype(np.float32).tobytes()
+    for a, b in zip(arrays, (np.stack([state, meas, ref]), tau, want_env)):
+        assert a.tobytes() == b.tobytes()
+    assert tau_env.tobytes() == want_env.tobytes()  # cleared in place, as clear_nonfinite_force does
+    rows = (k * dt, epos, xte, *terms.T, want_rewards)
+    assert scalars.tobytes() == np.stack(rows).tobytes() and np.array_equal(sea_out, sea)

@@ -189,9 +189,16 @@ def _series_probe(dp, scratch, i, t, h):
 @pytest.mark.skipif(not hasattr(_probe_leaf, "signatures"), reason="numba is disabled (NUMBA_DISABLE_JIT=1)")
 def test_the_called_series_sums_compile_once_for_all_their_call_sites():
     """A called function is compiled once per distinct literal argument: the current's two sums and the wind's
-    pass their ints as run-time values, so one build serves the three call sites."""
+    pass their ints as run-time values, so one build serves the three call sites. Counted as the builds this
+    probe adds (other tests in the same process may have compiled the function for their own argument types
+    already), and no build may take a literal."""
+    from numba.core import types
+
+    before = set(_sines3_called.signatures)
     njit(renamed(_series_probe, "_fresh"))(np.zeros((1, NDP)), np.zeros((1, ENV_SCRATCH)), 0, 0.0, 0.05)
-    assert len(_sines3_called.signatures) == 1
+    added = set(_sines3_called.signatures) - before
+    assert len(added) <= 1 and len(_sines3_called.signatures) >= 1
+    assert not [a for sig in _sines3_called.signatures for a in sig if isinstance(a, types.Literal)]
 
 
 def _aismc_loop(n: int = 6):

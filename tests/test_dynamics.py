@@ -190,9 +190,43 @@ def test_the_diagonal_linear_model_is_recognised_and_any_coupling_or_nonlinear_t
             assert not _diagonal_linear(vp, 0), (k, value)
 
 
+def test_every_parameter_the_fast_path_accepts_changes_it_as_it_changes_the_general_path():
+    """Derived from the data, not from _diagonal_linear's list: each of the packed row's fields is set in turn to a
+    value it does not have; wherever the fast path still accepts the row, its derivatives must equal the general
+    path's. A coefficient added to the general C(ν)ν, D(ν)ν or M⁻¹ but not to the fast path's checks would be
+    dropped silently for a diagonal-M vessel: this fails then."""
+    from usv_gym.disturbances import make_disturbance
+    from usv_gym.disturbances._kernel import ENV_SCRATCH, prepare_step
+    from usv_gym.dynamics import NVP, _diagonal_linear, derivatives_at
+
+    base = _paper_row()
+    dp = make_disturbance("current", DJP_MONOHULL, sea_state=3).sample(np.random.default_rng(2), DJP_MONOHULL)
+    dp = dp[None, :]
+    rng = np.random.default_rng(1)
+    accepted = 0
+    for k in range(NVP):
+        vp = base.copy()
+        vp[0, k] = 0.37 * (abs(vp[0, k]) + 1.0)
+        if not _diagonal_linear(vp, 0):
+            continue
+        accepted += 1
+        for _ in range(20):
+            x, y, psi = rng.uniform(-100, 100, 3)
+            u, v, r = 3.0 * rng.standard_normal(3)
+            out = []
+            for lin in (True, False):
+                scratch = np.zeros((1, ENV_SCRATCH))
+                prepare_step(dp, scratch, vp, 0, 1.0, 0.025, x, y, psi)
+                args = (x, y, math.cos(psi), math.sin(psi), u, v, r, 1e4, 1e4, lin)
+                out.append(derivatives_at(vp, dp, scratch, 0, 1.025, 1, *args))
+            assert out[0] == out[1], k
+    assert accepted >= 10  # the kept coefficients (M's diagonal, X_u, Y_v, N_r, ...) and the unused fields
+
+
 @pytest.mark.parametrize("disturbance", ["paper", "current"])
-def test_the_diagonal_linear_forces_are_the_general_ones_bit_for_bit(disturbance):
-    # derivatives_at with lin=True drops the terms whose coefficients are 0: the same numbers as the general path
+def test_the_diagonal_linear_forces_equal_the_general_ones(disturbance):
+    # derivatives_at with lin=True drops the terms whose coefficients are 0: equal numbers to the general path
+    # (compared with ==, so a zero's sign may differ: 0 · r is −0.0 for r < 0 in the general sum, not in the fast one)
     # (the current exercises C(ν)ν, D(ν)ν at both ν_r and ν and the current's force report).
     from usv_gym.disturbances import make_disturbance
     from usv_gym.disturbances._kernel import ENV_SCRATCH, prepare_step

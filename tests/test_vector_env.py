@@ -272,3 +272,22 @@ def test_the_post_step_pass_equals_its_numpy_form(next_step):
     assert tau_env.tobytes() == want_env.tobytes()  # cleared in place, as clear_nonfinite_force does
     rows = (k * dt, epos, xte, *terms.T, want_rewards)
     assert scalars.tobytes() == np.stack(rows).tobytes() and np.array_equal(sea_out, sea)
+
+
+def test_a_subclass_with_its_own_step_info_gets_it_on_every_step():
+    # The compiled post-step writes the class's own info; a subclass that overrides _step_info (as the docs allow
+    # for _info) must get its override on the common step too, not only on the steps that reset rows.
+    from usv_gym.vector_env import USVPathTrackingVectorEnv
+
+    class Mine(USVPathTrackingVectorEnv):
+        def _step_info(self, reasons):
+            return {"mine": reasons}
+
+    venv = Mine(num_envs=3, horizon=1.0)
+    venv.reset(seed=0)
+    seen = 0
+    for _ in range(30):
+        _, _, term, trunc, info = venv.step(np.zeros((3, 2), dtype=np.float32))
+        assert set(info) <= {"mine", "final_obs", "_final_obs", "final_info", "_final_info"}, sorted(info)
+        seen += "mine" in info
+    assert seen == 30

@@ -107,7 +107,8 @@ def _coriolis_force(vp, i, u, v, r):
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _diagonal_linear(vp, i):
     """Whether vessel i has a diagonal M and linear, uncoupled damping (the paper's eq. 2 model): every coefficient
-    that :func:`_forces` drops for it is exactly 0 (a NaN anywhere: False, the general terms)."""
+    that :func:`_forces` drops for it is exactly 0 (a NaN in any of them: False, the general terms; a NaN in a kept one
+    gives NaN on either path)."""
     m = VP_MINV
     z = abs(vp[i, m + 1]) + abs(vp[i, m + 2]) + abs(vp[i, m + 3]) + abs(vp[i, m + 5]) + abs(vp[i, m + 6])
     z += abs(vp[i, m + 7]) + abs(vp[i, VP_M23]) + abs(vp[i, VP_X_UU]) + abs(vp[i, VP_X_UUU])

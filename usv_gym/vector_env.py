@@ -25,6 +25,46 @@ def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
     return info
 
 
+def _info_dict(t, state, meas, ref, tau, tau_env, epos, xte, track, effort, smooth, term, sea, mask, reasons) -> dict:
+    """The vector env's info dict (one statement of its keys for every path: the compiled step, the step with rows
+    reset, ``reset``): Gymnasium's vector-info layout, each key with its ``_key`` mask. Written as a literal (a third
+    of the time of building it from key tuples)."""
+    info = {
+        "t": t,
+        "state": state,
+        "measurement": meas,
+        "reference": ref,
+        "tau": tau,
+        "tau_env": tau_env,
+        "position_error": epos,
+        "cross_track_error": xte,
+        "reward_terms": {
+            "tracking": track,
+            "effort": effort,
+            "smoothness": smooth,
+            "termination": term,
+            "_tracking": mask,
+            "_effort": mask,
+            "_smoothness": mask,
+            "_termination": mask,
+        },
+        "sea_state": sea,
+        "_t": mask,
+        "_state": mask,
+        "_measurement": mask,
+        "_reference": mask,
+        "_tau": mask,
+        "_tau_env": mask,
+        "_position_error": mask,
+        "_cross_track_error": mask,
+        "_reward_terms": mask,
+        "_sea_state": mask,
+    }
+    if reasons is not None:
+        info["termination_reason"], info["_termination_reason"] = reasons, reasons != ""
+    return info
+
+
 class USVPathTrackingVectorEnv(VectorEnv):
     """N independent copies of :class:`~usv_gym.env.USVPathTrackingEnv`, computed together.
 
@@ -247,8 +287,15 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def _compiled_info(self) -> bool:
         """Whether the step's info is this class's, from a :class:`~usv_gym.core.Simulator` (then :func:`_post.fill`
-        writes it); a subclass with its own ``_info`` or simulator (the gain-tuning env) gets its ``_info``."""
-        own = self._own_info = type(self)._info is USVPathTrackingVectorEnv._info and type(self.sim) is Simulator
+        writes it); a subclass with its own ``_info``, ``_step_info`` or simulator (the gain-tuning env) gets
+        its own."""
+        cls = type(self)
+        own = (
+            cls._info is USVPathTrackingVectorEnv._info
+            and cls._step_info is USVPathTrackingVectorEnv._step_info
+            and type(self.sim) is Simulator
+        )
+        self._own_info = own
         return own
 
     def _info_arrays(self) -> tuple:
@@ -279,43 +326,13 @@ class USVPathTrackingVectorEnv(VectorEnv):
         return obs, self._step_info(reasons)
 
     def _info_from(self, info_arrays: tuple, reasons) -> dict:
-        """The step's info dict over the arrays :func:`_post.fill` wrote (keys and order as :meth:`_info`)."""
+        """The step's info dict over the arrays :func:`_post.fill` wrote (the keys of :func:`_info_dict`)."""
         rows6, tau, tau_env, scalars, sea = info_arrays
-        mask = self._mask
-        info = {
-            "t": scalars[_post.IR_T],
-            "state": rows6[0],
-            "measurement": rows6[1],
-            "reference": rows6[2],
-            "tau": tau,
-            "tau_env": tau_env,
-            "position_error": scalars[_post.IR_EPOS],
-            "cross_track_error": scalars[_post.IR_XTE],
-            "reward_terms": {
-                "tracking": scalars[_post.IR_TRACK],
-                "effort": scalars[_post.IR_EFFORT],
-                "smoothness": scalars[_post.IR_SMOOTH],
-                "termination": scalars[_post.IR_TERM],
-                "_tracking": mask,
-                "_effort": mask,
-                "_smoothness": mask,
-                "_termination": mask,
-            },
-            "sea_state": sea,
-            "_t": mask,
-            "_state": mask,
-            "_measurement": mask,
-            "_reference": mask,
-            "_tau": mask,
-            "_tau_env": mask,
-            "_position_error": mask,
-            "_cross_track_error": mask,
-            "_reward_terms": mask,
-            "_sea_state": mask,
-        }
-        if reasons is not None:
-            info["termination_reason"], info["_termination_reason"] = reasons, reasons != ""
-        return info
+        return _info_dict(
+            scalars[_post.IR_T], rows6[0], rows6[1], rows6[2], tau, tau_env, scalars[_post.IR_EPOS],
+            scalars[_post.IR_XTE], scalars[_post.IR_TRACK], scalars[_post.IR_EFFORT], scalars[_post.IR_SMOOTH],
+            scalars[_post.IR_TERM], sea, self._mask, reasons,
+        )  # fmt: skip
 
     def _action_buffer(self) -> np.ndarray:
         """The float64 (N, k) array the actions are cast into, made on first use (subclasses with their own
@@ -348,44 +365,13 @@ class USVPathTrackingVectorEnv(VectorEnv):
         return self._info(self._mask, reasons) if self.step_info else _with_reasons({}, reasons)
 
     def _info(self, mask: np.ndarray, reasons: np.ndarray | None = None) -> dict:
-        # Written out as literals (a third of the time of building the same dicts from key tuples); every
-        # array is the caller's own (a copy), every mask the same read-only-by-convention array.
+        # every array is the caller's own (a copy), every mask the same read-only-by-convention array
         sim = self.sim
         track, effort, smooth, term = sim.terms.T.copy()  # one copy; each term a contiguous row of it
-        info = {
-            "t": sim.k * sim.dt,
-            "state": sim.state.copy(),
-            "measurement": sim.meas.copy(),
-            "reference": sim.ref.copy(),
-            "tau": sim.tau.copy(),
-            "tau_env": sim.tau_env.copy(),
-            "position_error": sim.epos.copy(),
-            "cross_track_error": sim.xte.copy(),
-            "reward_terms": {
-                "tracking": track,
-                "effort": effort,
-                "smoothness": smooth,
-                "termination": term,
-                "_tracking": mask,
-                "_effort": mask,
-                "_smoothness": mask,
-                "_termination": mask,
-            },
-            "sea_state": sim.sea_state.copy(),
-            "_t": mask,
-            "_state": mask,
-            "_measurement": mask,
-            "_reference": mask,
-            "_tau": mask,
-            "_tau_env": mask,
-            "_position_error": mask,
-            "_cross_track_error": mask,
-            "_reward_terms": mask,
-            "_sea_state": mask,
-        }
-        if reasons is not None:
-            info["termination_reason"], info["_termination_reason"] = reasons, reasons != ""
-        return info
+        return _info_dict(
+            sim.k * sim.dt, sim.state.copy(), sim.meas.copy(), sim.ref.copy(), sim.tau.copy(), sim.tau_env.copy(),
+            sim.epos.copy(), sim.xte.copy(), track, effort, smooth, term, sim.sea_state.copy(), mask, reasons,
+        )  # fmt: skip
 
     def close_extras(self, **kwargs):
         pass

@@ -102,15 +102,23 @@ def test_vector_seed_list_and_errors():
         gym.make_vec("USVPathTracking-v0", num_envs=2, autoreset_mode="Sometimes")
 
 
+def _paper_sine_envs(k: int, num_envs: int, seed: int) -> list:
+    """``k`` native paper-sine vector envs of ``num_envs`` rows, each reset with ``seed``."""
+    envs = [
+        gym.make_vec(
+            "USVPathTracking-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", scenario="paper-sine"
+        )
+        for _ in range(k)
+    ]
+    for e in envs:
+        e.reset(seed=seed)
+    return envs
+
+
 def test_actions_cast_into_the_reused_buffer_equal_the_general_check():
     # A float array of shape (n, 2) is cast into one buffer the env reuses; any other form (lists, ints) takes the
     # general check. Both must step identically, leave the caller's array alone and refuse non-finite entries.
-    envs = [
-        gym.make_vec("USVPathTracking-v0", num_envs=3, vectorization_mode="vector_entry_point", scenario="paper-sine")
-        for _ in range(2)
-    ]
-    for e in envs:
-        e.reset(seed=5)
+    envs = _paper_sine_envs(2, num_envs=3, seed=5)
     rng = np.random.default_rng(0)
     for _ in range(4):
         a = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
@@ -184,12 +192,7 @@ def test_what_a_step_returns_is_the_callers_own(mode, step_info):
 def test_out_of_range_actions_are_clipped_on_every_action_path():
     # The compiled cast of a C-ordered float array and the general check (lists, other layouts, byte orders) pass
     # actions outside [-1, 1] on to the actuator, which saturates them: 3 steps as 1, -7 as -1.
-    envs = [
-        gym.make_vec("USVPathTracking-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario="paper-sine")
-        for _ in range(5)
-    ]
-    for e in envs:
-        e.reset(seed=1)
+    envs = _paper_sine_envs(5, num_envs=2, seed=1)
     big = np.array([[3.0, -7.0], [0.5, 2.0]])
     unit = np.clip(big, -1, 1)
     forms = [

@@ -11,7 +11,14 @@ from gymnasium.vector.utils import batch_space
 
 from . import _post
 from .core import NOBS, TERMINATION_REASONS, Simulator, SimulatorLike
-from .env import action_space, check_actions_into, check_seed, clear_nonfinite_force, observation_space
+from .env import (
+    _finite_actions,
+    action_space,
+    check_actions_into,
+    check_seed,
+    clear_nonfinite_force,
+    observation_space,
+)
 from .scenarios import make_scenario
 
 __all__ = ["USVPathTrackingVectorEnv"]
@@ -211,10 +218,8 @@ class USVPathTrackingVectorEnv(VectorEnv):
         n = self.num_envs
         flag_rows = np.empty((2, n), dtype=bool)
         terminated, truncated = flag_rows[0], flag_rows[1]
-        own_info = self._own_info
-        if own_info is None:
-            own_info = self._compiled_info()
-        if rows is None and own_info and self.step_info:  # the common step: one compiled call after the kernel
+        # the common step: one compiled call after the kernel
+        if rows is None and self._compiled_info() and self.step_info:
             obs = np.empty((n, NOBS), dtype=np.float32)
             info_arrays = self._info_arrays()
             n_term, n_done = _post.post(
@@ -281,21 +286,22 @@ class USVPathTrackingVectorEnv(VectorEnv):
             and actions.flags.c_contiguous
         ):
             if not _post.check_actions(actions, out):
-                raise ValueError(f"action must be finite (no NaN or inf), got {actions!r}")
+                _finite_actions(out, actions)  # raises the single env's error
             return out
         return check_actions_into(actions, out)
 
     def _compiled_info(self) -> bool:
         """Whether the step's info is this class's, from a :class:`~usv_gym.core.Simulator` (then :func:`_post.fill`
         writes it); a subclass with its own ``_info``, ``_step_info`` or simulator (the gain-tuning env) gets
-        its own."""
-        cls = type(self)
-        own = (
-            cls._info is USVPathTrackingVectorEnv._info
-            and cls._step_info is USVPathTrackingVectorEnv._step_info
-            and type(self.sim) is Simulator
-        )
-        self._own_info = own
+        its own. Decided once per env (its class and simulator do not change)."""
+        own = self._own_info
+        if own is None:
+            cls = type(self)
+            own = self._own_info = (
+                cls._info is USVPathTrackingVectorEnv._info
+                and cls._step_info is USVPathTrackingVectorEnv._step_info
+                and type(self.sim) is Simulator
+            )
         return own
 
     def _info_arrays(self) -> tuple:

@@ -226,7 +226,7 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi, carry):
         w, q = DP_WAVE + j, SC_WAVE + j  # component j's field f: dp[i, w + f NW], scratch[i, q + f NW]
         kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
         hx, hy = _start_angles(kcb, ksb, cp, sp, L, B)
-        th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
+        th = _phase_advance(dp[i, w + W_OM * NW], kcb, ksb, t, x, y) + dp[i, w + W_PH * NW]
         z1 = hx - scratch[i, q + S_HX * NW]
         z2 = hy - scratch[i, q + S_HY * NW]
         z3 = th - scratch[i, q + S_TH * NW]
@@ -250,6 +250,13 @@ def _start_waves(dp, scratch, vp, i, t, x, y, psi, carry):
 
 
 @called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
+def _phase_advance(om, kcb, ksb, t, x, y):
+    """ω t − k·p [rad] of a wave component (k·p = k cos β x + k sin β y): its phase θ = ω t − k·p + φ less φ, and,
+    over increments (Δt, Δx, Δy), the change of θ between two points of a step."""
+    return om * t - (kcb * x + ksb * y)
+
+
+@called_row  # a leaf: LLVM inlines it, numba need not copy its IR into every caller
 def _start_angles(kcb, ksb, cp, sp, L, B):
     """(h_x, h_y) = (½ k cos μ L, ½ k sin μ B) at heading ψ (cp = cos ψ, sp = sin ψ), μ = β − ψ."""
     return 0.5 * L * (kcb * cp + ksb * sp), 0.5 * B * (ksb * cp - kcb * sp)
@@ -265,7 +272,7 @@ def _start_waves_general(dp, scratch, vp, i, t, x, y, psi, carry):
         w, q = DP_WAVE + j, SC_WAVE + j
         kcb, ksb = dp[i, w + W_KC * NW], dp[i, w + W_KS * NW]
         hx, hy = _start_angles(kcb, ksb, cp, sp, L, B)
-        th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
+        th = _phase_advance(dp[i, w + W_OM * NW], kcb, ksb, t, x, y) + dp[i, w + W_PH * NW]
         if carry:
             sd, cd = sincos_small(hx - scratch[i, q + S_HX * NW])
             shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
@@ -493,7 +500,7 @@ def _wave_forces_at(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, fn):
             hx, hy = 0.5 * L * kx, 0.5 * B * ky
             z1 = hx - scratch[i, q + S_HX * NW]
             z2 = hy - scratch[i, q + S_HY * NW]
-            z3 = dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy)
+            z3 = _phase_advance(dp[i, w + W_OM * NW], kcb, ksb, tt, dx, dy)
             far += (not abs(z1) <= 0.125) + (not abs(z2) <= 0.125) + (not abs(z3) <= PHASE_FAST)
             sd, cd = _sincos_series(z1)  # heading increments: tiny
             shx, chx = _rotate(scratch[i, q + S_SHX * NW], scratch[i, q + S_CHX * NW], sd, cd)
@@ -563,7 +570,7 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
         kx, ky = _body_wavenumber(kcb, ksb, cpsi, spsi)  # k cos μ, k sin μ
         hx, hy = 0.5 * L * kx, 0.5 * B * ky
         if direct:
-            th = dp[i, w + W_OM * NW] * t - (kcb * x + ksb * y) + dp[i, w + W_PH * NW]
+            th = _phase_advance(dp[i, w + W_OM * NW], kcb, ksb, t, x, y) + dp[i, w + W_PH * NW]
             shx, chx = math.sin(hx), math.cos(hx)
             shy, chy = math.sin(hy), math.cos(hy)
             sth, cth = math.sin(th), math.cos(th)
@@ -578,7 +585,7 @@ def _wave_forces_general(dp, scratch, vp, i, t, slot, x, y, cpsi, spsi, fx, fy, 
                 shx, chx = _rotate(shx, chx, sd, cd)
                 sd, cd = sincos_small(hy - scratch[i, q + S_HY * NW])
                 shy, chy = _rotate(shy, chy, sd, cd)
-                sd, cd = sincos_near(dp[i, w + W_OM * NW] * tt - (kcb * dx + ksb * dy))
+                sd, cd = sincos_near(_phase_advance(dp[i, w + W_OM * NW], kcb, ksb, tt, dx, dy))
                 sth, cth = _rotate(sth, cth, sd, cd)
             sinc_x, dsinc_x, sinc_y, dsinc_y = _sinc_dsinc_pair(hx, shx, chx, hy, shy, chy)
         ax = -2.0 * P * B * shx * sinc_y  # X₁ / sin θ

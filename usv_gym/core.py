@@ -38,7 +38,7 @@ from numba import types as _nbtypes
 from . import dynamics as _dynamics
 from ._numba import called_row, inline_row, parallel_kernel, prefetch, python_body, renamed, serial_kernel
 from .actuators import actuate
-from .disturbances import NDP, make_disturbance
+from .disturbances import NDP, fixed_realisation, make_disturbance
 from .disturbances import _kernel as _dk
 from .disturbances._kernel import (
     DP_CUR,
@@ -54,7 +54,7 @@ from .disturbances._kernel import (
     kept_sincos,
 )
 from .dynamics import NVP, VP_TAUMAX_R, VP_TAUMAX_U, pack_vessel, rk4_row, rk4_row_calm
-from .paths import NPP, make_path
+from .paths import NPP, Path, make_path
 from .paths._kernel import NH, NPC, PP_H, nearest_cached, nearest_global, path_eval
 from .scenarios import Scenario
 
@@ -415,6 +415,25 @@ class SimulatorLike(Protocol):
         ...
 
 
+_FEW_ROWS = 4  # up to this many rows a reset writes them one by one
+
+
+class _ResetPlan:
+    """What :meth:`Simulator.reset_rows` reuses across resets of one simulator (all of it fixed by the scenario):
+    ``levels`` {sea-state level: (disturbance, its realisation if it draws nothing else None)}, ``level`` the
+    scenario's fixed level (None: drawn), ``dp`` that level's fixed realisation, ``pp`` the path's packed vector if
+    it draws nothing, ``x0`` the scaled preset start, ``starts`` the fixed path's start values by x0's bytes, and
+    ``draws``: whether a reset draws anything from the rows' generators besides a random X0."""
+
+    def __init__(self, sc: Scenario, levels: dict, pp, x0, noise: bool):
+        self.levels, self.pp, self.x0 = levels, pp, x0
+        self.mismatch = float(sc.model_mismatch)
+        self.level = sc.sea_state
+        self.dp = None if self.level is None else levels[self.level][1]
+        self.starts: dict = {}
+        self.draws = self.mismatch > 0 or pp is None or self.level is None or self.dp is None or noise
+
+
 class Simulator:
     """N vessels of one scenario, advanced together. Rows are reset individually (each with its own generator).
 
@@ -479,37 +498,16 @@ class Simulator:
         self._kernel = KernelChooser(*builds, n, defer=THREADED_COMPILE_AFTER_S)
 
     # ------------------------------------------------------------------ reset
+    _plan: _ResetPlan | None = None  # what resets reuse (:meth:`_reset_plan`), made on first use
+
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None = None) -> None:
-        """Draw row i's episode from ``rng`` (plant mismatch, path, sea state, disturbance, X0, noise)."""
-        sc, vessel = self.scenario, self.vessel
+        """Draw row i's episode from ``rng`` (plant mismatch, path, sea state, disturbance, X0, noise): the options
+        checked (before the row changes), then :meth:`reset_rows` of that row."""
         options = options or {}
         unknown = set(options) - {"initial_state"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: ['initial_state']")
-        m = sc.model_mismatch
-        if m > 0:
-            plant = vessel.perturbed(1.0 + rng.uniform(-m, m), 1.0 + rng.uniform(-m, m))
-            self.vp[i] = pack_vessel(plant)
-        else:
-            plant = vessel
-        self.plant[i] = plant
-        self.pp[i] = self.path.sample(rng, vessel)
-        self.scratch[i, SC_PATH] = np.nan  # a new path: the search's cache is stale
-        if self.scratch[i, SC_ANCHOR] > 0.0:  # a new episode's phases start from libm (the direct mode stays)
-            self.scratch[i, SC_ANCHOR] = 0.0
-        level = (
-            sc.sea_state
-            if sc.sea_state is not None
-            else int(rng.integers(sc.sea_state_range[0], sc.sea_state_range[1] + 1))
-        )
-        self.sea_state[i] = level
-        dist = make_disturbance(
-            sc.disturbance, vessel, sea_state=level, paper_amplitudes=self._paper_amp, time_scale=self._time_scale
-        )
-        self.dp[i] = dist.sample(rng, vessel)
-        if not self.waves and self.dp[i, DP_WAVE_ON] != 0.0:  # the calm builds would leave the waves out
-            self.waves = True
-            self._kernel = KernelChooser(sim_step, sim_step_parallel, self.n, defer=THREADED_COMPILE_AFTER_S)
+        x0 = None
         if "initial_state" in options:
             x0 = np.asarray(options["initial_state"], dtype=np.float64)
             if x0.shape != (6,) or not np.all(np.isfinite(x0)):
@@ -517,47 +515,202 @@ class Simulator:
                     f"options['initial_state'] must be 6 finite numbers (x, y, psi, u, v, r), "
                     f"got {options['initial_state']!r}"
                 )
-        elif sc.initial_state is not None:
-            x0 = np.array(sc.scaled_initial_state())
+        self.reset_rows((i,), (rng,), x0)
+
+    def reset_rows(self, rows, rngs, initial_state: np.ndarray | None = None) -> None:
+        """Reset ``rows`` (distinct row indices; a ``range`` of all rows is the fast whole batch), row ``rows[j]``
+        drawing its episode from ``rngs[j]``: each generator is consumed exactly as :meth:`reset_row` of that row
+        consumes it (plant mismatch, path, sea state, disturbance, random X0, sensor noise, in that order), so the
+        rows come out byte for byte as one :meth:`reset_row` each. ``initial_state``: None (the scenario's start),
+        a float64 (6,) for every row or (len(rows), 6), finite (the caller checks it).
+
+        What draws nothing (the paper's paths and disturbance, a preset start, the zeroed step state) is written for
+        all rows at once, and the start's reference, path search and observation, where the rows share their inputs,
+        are computed once by the same functions and copied. A preset start beyond ``lost_distance`` on a path that
+        draws nothing raises before any row changes; on a drawn path, at the row (the rows before it are reset)."""
+        full = isinstance(rows, range) and rows == range(self.n)
+        rows = list(rows) if full else [int(i) for i in rows]
+        k = len(rows)
+        if k == 0:
+            return
+        plan = self._plan or self._reset_plan()
+        # selectors: the whole batch as a slice, a few rows one by one (numpy's fancy indexing costs ~1 µs a call)
+        idx = slice(None) if full else rows[0] if k == 1 else np.array(rows, dtype=np.intp)
+        sels = (idx,) if full or k > _FEW_ROWS else rows
+        per_x0 = common_x0 = None  # a start per row (options), one for all (options or the preset); None: random
+        if initial_state is None:
+            common_x0 = plan.x0
+        elif initial_state.ndim == 2:
+            per_x0 = initial_state
         else:
+            common_x0 = initial_state
+        preset = initial_state is None and plan.x0 is not None
+        # 1. a start shared by every row on the path that draws nothing: its reference and search (checked now)
+        start = None
+        if plan.pp is not None and common_x0 is not None:
+            start = self._shared_start(plan, common_x0, preset)
+        # 2. the path (drawn ones in the loop) and the search's cache, stale with a new path
+        scratch = self.scratch
+        for s in sels:
+            if plan.pp is not None:
+                self.pp[s] = plan.pp
+            scratch[s, SC_PATH] = np.nan
+            anchor = scratch[s, SC_ANCHOR]  # a new episode's phases start from libm (the direct mode, < 0, stays)
+            if isinstance(s, int):
+                if anchor > 0.0:
+                    scratch[s, SC_ANCHOR] = 0.0
+            elif (anchor > 0.0).any():
+                scratch[s, SC_ANCHOR] = np.where(anchor > 0.0, 0.0, anchor)
+        # 3. what each row draws, from its own generator, in its order
+        if plan.draws or common_x0 is None and per_x0 is None:
+            for j, i in enumerate(rows):
+                self._draw_row(plan, i, rngs[j], common_x0 if per_x0 is None else per_x0[j], preset)
+        # 4. the rest, for all rows at once
+        for s in sels:
+            if plan.mismatch == 0.0:
+                if isinstance(s, int):
+                    self.plant[s] = self.vessel
+                else:
+                    for i in rows:
+                        self.plant[i] = self.vessel
+            if plan.level is not None:
+                self.sea_state[s] = plan.level
+                if plan.dp is not None:
+                    self.dp[s] = plan.dp
+            if not self.waves and (self.dp[s, DP_WAVE_ON] != 0.0).any():  # the calm builds would leave waves out
+                self.waves = True
+                self._kernel = KernelChooser(sim_step, sim_step_parallel, self.n, defer=THREADED_COMPILE_AFTER_S)
+            if common_x0 is not None:
+                self.state[s] = common_x0
+            self.tau[s] = 0.0
+            self.k[s] = 0
+            self.code[s] = 0
+            self.terms[s] = 0.0
+            self.reward[s] = 0.0
+            self.tau_env[s] = 0.0
+            if start is not None:
+                self.ref[s], self.epos[s], self.s_ct[s], self.xte[s] = start
+        if per_x0 is not None:
+            self.state[idx] = per_x0
+            if plan.pp is not None:  # the fixed path from each row's own start (a drawn path's: in the loop)
+                for j, i in enumerate(rows):
+                    self._start_row(i, per_x0[j], False)
+        # 5. the first measurement and observation: once, copied, where the rows' inputs are the same bytes
+        r0 = rows[0]
+        if start is not None and (k == 1 or self._rows_alike(idx, r0)):
+            self.meas[r0] = common_x0 + self.noise[r0]
+            observe(self.meas, self.ref, self.tau, self.vp, self.cf, self.obs, r0)
+            if k > 1:
+                self.meas[idx] = self.meas[r0].copy()
+                self.obs[idx] = self.obs[r0].copy()
+            return
+        self.meas[idx] = self.state[idx] + self.noise[idx]
+        meas, ref, tau, vp, cf, obs = self.meas, self.ref, self.tau, self.vp, self.cf, self.obs
+        for i in rows:
+            observe(meas, ref, tau, vp, cf, obs, i)
+
+    def _reset_plan(self) -> _ResetPlan:
+        """What a reset of this simulator reuses, built once: per sea-state level the disturbance and, where it draws
+        nothing, its realisation; the path's packed vector where it draws nothing; the scaled preset start."""
+        sc, vessel = self.scenario, self.vessel
+        lo, hi = (sc.sea_state, sc.sea_state) if sc.sea_state is not None else sc.sea_state_range
+        levels = {}
+        for level in range(lo, hi + 1):
+            dist = make_disturbance(
+                sc.disturbance, vessel, sea_state=level, paper_amplitudes=self._paper_amp, time_scale=self._time_scale
+            )
+            levels[level] = (dist, fixed_realisation(dist, vessel))
+        path = self.path
+        pp = path.sample(None, vessel) if type(path).sample is Path.sample else None  # Path.sample: _pack, no draw
+        x0 = None if sc.initial_state is None else np.array(sc.scaled_initial_state())
+        self._plan = plan = _ResetPlan(sc, levels, pp, x0, self._noise_std is not None)
+        return plan
+
+    def _draw_row(self, plan: _ResetPlan, i: int, rng: np.random.Generator, x0, preset: bool) -> None:
+        """What row i draws from ``rng``, in the order of a reset (X0 given: ``x0``; None: drawn)."""
+        sc, vessel = self.scenario, self.vessel
+        m = plan.mismatch
+        if m > 0:
+            plant = vessel.perturbed(1.0 + rng.uniform(-m, m), 1.0 + rng.uniform(-m, m))
+            self.vp[i] = pack_vessel(plant)
+            self.plant[i] = plant
+        if plan.pp is None:
+            self.pp[i] = self.path.sample(rng, vessel)
+        if plan.level is None:
+            level = int(rng.integers(sc.sea_state_range[0], sc.sea_state_range[1] + 1))
+            self.sea_state[i] = level
+            dist, dp = plan.levels[level]
+            self.dp[i] = dp if dp is not None else dist.sample(rng, vessel)
+        elif plan.dp is None:
+            self.dp[i] = plan.levels[plan.level][0].sample(rng, vessel)
+        if x0 is None:
             x0 = self._random_initial_state(i, rng)
-        self.state[i] = x0
-        self.tau[i] = 0.0
-        self.k[i] = 0
-        self.code[i] = 0
-        self.terms[i] = 0.0
-        self.reward[i] = 0.0
-        self.tau_env[i] = 0.0
-        rr = path_eval(self.pp, i, 0.0)
-        self.ref[i] = rr
-        self.epos[i] = math.hypot(x0[0] - rr[0], x0[1] - rr[1])
+            self.state[i] = x0
+            self._start_row(i, x0, False)
+        elif plan.pp is None:
+            self._start_row(i, x0, preset)
+        self.draw_noise(i, rng)
+
+    def _start_values(self, pp: np.ndarray, i: int, x0) -> tuple:
+        """(reference at t = 0, position error, the search's curve parameter and cross-track error) of a start x0 on
+        path row i of ``pp``: the nearest point searched over the time the vessel needs to reach the path."""
+        vessel = self.vessel
+        rr = path_eval(pp, i, 0.0)
+        e = math.hypot(x0[0] - rr[0], x0[1] - rr[1])
+        ref_speed = max(math.hypot(rr[2], rr[3]), 1e-3 * vessel.u_design)
+        window = 3.0 * (e + vessel.length) / ref_speed + self.dt
+        s_ct, xte = nearest_global(pp, i, x0[0], x0[1], 0.0, window, 400)
+        return rr, e, s_ct, xte
+
+    def _check_start(self, e: float) -> None:
+        """A preset start with position error e [m] beyond ``lost_distance`` would end on its first step: say why."""
+        sc, vessel = self.scenario, self.vessel
         lost_m = sc.lost_distance * vessel.length
-        preset_start = "initial_state" not in options and sc.initial_state is not None
-        if preset_start and not self.epos[i] < lost_m:  # it would end on its first step: say why instead
+        if not e < lost_m:
             raise ValueError(
-                f"initial position error {self.epos[i]:.4g} m is beyond lost_distance = {sc.lost_distance:g} L "
+                f"initial position error {e:.4g} m is beyond lost_distance = {sc.lost_distance:g} L "
                 f"({lost_m:.4g} m on {vessel.name}): start closer to the path (initial_state) or raise "
                 f"lost_distance; with reference_vessel={sc.reference_vessel!r} the preset's start and path are "
                 f"taken as written for that vessel"
             )
-        ref_speed = max(math.hypot(rr[2], rr[3]), 1e-3 * vessel.u_design)
-        window = 3.0 * (self.epos[i] + vessel.length) / ref_speed + self.dt
-        self.s_ct[i], self.xte[i] = nearest_global(self.pp, i, x0[0], x0[1], 0.0, window, 400)
-        self.draw_noise(i, rng)
-        self.meas[i] = x0 + self.noise[i]
-        observe(self.meas, self.ref, self.tau, self.vp, self.cf, self.obs, i)
+
+    def _start_row(self, i: int, x0, preset: bool) -> None:
+        """Row i's reference, position error and search from its start x0 on its own path row."""
+        rr, e, s_ct, xte = self._start_values(self.pp, i, x0)
+        if preset:
+            self._check_start(e)
+        self.ref[i] = rr
+        self.epos[i] = e
+        self.s_ct[i], self.xte[i] = s_ct, xte
+
+    def _shared_start(self, plan: _ResetPlan, x0: np.ndarray, preset: bool) -> tuple:
+        """:meth:`_start_values` of x0 on the plan's fixed path, computed once per start (kept by x0's bytes)."""
+        key = x0.tobytes()
+        hit = plan.starts.get(key)
+        if hit is None:
+            hit = self._start_values(plan.pp[None, :], 0, x0)
+            if len(plan.starts) >= 64:  # options' starts: a bounded memory
+                plan.starts.clear()
+            plan.starts[key] = hit
+        if preset:
+            self._check_start(hit[1])
+        return hit
+
+    def _rows_alike(self, idx, r0: int) -> bool:
+        """Whether the rows ``idx`` have row r0's bytes in everything the first observation reads besides the start
+        and its reference (sensor noise, vessel parameters, configuration)."""
+        for a in (self.noise, self.vp, self.cf):
+            rows = a[idx].view(np.uint64)
+            if not (rows == a[r0].view(np.uint64)).all():
+                return False
+        return True
 
     def _may_draw_waves(self) -> bool:
         """Whether the scenario's disturbance has waves at any of its sea states (the flag depends on the level
         only: a draw from a throwaway generator tells)."""
-        sc = self.scenario
-        lo, hi = (sc.sea_state, sc.sea_state) if sc.sea_state is not None else sc.sea_state_range
-        for level in range(lo, hi + 1):
-            dist = make_disturbance(
-                sc.disturbance, self.vessel, sea_state=level, paper_amplitudes=self._paper_amp,
-                time_scale=self._time_scale,
-            )  # fmt: skip
-            if dist.sample(np.random.default_rng(0), self.vessel)[DP_WAVE_ON] != 0.0:
+        plan = self._plan or self._reset_plan()
+        for dist, dp in plan.levels.values():
+            if (dp if dp is not None else dist.sample(np.random.default_rng(0), self.vessel))[DP_WAVE_ON] != 0.0:
                 return True
         return False
 

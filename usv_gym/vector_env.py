@@ -5,11 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _post
+from ._seeding import np_randoms
 from .core import NOBS, TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import (
     _finite_actions,
@@ -163,7 +163,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         if seed is None:
             seeds = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
-            seeds = [check_seed(seed) + i for i in range(n)]
+            seeds = list(range(check_seed(seed), check_seed(seed) + n))
         elif isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == n:
             try:
                 seeds = [check_seed(s) for s in seed]
@@ -193,17 +193,35 @@ class USVPathTrackingVectorEnv(VectorEnv):
                     f"options['initial_state'] must be 6 finite numbers (x, y, psi, u, v, r) or an ({n}, 6) array "
                     f"of them, got {raw!r}"
                 )
-        for i in rows:
-            if seeds[i] is not None or self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(seeds[i])
-            row_opts = {} if init is None else {"initial_state": init if init.ndim == 1 else init[i]}
-            if options:
-                row_opts.update(options)
-            self.sim.reset_row(int(i), self._rngs[i], row_opts)
-            self._steps[i] = 0
-            self._needs_reset[i] = False
+        if options and len(rows):  # the simulator's own message (it names the only row option)
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['initial_state']")
+        rngs = self._rngs
+        fresh = [i for i in rows if seeds[i] is not None or rngs[i] is None]
+        for i, g in zip(fresh, np_randoms([seeds[i] for i in fresh])):  # gymnasium's generators, made in bulk
+            rngs[i] = g
+        sim = self.sim
+        if type(sim).reset_row is Simulator.reset_row:  # all rows in one call (a subclass's own reset_row: per row)
+            sim.reset_rows(rows, [rngs[i] for i in rows], init if init is None or init.ndim == 1 else init[rows])
+        else:
+            for i in rows:
+                row_opts = {} if init is None else {"initial_state": init if init.ndim == 1 else init[i]}
+                sim.reset_row(int(i), rngs[i], row_opts)
+        sel = slice(None) if mask is None else rows
+        self._steps[sel] = 0
+        self._needs_reset[sel] = False
         self._n_pending = int(np.count_nonzero(self._needs_reset))
         return self.sim.obs.astype(np.float32), self._info(np.ones(n, dtype=bool) if mask is None else mask)
+
+    def _reset_rows(self, rows) -> None:
+        """The autoreset: ``rows`` reset from their own generators (not reseeded), the scenario's start; one call of
+        the simulator's :meth:`~usv_gym.core.Simulator.reset_rows` (another simulator, or a subclass's own
+        ``reset_row``: a call per row)."""
+        sim, rngs = self.sim, self._rngs
+        if type(sim).reset_row is Simulator.reset_row:
+            sim.reset_rows(rows, [rngs[i] for i in rows])
+        else:
+            for i in rows:
+                sim.reset_row(int(i), rngs[i])
 
     def step(self, actions):
         sim = self.sim
@@ -252,8 +270,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
                 sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
             )
             self._n_pending = n_done
-            for i in rows:  # their step count, reward and flags are 0 already
-                sim.reset_row(int(i), self._rngs[i])
+            self._reset_rows(rows)  # their step count, reward and flags are 0 already
             reasons = self._reasons(terminated) if n_term else None
             if reasons is not None:
                 clear_nonfinite_force(sim, np.flatnonzero(terminated))
@@ -261,10 +278,11 @@ class USVPathTrackingVectorEnv(VectorEnv):
         if mode is AutoresetMode.SAME_STEP and n_done:
             done = terminated | truncated
             final_obs = np.full(n, None, dtype=object)
-            for i in np.flatnonzero(done):
+            ended = np.flatnonzero(done)
+            for i in ended:
                 final_obs[i] = obs[i].copy()  # its own (11,) array, as before (a row would keep the whole batch)
-                sim.reset_row(int(i), self._rngs[i])
-                self._steps[i] = 0
+            self._reset_rows(ended)
+            self._steps[ended] = 0
             final_info = info  # the step's info (reasons included); the returned one shows the fresh rows
             obs, info = self._observe(rewards, terminated, reasons)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()

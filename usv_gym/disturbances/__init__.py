@@ -48,6 +48,7 @@ __all__ = [
     "Composite",
     "Realisation",
     "make_disturbance",
+    "fixed_realisation",
     "jonswap",
     "harris",
     "SEA_STATE_TABLE",
@@ -574,3 +575,25 @@ def make_disturbance(
     if not parts:
         return NoDisturbance()
     return parts[0] if len(parts) == 1 else Composite(tuple(parts))
+
+
+_LIBRARY_KINDS = (NoDisturbance, PaperSinusoid, Current, Wind, Waves, SeaState, Composite)
+
+
+def _library_made(d: Disturbance) -> bool:
+    if type(d) not in _LIBRARY_KINDS:
+        return False
+    return all(_library_made(p) for p in d.parts) if type(d) is Composite else True
+
+
+def fixed_realisation(dist: Disturbance, vessel: VesselParams) -> np.ndarray | None:
+    """The packed realisation ``dist.sample(rng, vessel)`` returns whatever the generator, when it draws nothing from
+    it (the paper's sinusoid, calm water, sea state 0, a disabled part, a composite of those), else None. Told by a
+    draw from a throwaway generator: a sample that leaves the generator's state as it was read nothing from it, and
+    the library's own classes read nothing else (an instance of another class, which might, gives None)."""
+    if not _library_made(dist):
+        return None
+    rng = np.random.default_rng(0)
+    before = rng.bit_generator.state
+    dp = dist.sample(rng, vessel)
+    return dp if rng.bit_generator.state == before else None

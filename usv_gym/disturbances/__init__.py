@@ -10,6 +10,7 @@ Every disturbance has ``enabled``; a disabled one (or ``NoDisturbance``) contrib
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -303,12 +304,18 @@ def jonswap(omega, hs: float, tp: float, gamma: float = 3.3):
     shape = (
         omega**-5.0 * np.exp(-1.25 * (wp / omega) ** 4) * gamma ** np.exp(-((omega - wp) ** 2) / (2 * sigma**2 * wp**2))
     )
-    # normalise on a fine grid
+    return shape * (hs / 4.0) ** 2 / _jonswap_m0(tp, gamma)
+
+
+@functools.lru_cache(maxsize=256)
+def _jonswap_m0(tp: float, gamma: float) -> float:
+    """m0 of the unnormalised JONSWAP shape of :func:`jonswap` (a fine grid over [0.2, 6] ω_p), the same for every
+    realisation of one (T_p, γ): kept, as a sea state's every reset asks for it."""
+    wp = 2.0 * math.pi / tp
     w = np.linspace(0.2 * wp, 6.0 * wp, 4000)
     sg = np.where(w <= wp, 0.07, 0.09)
     ref = w**-5.0 * np.exp(-1.25 * (wp / w) ** 4) * gamma ** np.exp(-((w - wp) ** 2) / (2 * sg**2 * wp**2))
-    m0 = np.trapezoid(ref, w)
-    return shape * (hs / 4.0) ** 2 / m0
+    return np.trapezoid(ref, w)
 
 
 @dataclass(frozen=True)

@@ -256,3 +256,16 @@ def test_reset_option_errors_unchanged():
     env = USVPathTrackingVectorEnv(2, scenario="paper-sine")
     with pytest.raises(ValueError, match=r"^unknown reset option\(s\) \['warp'\]; valid: \['initial_state'\]$"):
         env.reset(seed=0, options={"warp": 1})
+
+
+def test_plan_follows_a_replaced_path_and_checks_start_rows():
+    """What a reset reuses is rebuilt when the simulator's path is replaced; a start per row must match the rows."""
+    from usv_gym.paths import Line
+
+    sim = Simulator(make_scenario("paper-sine"), 3)
+    sim.reset_rows(range(3), _seeding.np_randoms([1, 2, 3]))
+    sim.path = Line((0.0, 5.0), (3.0, 0.5))
+    sim.reset_rows(range(3), _seeding.np_randoms([1, 2, 3]))
+    assert sim.pp[2].tobytes() == sim.path.sample().tobytes()
+    with pytest.raises(ValueError, match=r"initial_state must be \(6,\) or \(2, 6\)"):
+        sim.reset_rows([0, 1], _seeding.np_randoms([1, 2]), np.zeros((3, 6)))

@@ -425,7 +425,8 @@ class _ResetPlan:
     it draws nothing, ``x0`` the scaled preset start, ``starts`` the fixed path's start values by x0's bytes, and
     ``draws``: whether a reset draws anything from the rows' generators besides a random X0."""
 
-    def __init__(self, sc: Scenario, levels: dict, pp, x0, noise: bool):
+    def __init__(self, sc: Scenario, path: Path, levels: dict, pp, x0, noise: bool):
+        self.scenario, self.path = sc, path  # what it was built for
         self.levels, self.pp, self.x0 = levels, pp, x0
         self.mismatch = float(sc.model_mismatch)
         self.level = sc.sea_state
@@ -533,7 +534,9 @@ class Simulator:
         k = len(rows)
         if k == 0:
             return
-        plan = self._plan or self._reset_plan()
+        plan = self._plan
+        if plan is None or plan.path is not self.path or plan.scenario is not self.scenario:
+            plan = self._reset_plan()  # first use, or a path or scenario set since
         # selectors: the whole batch as a slice, a few rows one by one (numpy's fancy indexing costs ~1 µs a call)
         idx = slice(None) if full else rows[0] if k == 1 else np.array(rows, dtype=np.intp)
         sels = (idx,) if full or k > _FEW_ROWS else rows
@@ -541,6 +544,10 @@ class Simulator:
         if initial_state is None:
             common_x0 = plan.x0
         elif initial_state.ndim == 2:
+            if initial_state.shape != (k, 6):
+                raise ValueError(
+                    f"initial_state must be (6,) or ({k}, 6) (one per row reset), got {initial_state.shape}"
+                )
             per_x0 = initial_state
         else:
             common_x0 = initial_state
@@ -623,7 +630,7 @@ class Simulator:
         path = self.path
         pp = path.sample(None, vessel) if type(path).sample is Path.sample else None  # Path.sample: _pack, no draw
         x0 = None if sc.initial_state is None else np.array(sc.scaled_initial_state())
-        self._plan = plan = _ResetPlan(sc, levels, pp, x0, self._noise_std is not None)
+        self._plan = plan = _ResetPlan(sc, path, levels, pp, x0, self._noise_std is not None)
         return plan
 
     def _draw_row(self, plan: _ResetPlan, i: int, rng: np.random.Generator, x0, preset: bool) -> None:
@@ -708,7 +715,7 @@ class Simulator:
     def _may_draw_waves(self) -> bool:
         """Whether the scenario's disturbance has waves at any of its sea states (the flag depends on the level
         only: a draw from a throwaway generator tells)."""
-        plan = self._plan or self._reset_plan()
+        plan = self._reset_plan()
         for dist, dp in plan.levels.values():
             if (dp if dp is not None else dist.sample(np.random.default_rng(0), self.vessel))[DP_WAVE_ON] != 0.0:
                 return True

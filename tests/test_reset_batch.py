@@ -141,6 +141,18 @@ def test_cached_disturbances_give_the_rows_a_fresh_build_gives(name, kw):
         assert sim.dp[i].tobytes() == dp.tobytes(), (name, kw, level)
     if sc.sea_state is None:
         assert len(levels) > 2  # the rows cover several levels
+    lo, hi = (sc.sea_state, sc.sea_state) if sc.sea_state is not None else (lo, hi)
+    plan = sim._reset_plan()
+    assert sorted(plan.levels) == list(range(lo, hi + 1))
+    for level, (dist, fixed) in plan.levels.items():  # every level, drawn by a row or not
+        fresh = make_disturbance(
+            sc.disturbance, vessel, sea_state=level, paper_amplitudes=sc.scaled_paper_amplitudes(),
+            time_scale=sc.scales[2],
+        )  # fmt: skip
+        want = fresh.sample(np.random.default_rng(9), vessel)
+        assert dist.sample(np.random.default_rng(9), vessel).tobytes() == want.tobytes()
+        if fixed is not None:
+            assert fixed.tobytes() == want.tobytes()
 
 
 def test_fixed_realisation_only_where_nothing_is_drawn():

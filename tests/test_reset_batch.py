@@ -281,3 +281,26 @@ def test_plan_follows_a_replaced_path_and_checks_start_rows():
     assert sim.pp[2].tobytes() == sim.path.sample().tobytes()
     with pytest.raises(ValueError, match=r"initial_state must be \(6,\) or \(2, 6\)"):
         sim.reset_rows([0, 1], _seeding.np_randoms([1, 2]), np.zeros((3, 6)))
+
+
+def test_spline_pack_equals_one_spline_per_axis():
+    """The waypoint spline's packed coefficients (both axes in one CubicSpline) equal one spline per axis, the
+    construction they replace, on random waypoint sets of 2 to 20 points."""
+    from scipy.interpolate import CubicSpline
+
+    from usv_gym.paths import _spline_pack
+    from usv_gym.paths._kernel import PP_COEF
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        pts = np.cumsum(rng.normal(size=(int(rng.integers(2, 21)), 2)) * rng.uniform(0.1, 100.0), axis=0)
+        speed = rng.uniform(0.1, 20.0)
+        pp = _spline_pack(pts, speed)
+        chord = np.hypot(*np.diff(pts, axis=0).T)
+        t = np.concatenate([[0.0], np.cumsum(chord)]) / speed
+        d0, d1 = (pts[1] - pts[0]) / chord[0] * speed, (pts[-1] - pts[-2]) / chord[-1] * speed
+        for axis in range(2):
+            c = CubicSpline(t, pts[:, axis], bc_type=((1, d0[axis]), (1, d1[axis]))).c
+            for j in range(len(t) - 1):
+                o = PP_COEF + (j * 2 + axis) * 4
+                np.testing.assert_allclose(pp[o : o + 4], c[::-1, j], rtol=1e-13, atol=1e-13 * np.abs(c[:, j]).max())

@@ -38,6 +38,8 @@ helpers = [h for _, h in core._HELPERS]
 for h in helpers:  # the test waits for it: every row is then in the cache
     h.join()
 rows = sim.ahead_rows()
+from usv_gym import _post
+post_rows = _post.ahead_rows() if vec else []
 kernel = sim._kernel.kernels[0]
 env.reset(seed=3)
 for k in range(40):
@@ -47,6 +49,8 @@ print(json.dumps({{
     "helpers": [h.exitcode for h in helpers],
     "rows": [[d.__name__, sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values()),
               [str(s) for s in d.signatures], str(tuple(sig))] for d, sig in rows],
+    "post_rows": [[d.__name__, sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values()),
+                   [str(s) for s in d.signatures], str(tuple(sig))] for d, sig in post_rows],
     "kernel": [kernel.__name__, sum(kernel.stats.cache_misses.values())],
     "state": sim.state.tobytes().hex(), "obs": sim.obs.tobytes().hex(),
 }}))
@@ -115,8 +119,50 @@ def test_the_wave_build_and_the_vector_env_load_the_rows_the_helper_compiled(tmp
     env: the same, for that build's list."""
     out = _first_step(tmp_path, True, num_envs=4, scenario="random")
     _check_loaded(out)
+    _check_post_loaded(out)
     assert "_wave_forces_at" in [r[0] for r in out["rows"]]
     _same_in_this_process(out, 4, scenario="random")
+
+
+def _check_post_loaded(out: dict) -> None:
+    """The vector env's post-step kernels: none compiled in the process; the two the env calls from Python (the
+    float32 action check and ``post``) loaded from the helper's cache entry for exactly their signature (``post``'s
+    called passes are linked into its cache entry, so they are not looked up at all)."""
+    names = [r[0] for r in out["post_rows"]]
+    assert names == ["_fill_arrays", "_clear_nonfinite", "_flags", "_post", "_check_actions"], names
+    for name, hits, misses, sigs, sig in out["post_rows"]:
+        assert misses == 0, (name, misses)
+        if name in ("_post", "_check_actions"):
+            assert hits >= 1 and sigs == [sig], (name, hits, sigs, sig)
+
+
+def test_the_vector_env_hands_its_post_step_kernels_to_the_helper(monkeypatch):
+    """Also when the step kernel is ready (the first vector step after a single env's: before, no helper started
+    and the first step compiled ``post`` itself, ≈ 2.5 s), the helper gets the post-step kernels, after the step's
+    rows when those are needed too; and their signatures are those the env's step calls them with."""
+    from usv_gym import _post
+
+    lists = []
+    monkeypatch.setattr(core, "compile_rows_ahead", lambda rows: lists.append(rows))
+    monkeypatch.setattr(core, "_HELPERS", [])
+    ready = core.is_ready
+    post_kernels = {d for d, _ in _post.ahead_rows()}
+    monkeypatch.setattr(core, "is_ready", lambda k: k not in post_kernels and ready(k))
+    core.Simulator(make_scenario("paper-sine"), 4).prepare_kernels()  # the serial step kernel is ready now
+    venv = gym.make_vec("USVPathTracking-v0", num_envs=4, scenario="paper-sine")
+    assert len(lists) == 1 and [d for d, _ in lists[0]] == [d for d, _ in _post.ahead_rows()]
+    monkeypatch.setattr(core, "is_ready", lambda k: False)  # a cold cache: the step's rows, then the post kernels
+    gym.make_vec("USVPathTracking-v0", num_envs=4, scenario="paper-sine")
+    sim_rows = venv.unwrapped.sim.ahead_rows()
+    assert [d for d, _ in lists[1]] == [d for d, _ in sim_rows] + [d for d, _ in _post.ahead_rows()]
+    monkeypatch.undo()
+    if NO_JIT:
+        return
+    venv.reset(seed=0)
+    venv.step(np.zeros((4, 2), dtype=np.float32))
+    for d, sig in _post.ahead_rows():
+        if d in (_post.post, _post.check_actions):
+            assert tuple(sig) in [tuple(s) for s in d.signatures], d
 
 
 def _probe_ok(x, i):

@@ -19,7 +19,7 @@ import numpy as np
 from ._numba import called_row, inline_row, serial_kernel
 from .core import CODE_NONFINITE, RT_EFFORT, RT_SMOOTH, RT_TERM, RT_TRACK
 
-__all__ = ["INFO_ROWS", "check_actions", "fill", "fill_obs", "flags", "post", "post_obs"]
+__all__ = ["INFO_ROWS", "ahead_rows", "check_actions", "fill", "fill_obs", "flags", "post", "post_obs"]
 
 # Rows of the (8, n) block of per-env scalars :func:`fill` writes: info["t"], the errors, the reward terms, and the
 # step's rewards (returned beside the info, not in it).
@@ -178,3 +178,25 @@ fill_obs = _fill_obs
 fill = serial_kernel(_fill)
 post = serial_kernel(_post)
 post_obs = serial_kernel(_post_obs)
+
+
+def ahead_rows() -> list[tuple]:
+    """(dispatcher, signature) of what a vector env's first step compiles here, typed as the env calls them, for
+    :meth:`usv_gym.core.Simulator.compile_ahead`'s helper: ``post``'s called passes in the opposite order to the one
+    ``post``'s typing reaches them (so that the helper and the env's own compile meet in the middle), ``post``, then
+    the float32 action check (the action space's dtype; the env compiles it before anything else, so the helper
+    compiles it last)."""
+    from numba import typeof
+
+    f1, f2, f3 = (typeof(np.empty((1,) * d)) for d in (1, 2, 3))
+    b1, i8, i64 = (typeof(np.empty(1, dtype=t)) for t in (np.bool_, np.int8, np.int64))
+    f32 = typeof(np.empty((1, 1), dtype=np.float32))
+    n_steps, flag, dt = typeof(1), typeof(True), typeof(1.0)
+    flags_sig = (i8, f1, i64, n_steps, b1, flag, b1, b1)
+    return [
+        (_fill_arrays, (f2,) * 6 + (f1, f1, f2, i64, dt, i64, f1, f32, f3, f2, f2, f2, i64)),
+        (_clear_nonfinite, (b1, i8, f2)),
+        (_flags, flags_sig + (f1,)),
+        (post, flags_sig + (f2,) * 6 + (f1, f1, f2, i64, dt, i64, f32, f3, f2, f2, f2, i64)),
+        (check_actions, (f32, f2)),
+    ]

@@ -608,19 +608,21 @@ class Simulator:
         ]
         return rows
 
-    def compile_ahead(self):
+    def compile_ahead(self, after: list[tuple] = ()):
         """Start a helper that compiles :meth:`ahead_rows` on the second core (:func:`compile_rows_ahead`) when the
-        serial step kernel this batch runs first would compile (neither compiled nor cached) and
-        :data:`COMPILE_AHEAD` is on; returns it, or None. The envs call it when they are made."""
-        if not COMPILE_AHEAD or is_ready(self._kernel.kernels[0]):
+        serial step kernel this batch runs first would compile (neither compiled nor cached), then ``after`` (more
+        (dispatcher, signature) pairs, e.g. the vector env's post-step kernels: :func:`usv_gym._post.ahead_rows`;
+        those not ready), if :data:`COMPILE_AHEAD` is on; returns it, or None. The envs call it when they are made."""
+        if not COMPILE_AHEAD:
             return None
         try:
+            rows = ([] if is_ready(self._kernel.kernels[0]) else self.ahead_rows()) + list(after)
             # one at a time (another env's helper compiles the same rows); a helper inherited from the process this
             # one was forked from is not this process's child (multiprocessing refuses to ask it)
             _HELPERS[:] = [(pid, h) for pid, h in _HELPERS if pid == os.getpid() and h.is_alive()]
-            if _HELPERS:
+            if _HELPERS or not rows:
                 return None
-            helper = compile_rows_ahead(self.ahead_rows())
+            helper = compile_rows_ahead(rows)
         except Exception:  # only a head start
             return None
         if helper is not None:

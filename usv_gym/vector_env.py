@@ -122,7 +122,8 @@ class USVPathTrackingVectorEnv(VectorEnv):
             ) from None
         self.scenario = make_scenario(scenario, **overrides)
         self.sim: SimulatorLike = Simulator(self.scenario, num_envs)
-        self.sim.compile_ahead()  # a cold step's rows compile on the second core from now on
+        # a cold step's rows and the post-step kernels compile on the second core from now on
+        self.sim.compile_ahead(_post.ahead_rows())
         self.num_envs = self.sim.n
         self.render_mode = None
         self.metadata = dict(self.metadata, autoreset_mode=mode)

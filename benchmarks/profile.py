@@ -265,9 +265,9 @@ def _env_step_split(venv, n: int, repeat: int, budget: float) -> tuple[float, fl
     inner = sim.step
     spent = [0.0]
 
-    def timed(action, live=None):
+    def timed(*args):  # (action, live, out): the vector env passes its output arrays
         t0 = time.perf_counter()
-        inner(action, live)
+        inner(*args)
         spent[0] += time.perf_counter() - t0
 
     venv.action_space.seed(0)

@@ -152,8 +152,8 @@ def test_the_vector_env_hands_its_post_step_kernels_to_the_helper(monkeypatch):
     venv = gym.make_vec("USVPathTracking-v0", num_envs=4, scenario="paper-sine")
     assert len(lists) == 1 and [d for d, _ in lists[0]] == [d for d, _ in _post.ahead_rows()]
     monkeypatch.setattr(core, "is_ready", lambda k: False)  # a cold cache: the step's rows, then the post kernels
-    gym.make_vec("USVPathTracking-v0", num_envs=4, scenario="paper-sine")
-    sim_rows = venv.unwrapped.sim.ahead_rows()
+    cold = gym.make_vec("USVPathTracking-v0", num_envs=4, scenario="paper-sine")
+    sim_rows = cold.unwrapped.sim.ahead_rows()
     assert [d for d, _ in lists[1]] == [d for d, _ in sim_rows] + [d for d, _ in _post.ahead_rows()]
     monkeypatch.undo()
     if NO_JIT:

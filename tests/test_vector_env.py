@@ -153,7 +153,9 @@ def _arrays_in(x, path="") -> list[tuple[str, np.ndarray]]:
 def test_what_a_step_returns_is_the_callers_own(mode, step_info):
     # Observations, rewards, flags and every info array must be fresh: no later step (nor an autoreset, nor a
     # termination) may write into them, and none may overlap the simulator's or the env's own arrays (which the
-    # next step overwrites) or another returned array (a caller may scale its rewards in place).
+    # next step overwrites) or another returned array (a caller may scale its rewards in place). The exception, by
+    # design: the outputs the kernel wrote straight into the step's info arrays (Simulator.OUTPUTS) are the
+    # simulator's until the next step, which gets new ones; from then on (and after any reset) they overlap nothing.
     venv = gym.make_vec(
         "USVPathTracking-v0", num_envs=3, autoreset_mode=mode, scenario="random", horizon=1.0, lost_distance=1.0
     )
@@ -175,9 +177,14 @@ def test_what_a_step_returns_is_the_callers_own(mode, step_info):
             }
         owned = [a for a in vars(env.sim).values() if isinstance(a, np.ndarray)]
         owned += [a for a in vars(env).values() if isinstance(a, np.ndarray)]
+        lent = {id(getattr(env.sim, name)) for name in Simulator.OUTPUTS} if env._lent else set()
         masks = {id(a) for p, a in arrays if p.rsplit("/", 1)[-1].startswith("_")}  # _key masks: shared by design
         fresh = [(p, a) for p, a in arrays if id(a) not in masks]
         for p, a in fresh:
+            assert not any(np.shares_memory(a, b) for b in owned if id(b) not in lent), p
+            if any(id(b) in lent and np.shares_memory(a, b) for b in owned):  # only as the array itself
+                assert id(a) in lent and p.rsplit("/", 1)[-1] in _LENT_KEYS, p
+        for p, a, _ in (x for step in kept for x in step):  # what earlier steps returned: nothing owns it now
             assert not any(np.shares_memory(a, b) for b in owned), p
         for j, (p, a) in enumerate(fresh):
             for q, b in fresh[j + 1 :]:
@@ -187,6 +194,68 @@ def test_what_a_step_returns_is_the_callers_own(mode, step_info):
     for t, step in enumerate(kept):
         for p, a, copy in step:
             assert np.array_equal(a, copy, equal_nan=True), (t, p)
+
+
+_LENT_KEYS = {"measurement", "reference", "tau_env", "position_error", "cross_track_error", "1"}  # "1": the rewards
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep", "Disabled"])
+def test_what_the_caller_writes_into_a_step_changes_no_later_step(mode):
+    # The caller owns what a step returns: overwriting all of it (NaN) after every step, resets included, leaves
+    # every later step as it is without the writes (byte for byte). It catches a step that reads back what the
+    # previous one handed out (its measurement, reference, τ_env, errors, rewards are the simulator's arrays until
+    # the next step: Simulator.OUTPUTS), or a reset that writes into them. A masked reset's info rows outside its
+    # mask are not the reset's (their _key mask is False): compared where the mask is True.
+    def run(scribble: bool) -> list:
+        venv = gym.make_vec(
+            "USVPathTracking-v0", num_envs=5, autoreset_mode=mode, scenario="random", horizon=1.5, lost_distance=1.5
+        )
+        rng = np.random.default_rng(1)
+        seen = [[(p, a.tobytes()) for p, a in _arrays_in(venv.reset(seed=2))]]
+        for t in range(60):
+            if mode == "Disabled" and t % 9 == 8:
+                out = venv.reset(options={"reset_mask": np.arange(5) % 2 == t % 2})
+            elif t == 20:  # a row whose state overflows: the non-finite termination's path
+                out = venv.reset(options={"initial_state": [1e300, -1e300, 0.1, 1e300, -1e300, 1e300]})
+            else:
+                out = venv.step(rng.uniform(-1.5, 1.5, (5, 2)))
+            arrays = _arrays_in(out)
+            info_mask = out[-1].get("_t") if len(out) == 2 else None
+            seen.append([(p, a.tobytes() if info_mask is None or a.shape[:1] != (5,) else a[info_mask].tobytes())
+                         for p, a in arrays])  # fmt: skip
+            if scribble:
+                for p, a in arrays:
+                    if p.rsplit("/", 1)[-1].startswith("_"):  # the _key masks: shared, read-only by convention
+                        continue
+                    if a.dtype.kind == "f":
+                        a[...] = np.nan
+                    elif a.dtype.kind in "iub":
+                        a[...] = 1
+        return seen
+
+    assert run(True) == run(False)
+
+
+def test_same_step_final_info_is_the_ending_steps_info():
+    # SameStep mode resets the rows that end in the step itself: its final_info must still be what the step computed
+    # (bytes of every array), as the NextStep env's info on that step, although the resets write the simulator's
+    # arrays and the kernel wrote those outputs into the info's own arrays (they are the simulator's until reclaimed).
+    kw = dict(num_envs=4, scenario="random", horizon=2.0, lost_distance=1.5)
+    envs = [gym.make_vec("USVPathTracking-v0", autoreset_mode=m, **kw) for m in ("SameStep", "NextStep")]
+    for e in envs:
+        e.reset(seed=4)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, (4, 2))
+        (_, _, te, tr, info), (_, _, te2, tr2, want) = (e.step(a) for e in envs)
+        assert np.array_equal(te | tr, te2 | tr2)
+        if (te | tr).any():
+            break
+    assert (te | tr).any() and not (te | tr).all()
+    got = [(p, a.tobytes()) for p, a in _arrays_in(info["final_info"])]
+    assert got == [(p, a.tobytes()) for p, a in _arrays_in(want)]
+    fresh = [b for p, b in _arrays_in(info) if not p.startswith("/final_info") and not p.rsplit("/", 1)[-1][:1] == "_"]
+    assert not any(np.shares_memory(a, b) for p, a in _arrays_in(info["final_info"]) if p[1] != "_" for b in fresh)
 
 
 def test_out_of_range_actions_are_clipped_on_every_action_path():
@@ -258,23 +327,52 @@ def test_the_post_step_pass_equals_its_numpy_form(next_step):
     for i in np.flatnonzero(te & (code == CODE_NONFINITE)):
         want_env[i][~np.isfinite(want_env[i])] = 0.0
     want_pending = te | tr if next_step else pending.copy()
-    # the compiled pass
+    # the compiled pass, as the env's step calls it: the kernel wrote the measurement, reference, τ_env, errors and
+    # reward into the info's own arrays (Simulator.OUTPUTS), which the pass leaves alone (but τ_env's clearing)
     got = np.empty((2, n), dtype=bool)
-    obs32, arrays = np.empty((n, 11), np.float32), (np.empty((3, n, 6)), np.empty((n, 2)), np.empty((n, 3)))
-    scalars, sea_out = np.empty((_post.INFO_ROWS, n)), np.empty(n, np.int64)
+    obs32, rows6, tau_out = np.empty((n, 11), np.float32), np.full((3, n, 6), 7.0), np.empty((n, 2))
+    rows6[1], rows6[2] = meas, ref
+    scalars, sea_out = np.full((_post.INFO_ROWS, n), 7.0), np.empty(n, np.int64)
+    scalars[_post.IR_EPOS], scalars[_post.IR_XTE], scalars[_post.IR_REWARD] = epos, xte, reward
     counts = _post.post(
-        code, reward, steps, n_steps, pending, next_step, got[0], got[1], obs, state, meas, ref, tau, tau_env, epos,
-        xte, terms, k, dt, sea, obs32, *arrays, scalars, sea_out,
+        code, scalars[_post.IR_REWARD], steps, n_steps, pending, next_step, got[0], got[1], obs, state, tau, tau_env,
+        terms, k, dt, sea, obs32, rows6, tau_out, scalars, sea_out,
     )  # fmt: skip
     assert counts == (te.sum(), (te | tr).sum()) and te.any() and tr.any()
     assert np.array_equal(got[0], te) and np.array_equal(got[1], tr) and np.array_equal(steps, want_steps)
     assert np.array_equal(pending, want_pending)
     assert obs32.tobytes() == obs.astype(np.float32).tobytes()
-    for a, b in zip(arrays, (np.stack([state, meas, ref]), tau, want_env)):
-        assert a.tobytes() == b.tobytes()
+    assert rows6.tobytes() == np.stack([state, meas, ref]).tobytes() and tau_out.tobytes() == tau.tobytes()
     assert tau_env.tobytes() == want_env.tobytes()  # cleared in place, as clear_nonfinite_force does
     rows = (k * dt, epos, xte, *terms.T, want_rewards)
     assert scalars.tobytes() == np.stack(rows).tobytes() and np.array_equal(sea_out, sea)
+    # fill (every array copied) and fill_lent (the copies post makes), after a reset of the pending rows
+    env_in = tau_env.copy()
+    env_in[rng.random((n, 3)) < 0.3] = np.nan
+    full = [np.empty((n, 11), np.float32), np.empty((3, n, 6)), np.empty((n, 2)), np.empty((n, 3))]
+    full += [np.empty((_post.INFO_ROWS, n)), np.empty(n, np.int64)]
+    tau_env = env_in.copy()
+    _post.fill(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, sea, code, got[0], want_rewards, *full)
+    want_env = env_in.copy()
+    for i in np.flatnonzero(te & (code == CODE_NONFINITE)):
+        want_env[i][~np.isfinite(want_env[i])] = 0.0
+    assert tau_env.tobytes() == full[3].tobytes() == want_env.tobytes()
+    assert full[0].tobytes() == obs32.tobytes() and full[1].tobytes() == rows6.tobytes()
+    assert full[2].tobytes() == tau.tobytes() and full[4].tobytes() == scalars.tobytes()
+    lent = [
+        np.empty((n, 11), np.float32),
+        np.full((3, n, 6), 7.0),
+        np.empty((n, 2)),
+        np.full((_post.INFO_ROWS, n), 7.0),
+    ]
+    lent += [np.empty(n, np.int64)]
+    lent_env = env_in.copy()
+    _post.fill_lent(got[0], code, lent_env, obs, state, tau, terms, k, dt, sea, *lent)
+    assert lent_env.tobytes() == tau_env.tobytes() and lent[0].tobytes() == obs32.tobytes()
+    assert lent[1][0].tobytes() == state.tobytes() and (lent[1][1:] == 7.0).all() and lent[2].tobytes() == tau.tobytes()
+    for r in (_post.IR_T, _post.IR_TRACK, _post.IR_EFFORT, _post.IR_SMOOTH, _post.IR_TERM):
+        assert lent[3][r].tobytes() == scalars[r].tobytes()
+    assert (lent[3][[_post.IR_EPOS, _post.IR_XTE, _post.IR_REWARD]] == 7.0).all() and np.array_equal(lent[4], sea)
 
 
 def test_a_subclass_with_its_own_step_info_gets_it_on_every_step():

@@ -1,12 +1,15 @@
 """The native vector env's work around the step kernel, compiled: one pass each instead of ≈ 25 numpy calls.
 
-:func:`check_actions` casts and checks the caller's actions into the kernel's buffer before the step. After it,
-:func:`flags` writes the episode bookkeeping (steps, ``terminated``, ``truncated``, rewards, the next step's
-resets) and :func:`fill` the float32 observation and every info array, into fresh arrays the env allocated (the
+:func:`check_actions` casts and checks the caller's actions into the kernel's buffer before the step. The kernel
+writes the outputs it computes afresh (``Simulator.OUTPUTS``: measurement, reference, τ_env, reward, errors)
+straight into the env's fresh info arrays. After it, :func:`flags` writes the episode bookkeeping (steps,
+``terminated``, ``truncated``, rewards, the next step's resets) and :func:`fill_copies` the rest of the info
+(state, τ, t, the reward terms, the sea state) and the float32 observation, into fresh arrays the env allocated (the
 caller owns what a step returns: no later step writes into it). :func:`post` is the two in one call, for a step
-that resets no row (:func:`post_obs` the bookkeeping and the observation only). Each output equals, bit for bit,
-the numpy expression it replaces (named in each docstring): copies, a float64 → float32 cast (round to nearest, as
-``astype``), ``k · dt`` with k converted to float64 first.
+that resets no row (:func:`fill_lent` the second after resets; :func:`post_obs` the bookkeeping and the observation
+only); :func:`fill` copies every info array (the observation after a same-step autoreset). Each output equals, bit
+for bit, the numpy expression it replaces (named in each docstring): copies, a float64 → float32 cast (round to
+nearest, as ``astype``), ``k · dt`` with k converted to float64 first.
 
 Nothing here allocates (the serial kernels' build: no reference counting); a call costs ≈ 60 ns per array
 argument, which is why the outputs are few blocks (see :func:`fill`) rather than one array per info key.
@@ -19,7 +22,18 @@ import numpy as np
 from ._numba import called_row, inline_row, serial_kernel
 from .core import CODE_NONFINITE, RT_EFFORT, RT_SMOOTH, RT_TERM, RT_TRACK
 
-__all__ = ["INFO_ROWS", "ahead_rows", "check_actions", "fill", "fill_obs", "flags", "post", "post_obs"]
+__all__ = [
+    "INFO_ROWS",
+    "ahead_rows",
+    "check_actions",
+    "fill",
+    "fill_copies",
+    "fill_lent",
+    "fill_obs",
+    "flags",
+    "post",
+    "post_obs",
+]
 
 # Rows of the (8, n) block of per-env scalars :func:`fill` writes: info["t"], the errors, the reward terms, and the
 # step's rewards (returned beside the info, not in it).
@@ -111,20 +125,28 @@ def _fill_arrays(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, s
                  tau_out, tau_env_out, scalars, sea_out):  # fmt: skip
     """:func:`_fill` without the clearing of ``tau_env``."""
     n = obs.shape[0]
-    _fill_obs(obs, obs32)
+    _fill_copies(obs, state, tau, terms, k, dt, sea_state, obs32, rows6, tau_out, scalars, sea_out)
     out6 = _flat(rows6)
     m = 6 * n
-    _copy(state, out6[:m])
     _copy(meas, out6[m : 2 * m])
     _copy(ref, out6[2 * m :])
-    _copy(tau, _flat(tau_out))
     _copy(tau_env, _flat(tau_env_out))
-    t = scalars[IR_T]
-    for i in range(n):
-        t[i] = np.float64(k[i]) * dt
     _copy(epos, scalars[IR_EPOS])
     _copy(xte, scalars[IR_XTE])
     _copy(rewards, scalars[IR_REWARD])
+
+
+def _fill_copies(obs, state, tau, terms, k, dt, sea_state, obs32, rows6, tau_out, scalars, sea_out):
+    """What a step that wrote its outputs into the env's fresh arrays (:meth:`usv_gym.core.Simulator.step` with
+    ``out``: measurement, reference, τ_env, reward terms, reward, errors) still copies: the float32 observation,
+    ``rows6[0]`` = state, ``tau_out``, the rows k·dt and the four reward terms of ``scalars``, and the sea state."""
+    n = obs.shape[0]
+    _fill_obs(obs, obs32)
+    _copy(state, _flat(rows6)[: 6 * n])
+    _copy(tau, _flat(tau_out))
+    t = scalars[IR_T]
+    for i in range(n):
+        t[i] = np.float64(k[i]) * dt
     _column(terms, RT_TRACK, scalars[IR_TRACK])
     _column(terms, RT_EFFORT, scalars[IR_EFFORT])
     _column(terms, RT_SMOOTH, scalars[IR_SMOOTH])
@@ -140,18 +162,24 @@ def _fill_obs(obs, obs32):
         d[q] = np.float32(s[q])
 
 
-def _post(code, reward, steps, n_steps, pending, next_step, terminated, truncated, obs, state, meas, ref, tau,
-          tau_env, epos, xte, terms, k, dt, sea_state, obs32, rows6, tau_out, tau_env_out, scalars,
-          sea_out):  # fmt: skip
-    """:func:`flags` then :func:`fill`, in one call (a step with no row to reset between them); the rewards go
-    into ``scalars[IR_REWARD]``."""
-    rewards = scalars[IR_REWARD]
-    counts = _flags(code, reward, steps, n_steps, pending, next_step, terminated, truncated, rewards)
+def _post(code, reward, steps, n_steps, pending, next_step, terminated, truncated, obs, state, tau, tau_env, terms,
+          k, dt, sea_state, obs32, rows6, tau_out, scalars, sea_out):  # fmt: skip
+    """:func:`flags` then :func:`fill_copies`, in one call: a step that resets no row, whose kernel wrote its own
+    outputs into the env's fresh arrays (``reward`` is ``scalars[IR_REWARD]``, the step's rewards; ``tau_env`` the
+    info's, cleared in place as in :func:`_fill`)."""
+    counts = _flags(code, reward, steps, n_steps, pending, next_step, terminated, truncated, reward)
     if counts[0]:
         _clear_nonfinite(terminated, code, tau_env)
-    _fill_arrays(obs, state, meas, ref, tau, tau_env, epos, xte, terms, k, dt, sea_state, rewards, obs32, rows6,
-                 tau_out, tau_env_out, scalars, sea_out)  # fmt: skip
+    _fill_copies(obs, state, tau, terms, k, dt, sea_state, obs32, rows6, tau_out, scalars, sea_out)
     return counts
+
+
+def _fill_lent(terminated, code, tau_env, obs, state, tau, terms, k, dt, sea_state, obs32, rows6, tau_out, scalars,
+               sea_out):  # fmt: skip
+    """:func:`_clear_nonfinite` then :func:`fill_copies` (a step whose kernel wrote its own outputs into the env's
+    fresh arrays and which reset rows in between)."""
+    _clear_nonfinite(terminated, code, tau_env)
+    _fill_copies(obs, state, tau, terms, k, dt, sea_state, obs32, rows6, tau_out, scalars, sea_out)
 
 
 def _post_obs(code, reward, steps, n_steps, pending, next_step, terminated, truncated, rewards, obs, obs32):
@@ -171,12 +199,15 @@ _column = inline_row(_column)
 _flags = called_row(_flags)
 _fill_obs = called_row(_fill_obs)
 _clear_nonfinite = called_row(_clear_nonfinite)
+_fill_copies = called_row(_fill_copies)
 _fill_arrays = called_row(_fill_arrays)
 check_actions = serial_kernel(_check_actions)
 flags = _flags
 fill_obs = _fill_obs
+fill_copies = _fill_copies
 fill = serial_kernel(_fill)
 post = serial_kernel(_post)
+fill_lent = serial_kernel(_fill_lent)
 post_obs = serial_kernel(_post_obs)
 
 
@@ -193,10 +224,11 @@ def ahead_rows() -> list[tuple]:
     f32 = typeof(np.empty((1, 1), dtype=np.float32))
     n_steps, flag, dt = typeof(1), typeof(True), typeof(1.0)
     flags_sig = (i8, f1, i64, n_steps, b1, flag, b1, b1)
+    copies = (f2, f2, f2, f2, i64, dt, i64, f32, f3, f2, f2, i64)  # _fill_copies's, from obs on
     return [
-        (_fill_arrays, (f2,) * 6 + (f1, f1, f2, i64, dt, i64, f1, f32, f3, f2, f2, f2, i64)),
+        (_fill_copies, copies),
         (_clear_nonfinite, (b1, i8, f2)),
         (_flags, flags_sig + (f1,)),
-        (post, flags_sig + (f2,) * 6 + (f1, f1, f2, i64, dt, i64, f32, f3, f2, f2, f2, i64)),
+        (post, flags_sig + (f2,) * 4 + copies[3:]),
         (check_actions, (f32, f2)),
     ]

@@ -659,9 +659,18 @@ class Simulator:
             self.code,
         )
 
-    def step(self, action: np.ndarray, live: np.ndarray | None = None) -> None:
+    # Step outputs that the kernel writes whole, on every row, and never reads (each step computes them afresh from the
+    # state, τ, the path and the noise): they may be new arrays on every step (:meth:`step`'s ``out``).
+    OUTPUTS = ("meas", "ref", "tau_env", "reward", "epos", "xte")
+
+    def step(self, action: np.ndarray, live: np.ndarray | None = None, out: tuple | None = None) -> None:
         """Advance all rows with normalised actions (N, 2); results are left in the arrays. (``live`` is not
-        used: the step noise is drawn by the env, :attr:`env_draws_noise`.)"""
+        used: the step noise is drawn by the env, :attr:`env_draws_noise`.) ``out``: arrays for :attr:`OUTPUTS`,
+        in that order, C-contiguous, of the simulator's shapes and dtypes, which become the simulator's before the
+        kernel writes them (the vector env hands them to its caller: the step copies none of them; its previous
+        arrays are no longer written)."""
+        if out is not None:
+            self.meas, self.ref, self.tau_env, self.reward, self.epos, self.xte = out
         self._kernel(*self._arrays(action))
 
     @property

@@ -101,6 +101,8 @@ class USVPathTrackingVectorEnv(VectorEnv):
     _n_pending = 0  # NEXT_STEP mode: how many rows ended last step (True in _needs_reset), reset by the next step
     _own_info: bool | None = None  # see _compiled_info (class defaults: a subclass may have its own __init__)
     _action: np.ndarray | None = None  # the kernel's float64 action buffer (_action_buffer), made on first use
+    _lent = False  # whether the simulator's Simulator.OUTPUTS are the arrays the last step returned (_reclaim)
+    _info_template: dict | None = None  # _info_over's
 
     def __init__(
         self,
@@ -160,6 +162,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     # ---------------------------------------------------------------- API
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        self._reclaim()  # (vpy) the resets below must not write the arrays the last step returned
         n = self.num_envs
         if seed is None:
             seeds = [None] * n
@@ -215,51 +218,73 @@ class USVPathTrackingVectorEnv(VectorEnv):
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.
         pending = self._needs_reset  # all False outside NEXT_STEP mode; _post.flags writes the next step's
         rows = np.flatnonzero(pending) if self._n_pending else None
-        self._advance(a, None if rows is None else ~pending)
         n = self.num_envs
         flag_rows = np.empty((2, n), dtype=bool)
         terminated, truncated = flag_rows[0], flag_rows[1]
-        # the common step: one compiled call after the kernel
-        if rows is None and self._compiled_info() and self.step_info:
+        if self.step_info and self._compiled_info():
+            # The kernel writes the outputs it computes afresh (Simulator.OUTPUTS) straight into this step's info
+            # arrays, which become the simulator's until the next step: only the state, τ, t, the reward terms, the
+            # sea state and the float32 observation are copied. Nothing writes them after this step returns (the
+            # next step gets new ones; a reset or a SAME_STEP autoreset first gives the simulator copies: _reclaim).
+            blocks = self._info_arrays()
+            rows6, tau, tau_env, scalars, sea = blocks
+            meas, ref = rows6[1], rows6[2]
+            rewards, epos, xte = scalars[_post.IR_REWARD], scalars[_post.IR_EPOS], scalars[_post.IR_XTE]
+            self._advance(a, None if rows is None else ~pending, (meas, ref, tau_env, rewards, epos, xte))
+            self._lent = True
             obs = np.empty((n, NOBS), dtype=np.float32)
-            info_arrays = self._info_arrays()
-            n_term, n_done = _post.post(
-                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
-                sim.state, sim.meas, sim.ref, sim.tau, sim.tau_env, sim.epos, sim.xte, sim.terms, sim.k, sim.dt,
-                sim.sea_state, obs, *info_arrays,
-            )  # fmt: skip
-            rewards = info_arrays[3][_post.IR_REWARD]
-            if next_step:
+            if rows is None:  # the common step: one compiled call after the kernel
+                n_term, n_done = _post.post(
+                    sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
+                    sim.state, sim.tau, tau_env, sim.terms, sim.k, sim.dt, sim.sea_state, obs, rows6, tau, scalars,
+                    sea,
+                )  # fmt: skip
+                if next_step:
+                    self._n_pending = n_done
+            else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets (into this step's arrays), the rest
+                n_term, n_done = _post.flags(
+                    sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
+                )
                 self._n_pending = n_done
+                for i in rows:  # their step count, reward and flags are 0 already
+                    sim.reset_row(int(i), self._rngs[i])
+                _post.fill_lent(
+                    terminated, sim.code, tau_env, sim.obs, sim.state, sim.tau, sim.terms, sim.k, sim.dt,
+                    sim.sea_state, obs, rows6, tau, scalars, sea,
+                )  # fmt: skip
             # Read the termination codes now: a SAME_STEP autoreset below clears them.
             reasons = self._reasons(terminated) if n_term else None
-            info = self._info_from(info_arrays, reasons)
-        elif rows is None:  # no info arrays (step_info off: the SB3 adapter) or a subclass's own info
+            info = self._info_over(rows6[0], meas, ref, tau, tau_env, scalars, epos, xte, sea, reasons)
+        else:
+            self._reclaim()
+            self._advance(a, None if rows is None else ~pending)
             rewards = np.empty(n)
-            obs = np.empty(sim.obs.shape, dtype=np.float32)
-            n_term, n_done = _post.post_obs(
-                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards,
-                sim.obs, obs,
-            )  # fmt: skip
-            if next_step:
+            if rows is None:  # no info arrays (step_info off: the SB3 adapter) or a subclass's own info
+                obs = np.empty(sim.obs.shape, dtype=np.float32)
+                n_term, n_done = _post.post_obs(
+                    sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated,
+                    rewards, sim.obs, obs,
+                )  # fmt: skip
+                if next_step:
+                    self._n_pending = n_done
+                reasons = self._reasons(terminated) if n_term else None
+                if reasons is not None:
+                    clear_nonfinite_force(sim, np.flatnonzero(terminated))
+                info = self._step_info(reasons)
+            else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets, then the observation and info
+                n_term, n_done = _post.flags(
+                    sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated,
+                    rewards,
+                )  # fmt: skip
                 self._n_pending = n_done
-            reasons = self._reasons(terminated) if n_term else None
-            if reasons is not None:
-                clear_nonfinite_force(sim, np.flatnonzero(terminated))
-            info = self._step_info(reasons)
-        else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets, then the observation and info
-            rewards = np.empty(n)
-            n_term, n_done = _post.flags(
-                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
-            )
-            self._n_pending = n_done
-            for i in rows:  # their step count, reward and flags are 0 already
-                sim.reset_row(int(i), self._rngs[i])
-            reasons = self._reasons(terminated) if n_term else None
-            if reasons is not None:
-                clear_nonfinite_force(sim, np.flatnonzero(terminated))
-            obs, info = self._observe(rewards, terminated, reasons)
+                for i in rows:  # their step count, reward and flags are 0 already
+                    sim.reset_row(int(i), self._rngs[i])
+                reasons = self._reasons(terminated) if n_term else None
+                if reasons is not None:
+                    clear_nonfinite_force(sim, np.flatnonzero(terminated))
+                obs, info = self._observe(rewards, terminated, reasons)
         if mode is AutoresetMode.SAME_STEP and n_done:
+            self._reclaim()  # the resets below write the simulator's arrays: not those in final_info
             done = terminated | truncated
             final_obs = np.full(n, None, dtype=object)
             for i in np.flatnonzero(done):
@@ -271,6 +296,15 @@ class USVPathTrackingVectorEnv(VectorEnv):
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done
         return obs, rewards, terminated, truncated, info
+
+    def _reclaim(self) -> None:
+        """Give the simulator its own copies of the outputs a step handed to its caller (see :meth:`step`), before
+        anything but the next step writes them: a reset, a step without info arrays."""
+        if self._lent:
+            sim = self.sim
+            for name in Simulator.OUTPUTS:
+                setattr(sim, name, getattr(sim, name).copy())
+            self._lent = False
 
     def _check_actions(self, actions) -> np.ndarray:
         """The actions checked (shape (N, k), finite) and cast into the float64 buffer the kernel reads: a C-ordered
@@ -335,11 +369,33 @@ class USVPathTrackingVectorEnv(VectorEnv):
     def _info_from(self, info_arrays: tuple, reasons) -> dict:
         """The step's info dict over the arrays :func:`_post.fill` wrote (the keys of :func:`_info_dict`)."""
         rows6, tau, tau_env, scalars, sea = info_arrays
-        return _info_dict(
-            scalars[_post.IR_T], rows6[0], rows6[1], rows6[2], tau, tau_env, scalars[_post.IR_EPOS],
-            scalars[_post.IR_XTE], scalars[_post.IR_TRACK], scalars[_post.IR_EFFORT], scalars[_post.IR_SMOOTH],
-            scalars[_post.IR_TERM], sea, self._mask, reasons,
+        return self._info_over(
+            rows6[0], rows6[1], rows6[2], tau, tau_env, scalars, scalars[_post.IR_EPOS], scalars[_post.IR_XTE], sea,
+            reasons,
         )  # fmt: skip
+
+    def _info_over(self, state, meas, ref, tau, tau_env, scalars, epos, xte, sea, reasons) -> dict:
+        """:func:`_info_dict` over these arrays and the rows of ``scalars``, with this env's mask: a copy of a
+        template of it made on first use (two dict copies and 13 stores: ≈ 0.5 µs less than the literal)."""
+        tmpl = self._info_template
+        if tmpl is None:
+            tmpl = self._info_template = _info_dict(*(None,) * 13, self._mask, None)
+        info = tmpl.copy()
+        info["reward_terms"] = terms = tmpl["reward_terms"].copy()
+        info["t"] = scalars[_post.IR_T]
+        info["state"] = state
+        info["measurement"] = meas
+        info["reference"] = ref
+        info["tau"] = tau
+        info["tau_env"] = tau_env
+        info["position_error"] = epos
+        info["cross_track_error"] = xte
+        info["sea_state"] = sea
+        terms["tracking"] = scalars[_post.IR_TRACK]
+        terms["effort"] = scalars[_post.IR_EFFORT]
+        terms["smoothness"] = scalars[_post.IR_SMOOTH]
+        terms["termination"] = scalars[_post.IR_TERM]
+        return _with_reasons(info, reasons)
 
     def _action_buffer(self) -> np.ndarray:
         """The float64 (N, k) array the actions are cast into, made on first use (subclasses with their own
@@ -350,13 +406,17 @@ class USVPathTrackingVectorEnv(VectorEnv):
             buf = self._action = np.zeros(shape)
         return buf
 
-    def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
-        """One step of every row; step noise is drawn for the ``live`` rows (all when None)."""
+    def _advance(self, a: np.ndarray, live: np.ndarray | None, out: tuple | None = None) -> None:
+        """One step of every row; step noise is drawn for the ``live`` rows (all when None). ``out``: the arrays
+        :meth:`usv_gym.core.Simulator.step` writes its outputs into (a :class:`~usv_gym.core.Simulator` only)."""
         sim = self.sim
         if sim.env_draws_noise:
             for i in range(self.num_envs) if live is None else np.flatnonzero(live):
                 sim.draw_noise(int(i), self._rngs[i])
-        sim.step(a, live)
+        if out is None:
+            sim.step(a, live)
+        else:
+            sim.step(a, live, out)
 
     def _reasons(self, terminated: np.ndarray) -> np.ndarray | None:
         """``termination_reason`` per row ("" where not terminated), None if no row terminated."""

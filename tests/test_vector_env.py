@@ -167,11 +167,12 @@ def test_what_a_step_returns_is_the_callers_own(mode, step_info):
     for t in range(40):
         if t == 10:  # a row whose state overflows: the non-finite termination's path
             venv.reset(options={"initial_state": [1e300, -1e300, 0.1, 1e300, -1e300, 1e300]})
+        env.step_info = step_info != (t % 10 == 5)  # a step with the other setting now and then
         out = venv.step(rng.uniform(-1.5, 1.5, (3, 2)).astype(np.float32))
         ends += int((out[2] | out[3]).sum())
         arrays = _arrays_in(out)
         assert {p for p, _ in arrays} >= {"/0", "/1", "/2", "/3"}
-        if step_info:
+        if env.step_info:
             assert {"/4/state", "/4/t", "/4/reward_terms/tracking", "/4/tau_env", "/4/sea_state"} <= {
                 p for p, _ in arrays
             }

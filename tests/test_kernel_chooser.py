@@ -296,3 +296,18 @@ def test_the_step_prefetch_changes_nothing_and_stays_inside_its_batch():
         assert np.array_equal(sims[0].state[i], rows[i][0]) and np.array_equal(sims[0].obs[i], rows[i][1])
         assert sims[0].xte[i] == rows[i][2]
     assert core.PREFETCH_AHEAD >= 1
+
+
+def test_the_build_in_use_is_left_soon_after_it_becomes_slower():
+    # The chooser times the build in use on one call in TIMED_EVERY only: when that build becomes slow (another
+    # process takes the second core, say), it still switches within a few timed calls, not at the next probe.
+    serial, parallel = Fake(each=0.0), Fake(each=0.0005)
+    ch = KernelChooser(serial, parallel, rows=256)
+    for _ in range(100):  # past the first probe: the serial build wins
+        ch()
+    assert ch.current == 0 and ch.interval == 64 and ch.countdown > 2 * core.TIMED_EVERY + 2
+    serial.each = 0.004  # now 8× slower than the threaded build
+    before = parallel.calls
+    for _ in range(2 * core.TIMED_EVERY + 1):  # well before the next probe
+        ch()
+    assert ch.current == 1 and parallel.calls > before

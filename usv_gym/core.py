@@ -306,6 +306,9 @@ def _compile_rows(rows) -> None:
         sys.exit(1)
 
 
+TIMED_EVERY = 8  # KernelChooser: the build in use is timed on one call in this many
+
+
 class KernelChooser:
     """Calls the faster of a serial and a threaded build of one kernel, timing both as it goes.
 
@@ -313,7 +316,8 @@ class KernelChooser:
     threaded call waits at its closing barrier for a descheduled worker thread (OpenMP spins first),
     measured at 30–60× the serial time for 256 vessels on a 2-core machine. The two builds give
     bit-identical results, so the choice changes the speed only. Below ``min_rows`` rows the serial
-    build is always used. Otherwise the build in use is timed on every call (exponential average) and
+    build is always used. Otherwise the build in use is timed on one call in :data:`TIMED_EVERY`
+    (exponential average: a build that became slower is left within that many calls) and
     the other one is re-timed once every ``interval`` calls; the interval doubles, up to 4096 calls,
     each time the other build loses again, so probing costs well under 1 % in a steady state. The first
     call of each build (which compiles it or loads it from numba's cache) is not timed.
@@ -356,8 +360,13 @@ class KernelChooser:
             if self.pending <= 0.0:
                 self.pending, self.current = None, 1
             return
-        self.countdown -= 1
-        probing = self.countdown <= 0
+        c = self.countdown = self.countdown - 1
+        if c > 0 and c % TIMED_EVERY:  # the build in use, untimed (a timing costs ≈ 0.4 µs of Python)
+            j = self.current
+            self.kernels[j](*args)
+            self.called[j] = True
+            return
+        probing = c <= 0
         j = 1 - self.current if probing else self.current
         if not self.called[j]:  # compiles or loads: not a timing
             self.kernels[j](*args)

@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _post
-from .core import NOBS, TERMINATION_REASONS, Simulator, SimulatorLike
+from .core import TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import (
     _finite_actions,
     action_space,
@@ -24,6 +24,7 @@ from .scenarios import make_scenario
 __all__ = ["USVPathTrackingVectorEnv"]
 
 _FAST_ACTION_DTYPES = frozenset((np.dtype(np.float32), np.dtype(np.float64)))  # _post.check_actions's
+_INT64, _BOOL, _FLOAT32 = np.dtype(np.int64), np.dtype(bool), np.dtype(np.float32)
 
 
 def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
@@ -103,6 +104,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
     _action: np.ndarray | None = None  # the kernel's float64 action buffer (_action_buffer), made on first use
     _lent = False  # whether the simulator's Simulator.OUTPUTS are the arrays the last step returned (_reclaim)
     _info_template: dict | None = None  # _info_over's
+    _shapes: tuple | None = None  # _info_arrays'
 
     def __init__(
         self,
@@ -219,7 +221,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
         pending = self._needs_reset  # all False outside NEXT_STEP mode; _post.flags writes the next step's
         rows = np.flatnonzero(pending) if self._n_pending else None
         n = self.num_envs
-        flag_rows = np.empty((2, n), dtype=bool)
+        flag_rows = np.empty((2, n), _BOOL)
         terminated, truncated = flag_rows[0], flag_rows[1]
         if self.step_info and self._compiled_info():
             # The kernel writes the outputs it computes afresh (Simulator.OUTPUTS) straight into this step's info
@@ -232,7 +234,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
             rewards, epos, xte = scalars[_post.IR_REWARD], scalars[_post.IR_EPOS], scalars[_post.IR_XTE]
             self._advance(a, None if rows is None else ~pending, (meas, ref, tau_env, rewards, epos, xte))
             self._lent = True
-            obs = np.empty((n, NOBS), dtype=np.float32)
+            obs = np.empty(sim.obs.shape, _FLOAT32)
             if rows is None:  # the common step: one compiled call after the kernel
                 n_term, n_done = _post.post(
                     sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
@@ -342,15 +344,13 @@ class USVPathTrackingVectorEnv(VectorEnv):
     def _info_arrays(self) -> tuple:
         """Fresh arrays for a step's info (the arguments of :func:`_post.fill` after ``obs32``): state, measurement
         and reference as one (3, N, 6) block, τ, τ_env, the per-env scalars as one (:data:`_post.INFO_ROWS`, N)
-        block, the sea state."""
-        n = self.num_envs
-        return (
-            np.empty((3, n, 6)),
-            np.empty((n, 2)),
-            np.empty((n, 3)),
-            np.empty((_post.INFO_ROWS, n)),
-            np.empty(n, dtype=np.int64),
-        )
+        block, the sea state. (Shapes made once: ≈ 40 ns less per array.)"""
+        shapes = self._shapes
+        if shapes is None:
+            n = self.num_envs
+            shapes = self._shapes = ((3, n, 6), (n, 2), (n, 3), (_post.INFO_ROWS, n), (n,))
+        empty = np.empty
+        return empty(shapes[0]), empty(shapes[1]), empty(shapes[2]), empty(shapes[3]), empty(shapes[4], _INT64)
 
     def _observe(self, rewards: np.ndarray, terminated: np.ndarray, reasons) -> tuple[np.ndarray, dict]:
         """(float32 observation, info) of the rows as they are now, in fresh arrays."""

@@ -328,6 +328,7 @@ def test_the_post_step_pass_equals_its_numpy_form(next_step):
     for i in np.flatnonzero(te & (code == CODE_NONFINITE)):
         want_env[i][~np.isfinite(want_env[i])] = 0.0
     want_pending = te | tr if next_step else pending.copy()
+    inputs = [x.copy() if isinstance(x, np.ndarray) else x for x in (code, reward, steps, pending, tau_env)]
     # the compiled pass, as the env's step calls it: the kernel wrote the measurement, reference, τ_env, errors and
     # reward into the info's own arrays (Simulator.OUTPUTS), which the pass leaves alone (but τ_env's clearing)
     got = np.empty((2, n), dtype=bool)
@@ -347,6 +348,21 @@ def test_the_post_step_pass_equals_its_numpy_form(next_step):
     assert tau_env.tobytes() == want_env.tobytes()  # cleared in place, as clear_nonfinite_force does
     rows = (k * dt, epos, xte, *terms.T, want_rewards)
     assert scalars.tobytes() == np.stack(rows).tobytes() and np.array_equal(sea_out, sea)
+    # its numpy form (run while the compile-ahead helper compiles post): the same bytes everywhere
+    n_code, n_reward, n_steps0, n_pending, n_env = inputs
+    n_got, n_obs32, n_rows6 = np.empty((2, n), dtype=bool), np.empty((n, 11), np.float32), np.full((3, n, 6), 7.0)
+    n_rows6[1], n_rows6[2] = meas, ref
+    n_tau, n_scalars, n_sea = np.empty((n, 2)), np.full((_post.INFO_ROWS, n), 7.0), np.empty(n, np.int64)
+    n_scalars[_post.IR_EPOS], n_scalars[_post.IR_XTE], n_scalars[_post.IR_REWARD] = epos, xte, n_reward
+    n_counts = _post.post_numpy(
+        n_code, n_scalars[_post.IR_REWARD], n_steps0, n_steps, n_pending, next_step, n_got[0], n_got[1], obs, state,
+        tau, n_env, terms, k, dt, sea, n_obs32, n_rows6, n_tau, n_scalars, n_sea,
+    )  # fmt: skip
+    assert n_counts == counts
+    for x, y in [(n_got, got), (n_obs32, obs32), (n_rows6, rows6), (n_tau, tau_out), (n_scalars, scalars)]:
+        assert x.tobytes() == y.tobytes()
+    for x, y in [(n_sea, sea_out), (n_env, tau_env), (n_steps0, steps), (n_pending, pending)]:
+        assert x.tobytes() == y.tobytes()
     # fill (every array copied) and fill_lent (the copies post makes), after a reset of the pending rows
     env_in = tau_env.copy()
     env_in[rng.random((n, 3)) < 0.3] = np.nan
@@ -374,6 +390,39 @@ def test_the_post_step_pass_equals_its_numpy_form(next_step):
     for r in (_post.IR_T, _post.IR_TRACK, _post.IR_EFFORT, _post.IR_SMOOTH, _post.IR_TERM):
         assert lent[3][r].tobytes() == scalars[r].tobytes()
     assert (lent[3][[_post.IR_EPOS, _post.IR_XTE, _post.IR_REWARD]] == 7.0).all() and np.array_equal(lent[4], sea)
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_the_steps_while_the_compile_ahead_helper_runs_equal_the_compiled_ones(mode, monkeypatch):
+    # While its helper compiles the post-step kernels, the env checks actions and runs post in numpy
+    # (_helper_done False): the same bytes as the compiled passes, terminations, resets and list actions included.
+    from usv_gym.vector_env import USVPathTrackingVectorEnv
+
+    def run(helper_running: bool) -> list:
+        monkeypatch.setattr(USVPathTrackingVectorEnv, "_helper_done", lambda self: not helper_running)
+        venv = gym.make_vec(
+            "USVPathTracking-v0", num_envs=6, autoreset_mode=mode, scenario="random", horizon=2.0, lost_distance=1.5
+        )
+        venv.unwrapped._helper = 1  # "started": asks _helper_done on every step
+        rng = np.random.default_rng(3)
+        seen = [[(p, a.tobytes()) for p, a in _arrays_in(venv.reset(seed=5))]]
+        ends = 0
+        for t in range(80):
+            a = rng.uniform(-1.5, 1.5, (6, 2)).astype(np.float32)
+            out = venv.step(a.tolist() if t % 5 == 0 else a)
+            ends += int(out[2].sum()) + int(out[3].sum())
+            seen.append([(p, a.tobytes()) for p, a in _arrays_in(out)])
+        assert ends >= 3
+        return seen
+
+    got, want = run(True), run(False)
+    assert got == want
+    with pytest.raises(ValueError, match=r"action must be finite"):
+        monkeypatch.setattr(USVPathTrackingVectorEnv, "_helper_done", lambda self: False)
+        venv = gym.make_vec("USVPathTracking-v0", num_envs=2)
+        venv.unwrapped._helper = 1
+        venv.reset(seed=0)
+        venv.step(np.array([[np.nan, 0.0], [0.0, 0.0]], dtype=np.float32))
 
 
 def test_a_subclass_with_its_own_step_info_gets_it_on_every_step():

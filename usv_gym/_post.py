@@ -211,6 +211,34 @@ fill_lent = serial_kernel(_fill_lent)
 post_obs = serial_kernel(_post_obs)
 
 
+def post_numpy(code, reward, steps, n_steps, pending, next_step, terminated, truncated, obs, state, tau, tau_env,
+               terms, k, dt, sea_state, obs32, rows6, tau_out, scalars, sea_out):  # fmt: skip
+    """:func:`post` in numpy, bit for bit (the expressions its docstrings name): what the vector env runs while the
+    compile-ahead helper is still compiling :func:`post` (a first step need not compile it, ≈ 2.5 s)."""
+    np.add(steps, 1, out=steps)
+    steps[pending] = 0
+    np.not_equal(code, 0, out=terminated)
+    terminated &= ~pending
+    np.greater_equal(steps, n_steps, out=truncated)
+    truncated &= ~terminated
+    truncated &= ~pending
+    reward[pending] = 0.0
+    done = terminated | truncated
+    counts = int(np.count_nonzero(terminated)), int(np.count_nonzero(done))
+    if next_step:
+        pending[:] = done
+    for i in np.flatnonzero(terminated & (code == CODE_NONFINITE)):
+        row = tau_env[i]
+        row[~np.isfinite(row)] = 0.0
+    np.copyto(obs32, obs, casting="same_kind")  # round to nearest, as astype
+    rows6[0] = state
+    tau_out[...] = tau
+    np.multiply(k, dt, out=scalars[IR_T])  # k converted to float64 first
+    scalars[IR_TRACK : IR_TERM + 1] = terms.T[[RT_TRACK, RT_EFFORT, RT_SMOOTH, RT_TERM]]
+    sea_out[...] = sea_state
+    return counts
+
+
 def ahead_rows() -> list[tuple]:
     """(dispatcher, signature) of what a vector env's first step compiles here, typed as the env calls them, for
     :meth:`usv_gym.core.Simulator.compile_ahead`'s helper: ``post``'s called passes in the opposite order to the one

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -9,7 +10,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import _post
+from . import _post, core
 from .core import TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import (
     _finite_actions,
@@ -105,6 +106,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
     _lent = False  # whether the simulator's Simulator.OUTPUTS are the arrays the last step returned (_reclaim)
     _info_template: dict | None = None  # _info_over's
     _shapes: tuple | None = None  # _info_arrays'
+    _helper: int | None = None  # the pid of the compile-ahead helper this env started, until it ends (_helper_done)
 
     def __init__(
         self,
@@ -127,7 +129,8 @@ class USVPathTrackingVectorEnv(VectorEnv):
         self.scenario = make_scenario(scenario, **overrides)
         self.sim: SimulatorLike = Simulator(self.scenario, num_envs)
         # a cold step's rows and the post-step kernels compile on the second core from now on
-        self.sim.compile_ahead(_post.ahead_rows())
+        helper = self.sim.compile_ahead(_post.ahead_rows())
+        self._helper = None if helper is None else helper.pid  # (a pid: the env stays picklable)
         self.num_envs = self.sim.n
         self.render_mode = None
         self.metadata = dict(self.metadata, autoreset_mode=mode)
@@ -213,7 +216,9 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def step(self, actions):
         sim = self.sim
-        a = self._check_actions(actions)  # into the kernel's buffer: it reads it during this step only
+        # while this env's compile-ahead helper runs, the numpy forms of the two passes it is compiling
+        compiled = self._helper is None or self._helper_done()
+        a = self._check_actions(actions) if compiled else check_actions_into(actions, self._action_buffer())
         mode = self.autoreset_mode
         next_step = mode is AutoresetMode.NEXT_STEP
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
@@ -236,7 +241,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
             self._lent = True
             obs = np.empty(sim.obs.shape, _FLOAT32)
             if rows is None:  # the common step: one compiled call after the kernel
-                n_term, n_done = _post.post(
+                n_term, n_done = (_post.post if compiled else _post.post_numpy)(
                     sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
                     sim.state, sim.tau, tau_env, sim.terms, sim.k, sim.dt, sim.sea_state, obs, rows6, tau, scalars,
                     sea,
@@ -298,6 +303,17 @@ class USVPathTrackingVectorEnv(VectorEnv):
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done
         return obs, rewards, terminated, truncated, info
+
+    def _helper_done(self) -> bool:
+        """Whether the compile-ahead helper this env started has ended (then forgotten): until it has, the first
+        steps run :func:`usv_gym.env.check_actions_into` and :func:`_post.post_numpy` (the same outputs) instead of
+        compiling what the helper is compiling on the other core (a first vector step after a single env's: ≈ 3.7
+        s → ≈ 1.2 s). A helper that failed leaves the rest to this process, as before."""
+        for pid, helper in core._HELPERS:
+            if pid == os.getpid() and helper.pid == self._helper and helper.is_alive():
+                return False
+        self._helper = None
+        return True
 
     def _reclaim(self) -> None:
         """Give the simulator its own copies of the outputs a step handed to its caller (see :meth:`step`), before

@@ -129,11 +129,14 @@ def _check_post_loaded(out: dict) -> None:
     float32 action check and ``post``) loaded from the helper's cache entry for exactly their signature (``post``'s
     called passes are linked into its cache entry, so they are not looked up at all)."""
     names = [r[0] for r in out["post_rows"]]
-    assert names == ["_fill_arrays", "_clear_nonfinite", "_flags", "_post", "_check_actions"], names
-    for name, hits, misses, sigs, sig in out["post_rows"]:
+    assert names == ["_fill_copies", "_clear_nonfinite", "_flags", "_post", "_check_actions", "_check_actions"], names
+    listed = {}
+    for name, _, _, _, sig in out["post_rows"]:
+        listed.setdefault(name, []).append(sig)
+    for name, hits, misses, sigs, _ in out["post_rows"]:
         assert misses == 0, (name, misses)
-        if name in ("_post", "_check_actions"):
-            assert hits >= 1 and sigs == [sig], (name, hits, sigs, sig)
+        if name in ("_post", "_check_actions"):  # every build the env used is one the helper compiled
+            assert hits >= 1 and sigs and set(sigs) <= set(listed[name]), (name, hits, sigs, listed[name])
 
 
 def test_the_vector_env_hands_its_post_step_kernels_to_the_helper(monkeypatch):
@@ -160,6 +163,7 @@ def test_the_vector_env_hands_its_post_step_kernels_to_the_helper(monkeypatch):
         return
     venv.reset(seed=0)
     venv.step(np.zeros((4, 2), dtype=np.float32))
+    venv.step(np.zeros((4, 2)))
     for d, sig in _post.ahead_rows():
         if d in (_post.post, _post.check_actions):
             assert tuple(sig) in [tuple(s) for s in d.signatures], d

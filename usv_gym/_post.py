@@ -243,8 +243,7 @@ def ahead_rows() -> list[tuple]:
     """(dispatcher, signature) of what a vector env's first step compiles here, typed as the env calls them, for
     :meth:`usv_gym.core.Simulator.compile_ahead`'s helper: ``post``'s called passes in the opposite order to the one
     ``post``'s typing reaches them (so that the helper and the env's own compile meet in the middle), ``post``, then
-    the float32 action check (the action space's dtype; the env compiles it before anything else, so the helper
-    compiles it last)."""
+    the action check for float32 (the action space's dtype) and float64 actions."""
     from numba import typeof
 
     f1, f2, f3 = (typeof(np.empty((1,) * d)) for d in (1, 2, 3))
@@ -259,4 +258,5 @@ def ahead_rows() -> list[tuple]:
         (_flags, flags_sig + (f1,)),
         (post, flags_sig + (f2,) * 4 + copies[3:]),
         (check_actions, (f32, f2)),
+        (check_actions, (f2, f2)),
     ]

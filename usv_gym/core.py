@@ -300,7 +300,8 @@ def _compile_rows(rows) -> None:
         if os.getppid() != parent:
             sys.exit(0)
         for dispatcher, sig in rows:
-            if not is_ready(dispatcher):  # the parent may have cached it meanwhile
+            # by signature (a dispatcher may be listed with two); one the parent cached meanwhile is loaded, not built
+            if tuple(sig) not in [tuple(s) for s in dispatcher.signatures]:
                 dispatcher.compile(sig)
     except BaseException:  # the parent compiles whatever is missing itself
         sys.exit(1)

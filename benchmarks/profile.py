@@ -123,6 +123,9 @@ def _make_vec(n: int, **kw):
     prepare = getattr(venv.unwrapped.sim, "prepare_kernels", None)
     if prepare is not None:  # both builds compiled now (the chooser would defer an uncached threaded one)
         prepare()
+    wait = getattr(venv.unwrapped, "wait_for_compile_ahead", None)
+    if wait is not None:  # the post-step kernels compiled before timing (not their numpy forms)
+        wait()
     return venv
 
 

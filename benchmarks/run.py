@@ -127,6 +127,9 @@ def _make_vector(env_id: str, n: int, **kwargs):
     prepare = getattr(getattr(venv.unwrapped, "sim", None), "prepare_kernels", None)
     if prepare is not None:  # both builds compiled now, whatever numba's cache holds (they race each other)
         prepare()
+    wait = getattr(venv.unwrapped, "wait_for_compile_ahead", None)
+    if wait is not None:  # the post-step kernels compiled (or loaded) before timing, not their numpy forms timed
+        wait()
     actions = _presample(venv.action_space, 64)
     _vector_rate(venv, actions, 70)  # warm-up: past the first re-timing of the other kernel build (call 64)
     return venv, actions

@@ -442,3 +442,28 @@ def test_a_subclass_with_its_own_step_info_gets_it_on_every_step():
         assert set(info) <= {"mine", "final_obs", "_final_obs", "final_info", "_final_info"}, sorted(info)
         seen += "mine" in info
     assert seen == 30
+
+
+def test_waiting_for_the_compile_ahead_helper_ends_the_numpy_forms(monkeypatch):
+    # A benchmark waits for the env's helper before timing: after the wait the step runs the compiled passes.
+    from usv_gym.vector_env import USVPathTrackingVectorEnv
+
+    joined = []
+
+    class Helper:
+        pid = 12345
+
+        def is_alive(self):
+            return not joined
+
+        def join(self, timeout=None):
+            joined.append(timeout)
+
+    import os
+
+    monkeypatch.setattr(core, "_HELPERS", [(os.getpid(), Helper())])
+    venv = USVPathTrackingVectorEnv(num_envs=2)
+    venv._helper = Helper.pid
+    assert not venv._helper_done()  # alive: the numpy forms
+    venv.wait_for_compile_ahead(timeout=5.0)
+    assert joined == [5.0] and venv._helper_done() and venv._helper is None

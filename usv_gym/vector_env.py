@@ -315,6 +315,13 @@ class USVPathTrackingVectorEnv(VectorEnv):
         self._helper = None
         return True
 
+    def wait_for_compile_ahead(self, timeout: float | None = 600.0) -> None:
+        """Wait (at most ``timeout`` s) for the compile-ahead helper this env started, so that every later step runs
+        the compiled passes (benchmarks call it before timing; the steps meanwhile run their numpy forms)."""
+        for pid, helper in core._HELPERS:
+            if pid == os.getpid() and helper.pid == self._helper:
+                helper.join(timeout)
+
     def _reclaim(self) -> None:
         """Give the simulator its own copies of the outputs a step handed to its caller (see :meth:`step`), before
         anything but the next step writes them: a reset, a step without info arrays."""

@@ -123,6 +123,9 @@ def _make_vec(n: int, **kw):
     prepare = getattr(venv.unwrapped.sim, "prepare_kernels", None)
     if prepare is not None:  # both builds compiled now (the chooser would defer an uncached threaded one)
         prepare()
+    wait = getattr(venv.unwrapped, "wait_for_compile_ahead", None)
+    if wait is not None:  # the post-step kernels compiled before timing (not their numpy forms)
+        wait()
     return venv
 
 
@@ -265,9 +268,9 @@ def _env_step_split(venv, n: int, repeat: int, budget: float) -> tuple[float, fl
     inner = sim.step
     spent = [0.0]
 
-    def timed(action, live=None):
+    def timed(*args):  # (action, live, out): the vector env passes its output arrays
         t0 = time.perf_counter()
-        inner(action, live)
+        inner(*args)
         spent[0] += time.perf_counter() - t0
 
     venv.action_space.seed(0)

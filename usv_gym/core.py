@@ -300,10 +300,14 @@ def _compile_rows(rows) -> None:
         if os.getppid() != parent:
             sys.exit(0)
         for dispatcher, sig in rows:
-            if not is_ready(dispatcher):  # the parent may have cached it meanwhile
+            # by signature (a dispatcher may be listed with two); one the parent cached meanwhile is loaded, not built
+            if tuple(sig) not in [tuple(s) for s in dispatcher.signatures]:
                 dispatcher.compile(sig)
     except BaseException:  # the parent compiles whatever is missing itself
         sys.exit(1)
+
+
+TIMED_EVERY = 8  # KernelChooser: the build in use is timed on one call in this many
 
 
 class KernelChooser:
@@ -313,7 +317,8 @@ class KernelChooser:
     threaded call waits at its closing barrier for a descheduled worker thread (OpenMP spins first),
     measured at 30–60× the serial time for 256 vessels on a 2-core machine. The two builds give
     bit-identical results, so the choice changes the speed only. Below ``min_rows`` rows the serial
-    build is always used. Otherwise the build in use is timed on every call (exponential average) and
+    build is always used. Otherwise the build in use is timed on one call in :data:`TIMED_EVERY`
+    (exponential average: a build that became slower is left within that many calls) and
     the other one is re-timed once every ``interval`` calls; the interval doubles, up to 4096 calls,
     each time the other build loses again, so probing costs well under 1 % in a steady state. The first
     call of each build (which compiles it or loads it from numba's cache) is not timed.
@@ -356,8 +361,13 @@ class KernelChooser:
             if self.pending <= 0.0:
                 self.pending, self.current = None, 1
             return
-        self.countdown -= 1
-        probing = self.countdown <= 0
+        c = self.countdown = self.countdown - 1
+        if c > 0 and c % TIMED_EVERY:  # the build in use, untimed (a timing costs ≈ 0.4 µs of Python)
+            j = self.current
+            self.kernels[j](*args)
+            self.called[j] = True
+            return
+        probing = c <= 0
         j = 1 - self.current if probing else self.current
         if not self.called[j]:  # compiles or loads: not a timing
             self.kernels[j](*args)
@@ -768,19 +778,21 @@ class Simulator:
         ]
         return rows
 
-    def compile_ahead(self):
+    def compile_ahead(self, after: list[tuple] = ()):
         """Start a helper that compiles :meth:`ahead_rows` on the second core (:func:`compile_rows_ahead`) when the
-        serial step kernel this batch runs first would compile (neither compiled nor cached) and
-        :data:`COMPILE_AHEAD` is on; returns it, or None. The envs call it when they are made."""
-        if not COMPILE_AHEAD or is_ready(self._kernel.kernels[0]):
+        serial step kernel this batch runs first would compile (neither compiled nor cached), then ``after`` (more
+        (dispatcher, signature) pairs, e.g. the vector env's post-step kernels: :func:`usv_gym._post.ahead_rows`;
+        those not ready), if :data:`COMPILE_AHEAD` is on; returns it, or None. The envs call it when they are made."""
+        if not COMPILE_AHEAD:
             return None
         try:
+            rows = ([] if is_ready(self._kernel.kernels[0]) else self.ahead_rows()) + list(after)
             # one at a time (another env's helper compiles the same rows); a helper inherited from the process this
             # one was forked from is not this process's child (multiprocessing refuses to ask it)
             _HELPERS[:] = [(pid, h) for pid, h in _HELPERS if pid == os.getpid() and h.is_alive()]
-            if _HELPERS:
+            if _HELPERS or not rows:
                 return None
-            helper = compile_rows_ahead(self.ahead_rows())
+            helper = compile_rows_ahead(rows)
         except Exception:  # only a head start
             return None
         if helper is not None:
@@ -817,9 +829,18 @@ class Simulator:
             self.code,
         )
 
-    def step(self, action: np.ndarray, live: np.ndarray | None = None) -> None:
+    # Step outputs that the kernel writes whole, on every row, and never reads (each step computes them afresh from the
+    # state, τ, the path and the noise): they may be new arrays on every step (:meth:`step`'s ``out``).
+    OUTPUTS = ("meas", "ref", "tau_env", "reward", "epos", "xte")
+
+    def step(self, action: np.ndarray, live: np.ndarray | None = None, out: tuple | None = None) -> None:
         """Advance all rows with normalised actions (N, 2); results are left in the arrays. (``live`` is not
-        used: the step noise is drawn by the env, :attr:`env_draws_noise`.)"""
+        used: the step noise is drawn by the env, :attr:`env_draws_noise`.) ``out``: arrays for :attr:`OUTPUTS`,
+        in that order, C-contiguous, of the simulator's shapes and dtypes, which become the simulator's before the
+        kernel writes them (the vector env hands them to its caller: the step copies none of them; its previous
+        arrays are no longer written)."""
+        if out is not None:
+            self.meas, self.ref, self.tau_env, self.reward, self.epos, self.xte = out
         self._kernel(*self._arrays(action))
 
     @property

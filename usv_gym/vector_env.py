@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import _post
+from . import _post, core
 from ._seeding import np_randoms
-from .core import NOBS, TERMINATION_REASONS, Simulator, SimulatorLike
+from .core import TERMINATION_REASONS, Simulator, SimulatorLike
 from .env import (
     _finite_actions,
     action_space,
@@ -24,6 +25,7 @@ from .scenarios import make_scenario
 __all__ = ["USVPathTrackingVectorEnv"]
 
 _FAST_ACTION_DTYPES = frozenset((np.dtype(np.float32), np.dtype(np.float64)))  # _post.check_actions's
+_INT64, _BOOL, _FLOAT32 = np.dtype(np.int64), np.dtype(bool), np.dtype(np.float32)
 
 
 def _with_reasons(info: dict, reasons: np.ndarray | None) -> dict:
@@ -101,6 +103,10 @@ class USVPathTrackingVectorEnv(VectorEnv):
     _n_pending = 0  # NEXT_STEP mode: how many rows ended last step (True in _needs_reset), reset by the next step
     _own_info: bool | None = None  # see _compiled_info (class defaults: a subclass may have its own __init__)
     _action: np.ndarray | None = None  # the kernel's float64 action buffer (_action_buffer), made on first use
+    _lent = False  # whether the simulator's Simulator.OUTPUTS are the arrays the last step returned (_reclaim)
+    _info_template: dict | None = None  # _info_over's
+    _shapes: tuple | None = None  # _info_arrays'
+    _helper: int | None = None  # the pid of the compile-ahead helper this env started, until it ends (_helper_done)
 
     def __init__(
         self,
@@ -122,7 +128,9 @@ class USVPathTrackingVectorEnv(VectorEnv):
             ) from None
         self.scenario = make_scenario(scenario, **overrides)
         self.sim: SimulatorLike = Simulator(self.scenario, num_envs)
-        self.sim.compile_ahead()  # a cold step's rows compile on the second core from now on
+        # a cold step's rows and the post-step kernels compile on the second core from now on
+        helper = self.sim.compile_ahead(_post.ahead_rows())
+        self._helper = None if helper is None else helper.pid  # (a pid: the env stays picklable)
         self.num_envs = self.sim.n
         self.render_mode = None
         self.metadata = dict(self.metadata, autoreset_mode=mode)
@@ -159,6 +167,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     # ---------------------------------------------------------------- API
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        self._reclaim()  # (vpy) the resets below must not write the arrays the last step returned
         n = self.num_envs
         if seed is None:
             seeds = [None] * n
@@ -225,57 +234,80 @@ class USVPathTrackingVectorEnv(VectorEnv):
 
     def step(self, actions):
         sim = self.sim
-        a = self._check_actions(actions)  # into the kernel's buffer: it reads it during this step only
+        # while this env's compile-ahead helper runs, the numpy forms of the two passes it is compiling
+        compiled = self._helper is None or self._helper_done()
+        a = self._check_actions(actions) if compiled else check_actions_into(actions, self._action_buffer())
         mode = self.autoreset_mode
         next_step = mode is AutoresetMode.NEXT_STEP
         # NEXT_STEP: rows that ended last step are reset below, after the kernel (which steps every row);
         # they draw no step noise, so each row's generator is consumed exactly as by a single env.
         pending = self._needs_reset  # all False outside NEXT_STEP mode; _post.flags writes the next step's
         rows = np.flatnonzero(pending) if self._n_pending else None
-        self._advance(a, None if rows is None else ~pending)
         n = self.num_envs
-        flag_rows = np.empty((2, n), dtype=bool)
+        flag_rows = np.empty((2, n), _BOOL)
         terminated, truncated = flag_rows[0], flag_rows[1]
-        # the common step: one compiled call after the kernel
-        if rows is None and self._compiled_info() and self.step_info:
-            obs = np.empty((n, NOBS), dtype=np.float32)
-            info_arrays = self._info_arrays()
-            n_term, n_done = _post.post(
-                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
-                sim.state, sim.meas, sim.ref, sim.tau, sim.tau_env, sim.epos, sim.xte, sim.terms, sim.k, sim.dt,
-                sim.sea_state, obs, *info_arrays,
-            )  # fmt: skip
-            rewards = info_arrays[3][_post.IR_REWARD]
-            if next_step:
+        if self.step_info and self._compiled_info():
+            # The kernel writes the outputs it computes afresh (Simulator.OUTPUTS) straight into this step's info
+            # arrays, which become the simulator's until the next step: only the state, τ, t, the reward terms, the
+            # sea state and the float32 observation are copied. Nothing writes them after this step returns (the
+            # next step gets new ones; a reset or a SAME_STEP autoreset first gives the simulator copies: _reclaim).
+            blocks = self._info_arrays()
+            rows6, tau, tau_env, scalars, sea = blocks
+            meas, ref = rows6[1], rows6[2]
+            rewards, epos, xte = scalars[_post.IR_REWARD], scalars[_post.IR_EPOS], scalars[_post.IR_XTE]
+            self._advance(a, None if rows is None else ~pending, (meas, ref, tau_env, rewards, epos, xte))
+            self._lent = True
+            obs = np.empty(sim.obs.shape, _FLOAT32)
+            if rows is None:  # the common step: one compiled call after the kernel
+                n_term, n_done = (_post.post if compiled else _post.post_numpy)(
+                    sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, sim.obs,
+                    sim.state, sim.tau, tau_env, sim.terms, sim.k, sim.dt, sim.sea_state, obs, rows6, tau, scalars,
+                    sea,
+                )  # fmt: skip
+                if next_step:
+                    self._n_pending = n_done
+            else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets (into this step's arrays), the rest
+                n_term, n_done = _post.flags(
+                    sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
+                )
                 self._n_pending = n_done
+                self._reset_rows(rows)  # their step count, reward and flags are 0 already
+                _post.fill_lent(
+                    terminated, sim.code, tau_env, sim.obs, sim.state, sim.tau, sim.terms, sim.k, sim.dt,
+                    sim.sea_state, obs, rows6, tau, scalars, sea,
+                )  # fmt: skip
             # Read the termination codes now: a SAME_STEP autoreset below clears them.
             reasons = self._reasons(terminated) if n_term else None
-            info = self._info_from(info_arrays, reasons)
-        elif rows is None:  # no info arrays (step_info off: the SB3 adapter) or a subclass's own info
+            info = self._info_over(rows6[0], meas, ref, tau, tau_env, scalars, epos, xte, sea, reasons)
+        else:
+            self._reclaim()
+            self._advance(a, None if rows is None else ~pending)
             rewards = np.empty(n)
-            obs = np.empty(sim.obs.shape, dtype=np.float32)
-            n_term, n_done = _post.post_obs(
-                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards,
-                sim.obs, obs,
-            )  # fmt: skip
-            if next_step:
+            if rows is None:  # no info arrays (step_info off: the SB3 adapter) or a subclass's own info
+                obs = np.empty(sim.obs.shape, dtype=np.float32)
+                n_term, n_done = _post.post_obs(
+                    sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated,
+                    rewards, sim.obs, obs,
+                )  # fmt: skip
+                if next_step:
+                    self._n_pending = n_done
+                reasons = self._reasons(terminated) if n_term else None
+                if reasons is not None:
+                    clear_nonfinite_force(sim, np.flatnonzero(terminated))
+                info = self._step_info(reasons)
+            else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets, then the observation and info
+                n_term, n_done = _post.flags(
+                    sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated,
+                    rewards,
+                )  # fmt: skip
                 self._n_pending = n_done
-            reasons = self._reasons(terminated) if n_term else None
-            if reasons is not None:
-                clear_nonfinite_force(sim, np.flatnonzero(terminated))
-            info = self._step_info(reasons)
-        else:  # rows to reset first (NEXT_STEP): the bookkeeping, the resets, then the observation and info
-            rewards = np.empty(n)
-            n_term, n_done = _post.flags(
-                sim.code, sim.reward, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
-            )
-            self._n_pending = n_done
-            self._reset_rows(rows)  # their step count, reward and flags are 0 already
-            reasons = self._reasons(terminated) if n_term else None
-            if reasons is not None:
-                clear_nonfinite_force(sim, np.flatnonzero(terminated))
-            obs, info = self._observe(rewards, terminated, reasons)
+                self._reset_rows(rows)  # their step count, reward and flags are 0 already
+                reasons = self._reasons(terminated) if n_term else None
+                if reasons is not None:
+                    clear_nonfinite_force(sim, np.flatnonzero(terminated))
+                obs, info = self._observe(rewards, terminated, reasons)
         if mode is AutoresetMode.SAME_STEP and n_done:
+            self._reclaim()  # the resets below write the simulator's arrays: not those in final_info
             done = terminated | truncated
             final_obs = np.full(n, None, dtype=object)
             ended = np.flatnonzero(done)
@@ -288,6 +320,33 @@ class USVPathTrackingVectorEnv(VectorEnv):
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done
         return obs, rewards, terminated, truncated, info
+
+    def _helper_done(self) -> bool:
+        """Whether the compile-ahead helper this env started has ended (then forgotten): until it has, the first
+        steps run :func:`usv_gym.env.check_actions_into` and :func:`_post.post_numpy` (the same outputs) instead of
+        compiling what the helper is compiling on the other core (a first vector step after a single env's: ≈ 3.7
+        s → ≈ 1.2 s). A helper that failed leaves the rest to this process, as before."""
+        for pid, helper in core._HELPERS:
+            if pid == os.getpid() and helper.pid == self._helper and helper.is_alive():
+                return False
+        self._helper = None
+        return True
+
+    def wait_for_compile_ahead(self, timeout: float | None = 600.0) -> None:
+        """Wait (at most ``timeout`` s) for the compile-ahead helper this env started, so that every later step runs
+        the compiled passes (benchmarks call it before timing; the steps meanwhile run their numpy forms)."""
+        for pid, helper in core._HELPERS:
+            if pid == os.getpid() and helper.pid == self._helper:
+                helper.join(timeout)
+
+    def _reclaim(self) -> None:
+        """Give the simulator its own copies of the outputs a step handed to its caller (see :meth:`step`), before
+        anything but the next step writes them: a reset, a step without info arrays."""
+        if self._lent:
+            sim = self.sim
+            for name in Simulator.OUTPUTS:
+                setattr(sim, name, getattr(sim, name).copy())
+            self._lent = False
 
     def _check_actions(self, actions) -> np.ndarray:
         """The actions checked (shape (N, k), finite) and cast into the float64 buffer the kernel reads: a C-ordered
@@ -325,15 +384,13 @@ class USVPathTrackingVectorEnv(VectorEnv):
     def _info_arrays(self) -> tuple:
         """Fresh arrays for a step's info (the arguments of :func:`_post.fill` after ``obs32``): state, measurement
         and reference as one (3, N, 6) block, τ, τ_env, the per-env scalars as one (:data:`_post.INFO_ROWS`, N)
-        block, the sea state."""
-        n = self.num_envs
-        return (
-            np.empty((3, n, 6)),
-            np.empty((n, 2)),
-            np.empty((n, 3)),
-            np.empty((_post.INFO_ROWS, n)),
-            np.empty(n, dtype=np.int64),
-        )
+        block, the sea state. (Shapes made once: ≈ 40 ns less per array.)"""
+        shapes = self._shapes
+        if shapes is None:
+            n = self.num_envs
+            shapes = self._shapes = ((3, n, 6), (n, 2), (n, 3), (_post.INFO_ROWS, n), (n,))
+        empty = np.empty
+        return empty(shapes[0]), empty(shapes[1]), empty(shapes[2]), empty(shapes[3]), empty(shapes[4], _INT64)
 
     def _observe(self, rewards: np.ndarray, terminated: np.ndarray, reasons) -> tuple[np.ndarray, dict]:
         """(float32 observation, info) of the rows as they are now, in fresh arrays."""
@@ -352,11 +409,33 @@ class USVPathTrackingVectorEnv(VectorEnv):
     def _info_from(self, info_arrays: tuple, reasons) -> dict:
         """The step's info dict over the arrays :func:`_post.fill` wrote (the keys of :func:`_info_dict`)."""
         rows6, tau, tau_env, scalars, sea = info_arrays
-        return _info_dict(
-            scalars[_post.IR_T], rows6[0], rows6[1], rows6[2], tau, tau_env, scalars[_post.IR_EPOS],
-            scalars[_post.IR_XTE], scalars[_post.IR_TRACK], scalars[_post.IR_EFFORT], scalars[_post.IR_SMOOTH],
-            scalars[_post.IR_TERM], sea, self._mask, reasons,
+        return self._info_over(
+            rows6[0], rows6[1], rows6[2], tau, tau_env, scalars, scalars[_post.IR_EPOS], scalars[_post.IR_XTE], sea,
+            reasons,
         )  # fmt: skip
+
+    def _info_over(self, state, meas, ref, tau, tau_env, scalars, epos, xte, sea, reasons) -> dict:
+        """:func:`_info_dict` over these arrays and the rows of ``scalars``, with this env's mask: a copy of a
+        template of it made on first use (two dict copies and 13 stores: ≈ 0.5 µs less than the literal)."""
+        tmpl = self._info_template
+        if tmpl is None:
+            tmpl = self._info_template = _info_dict(*(None,) * 13, self._mask, None)
+        info = tmpl.copy()
+        info["reward_terms"] = terms = tmpl["reward_terms"].copy()
+        info["t"] = scalars[_post.IR_T]
+        info["state"] = state
+        info["measurement"] = meas
+        info["reference"] = ref
+        info["tau"] = tau
+        info["tau_env"] = tau_env
+        info["position_error"] = epos
+        info["cross_track_error"] = xte
+        info["sea_state"] = sea
+        terms["tracking"] = scalars[_post.IR_TRACK]
+        terms["effort"] = scalars[_post.IR_EFFORT]
+        terms["smoothness"] = scalars[_post.IR_SMOOTH]
+        terms["termination"] = scalars[_post.IR_TERM]
+        return _with_reasons(info, reasons)
 
     def _action_buffer(self) -> np.ndarray:
         """The float64 (N, k) array the actions are cast into, made on first use (subclasses with their own
@@ -367,13 +446,17 @@ class USVPathTrackingVectorEnv(VectorEnv):
             buf = self._action = np.zeros(shape)
         return buf
 
-    def _advance(self, a: np.ndarray, live: np.ndarray | None) -> None:
-        """One step of every row; step noise is drawn for the ``live`` rows (all when None)."""
+    def _advance(self, a: np.ndarray, live: np.ndarray | None, out: tuple | None = None) -> None:
+        """One step of every row; step noise is drawn for the ``live`` rows (all when None). ``out``: the arrays
+        :meth:`usv_gym.core.Simulator.step` writes its outputs into (a :class:`~usv_gym.core.Simulator` only)."""
         sim = self.sim
         if sim.env_draws_noise:
             for i in range(self.num_envs) if live is None else np.flatnonzero(live):
                 sim.draw_noise(int(i), self._rngs[i])
-        sim.step(a, live)
+        if out is None:
+            sim.step(a, live)
+        else:
+            sim.step(a, live, out)
 
     def _reasons(self, terminated: np.ndarray) -> np.ndarray | None:
         """``termination_reason`` per row ("" where not terminated), None if no row terminated."""

@@ -400,3 +400,14 @@ def test_pack_waves_writes_the_wave_block_field_by_field_with_the_derived_fields
     np.testing.assert_allclose(w[W_K], w[W_OM] ** 2 / 9.81, rtol=1e-15)
     np.testing.assert_allclose(w[W_KC], w[W_K] * np.cos(w[W_BETA]), rtol=1e-15)
     np.testing.assert_allclose(w[W_QK], w[W_QD] / w[W_K] ** 2, rtol=1e-15)
+
+
+def test_jonswap_takes_array_scalars_as_numbers():
+    """``jonswap`` keeps its normalisation per (T_p, γ): a 0-d array or numpy scalar T_p or γ (unhashable, or hashed
+    apart from the float) gives the spectrum of the float, which still integrates to (H_s / 4)²."""
+    w = np.linspace(0.2, 3.0, 2000)
+    want = jonswap(w, 2.0, 8.0, 3.3)
+    for tp, gamma in ((np.array(8.0), 3.3), (np.float64(8.0), np.array(3.3)), (np.int64(8), 3.3)):
+        assert np.array_equal(jonswap(w, 2.0, tp, gamma), want)
+    m0 = np.sum(0.5 * (want[1:] + want[:-1]) * np.diff(w))
+    assert m0 == pytest.approx((2.0 / 4.0) ** 2, rel=2e-2)

@@ -5,6 +5,7 @@ construction it replaces: gymnasium's ``seeding.np_random``, ``make_disturbance`
 from __future__ import annotations
 
 import copy
+import math
 import pickle
 
 import gymnasium as gym
@@ -16,6 +17,7 @@ from gymnasium.utils import seeding
 from usv_gym import _seeding
 from usv_gym.core import Simulator
 from usv_gym.disturbances import fixed_realisation, make_disturbance
+from usv_gym.paths._kernel import path_eval
 from usv_gym.scenarios import SCENARIOS, make_scenario
 from usv_gym.vector_env import USVPathTrackingVectorEnv
 
@@ -115,12 +117,14 @@ def _scenarios():
 def test_cached_disturbances_give_the_rows_a_fresh_build_gives(name, kw):
     """Each row's dp (and path, sea state) equals replaying its generator through the construction the old reset did
     for every row: draw the plant factors, the path, the level, then ``make_disturbance`` anew at that level and
-    sample it. A cache keyed without the level (or a realisation kept for a level that draws) fails."""
-    sc = make_scenario(name, **kw)
+    sample it; then the start and the sensor noise, and nothing more. A cache keyed without the level (or a
+    realisation kept for a level that draws) fails, and so does a reset that draws the noise before the start."""
+    sc = make_scenario(name, **{"sensor_noise": NOISE, **kw})
     n = 24
     sim = Simulator(sc, n)
     seeds = list(range(300, 300 + n))
-    sim.reset_rows(range(n), _seeding.np_randoms(seeds))
+    gens = _seeding.np_randoms(seeds)
+    sim.reset_rows(range(n), gens)
     vessel = sim.vessel
     lo, hi = sc.sea_state_range
     levels = set()
@@ -139,6 +143,19 @@ def test_cached_disturbances_give_the_rows_a_fresh_build_gives(name, kw):
         assert sim.sea_state[i] == level
         assert sim.pp[i].tobytes() == pp.tobytes()
         assert sim.dp[i].tobytes() == dp.tobytes(), (name, kw, level)
+        # then the start (a drawn one: offset, bearing, heading error, speed factor, in that order) and the noise
+        if sc.initial_state is None:
+            x, y, xd, yd = pp_start = path_eval(sim.pp, i, 0.0)[:4]
+            course = math.atan2(yd, xd)
+            dist = vessel.length * rng.uniform(*sc.initial_offset)
+            bearing = rng.uniform(-math.pi, math.pi)
+            psi = course + rng.uniform(-sc.initial_heading_error, sc.initial_heading_error)
+            u = math.hypot(xd, yd) * rng.uniform(*sc.initial_speed)
+            x0 = np.array([x + dist * math.cos(bearing), y + dist * math.sin(bearing), psi, u, 0.0, 0.0])
+            assert sim.state[i].tobytes() == x0.tobytes(), pp_start
+        noise = np.asarray(NOISE) * rng.standard_normal(6)
+        assert sim.noise[i].tobytes() == noise.tobytes()
+        assert gens[i].bit_generator.state == rng.bit_generator.state  # nothing else drawn
     if sc.sea_state is None:
         assert len(levels) > 2  # the rows cover several levels
     lo, hi = (sc.sea_state, sc.sea_state) if sc.sea_state is not None else (lo, hi)
@@ -241,7 +258,7 @@ def test_autoreset_rows_equal_reset_row():
         rows = np.array([1, 4])
         gens = [copy.deepcopy(env._rngs[i]) for i in rows]
         ref = copy.deepcopy(env.sim)
-        env._reset_rows(rows)
+        env._reset_rows(rows, env._rngs)
         for i, g in zip(rows, gens):
             ref.reset_row(int(i), g)
         _assert_rows_equal(env.sim, ref, np.arange(n))
@@ -251,9 +268,11 @@ def test_preset_start_beyond_lost_distance_changes_no_row():
     """On a path that draws nothing the preset start is checked before any row changes (same message)."""
     env = USVPathTrackingVectorEnv(5, scenario="paper-line", lost_distance=0.5)
     before = {a: getattr(env.sim, a).tobytes() for a in ROW_ARRAYS}
+    rngs = list(env._rngs)
     with pytest.raises(ValueError, match=r"initial position error 44.72 m is beyond lost_distance = 0.5 L"):
         env.reset(seed=0)
     assert {a: getattr(env.sim, a).tobytes() for a in ROW_ARRAYS} == before
+    assert all(a is b for a, b in zip(env._rngs, rngs))  # no generator reseeded either
     single = gym.make("USVPathTracking-v0", scenario="paper-line", lost_distance=0.5)
     with pytest.raises(ValueError, match=r"initial position error 44.72 m is beyond lost_distance = 0.5 L"):
         single.reset(seed=0)
@@ -266,8 +285,11 @@ def test_reset_option_errors_unchanged():
     with pytest.raises(ValueError, match=r"^options\['initial_state'\] must be 6 finite numbers"):
         sim.reset_row(0, np.random.default_rng(0), {"initial_state": [1.0, 2.0]})
     env = USVPathTrackingVectorEnv(2, scenario="paper-sine")
+    env.reset(seed=5)
+    states = [g.bit_generator.state for g in env._rngs]
     with pytest.raises(ValueError, match=r"^unknown reset option\(s\) \['warp'\]; valid: \['initial_state'\]$"):
         env.reset(seed=0, options={"warp": 1})
+    assert [g.bit_generator.state for g in env._rngs] == states  # raised before any generator was reseeded
 
 
 def test_plan_follows_a_replaced_path_and_checks_start_rows():

@@ -75,7 +75,9 @@ def _pcg64_words(seeds: np.ndarray) -> np.ndarray:
 class _SeedWords(ISpawnableSeedSequence):
     """The seed sequence of a bulk-made generator: PCG64's state words precomputed for ``SeedSequence(seed)``;
     whatever else is asked of it (``entropy``, ``spawn``, ``generate_state`` of other sizes, pickling) is answered
-    by ``SeedSequence(seed)`` itself, made on first use."""
+    by ``SeedSequence(seed)`` itself, made on first use. It is an ``ISpawnableSeedSequence``, not a ``SeedSequence``:
+    ``isinstance(g.bit_generator.seed_seq, SeedSequence)`` is False on a live bulk-made generator (True after a pickle
+    round trip or a copy, which give the real one)."""
 
     __slots__ = ("_seed", "_words", "_seq")
 

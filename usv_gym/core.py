@@ -830,7 +830,9 @@ class Simulator:
         )
 
     # Step outputs that the kernel writes whole, on every row, and never reads (each step computes them afresh from the
-    # state, τ, the path and the noise): they may be new arrays on every step (:meth:`step`'s ``out``).
+    # state, τ, the path and the noise): they may be new arrays on every step (:meth:`step`'s ``out``). So code that
+    # keeps one of these attributes (or a view of it) across steps of a vector env holds last step's array: read them
+    # through the simulator at each use. Between steps they are the arrays the vector env's last step returned.
     OUTPUTS = ("meas", "ref", "tau_env", "reward", "epos", "xte")
 
     def step(self, action: np.ndarray, live: np.ndarray | None = None, out: tuple | None = None) -> None:

@@ -104,7 +104,6 @@ class USVPathTrackingVectorEnv(VectorEnv):
     _own_info: bool | None = None  # see _compiled_info (class defaults: a subclass may have its own __init__)
     _action: np.ndarray | None = None  # the kernel's float64 action buffer (_action_buffer), made on first use
     _lent = False  # whether the simulator's Simulator.OUTPUTS are the arrays the last step returned (_reclaim)
-    _info_template: dict | None = None  # _info_over's
     _shapes: tuple | None = None  # _info_arrays'
     _helper: int | None = None  # the pid of the compile-ahead helper this env started, until it ends (_helper_done)
 
@@ -204,33 +203,31 @@ class USVPathTrackingVectorEnv(VectorEnv):
                 )
         if options and len(rows):  # the simulator's own message (it names the only row option)
             raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['initial_state']")
-        rngs = self._rngs
+        # Reseeded generators are kept only once the rows are reset: a reset that raises changes no generator either.
+        rngs = list(self._rngs)
         fresh = [i for i in rows if seeds[i] is not None or rngs[i] is None]
         for i, g in zip(fresh, np_randoms([seeds[i] for i in fresh])):  # gymnasium's generators, made in bulk
             rngs[i] = g
-        sim = self.sim
-        if type(sim).reset_row is Simulator.reset_row:  # all rows in one call (a subclass's own reset_row: per row)
-            sim.reset_rows(rows, [rngs[i] for i in rows], init if init is None or init.ndim == 1 else init[rows])
-        else:
-            for i in rows:
-                row_opts = {} if init is None else {"initial_state": init if init.ndim == 1 else init[i]}
-                sim.reset_row(int(i), rngs[i], row_opts)
+        self._reset_rows(rows, rngs, init)
+        self._rngs[:] = rngs
         sel = slice(None) if mask is None else rows
         self._steps[sel] = 0
         self._needs_reset[sel] = False
         self._n_pending = int(np.count_nonzero(self._needs_reset))
         return self.sim.obs.astype(np.float32), self._info(np.ones(n, dtype=bool) if mask is None else mask)
 
-    def _reset_rows(self, rows) -> None:
-        """The autoreset: ``rows`` reset from their own generators (not reseeded), the scenario's start; one call of
-        the simulator's :meth:`~usv_gym.core.Simulator.reset_rows` (another simulator, or a subclass's own
-        ``reset_row``: a call per row)."""
-        sim, rngs = self.sim, self._rngs
+    def _reset_rows(self, rows, rngs: list, init: np.ndarray | None = None) -> None:
+        """Reset ``rows`` from ``rngs`` (one generator per sub-env; the autoreset passes the env's own, not reseeded),
+        from ``init`` (one (6,) start, an (N, 6) array of them, or None: the scenario's start): one call of the
+        simulator's :meth:`~usv_gym.core.Simulator.reset_rows` (another simulator, or a subclass's own ``reset_row``:
+        a call per row)."""
+        sim = self.sim
         if type(sim).reset_row is Simulator.reset_row:
-            sim.reset_rows(rows, [rngs[i] for i in rows])
+            sim.reset_rows(rows, [rngs[i] for i in rows], init if init is None or init.ndim == 1 else init[rows])
         else:
             for i in rows:
-                sim.reset_row(int(i), rngs[i])
+                row_opts = {} if init is None else {"initial_state": init if init.ndim == 1 else init[i]}
+                sim.reset_row(int(i), rngs[i], row_opts)
 
     def step(self, actions):
         sim = self.sim
@@ -271,7 +268,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
                     sim.code, rewards, self._steps, sim.n_steps, pending, next_step, terminated, truncated, rewards
                 )
                 self._n_pending = n_done
-                self._reset_rows(rows)  # their step count, reward and flags are 0 already
+                self._reset_rows(rows, self._rngs)  # their step count, reward and flags are 0 already
                 _post.fill_lent(
                     terminated, sim.code, tau_env, sim.obs, sim.state, sim.tau, sim.terms, sim.k, sim.dt,
                     sim.sea_state, obs, rows6, tau, scalars, sea,
@@ -301,7 +298,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
                     rewards,
                 )  # fmt: skip
                 self._n_pending = n_done
-                self._reset_rows(rows)  # their step count, reward and flags are 0 already
+                self._reset_rows(rows, self._rngs)  # their step count, reward and flags are 0 already
                 reasons = self._reasons(terminated) if n_term else None
                 if reasons is not None:
                     clear_nonfinite_force(sim, np.flatnonzero(terminated))
@@ -313,7 +310,7 @@ class USVPathTrackingVectorEnv(VectorEnv):
             ended = np.flatnonzero(done)
             for i in ended:
                 final_obs[i] = obs[i].copy()  # its own (11,) array, as before (a row would keep the whole batch)
-            self._reset_rows(ended)
+            self._reset_rows(ended, self._rngs)
             self._steps[ended] = 0
             final_info = info  # the step's info (reasons included); the returned one shows the fresh rows
             obs, info = self._observe(rewards, terminated, reasons)
@@ -415,27 +412,12 @@ class USVPathTrackingVectorEnv(VectorEnv):
         )  # fmt: skip
 
     def _info_over(self, state, meas, ref, tau, tau_env, scalars, epos, xte, sea, reasons) -> dict:
-        """:func:`_info_dict` over these arrays and the rows of ``scalars``, with this env's mask: a copy of a
-        template of it made on first use (two dict copies and 13 stores: ≈ 0.5 µs less than the literal)."""
-        tmpl = self._info_template
-        if tmpl is None:
-            tmpl = self._info_template = _info_dict(*(None,) * 13, self._mask, None)
-        info = tmpl.copy()
-        info["reward_terms"] = terms = tmpl["reward_terms"].copy()
-        info["t"] = scalars[_post.IR_T]
-        info["state"] = state
-        info["measurement"] = meas
-        info["reference"] = ref
-        info["tau"] = tau
-        info["tau_env"] = tau_env
-        info["position_error"] = epos
-        info["cross_track_error"] = xte
-        info["sea_state"] = sea
-        terms["tracking"] = scalars[_post.IR_TRACK]
-        terms["effort"] = scalars[_post.IR_EFFORT]
-        terms["smoothness"] = scalars[_post.IR_SMOOTH]
-        terms["termination"] = scalars[_post.IR_TERM]
-        return _with_reasons(info, reasons)
+        """:func:`_info_dict` over these arrays and the rows of ``scalars``, with this env's mask."""
+        p = _post
+        return _info_dict(
+            scalars[p.IR_T], state, meas, ref, tau, tau_env, epos, xte, scalars[p.IR_TRACK], scalars[p.IR_EFFORT],
+            scalars[p.IR_SMOOTH], scalars[p.IR_TERM], sea, self._mask, reasons,
+        )  # fmt: skip
 
     def _action_buffer(self) -> np.ndarray:
         """The float64 (N, k) array the actions are cast into, made on first use (subclasses with their own

@@ -304,7 +304,7 @@ def jonswap(omega, hs: float, tp: float, gamma: float = 3.3):
     shape = (
         omega**-5.0 * np.exp(-1.25 * (wp / omega) ** 4) * gamma ** np.exp(-((omega - wp) ** 2) / (2 * sigma**2 * wp**2))
     )
-    return shape * (hs / 4.0) ** 2 / _jonswap_m0(tp, gamma)
+    return shape * (hs / 4.0) ** 2 / _jonswap_m0(float(tp), float(gamma))  # floats: the cache hashes its key
 
 
 @functools.lru_cache(maxsize=256)

@@ -399,17 +399,11 @@ class USVPathTrackingVectorEnv(VectorEnv):
                 sim.obs, sim.state, sim.meas, sim.ref, sim.tau, sim.tau_env, sim.epos, sim.xte, sim.terms, sim.k,
                 sim.dt, sim.sea_state, sim.code, terminated, rewards, obs, *info_arrays,
             )  # fmt: skip
-            return obs, self._info_from(info_arrays, reasons)
+            rows6, tau, tau_env, scalars, sea = info_arrays
+            epos, xte = scalars[_post.IR_EPOS], scalars[_post.IR_XTE]
+            return obs, self._info_over(rows6[0], rows6[1], rows6[2], tau, tau_env, scalars, epos, xte, sea, reasons)
         _post.fill_obs(sim.obs, obs)
         return obs, self._step_info(reasons)
-
-    def _info_from(self, info_arrays: tuple, reasons) -> dict:
-        """The step's info dict over the arrays :func:`_post.fill` wrote (the keys of :func:`_info_dict`)."""
-        rows6, tau, tau_env, scalars, sea = info_arrays
-        return self._info_over(
-            rows6[0], rows6[1], rows6[2], tau, tau_env, scalars, scalars[_post.IR_EPOS], scalars[_post.IR_XTE], sea,
-            reasons,
-        )  # fmt: skip
 
     def _info_over(self, state, meas, ref, tau, tau_env, scalars, epos, xte, sea, reasons) -> dict:
         """:func:`_info_dict` over these arrays and the rows of ``scalars``, with this env's mask."""

@@ -299,23 +299,26 @@ class Wind(Disturbance):
 def jonswap(omega, hs: float, tp: float, gamma: float = 3.3):
     """JONSWAP spectrum S(ω) [m²·s/rad] normalised so that 4√m0 = H_s (DNV-RP-C205, §3.5.5)."""
     omega = np.asarray(omega, dtype=float)
-    wp = 2.0 * math.pi / tp
+    tp, gamma = float(tp), float(gamma)  # floats: the normalisation's cache hashes them
+    return _jonswap_shape(omega, 2.0 * math.pi / tp, gamma) * (hs / 4.0) ** 2 / _jonswap_m0(tp, gamma)
+
+
+def _jonswap_shape(omega: np.ndarray, wp: float, gamma: float) -> np.ndarray:
+    """The unnormalised JONSWAP shape ω⁻⁵ exp(−1.25 (ω_p/ω)⁴) γ^exp(−(ω − ω_p)² / (2σ²ω_p²)), σ = 0.07 for ω ≤ ω_p
+    and 0.09 above (DNV-RP-C205, §3.5.5, without its normalising factor)."""
     sigma = np.where(omega <= wp, 0.07, 0.09)
-    shape = (
+    return (
         omega**-5.0 * np.exp(-1.25 * (wp / omega) ** 4) * gamma ** np.exp(-((omega - wp) ** 2) / (2 * sigma**2 * wp**2))
     )
-    return shape * (hs / 4.0) ** 2 / _jonswap_m0(float(tp), float(gamma))  # floats: the cache hashes its key
 
 
 @functools.lru_cache(maxsize=256)
 def _jonswap_m0(tp: float, gamma: float) -> float:
-    """m0 of the unnormalised JONSWAP shape of :func:`jonswap` (a fine grid over [0.2, 6] ω_p), the same for every
-    realisation of one (T_p, γ): kept, as a sea state's every reset asks for it."""
+    """m0 of :func:`_jonswap_shape` (trapezoid on a fine grid over [0.2, 6] ω_p), the same for every realisation of
+    one (T_p, γ): kept, as a sea state's every reset asks for it."""
     wp = 2.0 * math.pi / tp
     w = np.linspace(0.2 * wp, 6.0 * wp, 4000)
-    sg = np.where(w <= wp, 0.07, 0.09)
-    ref = w**-5.0 * np.exp(-1.25 * (wp / w) ** 4) * gamma ** np.exp(-((w - wp) ** 2) / (2 * sg**2 * wp**2))
-    return np.trapezoid(ref, w)
+    return np.trapezoid(_jonswap_shape(w, wp, gamma), w)
 
 
 @dataclass(frozen=True)
